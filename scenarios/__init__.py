@@ -1,0 +1,1 @@
+"""Scenarios: scenario files, the closed-loop runner, metrics, result files, Rerun logging, sweeps and the CLI."""

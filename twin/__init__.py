@@ -1,0 +1,1 @@
+"""The plant: physical models of the pneumatic-muscle axis and its MuJoCo digital twin."""

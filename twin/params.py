@@ -1,0 +1,332 @@
+"""The plant's parameter set, in one place.
+
+Every value is SI, carries its unit and its provenance, and is validated on construction. The paper gives the
+structure of the model but almost no numbers; the numbers are from the paper, from public FESTO DMSP-20 and
+MPYE data, or engineering estimates (EST) checked for consistency with the results the paper reports.
+
+Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
+and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range and raises a
+``ValueError`` that names the field and the bad value. Variations are applied with :func:`dataclasses.replace`
+so that the nominal set is never mutated and a reset is exact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Standard atmosphere used to convert the datasheet's gauge pressures, Pa.
+ATMOSPHERE_PA = 1.0e5
+BAR = 1.0e5
+
+
+def param(
+    default: Any,
+    unit: str,
+    source: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    doc: str = "",
+) -> Any:
+    """Declare a parameter field with its unit, provenance and accepted closed (or left-open) range."""
+    metadata = {"unit": unit, "source": source, "lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc}
+    if isinstance(default, list | tuple):
+        return field(default=tuple(default), metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def _check_number(owner: str, name: str, value: float, meta: dict[str, Any]) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    unit = meta.get("unit", "")
+    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
+        bound = f"> {lo}" if meta.get("lo_open") else f">= {lo}"
+        raise ValueError(f"{owner}.{name} = {value!r} {unit} is out of range: must be {bound}")
+    if hi is not None and value > hi:
+        raise ValueError(f"{owner}.{name} = {value!r} {unit} is out of range: must be <= {hi}")
+
+
+class _Validated:
+    """Mixin: validate every field against the range declared with :func:`param`."""
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            if dataclasses.is_dataclass(value):
+                continue
+            if isinstance(value, tuple):
+                for i, v in enumerate(value):
+                    _check_number(owner, f"{f.name}[{i}]", v, {})
+                continue
+            if isinstance(value, str):
+                continue
+            _check_number(owner, f.name, value, f.metadata)
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks; overridden where a concept has them."""
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Force maps of the DMSP-20, eq. (7), in relative contraction kappa and gauge pressure in bar.
+# --------------------------------------------------------------------------------------------------------------
+
+#: Fit A: FESTO datasheet curves, 39 points, rms 7 N. The identified model (the controller's).
+FORCE_MAP_DATASHEET = {
+    "alpha": (253.505, -526.100, -2148.317, 5024.233),
+    "beta": (4.857, 6533.02, -61804.95, 254147.5, -374344.1),
+}
+#: Fit B: measured map of a DMSP-20-300 (Martens & Boblan, Actuators 2017, 6(4):33), rms 2.8 N.
+FORCE_MAP_MEASURED = {
+    "alpha": (276.758, -1117.272, 1952.611, -4480.471),
+    "beta": (2.526, 9572.35, -103092.0, 454327.0, -690984.0),
+}
+FORCE_MAPS = {"datasheet": FORCE_MAP_DATASHEET, "measured": FORCE_MAP_MEASURED}
+
+
+@dataclass(frozen=True)
+class Mechanics(_Validated):
+    """Rigid-body parameters of carriage, rocker and lateral connecting rods (paper, Fig. 2 and eq. 1)."""
+
+    carriage_mass: float = param(18.0, "kg", "paper", 0.0, 500.0, lo_open=True, doc="m_C")
+    lever_length: float = param(
+        0.75, "m", "EST: phi(+-0.33 m) = +-23.75 deg", 0.1, 5.0, doc="l, pivot to carriage guide at z_C = 0"
+    )
+    rocker_mass: float = param(3.0, "kg", "EST: aluminium profile + head bearing", 0.0, 100.0, lo_open=True)
+    rocker_inertia: float = param(
+        0.75, "kg m^2", "EST: about m_R l^2 / 3 + head bearing", 0.0, 100.0, lo_open=True, doc="J_R about pivot"
+    )
+    rod_mass: float = param(1.0, "kg", "EST", 0.0, 100.0, doc="m_A, lateral connecting rods lumped at l_A")
+    mount_height: float = param(
+        0.14, "m", "EST: transmission l / l_A = 5.4", 0.01, 2.0, doc="l_A, muscle mounts on the rocker"
+    )
+    rocker_mount_offset: float = param(0.06, "m", "EST", 0.0, 1.0, doc="b, lateral offset of the rocker mounts")
+    rest_contraction: float = param(
+        0.10, "1", "EST: muscles horizontal at phi = 0", 0.0, 0.25, doc="kappa_0, contraction at phi = 0"
+    )
+    workspace: float = param(0.33, "m", "paper", 0.0, 2.0, lo_open=True, doc="task workspace +-z")
+    end_stop: float = param(0.40, "m", "EST", 0.0, 2.0, lo_open=True, doc="carriage end stops +-z")
+    gravity: float = param(9.81, "m/s^2", "standard", 0.0, 20.0)
+
+    @property
+    def rocker_com(self) -> float:
+        """s_R = l / 2, the rocker's centre of gravity (eq. 1 uses m_R / 2 * l), m."""
+        return 0.5 * self.lever_length
+
+    def _check(self) -> None:
+        if self.workspace > self.end_stop:
+            raise ValueError(
+                f"Mechanics.workspace = {self.workspace} m must lie inside the end stops ({self.end_stop} m)"
+            )
+        com = self.rocker_com
+        if self.rocker_inertia < self.rocker_mass * com * com:
+            raise ValueError(
+                f"Mechanics.rocker_inertia = {self.rocker_inertia} kg m^2 is below m_R s_R^2 = "
+                f"{self.rocker_mass * com * com:.4g} kg m^2 (no rigid body has that)"
+            )
+
+
+@dataclass(frozen=True)
+class Muscle(_Validated):
+    """FESTO DMSP-20 pneumatic muscle: force map eq. (7), volume eq. (5), thermodynamics eq. (6)."""
+
+    length: float = param(0.80, "m", "EST: DMSP-20-800N", 0.05, 5.0, doc="l_M, uncontracted length")
+    max_contraction: float = param(0.25, "1", "paper, FESTO", 0.0, 0.25, lo_open=True)
+    max_force: float = param(1500.0, "N", "FESTO datasheet: 6 bar gauge, 0 % contraction", 0.0, 1e5, lo_open=True)
+    force_alpha: tuple[float, ...] = param(
+        FORCE_MAP_DATASHEET["alpha"], "N/bar", "fit A, FESTO datasheet", doc="alpha_m in kappa, p gauge [bar]"
+    )
+    force_beta: tuple[float, ...] = param(
+        FORCE_MAP_DATASHEET["beta"], "N", "fit A, FESTO datasheet", doc="beta_n in kappa"
+    )
+    volume_a: tuple[float, ...] = param(
+        (2.7080e-4, 2.5903e-3, -4.5457e-3, -1.3762e-3),
+        "m^3/m^j",
+        "EST: consistent with fit A by virtual work, 20 cm^3 dead volume",
+        doc="a_j of eq. (5) in dl [m]",
+    )
+    volume_b0: float = param(0.99, "1", "EST", 0.0, 10.0, lo_open=True, doc="b_0 of eq. (5)")
+    volume_b1: float = param(1.0e-7, "1/Pa", "EST", 0.0, 1e-5, doc="b_1 of eq. (5), p absolute")
+    polytropic_exponent: float = param(1.26, "1", "paper", 1.0, 1.4, doc="n")
+    hysteresis: float = param(
+        0.03, "1", "EST: visco-elastic effect, +-3 % of the force", 0.0, 0.5, doc="plant only"
+    )
+    hysteresis_rate: float = param(
+        0.005, "m/s", "EST", 0.0, 1.0, lo_open=True, doc="contraction speed of the tanh smoothing, plant only"
+    )
+
+    def _check(self) -> None:
+        if len(self.force_alpha) != 4 or len(self.force_beta) != 5:
+            raise ValueError(
+                f"Muscle.force_alpha needs 4 and force_beta 5 coefficients, got "
+                f"{len(self.force_alpha)} and {len(self.force_beta)}"
+            )
+        if len(self.volume_a) != 4:
+            raise ValueError(f"Muscle.volume_a needs 4 coefficients, got {len(self.volume_a)}")
+
+    @classmethod
+    def with_force_map(cls, name: str, **kwargs: Any) -> Muscle:
+        """The muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
+        if name not in FORCE_MAPS:
+            raise ValueError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
+        fm = FORCE_MAPS[name]
+        return cls(force_alpha=fm["alpha"], force_beta=fm["beta"], **kwargs)
+
+
+@dataclass(frozen=True)
+class Supply(_Validated):
+    """Compressed-air supply, exhaust and the gas (eq. 6)."""
+
+    supply_pressure: float = param(7.0e5, "Pa", "paper: 7 bar absolute, held by accumulators", 1e5, 7e5)
+    exhaust_pressure: float = param(1.0e5, "Pa", "paper: atmosphere", 1e5, 7e5)
+    gas_constant: float = param(287.0, "J/(kg K)", "standard (R_L)", 0.0, 1e4, lo_open=True)
+    temperature: float = param(293.15, "K", "paper: muscle at ambient temperature T_0", 0.0, 500.0, lo_open=True)
+
+    def _check(self) -> None:
+        if self.supply_pressure <= self.exhaust_pressure:
+            raise ValueError(
+                f"Supply.supply_pressure = {self.supply_pressure} Pa must exceed the exhaust pressure "
+                f"({self.exhaust_pressure} Pa)"
+            )
+
+
+@dataclass(frozen=True)
+class Valve(_Validated):
+    """FESTO MPYE-5-1/8-HF proportional valve, one per muscle, flow by ISO 6358."""
+
+    sonic_conductance: float = param(
+        2.75e-8, "m^3/(s Pa)", "EST from catalogue nominal flow (about 700 l/min)", 0.0, 1e-5, lo_open=True
+    )
+    critical_ratio: float = param(0.30, "1", "EST: spool valves 0.25..0.4", 0.0, 0.99)
+    reference_density: float = param(1.185, "kg/m^3", "ISO 6358 reference air", 0.0, 10.0, lo_open=True)
+    reference_temperature: float = param(293.15, "K", "ISO 6358 reference", 0.0, 500.0, lo_open=True)
+    closed_voltage: float = param(5.0, "V", "FESTO MPYE: closed at 5 V", 0.0, 10.0)
+    max_voltage: float = param(10.0, "V", "FESTO MPYE: 0..10 V", 0.0, 24.0, lo_open=True)
+    overlap: float = param(0.1, "V", "EST: spool overlap", 0.0, 1.0)
+    leakage: float = param(0.01, "1", "EST: 1 % of C_max at 5 V, each port", 0.0, 0.2)
+    spool_frequency: float = param(90.0, "Hz", "EST: second-order spool", 0.0, 1e4, lo_open=True)
+    spool_damping: float = param(0.7, "1", "EST", 0.0, 10.0, lo_open=True)
+
+    def _check(self) -> None:
+        if not 0.0 < self.closed_voltage < self.max_voltage:
+            raise ValueError(
+                f"Valve.closed_voltage = {self.closed_voltage} V must lie inside 0..{self.max_voltage} V"
+            )
+        if self.overlap >= self.max_voltage - self.closed_voltage:
+            raise ValueError(f"Valve.overlap = {self.overlap} V leaves no stroke")
+
+
+@dataclass(frozen=True)
+class Friction(_Validated):
+    """Friction of carriage and rocker pivot. Plant only: the controller's observer has to find it."""
+
+    carriage_coulomb: float = param(10.0, "N", "EST: roller guideways", 0.0, 1e4)
+    carriage_viscous: float = param(20.0, "N s/m", "EST", 0.0, 1e5)
+    carriage_smoothing: float = param(0.005, "m/s", "EST: tanh smoothing speed", 0.0, 1.0, lo_open=True)
+    pivot_coulomb: float = param(0.1, "N m", "EST", 0.0, 1e3)
+    pivot_smoothing: float = param(
+        0.005, "rad/s", "EST: tanh smoothing rate", 0.0, 1.0, lo_open=True
+    )
+
+
+@dataclass(frozen=True)
+class Sensors(_Validated):
+    """Encoder and pressure sensors of the rig."""
+
+    encoder_resolution: float = param(1.0e-5, "m", "paper: 10 um linear incremental encoder", 0.0, 1e-2)
+    pressure_noise: float = param(500.0, "Pa", "EST: piezo-resistive, 5 mbar rms", 0.0, 1e5)
+    pressure_offset: float = param(0.0, "Pa", "EST: calibrated sensors", -1e5, 1e5)
+
+
+@dataclass(frozen=True)
+class Simulation(_Validated):
+    """How the twin integrates."""
+
+    timestep: float = param(
+        2.5e-4,
+        "s",
+        "choice: 8 sub-steps per 2 ms period; resolves the 90 Hz spool and the valve-pressure loop",
+        1e-6,
+        2e-3,
+    )
+    control_period: float = param(2.0e-3, "s", "paper: t_s = 2 ms", 1e-5, 1.0)
+
+    def _check(self) -> None:
+        ratio = self.control_period / self.timestep
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError(
+                f"Simulation.control_period = {self.control_period} s is not a whole number of "
+                f"timesteps ({self.timestep} s)"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Plant steps per control period."""
+        return round(self.control_period / self.timestep)
+
+
+@dataclass(frozen=True)
+class PlantParameters(_Validated):
+    """The whole plant parameter set."""
+
+    mechanics: Mechanics = field(default_factory=Mechanics)
+    muscle: Muscle = field(default_factory=Muscle)
+    supply: Supply = field(default_factory=Supply)
+    valve: Valve = field(default_factory=Valve)
+    friction: Friction = field(default_factory=Friction)
+    sensors: Sensors = field(default_factory=Sensors)
+    simulation: Simulation = field(default_factory=Simulation)
+
+    @property
+    def frame_mount_offset(self) -> float:
+        """a = b + l_M (1 - kappa_0): frame-side mounts, so that the muscles are horizontal at phi = 0, m."""
+        m = self.mechanics
+        return m.rocker_mount_offset + self.muscle.length * (1.0 - m.rest_contraction)
+
+    def _check(self) -> None:
+        if self.frame_mount_offset <= self.mechanics.rocker_mount_offset:
+            raise ValueError("PlantParameters: frame mounts must lie outside the rocker mounts")
+
+    def with_carriage_mass(self, mass: float) -> PlantParameters:
+        """The same plant with another carriage mass, kg."""
+        return dataclasses.replace(self, mechanics=dataclasses.replace(self.mechanics, carriage_mass=mass))
+
+    def describe(self) -> dict[str, Any]:
+        """The parameter set as plain data: value (SI), unit, source and description per field."""
+        return describe(self)
+
+
+def describe(obj: Any) -> dict[str, Any]:
+    """Nested plain-data description of a parameter dataclass (for ``pam-axis params --json``)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = describe(value)
+            continue
+        entry: dict[str, Any] = {
+            "value": list(value) if isinstance(value, tuple) else value,
+            "unit": f.metadata.get("unit", ""),
+            "source": f.metadata.get("source", ""),
+        }
+        if f.metadata.get("doc"):
+            entry["description"] = f.metadata["doc"]
+        out[f.name] = entry
+    if isinstance(obj, PlantParameters):
+        out["derived"] = {
+            "frame_mount_offset": {
+                "value": obj.frame_mount_offset,
+                "unit": "m",
+                "source": "derived: a = b + l_M (1 - kappa_0)",
+            },
+            "rocker_com": {"value": obj.mechanics.rocker_com, "unit": "m", "source": "derived: s_R = l / 2"},
+        }
+    return out
