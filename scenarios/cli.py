@@ -14,6 +14,9 @@ from collections.abc import Sequence
 #: Modules that contribute subcommands, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = (
     "scenarios.cmd_params",
+    "scenarios.cmd_list",
+    "scenarios.cmd_run",
+    "scenarios.cmd_sweep",
 )
 
 EXIT_OK = 0

@@ -251,9 +251,10 @@ class Simulation(_Validated):
     """How the twin integrates."""
 
     timestep: float = param(
-        2.5e-4,
+        5.0e-4,
         "s",
-        "choice: 8 sub-steps per 2 ms period; resolves the 90 Hz spool and the valve-pressure loop",
+        "choice: 4 sub-steps per 2 ms period; meets the open-loop accuracy bars against the reduced model "
+        "(mjcf/README.md)",
         1e-6,
         2e-3,
     )

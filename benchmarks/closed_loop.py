@@ -1,0 +1,396 @@
+"""The nominal scenario end to end, headless, without and with a Rerun recording: wall time, real-time
+factor, memory.
+
+Two cases, measured in this one process with interleaved repeats (AB, BA, AB, ...), after one warm-up run of
+each:
+
+- ``headless``: :func:`scenarios.runner.run_prepared` (twin + controller + metrics), no recording;
+- ``rerun``: the same run, then the whole run logged into a Rerun recording saved to a temporary ``.rrd`` file
+  exactly as ``pam-axis run --save`` does it (:func:`scenarios.rerun_log.open_recording` with a file sink,
+  :func:`scenarios.rerun_log.log_run`, the file committed on close).
+
+Wall time is from the start of the closed loop to the committed file (the scenario is planned once, before).
+Real-time factor = simulated time / wall time. Reported: the median per case, the ratio of the medians and the
+median of the per-repeat ratios (rerun / headless).
+
+Peak memory is the peak resident set size (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) of a FRESH child
+process per case that imports everything, runs the case once and exits: the whole process (Python, numpy,
+MuJoCo, numba, Rerun), and its growth over the same child's peak after the imports.
+
+Run from the repository root::
+
+    python -m benchmarks.closed_loop                 # nominal scenario, 5 repeats per case
+    python -m benchmarks.closed_loop --profile       # plus a cProfile of one headless run
+    python -m benchmarks.closed_loop --quick         # tiny configuration (what the tests run)
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import dataclasses
+import io
+import json
+import pstats
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import (
+    add_output_args,
+    fmt,
+    machine_info,
+    machine_line,
+    markdown_table,
+    text_table,
+    write_json,
+    write_text,
+)
+from scenarios import rerun_log
+from scenarios.runner import Prepared, prepare, run_prepared
+from scenarios.spec import ScenarioError, resolve_source
+
+CASES = ("headless", "rerun")
+#: Targets of the issue: real-time factor without Rerun, and the extra wall time a recording may add.
+TARGET_RTF = 5.0
+TARGET_RERUN_OVERHEAD = 0.10
+#: --quick: simulated time, s, and repeats.
+QUICK_DURATION_S = 0.3
+QUICK_REPEATS = 2
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_case(prepared: Prepared, case: str, rrd_dir: Path) -> dict[str, Any]:
+    """One end-to-end run of ``case``; returns wall time, simulated time, real-time factor and a status."""
+    if case not in CASES:
+        raise ValueError(f"case {case!r} is not one of {CASES}")
+    scenario = prepared.scenario
+    rrd_path = rrd_dir / f"{scenario.name}-{uuid.uuid4().hex[:8]}.rrd"
+    t0 = time.perf_counter()
+    if case == "headless":
+        result = run_prepared(prepared)
+        rrd_bytes = 0
+    else:
+        recording = rerun_log.open_recording(argparse.Namespace(save=str(rrd_path)), name=scenario.name)
+        assert recording is not None
+        with recording:
+            result = run_prepared(prepared)
+            rerun_log.log_run(
+                recording.rec, result.series, prepared.plant, scenario_properties=scenario.to_dict()
+            )
+    wall = time.perf_counter() - t0
+    if case == "rerun":
+        rrd_bytes = rrd_path.stat().st_size
+        rrd_path.unlink()
+    sim = float(result.metrics["sim_time_s"])
+    return {
+        "case": case,
+        "wall_time_s": wall,
+        "loop_wall_time_s": result.wall_time_s,
+        "sim_time_s": sim,
+        "real_time_factor": sim / wall,
+        "diverged": result.diverged,
+        "error": result.error,
+        "rrd_bytes": rrd_bytes,
+        "max_position_error_m": result.metrics["max_position_error_m"],
+    }
+
+
+def _maxrss_bytes() -> int:
+    """Peak resident set size of this process, bytes (Linux reports KiB, macOS bytes)."""
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(rss if sys.platform == "darwin" else rss * 1024)
+
+
+def memory_child(scenario_source: str, duration_s: float | None, case: str) -> dict[str, Any]:
+    """Inside a fresh child: imports done, run ``case`` once; peak RSS after the imports and after the run."""
+    prepared = _prepare(scenario_source, duration_s)
+    after_imports = _maxrss_bytes()
+    with tempfile.TemporaryDirectory(prefix="pam-axis-bench-") as tmp:
+        run = run_case(prepared, case, Path(tmp))
+    peak = _maxrss_bytes()
+    return {
+        "case": case,
+        "peak_rss_bytes": peak,
+        "peak_rss_after_imports_bytes": after_imports,
+        "run_growth_bytes": peak - after_imports,
+        "diverged": run["diverged"],
+    }
+
+
+def measure_memory(scenario_source: str, duration_s: float | None, case: str) -> dict[str, Any]:
+    """Start a fresh child process (``python -m benchmarks.closed_loop --memory-child CASE``) and read its report."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "benchmarks.closed_loop",
+        "--memory-child",
+        case,
+        "--scenario",
+        scenario_source,
+    ]
+    if duration_s is not None:
+        cmd += ["--duration-s", repr(duration_s)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=False, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(
+            f"memory child for {case!r} failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}"
+        )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def profile_run(prepared: Prepared, top: int = 20) -> dict[str, Any]:
+    """cProfile one headless run; the functions with the most own time (and the run's totals)."""
+    prof = cProfile.Profile()
+    prof.enable()
+    result = run_prepared(prepared)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    total = stats.total_tt
+    rows = []
+    for (filename, line, func), (_cc, ncalls, tottime, cumtime, _callers) in stats.stats.items():  # type:
+    ignore[attr-defined]
+        rows.append(
+            {
+                "function": f"{Path(filename).name}:{line}({func})",
+                "calls": ncalls,
+                "own_s": tottime,
+                "cumulative_s": cumtime,
+                "own_share": tottime / total if total else 0.0,
+            }
+        )
+    rows.sort(key=lambda r: r["own_s"], reverse=True)
+    text = io.StringIO()
+    pstats.Stats(prof, stream=text).sort_stats("cumulative").print_stats(25)
+    return {
+        "total_s": total,
+        "samples": len(result.series["t_s"]),
+        "top_own_time": rows[:top],
+        "cumulative_report": text.getvalue(),
+    }
+
+
+def _prepare(source: str, duration_s: float | None) -> Prepared:
+    prepared = prepare(resolve_source(source))
+    if duration_s is not None and duration_s < prepared.scenario.duration_s:
+        prepared = dataclasses.replace(
+            prepared, scenario=prepared.scenario.with_overrides(duration_s=duration_s)
+        )
+    return prepared
+
+
+def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Medians per case and the rerun / headless ratios (of the medians and per repeat)."""
+    out: dict[str, Any] = {}
+    for case in CASES:
+        walls = np.array([r["wall_time_s"] for r in runs if r["case"] == case])
+        rtfs = np.array([r["real_time_factor"] for r in runs if r["case"] == case])
+        out[case] = {
+            "wall_time_median_s": float(np.median(walls)),
+            "wall_time_min_s": float(walls.min()),
+            "wall_time_max_s": float(walls.max()),
+            "real_time_factor_median": float(np.median(rtfs)),
+            "repeats": int(walls.size),
+        }
+    pairs = [(a["wall_time_s"], b["wall_time_s"]) for a, b in zip(runs[0::2], runs[1::2], strict=True)]
+    per_repeat = [
+        (r / h) if ca["case"] == "headless" else (h / r) for (h, r), ca in zip(pairs, runs[0::2], strict=True)
+    ]
+    out["rerun_over_headless_of_medians"] = (
+        out["rerun"]["wall_time_median_s"] / out["headless"]["wall_time_median_s"]
+    )
+    out["rerun_over_headless_per_repeat_median"] = float(np.median(per_repeat))
+    out["rerun_over_headless_per_repeat"] = per_repeat
+    return out
+
+
+def _mib(b: float) -> str:
+    return f"{b / 2**20:.0f}"
+
+
+def table_rows(summary: dict[str, Any], memory: dict[str, dict[str, Any]]) -> list[list[str]]:
+    """Rows of the result table, one per case."""
+    rows = []
+    for case in CASES:
+        s = summary[case]
+        m = memory.get(case)
+        ratio = 1.0 if case == "headless" else summary["rerun_over_headless_of_medians"]
+        rows.append(
+            [
+                case,
+                fmt(s["wall_time_median_s"], ".3f"),
+                fmt(s["real_time_factor_median"], ".2f"),
+                fmt(ratio, ".3f"),
+                _mib(m["peak_rss_bytes"]) if m else "-",
+                _mib(m["run_growth_bytes"]) if m else "-",
+            ]
+        )
+    return rows
+
+
+HEADERS = [
+    "case",
+    "wall time median [s]",
+    "real-time factor",
+    "wall / headless",
+    "peak RSS [MiB]",
+    "RSS growth of the run [MiB]",
+]
+
+
+def verdicts(summary: dict[str, Any]) -> list[str]:
+    """The targets of the issue, met or not."""
+    rtf = summary["headless"]["real_time_factor_median"]
+    over = summary["rerun_over_headless_of_medians"] - 1.0
+    return [
+        f"Real-time factor without Rerun: {rtf:.2f} (target >= {TARGET_RTF:g}: "
+        f"{'met' if rtf >= TARGET_RTF else 'NOT met'}).",
+        f"Rerun recording adds {100 * over:.1f} % wall time (median of the per-repeat ratios: "
+        f"{100 * (summary['rerun_over_headless_per_repeat_median'] - 1.0):.1f} %; target <= "
+        f"{100 * TARGET_RERUN_OVERHEAD:.0f} %: {'met' if over <= TARGET_RERUN_OVERHEAD else 'NOT met'}).",
+    ]
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The README snippet."""
+    task = result["task"]
+    lines = [
+        f"Measured by `python -m benchmarks.closed_loop` on {task['description']}; "
+        f"{task['repeats']} interleaved repeats per case, medians.",
+        "",
+        markdown_table(HEADERS, result["table"]),
+        "",
+        *[f"- {v}" for v in result["verdict"]],
+        "- Peak RSS: `ru_maxrss` of a fresh child process per case (the whole Python process); growth: over "
+        "that child's peak after its imports.",
+        "",
+        f"Machine: {machine_line(result['machine'])}.",
+    ]
+    return "\n".join(lines)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """Command line of the script."""
+    p = argparse.ArgumentParser(prog="python -m benchmarks.closed_loop", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "--scenario", default="nominal", help="built-in scenario name or .toml file (default: nominal)"
+    )
+    p.add_argument(
+        "--duration-s", type=float, default=None, help="shorten the scenario to this simulated time, s"
+    )
+    p.add_argument("--repeats", type=int, default=5, help="timed runs per case (default 5)")
+    p.add_argument("--profile", action="store_true", help="also cProfile one headless run and print the top")
+    p.add_argument(
+        "--no-memory", action="store_true", help="skip the child processes that measure peak memory"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"tiny configuration ({QUICK_DURATION_S} s, {QUICK_REPEATS} repeats) to check the script",
+    )
+    p.add_argument("--memory-child", choices=CASES, help=argparse.SUPPRESS)
+    add_output_args(p, "closed_loop")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.duration_s = (
+            QUICK_DURATION_S if args.duration_s is None else min(args.duration_s, QUICK_DURATION_S)
+        )
+        args.repeats = min(args.repeats, QUICK_REPEATS)
+    if args.duration_s is not None and not args.duration_s > 0.0:
+        p.error(f"--duration-s {args.duration_s}: must be > 0")
+    if args.repeats < 1:
+        p.error(f"--repeats {args.repeats}: must be >= 1")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print the table, write JSON and markdown; returns the exit code."""
+    args = parse_args(argv)
+    if args.memory_child:
+        print(json.dumps(memory_child(args.scenario, args.duration_s, args.memory_child)))
+        return 0
+    try:
+        prepared = _prepare(args.scenario, args.duration_s)
+        full_duration = prepare(resolve_source(args.scenario)).scenario.duration_s
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    sc = prepared.scenario
+    description = (
+        f"scenario '{sc.name}' ({sc.duration_s:g} s simulated"
+        + (f" of {full_duration:g} s, SHORTENED" if sc.duration_s < full_duration else "")
+        + ")"
+    )
+    print(f"Task: {description}, {args.repeats} repeats per case", flush=True)
+    t0 = time.perf_counter()
+    runs: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="pam-axis-bench-") as tmp:
+        for case in CASES:  # warm-up: JIT caches, Rerun's runtime
+            run_case(prepared, case, Path(tmp))
+        for i in range(args.repeats):
+            order = CASES if i % 2 == 0 else CASES[::-1]
+            for case in order:
+                r = run_case(prepared, case, Path(tmp))
+                runs.append(r)
+                print(
+                    f"  repeat {i + 1} {case:8s} {r['wall_time_s']:.3f} s  RTF {r['real_time_factor']:.2f}",
+                    flush=True,
+                )
+    summary = summarize(runs)
+    memory: dict[str, dict[str, Any]] = {}
+    if not args.no_memory:
+        for case in CASES:
+            memory[case] = measure_memory(args.scenario, args.duration_s, case)
+    profile = profile_run(prepared) if args.profile else None
+    failed = [r for r in runs if r["diverged"]]
+    result = {
+        "task": {
+            "description": description,
+            "scenario": sc.name,
+            "simulated_s": sc.duration_s,
+            "scenario_duration_s": full_duration,
+            "repeats": args.repeats,
+        },
+        "runs": runs,
+        "summary": summary,
+        "memory": memory,
+        "memory_method": "ru_maxrss of a fresh child process per case (whole process, bytes); growth over the
+        " "child's peak after its imports",
+        "table": table_rows(summary, memory),
+        "verdict": verdicts(summary),
+        "profile": profile,
+        "benchmark_wall_time_s": time.perf_counter() - t0,
+        "machine": machine_info(),
+    }
+    print()
+    print(text_table(HEADERS, result["table"]))
+    print()
+    for v in result["verdict"]:
+        print(v)
+    if profile is not None:
+        print(f"\nProfile of one headless run ({profile['total_s']:.2f} s under cProfile), most own time:")
+        prof_rows = [
+            [r["function"], str(r["calls"]), fmt(r["own_s"], ".3f"), fmt(100 * r["own_share"], ".1f")]
+            for r in profile["top_own_time"][:15]
+        ]
+        print(text_table(["function", "calls", "own time [s]", "share [%]"], prof_rows))
+    print(f"\nMachine: {machine_line(result['machine'])}")
+    write_json(args.json_out, result)
+    write_text(args.md_out, markdown(result))
+    print(f"Wrote {args.json_out} and {args.md_out}")
+    if failed:
+        print(f"error: {len(failed)} run(s) failed: {failed[0]['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,378 @@
+"""The controller's own control model: eq. (1)-(7) with x = [phi, phi_dot, p_l, p_r], u = [u_l, u_r].
+
+The model is built ONCE from the nominal parameter set (:class:`twin.params.PlantParameters` defaults: force fit A,
+18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the controller knows
+the valve only approximately. It never reads a twin.
+
+States and inputs (SI):
+
+- ``phi`` rocker angle from the plumb line, rad; ``phi_dot`` its rate, rad/s;
+- ``p_l``, ``p_r`` ABSOLUTE muscle pressures, Pa;
+- ``u_l``, ``u_r`` = R_L T_0 mdot, Pa m^3/s (eq. 6).
+
+The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`; the
+compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
+:mod:`twin.kinematics`, :mod:`twin.muscle` and :mod:`twin.valve` (one source for plant and controller); this module
+only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians
+A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from twin.kinematics import LEFT, RIGHT, contraction
+from twin.muscle import force_coefficients, muscle_force, pressure_rate, volume
+from twin.params import PlantParameters, Valve
+from twin.valve import muscle_mass_flow
+
+#: State and input names, declared once.
+STATE_NAMES = ("phi", "phi_dot", "p_left", "p_right")
+INPUT_NAMES = ("u_left", "u_right")
+N_STATE = len(STATE_NAMES)
+N_INPUT = len(INPUT_NAMES)
+
+#: Layout of the packed parameter vector: (name, length).
+LAYOUT = (
+    ("carriage_mass", 1),
+    ("lever_length", 1),
+    ("rocker_mass", 1),
+    ("rocker_inertia", 1),
+    ("rod_mass", 1),
+    ("mount_height", 1),
+    ("rocker_mount_offset", 1),
+    ("frame_mount_offset", 1),
+    ("gravity", 1),
+    ("muscle_length", 1),
+    ("force_a", 4),
+    ("force_b", 5),
+    ("volume_a", 4),
+    ("volume_b0", 1),
+    ("volume_b1", 1),
+    ("polytropic_exponent", 1),
+    ("rt0", 1),
+    ("sonic_conductance", 1),
+    ("critical_ratio", 1),
+    ("reference_density", 1),
+    ("reference_temperature", 1),
+    ("temperature", 1),
+    ("supply_pressure", 1),
+    ("exhaust_pressure", 1),
+    ("closed_voltage", 1),
+    ("max_voltage", 1),
+    ("overlap", 1),
+    ("leakage", 1),
+)
+
+
+def _offsets(layout: tuple[tuple[str, int], ...]) -> dict[str, int]:
+    out, pos = {}, 0
+    for name, size in layout:
+        out[name] = pos
+        pos += size
+    out["_size"] = pos
+    return out
+
+
+OFFSET = _offsets(LAYOUT)
+THETA_SIZE = OFFSET["_size"]
+# Module-level integer constants: numba freezes them into the compiled kernels.
+MC = OFFSET["carriage_mass"]
+LEV = OFFSET["lever_length"]
+MR = OFFSET["rocker_mass"]
+JR = OFFSET["rocker_inertia"]
+MA = OFFSET["rod_mass"]
+LA = OFFSET["mount_height"]
+BOFF = OFFSET["rocker_mount_offset"]
+AOFF = OFFSET["frame_mount_offset"]
+GRAV = OFFSET["gravity"]
+LM = OFFSET["muscle_length"]
+FA = OFFSET["force_a"]
+FB = OFFSET["force_b"]
+VA = OFFSET["volume_a"]
+VB0 = OFFSET["volume_b0"]
+VB1 = OFFSET["volume_b1"]
+NPOLY = OFFSET["polytropic_exponent"]
+RT0 = OFFSET["rt0"]
+CMAX = OFFSET["sonic_conductance"]
+BCRIT = OFFSET["critical_ratio"]
+RHO0 = OFFSET["reference_density"]
+TREF = OFFSET["reference_temperature"]
+TEMP = OFFSET["temperature"]
+PSUP = OFFSET["supply_pressure"]
+PEXH = OFFSET["exhaust_pressure"]
+VCLOSED = OFFSET["closed_voltage"]
+VMAX = OFFSET["max_voltage"]
+OVERLAP = OFFSET["overlap"]
+LEAK = OFFSET["leakage"]
+
+#: The controller's assumption about the valve: sonic conductance 10 % below the nominal value.
+NOMINAL_CONDUCTANCE_FACTOR = 0.9
+
+
+def pack(params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR) -> np.ndarray:
+    """Pack a parameter set into the model's parameter vector ``theta`` (layout :data:`LAYOUT`)."""
+    m, mu, s, v = params.mechanics, params.muscle, params.supply, params.valve
+    fa, fb = force_coefficients(mu)
+    values = {
+        "carriage_mass": m.carriage_mass,
+        "lever_length": m.lever_length,
+        "rocker_mass": m.rocker_mass,
+        "rocker_inertia": m.rocker_inertia,
+        "rod_mass": m.rod_mass,
+        "mount_height": m.mount_height,
+        "rocker_mount_offset": m.rocker_mount_offset,
+        "frame_mount_offset": params.frame_mount_offset,
+        "gravity": m.gravity,
+        "muscle_length": mu.length,
+        "force_a": fa,
+        "force_b": fb,
+        "volume_a": mu.volume_a,
+        "volume_b0": mu.volume_b0,
+        "volume_b1": mu.volume_b1,
+        "polytropic_exponent": mu.polytropic_exponent,
+        "rt0": s.gas_constant * s.temperature,
+        "sonic_conductance": v.sonic_conductance * conductance_factor,
+        "critical_ratio": v.critical_ratio,
+        "reference_density": v.reference_density,
+        "reference_temperature": v.reference_temperature,
+        "temperature": s.temperature,
+        "supply_pressure": s.supply_pressure,
+        "exhaust_pressure": s.exhaust_pressure,
+        "closed_voltage": v.closed_voltage,
+        "max_voltage": v.max_voltage,
+        "overlap": v.overlap,
+        "leakage": v.leakage,
+    }
+    theta = np.empty(THETA_SIZE)
+    for name, size in LAYOUT:
+        theta[OFFSET[name] : OFFSET[name] + size] = values[name]
+    return theta
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """The controller's model: the parameter set it believes in and its packed vector.
+
+    Attributes
+    ----------
+    params : the parameter set the model was built from (the nominal one for :meth:`nominal`).
+    conductance_factor : assumed valve sonic conductance relative to ``params.valve`` (0.9: 10 % low).
+    theta : packed float64 parameter vector for the compiled kernels (layout :data:`LAYOUT`).
+    """
+
+    params: PlantParameters
+    conductance_factor: float
+    theta: np.ndarray = dataclasses.field(repr=False, compare=False)
+
+    @classmethod
+    def from_parameters(
+        cls, params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR
+    ) -> NominalModel:
+        """A control model for an explicit parameter set."""
+        if not conductance_factor > 0.0:
+            raise ValueError(f"conductance_factor = {conductance_factor!r} must be > 0")
+        theta = pack(params, conductance_factor)
+        theta.setflags(write=False)
+        return cls(params=params, conductance_factor=conductance_factor, theta=theta)
+
+    @classmethod
+    def nominal(cls) -> NominalModel:
+        """The controller's own model: ``PlantParameters()`` defaults, valve conductance assumed 10 % low."""
+        return cls.from_parameters(PlantParameters(), NOMINAL_CONDUCTANCE_FACTOR)
+
+    @property
+    def valve(self) -> Valve:
+        """The valve as the controller believes it (conductance scaled)."""
+        v = self.params.valve
+        return dataclasses.replace(v, sonic_conductance=v.sonic_conductance * self.conductance_factor)
+
+    # Python-facing conveniences (each a call into the compiled kernels).
+    def rhs(self, x: np.ndarray, u: np.ndarray, tau_u: float = 0.0) -> np.ndarray:
+        """Continuous state derivative dx/dt of eq. (1) and (6)."""
+        return rhs(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u))
+
+    def step(self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float) -> np.ndarray:
+        """One explicit-Euler step x + t_s f(x, u)."""
+        out = np.empty(N_STATE)
+        euler_step(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out)
+        return out
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact Jacobians (A, B) of the explicit-Euler map at (x, u), eq. (21)-(22)."""
+        a = np.empty((N_STATE, N_STATE))
+        b = np.empty((N_STATE, N_INPUT))
+        out = np.empty(N_STATE)
+        euler_step_jac(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out, a, b)
+        return a, b
+
+    def input_bounds(self, p: float) -> tuple[float, float]:
+        """(u_min, u_max) the nominal valve can deliver at muscle pressure p (vent fully / fill fully), Pa m^3/s."""
+        return input_bounds(self.theta, float(p))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Compiled kernels
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def mechanics_terms(th: np.ndarray, phi: float, w: float) -> tuple[float, float, float, float, float]:
+    """J(phi), dJ/dphi, k(phi, phi_dot), dk/dphi, dk/dphi_dot of eq. (1).
+
+    J = m_C l^2 (1 + tan^2 phi)^2 + J_R + m_A l_A^2,
+    k = 2 m_C l^2 (1 + tan^2 phi)^2 tan(phi) phi_dot^2 - (m_R / 2 l + m_A l_A) g sin(phi).
+    """
+    t = np.tan(phi)
+    s = 1.0 + t * t
+    ml2 = th[MC] * th[LEV] * th[LEV]
+    grav = (0.5 * th[MR] * th[LEV] + th[MA] * th[LA]) * th[GRAV]
+    jj = ml2 * s * s + th[JR] + th[MA] * th[LA] * th[LA]
+    djj = 4.0 * ml2 * t * s * s
+    k = 2.0 * ml2 * s * s * t * w * w - grav * np.sin(phi)
+    dk_dphi = 2.0 * ml2 * w * w * (4.0 * t * t * s * s + s * s * s) - grav * np.cos(phi)
+    dk_dw = 4.0 * ml2 * s * s * t * w
+    return jj, djj, k, dk_dphi, dk_dw
+
+
+@numba.njit(cache=True)
+def muscle_geometry(th: np.ndarray, phi: float, side: float) -> tuple[float, float, float]:
+    """Contraction dl(phi) of one muscle (eq. 3-4) and its first two derivatives with respect to phi."""
+    return contraction(phi, th[LM], th[LA], th[AOFF], th[BOFF], side)
+
+
+@numba.njit(cache=True)
+def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[float, float, float, float]:
+    """Drive torque tau (eq. 2, by virtual work: tau = sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
+    fa = th[FA : FA + 4]
+    fb = th[FB : FB + 5]
+    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    fl, fl_dl, fl_p = muscle_force(fa, fb, dll, pl)
+    fr, fr_dl, fr_p = muscle_force(fa, fb, dlr, pr)
+    tau = fl * dll1 + fr * dlr1
+    dtau = fl_dl * dll1 * dll1 + fl * dll2 + fr_dl * dlr1 * dlr1 + fr * dlr2
+    return tau, dtau, fl_p * dll1, fr_p * dlr1
+
+
+@numba.njit(cache=True)
+def pressure_terms(
+    th: np.ndarray, dl: float, dl1: float, dl2: float, w: float, p: float, u: float
+) -> tuple[float, float, float, float, float]:
+    """dp/dt of eq. (6) for one muscle and its partials with respect to phi, phi_dot, p and u.
+
+    With D = V + n p dV/dp and N = u - dV/ddl p d(dl)/dt, dp/dt = n N / D. Eq. (5) is affine in p, so
+    d2V/dp2 = 0.
+    """
+    n = th[NPOLY]
+    va = th[VA : VA + 4]
+    v, vp, vl, vll, vlp = volume(va, th[VB0], th[VB1], dl, p)
+    pdot = pressure_rate(va, th[VB0], th[VB1], n, dl, dl1 * w, p, u)
+    d = v + n * p * vp
+    num = u - vl * p * dl1 * w
+    dd_dp = vp + n * vp
+    dd_ddl = vl + n * p * vlp
+    dn_dp = -(vlp * p + vl) * dl1 * w
+    dn_dphi = -p * w * (vll * dl1 * dl1 + vl * dl2)
+    dn_dw = -vl * p * dl1
+    inv = n / d
+    d_dp = inv * dn_dp - pdot * dd_dp / d
+    d_dphi = inv * dn_dphi - pdot * dd_ddl * dl1 / d
+    return pdot, d_dphi, inv * dn_dw, d_dp, inv
+
+
+@numba.njit(cache=True)
+def rhs_terms(th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float):
+    """Continuous f(x, u) of eq. (1) and (6) as a tuple (no allocation): J phi_dd + k = tau - tau_U."""
+    jj, _, k, _, _ = mechanics_terms(th, phi, w)
+    tau, _, _, _ = drive_torque(th, phi, pl, pr)
+    dll, dll1, _ = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, _ = muscle_geometry(th, phi, RIGHT)
+    va = th[VA : VA + 4]
+    dpl = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dll, dll1 * w, pl, ul)
+    dpr = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dlr, dlr1 * w, pr, ur)
+    return w, (tau - tau_u - k) / jj, dpl, dpr
+
+
+@numba.njit(cache=True)
+def rhs(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float) -> np.ndarray:
+    """Continuous dx/dt = f(x, u) of eq. (1) and (6) as an array."""
+    out = np.empty(4)
+    out[0], out[1], out[2], out[3] = rhs_terms(th, x[0], x[1], x[2], x[3], u[0], u[1], tau_u)
+    return out
+
+
+@numba.njit(cache=True)
+def euler_step(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, out: np.ndarray) -> None:
+    """out = x + t_s f(x, u) (explicit Euler, eq. 8); ``out`` may alias ``x``."""
+    f0, f1, f2, f3 = rhs_terms(th, x[0], x[1], x[2], x[3], u[0], u[1], tau_u)
+    out[0] = x[0] + ts * f0
+    out[1] = x[1] + ts * f1
+    out[2] = x[2] + ts * f2
+    out[3] = x[3] + ts * f3
+
+
+@numba.njit(cache=True)
+def euler_step_jac(
+    th: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray,
+    tau_u: float,
+    ts: float,
+    out: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+) -> None:
+    """Euler step into ``out`` and its exact Jacobians A = I + t_s df/dx into ``a`` (4x4), B = t_s df/du into ``b``."""
+    phi, w, pl, pr = x[0], x[1], x[2], x[3]
+    jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
+    tau, dtau, dtau_l, dtau_r = drive_torque(th, phi, pl, pr)
+    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    acc = (tau - tau_u - k) / jj
+    fl, fl_phi, fl_w, fl_p, fl_u = pressure_terms(th, dll, dll1, dll2, w, pl, u[0])
+    fr, fr_phi, fr_w, fr_p, fr_u = pressure_terms(th, dlr, dlr1, dlr2, w, pr, u[1])
+    out[0] = phi + ts * w
+    out[1] = w + ts * acc
+    out[2] = pl + ts * fl
+    out[3] = pr + ts * fr
+    for i in range(4):
+        for j in range(4):
+            a[i, j] = 0.0
+        a[i, i] = 1.0
+        b[i, 0] = 0.0
+        b[i, 1] = 0.0
+    a[0, 1] = ts
+    a[1, 0] += ts * ((dtau - dk_dphi) / jj - acc * djj / jj)
+    a[1, 1] += -ts * dk_dw / jj
+    a[1, 2] = ts * dtau_l / jj
+    a[1, 3] = ts * dtau_r / jj
+    a[2, 0] = ts * fl_phi
+    a[2, 1] = ts * fl_w
+    a[2, 2] += ts * fl_p
+    a[3, 0] = ts * fr_phi
+    a[3, 1] = ts * fr_w
+    a[3, 3] += ts * fr_p
+    b[2, 0] = ts * fl_u
+    b[3, 1] = ts * fr_u
+
+
+@numba.njit(cache=True)
+def valve_flow(th: np.ndarray, c_fill: float, c_vent: float, p: float) -> float:
+    """u = R_L T_0 mdot into a muscle at pressure p through the nominal valve with the given conductances."""
+    mdot = muscle_mass_flow(
+        c_fill, c_vent, th[BCRIT], th[RHO0], th[TREF], p, th[PSUP], th[PEXH], th[TEMP]
+    )
+    return th[RT0] * mdot
+
+
+@numba.njit(cache=True)
+def input_bounds(th: np.ndarray, p: float) -> tuple[float, float]:
+    """(u_min, u_max) of the nominal valve at pressure p: fully venting / fully filling (other port leaking)."""
+    cmax = th[CMAX]
+    leak = cmax * th[LEAK]
+    return valve_flow(th, leak, cmax, p), valve_flow(th, cmax, leak, p)

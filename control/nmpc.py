@@ -1,0 +1,421 @@
+"""The NMPC of section III: minimise the predicted error at the end of the horizon by one Newton step per sample.
+
+Per sample k (eq. 10-19, 23):
+
+1. roll the Euler control model out over the horizon from the measured state x_k with the input sequence u_{k,M}
+   (the observer's disturbance torque tau_U held constant over the horizon), projecting every input onto what the
+   nominal valve can deliver at the predicted pressure (see *Constraints*);
+2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
+3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of the
+   Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences of the
+   Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
+4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
+   conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
+   lower bound of the condition number of S) - the step is solved with Levenberg damping S + lambda I,
+   lambda = 1e-9 trace(S) (counted in ``info[INFO_FALLBACK]``);
+5. the step width by the Armijo rule: eta = 1, 1/2, ... (at most ``max_halvings`` halvings), accepted when
+   0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2 (Gauss-Newton descent rate);
+6. apply the first element (eq. 19), shift by one sample and append u_d at the end (eq. 18).
+
+Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled inputs
+u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution and keeps S
+well conditioned. The end-point error is weighted per state by ``weights`` = 1 / (1 mrad, 10 mrad/s, 0.1 bar,
+0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so it only shapes the Armijo
+test and the conditioning of S.
+
+Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every rollout (initial and each
+line-search candidate) u_i is clipped to [u_min(p_i), u_max(p_i)], the mass flow of the fully venting / fully
+filling nominal valve at the predicted pressure. Inputs held at a bound that the Newton step would push further out
+are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so the remaining
+inputs take over the correction.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from control.flatness import flat_point
+from control.model import euler_step, euler_step_jac, input_bounds, rhs_terms
+
+JAC_EXACT = 0
+JAC_FD = 1
+
+# Layout of the info vector the step fills in.
+INFO_COST0 = 0  # weighted end-point cost before the step
+INFO_COST1 = 1  # after the step
+INFO_ETA = 2  # accepted step width (0 when no candidate improved)
+INFO_HALVINGS = 3  # halvings of the last line search
+INFO_FALLBACK = 4  # number of damped (fallback) solves in this step
+INFO_ACTIVE = 5  # inputs removed from the step because they sit at a bound
+INFO_COND = 6  # (max L_ii / min L_ii)^2 of the last factorisation
+INFO_SIZE = 7
+
+
+@numba.njit(cache=True)
+def rollout(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    x: np.ndarray,
+    u_out: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    project: bool,
+) -> None:
+    """Predict x (M+1, 4) from x0 with inputs u (M, 2); the (projected) inputs go to u_out, bounds to lo/hi."""
+    m = u.shape[0]
+    x[0, 0], x[0, 1], x[0, 2], x[0, 3] = x0[0], x0[1], x0[2], x0[3]
+    for i in range(m):
+        ul, ur = u[i, 0], u[i, 1]
+        if project:
+            lol, hil = input_bounds(th, x[i, 2])
+            lor, hir = input_bounds(th, x[i, 3])
+            lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1] = lol, hil, lor, hir
+            ul = min(max(ul, lol), hil)
+            ur = min(max(ur, lor), hir)
+        u_out[i, 0], u_out[i, 1] = ul, ur
+        f0, f1, f2, f3 = rhs_terms(th, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ul, ur, tau_u)
+        x[i + 1, 0] = x[i, 0] + ts * f0
+        x[i + 1, 1] = x[i, 1] + ts * f1
+        x[i + 1, 2] = x[i, 2] + ts * f2
+        x[i + 1, 3] = x[i, 3] + ts * f3
+
+
+@numba.njit(cache=True)
+def end_cost(x: np.ndarray, xd: np.ndarray, weights: np.ndarray, e: np.ndarray) -> float:
+    """Weighted end-point error e = W (x_M - x_d) into ``e``; returns 0.5 |e|^2."""
+    m = x.shape[0] - 1
+    c = 0.0
+    for j in range(4):
+        e[j] = weights[j] * (x[m, j] - xd[j])
+        c += e[j] * e[j]
+    return 0.5 * c
+
+
+@numba.njit(cache=True)
+def step_jacobians_fd(
+    th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, a: np.ndarray, b: np.ndarray
+) -> None:
+    """A_i, B_i of the Euler map by forward differences (the paper's numerical approach)."""
+    f0 = np.empty(4)
+    f1 = np.empty(4)
+    xp = np.empty(4)
+    up = np.empty(2)
+    euler_step(th, x, u, tau_u, ts, f0)
+    hx = (1e-7, 1e-6, 1e-1, 1e-1)
+    for j in range(4):
+        for i in range(4):
+            xp[i] = x[i]
+        xp[j] += hx[j]
+        euler_step(th, xp, u, tau_u, ts, f1)
+        for i in range(4):
+            a[i, j] = (f1[i] - f0[i]) / hx[j]
+    for j in range(2):
+        up[0], up[1] = u[0], u[1]
+        up[j] += 1e-3
+        euler_step(th, x, up, tau_u, ts, f1)
+        for i in range(4):
+            b[i, j] = (f1[i] - f0[i]) / 1e-3
+
+
+@numba.njit(cache=True)
+def horizon_jacobian(
+    th: np.ndarray,
+    ts: float,
+    x: np.ndarray,
+    u: np.ndarray,
+    tau_u: float,
+    weights: np.ndarray,
+    u_scale: np.ndarray,
+    jac: np.ndarray,
+    jac_mode: int,
+) -> None:
+    """W dx_M/du_{k,M} diag(u_scale) into ``jac`` (4, 2M) by the backward chain rule of eq. (23)."""
+    m = u.shape[0]
+    p = np.zeros((4, 4))
+    q = np.empty((4, 4))
+    a = np.empty((4, 4))
+    b = np.empty((4, 2))
+    out = np.empty(4)
+    for j in range(4):
+        p[j, j] = weights[j]
+    for i in range(m - 1, -1, -1):
+        if jac_mode == JAC_FD:
+            step_jacobians_fd(th, x[i], u[i], tau_u, ts, a, b)
+        else:
+            euler_step_jac(th, x[i], u[i], tau_u, ts, out, a, b)
+        for r in range(4):
+            s0 = 0.0
+            s1 = 0.0
+            for c in range(4):
+                s0 += p[r, c] * b[c, 0]
+                s1 += p[r, c] * b[c, 1]
+            jac[r, 2 * i] = s0 * u_scale[0]
+            jac[r, 2 * i + 1] = s1 * u_scale[1]
+        for r in range(4):
+            for c in range(4):
+                s = 0.0
+                for k in range(4):
+                    s += p[r, k] * a[k, c]
+                q[r, c] = s
+        for r in range(4):
+            for c in range(4):
+                p[r, c] = q[r, c]
+
+
+@numba.njit(cache=True)
+def _cholesky4(s: np.ndarray, el: np.ndarray) -> bool:
+    """Cholesky factor of the 4x4 SPD matrix s into el (lower); False when a pivot is not positive."""
+    for j in range(4):
+        d = s[j, j]
+        for k in range(j):
+            d -= el[j, k] * el[j, k]
+        if not d > 0.0:
+            return False
+        el[j, j] = np.sqrt(d)
+        for i in range(j + 1, 4):
+            v = s[i, j]
+            for k in range(j):
+                v -= el[i, k] * el[j, k]
+            el[i, j] = v / el[j, j]
+        for i in range(j):
+            el[i, j] = 0.0
+    return True
+
+
+@numba.njit(cache=True)
+def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: float) -> tuple[bool, float]:
+    """du = -J^T (J J^T)^-1 e (flattened, scaled inputs); returns (fallback used, Cholesky condition estimate)."""
+    n2 = jac.shape[1]
+    s = np.zeros((4, 4))
+    el = np.zeros((4, 4))
+    for r in range(4):
+        for c in range(r + 1):
+            acc = 0.0
+            for k in range(n2):
+                acc += jac[r, k] * jac[c, k]
+            s[r, c] = acc
+            s[c, r] = acc
+    ok = _cholesky4(s, el)
+    cond = np.inf
+    if ok:
+        dmax = max(el[0, 0], el[1, 1], el[2, 2], el[3, 3])
+        dmin = min(el[0, 0], el[1, 1], el[2, 2], el[3, 3])
+        cond = (dmax / dmin) ** 2
+    fallback = (not ok) or cond > cond_max
+    if fallback:
+        lam = 1e-9 * (s[0, 0] + s[1, 1] + s[2, 2] + s[3, 3]) + 1e-300
+        for j in range(4):
+            s[j, j] += lam
+        if not _cholesky4(s, el):
+            for k in range(n2):
+                du[k] = 0.0
+            return True, cond
+    y = np.empty(4)
+    for i in range(4):  # forward: L y = e
+        v = e[i]
+        for k in range(i):
+            v -= el[i, k] * y[k]
+        y[i] = v / el[i, i]
+    for i in range(3, -1, -1):  # backward: L^T y = y
+        v = y[i]
+        for k in range(i + 1, 4):
+            v -= el[k, i] * y[k]
+        y[i] = v / el[i, i]
+    for k in range(n2):
+        du[k] = -(jac[0, k] * y[0] + jac[1, k] * y[1] + jac[2, k] * y[2] + jac[3, k] * y[3])
+    return fallback, cond
+
+
+@numba.njit(cache=True)
+def line_search(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    du: np.ndarray,
+    u_scale: np.ndarray,
+    xd: np.ndarray,
+    weights: np.ndarray,
+    cost0: float,
+    max_halvings: int,
+    sigma: float,
+    project: bool,
+    cand: np.ndarray,
+    v: np.ndarray,
+    xc: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    e: np.ndarray,
+) -> tuple[float, float, int]:
+    """Armijo halving from eta = 1. On return v / xc hold the accepted (projected) inputs and prediction.
+
+    Returns (eta, cost, halvings); eta = 0 (v = u, cost = cost0) when no candidate decreased the cost.
+    """
+    m = u.shape[0]
+    eta = 1.0
+    best_eta = 0.0
+    best_cost = cost0
+    halvings = 0
+    for h in range(max_halvings + 1):
+        halvings = h
+        for i in range(m):
+            cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
+            cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
+        rollout(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
+        c = end_cost(xc, xd, weights, e)
+        if c <= (1.0 - 2.0 * sigma * eta) * cost0:
+            return eta, c, h
+        if c < best_cost:
+            best_cost = c
+            best_eta = eta
+        eta *= 0.5
+    eta = best_eta
+    for i in range(m):
+        cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
+        cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
+    rollout(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
+    return eta, end_cost(xc, xd, weights, e), halvings
+
+
+@numba.njit(cache=True)
+def _free_active(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, du: np.ndarray, jac: np.ndarray) -> int:
+    """Zero the Jacobian columns of inputs at a bound that du pushes outwards; returns how many."""
+    m = u.shape[0]
+    n = 0
+    for i in range(m):
+        for c in range(2):
+            k = 2 * i + c
+            tol = 1e-9 * (hi[i, c] - lo[i, c])
+            if (u[i, c] <= lo[i, c] + tol and du[k] < 0.0) or (u[i, c] >= hi[i, c] - tol and du[k] > 0.0):
+                for r in range(4):
+                    jac[r, k] = 0.0
+                n += 1
+    return n
+
+
+@numba.njit(cache=True)
+def nmpc_iterate(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    xd: np.ndarray,
+    weights: np.ndarray,
+    u_scale: np.ndarray,
+    iterations: int,
+    max_halvings: int,
+    sigma: float,
+    cond_max: float,
+    project: bool,
+    jac_mode: int,
+    work: np.ndarray,
+    info: np.ndarray,
+) -> None:
+    """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; ``info`` receives the statistics.
+
+    ``work`` is a float64 scratch array of at least 8 (M + 1) * 4 + 16 M + ... elements (see
+    :func:`work_size`).
+    """
+    m = u.shape[0]
+    # Carve the scratch buffer (no allocation per step beyond the small kernels' locals).
+    o = 0
+    x = work[o : o + (m + 1) * 4].reshape((m + 1, 4))
+    o += (m + 1) * 4
+    xc = work[o : o + (m + 1) * 4].reshape((m + 1, 4))
+    o += (m + 1) * 4
+    v = work[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    cand = work[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    lo = work[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    hi = work[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    du = work[o : o + m * 2]
+    o += m * 2
+    jac = work[o : o + 8 * m].reshape((4, 2 * m))
+    e = np.empty(4)
+    rollout(th, ts, x0, tau_u, u, x, v, lo, hi, project)
+    for i in range(m):
+        u[i, 0], u[i, 1] = v[i, 0], v[i, 1]
+    cost = end_cost(x, xd, weights, e)
+    info[INFO_COST0] = cost
+    info[INFO_FALLBACK] = 0.0
+    info[INFO_ACTIVE] = 0.0
+    info[INFO_ETA] = 0.0
+    info[INFO_HALVINGS] = 0.0
+    info[INFO_COND] = 0.0
+    for _ in range(iterations):
+        horizon_jacobian(th, ts, x, u, tau_u, weights, u_scale, jac, jac_mode)
+        fb, cond = min_norm_step(jac, e, du, cond_max)
+        info[INFO_FALLBACK] += 1.0 if fb else 0.0
+        if project:
+            n_act = _free_active(u, lo, hi, du, jac)
+            if n_act > 0:
+                fb, cond = min_norm_step(jac, e, du, cond_max)
+                info[INFO_FALLBACK] += 1.0 if fb else 0.0
+            info[INFO_ACTIVE] = n_act
+        info[INFO_COND] = cond
+        eta, cost_new, halv = line_search(
+            th, ts, x0, tau_u, u, du, u_scale, xd, weights, cost, max_halvings, sigma, project, cand, v, xc, lo, hi, e
+        )
+        info[INFO_ETA] = eta
+        info[INFO_HALVINGS] = halv
+        for i in range(m):
+            u[i, 0], u[i, 1] = v[i, 0], v[i, 1]
+        for i in range(m + 1):
+            for j in range(4):
+                x[i, j] = xc[i, j]
+        cost = cost_new
+        end_cost(x, xd, weights, e)
+    info[INFO_COST1] = cost
+
+
+def work_size(horizon: int) -> int:
+    """Length of the scratch buffer :func:`nmpc_iterate` needs for a horizon of M samples."""
+    m = int(horizon)
+    return 2 * (m + 1) * 4 + 5 * m * 2 + 8 * m
+
+
+@numba.njit(cache=True)
+def nmpc_track_step(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    grid: np.ndarray,
+    k: int,
+    weights: np.ndarray,
+    u_scale: np.ndarray,
+    iterations: int,
+    max_halvings: int,
+    sigma: float,
+    cond_max: float,
+    project: bool,
+    jac_mode: int,
+    work: np.ndarray,
+    info: np.ndarray,
+    u_applied: np.ndarray,
+) -> None:
+    """One NMPC sample at grid index k: end point x_d(t_k + T_P) and u_d by :func:`control.flatness.flat_point`
+    (with tau_U), Newton iteration(s), apply the first element (eq. 19) into ``u_applied``, shift and append u_d
+    (eq. 18) in ``u``."""
+    m = u.shape[0]
+    n = grid.shape[0]
+    j = min(k + m, n - 1)
+    r = flat_point(th, grid[j, 0], grid[j, 1], grid[j, 2], grid[j, 3], grid[j, 4], grid[j, 5], tau_u)
+    xd = np.empty(4)
+    xd[0], xd[1], xd[2], xd[3] = r[0], r[1], r[2], r[3]
+    nmpc_iterate(th, ts, x0, tau_u, u, xd, weights, u_scale, iterations, max_halvings, sigma, cond_max, project,
+                 jac_mode, work, info)
+    u_applied[0], u_applied[1] = u[0, 0], u[0, 1]
+    for i in range(m - 1):
+        u[i, 0], u[i, 1] = u[i + 1, 0], u[i + 1, 1]
+    u[m - 1, 0], u[m - 1, 1] = r[4], r[5]

@@ -1,0 +1,27 @@
+"""``pam-axis list``: the built-in scenarios with their descriptions."""
+
+from __future__ import annotations
+
+import argparse
+
+from scenarios.cli import EXIT_OK, BadInput
+from scenarios.spec import ScenarioError, builtin_names, load_builtin
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``list`` subcommand."""
+    p = sub.add_parser("list", help="list the built-in scenarios")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print one line per built-in scenario: its name and description."""
+    names = builtin_names()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
+        try:
+            scenario = load_builtin(name)
+        except ScenarioError as exc:
+            raise BadInput(f"built-in scenario {name}: {exc}") from None
+        print(f"{name:<{width}}  {scenario.description}")
+    return EXIT_OK

@@ -1,0 +1,136 @@
+"""Where a run's Rerun recording goes: the sink the command line asks for; an atomic ``--save`` file.
+
+The flags are those of :func:`rerun.script_add_args` (``--save/--serve/--connect/--url/--stdout``) plus
+an optional ``--spawn``. Unlike :func:`rerun.script_setup`, nothing is recorded when no flag asks for it, and
+each run gets a recording stream of its own (``rr.RecordingStream("pam_axis", recording_id=...)``) rather than
+the process-global one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from scenarios import blueprint as bp
+
+#: Application id of every pam-axis recording.
+APPLICATION_ID = "pam_axis"
+
+
+def wants_recording(args: Any) -> bool:
+    """Whether the command line asks for a Rerun sink (--save, --spawn, --serve, --connect or --stdout)."""
+    return bool(
+        getattr(args, "save", None)
+        or getattr(args, "spawn", False)
+        or getattr(args, "serve", False)
+        or getattr(args, "connect", None)
+        or getattr(args, "stdout", False)
+    )
+
+
+class RunRecording:
+    """A run's recording stream and its sink; a ``--save`` file is written atomically (temp + rename).
+
+    Use as a context manager: on a normal exit the stream is closed and a saved file moved into place; on an
+    exception (also Ctrl-C) the partial file is removed.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, save_path: Path | None = None, temp_path: Path | None = None):
+        self.rec, self.save_path, self._temp = rec, save_path, temp_path
+        self.url: str | None = None
+        self._closed = False
+
+    def close(self, commit: bool = True) -> None:
+        """Close the stream; move a saved file into place (``commit``) or delete it."""
+        if self._closed:
+            return
+        self._closed = True
+        self.rec.disconnect()
+        if self._temp is not None and self.save_path is not None:
+            if commit:
+                os.replace(self._temp, self.save_path)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    self._temp.unlink()
+
+    def __enter__(self) -> RunRecording:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close(commit=exc_type is None)
+
+
+def open_recording(
+    args: Any,
+    *,
+    recording_id: str | uuid.UUID | None = None,
+    name: str | None = None,
+    blueprint: rrb.Blueprint | None = None,
+) -> RunRecording | None:
+    """Open one recording for a run with the sink the command line asks for; ``None`` if it asks for none.
+
+    Parameters
+    ----------
+    args
+        Parsed arguments with the attributes of :func:`rerun.script_add_args` (``save``, ``serve``,
+        ``connect``, ``url``, ``stdout``) and optionally ``spawn``. ``connect`` may be a flag (then ``url`` or
+        the default viewer address is used) or the URL itself. One sink is used, in the order stdout, serve,
+        connect, save, spawn.
+    recording_id
+        The run's id (default: a fresh UUID), so that every run is a recording of its own.
+    name
+        The recording name shown in the viewer.
+    blueprint
+        The default layout (default: :func:`scenarios.blueprint.make_blueprint`).
+
+    Raises
+    ------
+    ValueError
+        If ``--save`` names a file in a directory that does not exist or a path without the ``.rrd`` suffix.
+    """
+    if not wants_recording(args):
+        return None
+    save = getattr(args, "save", None)
+    connect = getattr(args, "connect", None)
+    live = getattr(args, "stdout", False) or getattr(args, "serve", False) or connect
+    if save and not live:
+        path = Path(save)
+        if path.suffix != ".rrd":
+            raise ValueError(f"--save {save}: the file name must end in .rrd")
+        if not path.parent.is_dir():
+            raise ValueError(f"--save {save}: directory {path.parent} does not exist")
+    else:
+        save = None
+    layout = blueprint if blueprint is not None else bp.make_blueprint()
+    rec = rr.RecordingStream(
+        APPLICATION_ID, recording_id=recording_id if recording_id is not None else uuid.uuid4()
+    )
+    run = RunRecording(rec)
+    if getattr(args, "stdout", False):
+        rec.stdout(default_blueprint=layout)
+    elif getattr(args, "serve", False):
+        run.url = rec.serve_grpc(default_blueprint=layout)
+        rr.serve_web_viewer(open_browser=False, connect_to=run.url)
+    elif connect:
+        rec.connect_grpc(
+            connect if isinstance(connect, str) else getattr(args, "url", None), default_blueprint=layout
+        )
+    elif save:
+        path = Path(save)
+        temp = path.with_name(f".{path.name}.{os.getpid()}.partial")
+        rec.save(temp, default_blueprint=layout)
+        run.save_path, run._temp = path, temp
+    else:
+        rec.spawn(default_blueprint=layout)
+    if name:
+        rec.send_recording_name(name)
+    return run

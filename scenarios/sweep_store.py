@@ -1,0 +1,207 @@
+"""The results folder of a sweep: rows written one by one as samples finish, so a killed sweep keeps them.
+
+Layout of ``DIR``:
+
+``sweep.json``
+    The resolved spec (plain data) and the column list: a resumed sweep must match it.
+``results.csv``
+    One row per finished sample, appended and flushed as each one finishes (in completion order while the
+    sweep runs, sorted by ``sample`` when it completes). A half-written last line of a killed sweep is dropped
+    when the folder is opened again.
+``results.parquet``
+    The same rows, sorted, written when the sweep completes (temp file + rename).
+
+Values are written with ``repr`` for floats, so they read back bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+SPEC_FILE = "sweep.json"
+CSV_FILE = "results.csv"
+PARQUET_FILE = "results.parquet"
+
+
+class StoreError(ValueError):
+    """The results folder cannot be used (exists without ``--resume``, belongs to another sweep, ...)."""
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temp file and a rename: the file is complete or absent."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _format(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _parse(text: str, kind: str) -> Any:
+    if kind == "str":
+        return text or None
+    if text == "":
+        return None if kind != "float" else math.nan
+    if kind == "bool":
+        return text == "true"
+    if kind == "int":
+        return int(text)
+    return float(text)
+
+
+class ResultsStore:
+    """Rows of one sweep in ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The results folder.
+    columns : dict
+        Column name -> kind (``"int"``, ``"float"``, ``"bool"``, ``"str"``), in file order, ``"sample"``
+        first.
+    """
+
+    def __init__(self, out_dir: Path, columns: Mapping[str, str]) -> None:
+        self.out_dir = Path(out_dir)
+        self.columns = dict(columns)
+        self.rows: dict[int, dict[str, Any]] = {}
+        self._fh: io.TextIOBase | None = None
+
+    # -- opening -------------------------------------------------------------------------------------------
+
+    @classmethod
+    def create(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
+        """A new results folder; :class:`StoreError` if ``out_dir`` already holds results."""
+        out_dir = Path(out_dir)
+        if (out_dir / SPEC_FILE).exists() or (out_dir / CSV_FILE).exists():
+            raise StoreError(
+                f"{out_dir} already holds sweep results: use --resume to complete them, or another --out"
+            )
+        out_dir.mkdir(parents=True, exist_ok=True)
+        store = cls(out_dir, columns)
+        write_atomic(out_dir / SPEC_FILE, store._spec_bytes(spec))
+        write_atomic(out_dir / CSV_FILE, store._header().encode())
+        return store
+
+    @classmethod
+    def open(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
+        """An existing results folder of the same sweep, its finished rows loaded (``--resume``)."""
+        out_dir = Path(out_dir)
+        store = cls(out_dir, columns)
+        try:
+            recorded = json.loads((out_dir / SPEC_FILE).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise StoreError(f"{out_dir} holds no sweep to resume (no {SPEC_FILE})") from None
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"{out_dir}/{SPEC_FILE} cannot be read: {exc}") from None
+        if recorded != json.loads(store._spec_bytes(spec)):
+            raise StoreError(
+                f"{out_dir} holds the results of a different sweep spec: resume with the same spec"
+            )
+        store._load_csv()
+        return store
+
+    def _spec_bytes(self, spec: Mapping[str, Any]) -> bytes:
+        return (json.dumps({"spec": spec, "columns": self.columns}, indent=2) + "\n").encode()
+
+    def _header(self) -> str:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(self.columns)
+        return buf.getvalue()
+
+    def _load_csv(self) -> None:
+        path = self.out_dir / CSV_FILE
+        text = path.read_text(encoding="utf-8") if path.exists() else ""
+        if not text.startswith(self._header()):
+            text = self._header()  # no header (killed before it was written): start the rows afresh
+        if not text.endswith("\n"):
+            text = text[: text.rfind("\n") + 1]  # drop the half-written last line of a killed sweep
+        reader = csv.reader(io.StringIO(text))
+        next(reader)
+        for fields in reader:
+            if len(fields) != len(self.columns):
+                continue
+            row = {
+                name: _parse(v, kind) for (name, kind), v in zip(self.columns.items(), fields, strict=True)
+            }
+            self.rows[row["sample"]] = row
+        write_atomic(path, text.encode())
+
+    # -- writing -------------------------------------------------------------------------------------------
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Record one finished sample: appended to ``results.csv`` and flushed to disk at once."""
+        unknown = set(row) - set(self.columns)
+        if unknown:
+            raise KeyError(f"row has columns the sweep does not declare: {sorted(unknown)}")
+        full = {name: row.get(name) for name in self.columns}
+        if self._fh is None:
+            self._fh = (self.out_dir / CSV_FILE).open("a", encoding="utf-8", newline="")
+        csv.writer(self._fh, lineterminator="\n").writerow(_format(full[n]) for n in self.columns)
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self.rows[full["sample"]] = full
+
+    def close(self) -> None:
+        """Close the append handle (the rows written so far stay)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def sorted_rows(self) -> list[dict[str, Any]]:
+        """Every recorded row, by sample index."""
+        return [self.rows[i] for i in sorted(self.rows)]
+
+    def finalise(self) -> None:
+        """Rewrite ``results.csv`` sorted and write ``results.parquet`` (both atomically)."""
+        self.close()
+        rows = self.sorted_rows()
+        buf = io.StringIO()
+        buf.write(self._header())
+        writer = csv.writer(buf, lineterminator="\n")
+        for row in rows:
+            writer.writerow(_format(row[n]) for n in self.columns)
+        write_atomic(self.out_dir / CSV_FILE, buf.getvalue().encode())
+        sink = pa.BufferOutputStream()
+        pq.write_table(to_table(rows, self.columns), sink)
+        write_atomic(self.out_dir / PARQUET_FILE, sink.getvalue().to_pybytes())
+
+
+_ARROW = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}
+
+
+def to_table(rows: Iterable[Mapping[str, Any]], columns: Mapping[str, str]) -> pa.Table:
+    """The rows as an Arrow table with one typed column per declared column."""
+    rows = list(rows)
+    schema = pa.schema([(name, _ARROW[kind]) for name, kind in columns.items()])
+    return pa.table({name: [r.get(name) for r in rows] for name in columns}, schema=schema)
+
+
+def read_rows(path: Path | str) -> list[dict[str, Any]]:
+    """Rows of a ``results.parquet`` file as dicts (for analysis and tests)."""
+    return pq.read_table(path).to_pylist()
+
+
+def missing(indices: Sequence[int], store: ResultsStore) -> list[int]:
+    """The sample indices of ``indices`` that have no row yet."""
+    return [i for i in indices if i not in store.rows]

@@ -1,0 +1,156 @@
+"""The benchmark scripts and the IPOPT peer: the peer's model is the project's, and every script still runs.
+
+The benchmark scripts are run as ``python -m benchmarks.<name> --quick`` in a child process from the
+repository root (they are scripts, not part of the installed packages); the peer's CasADi model is loaded the
+same way the scripts load it. No timing is asserted here: timings live in the scripts' output only.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+casadi = pytest.importorskip("casadi", reason="the IPOPT peer needs the 'bench' extra (casadi)")
+
+
+def _bench_module(name: str):
+    """Import ``benchmarks.<name>``: the package is loaded from its folder in this checkout, whatever the cwd."""
+    if "benchmarks" not in sys.modules:
+        init = REPO / "benchmarks" / "__init__.py"
+        spec = importlib.util.spec_from_file_location(
+            "benchmarks", init, submodule_search_locations=[str(init.parent)]
+        )
+        package = importlib.util.module_from_spec(spec)
+        sys.modules["benchmarks"] = package
+        spec.loader.exec_module(package)
+    return importlib.import_module(f"benchmarks.{name}")
+
+
+@pytest.fixture(scope="module")
+def model():
+    from control.model import NominalModel
+
+    return NominalModel.nominal()
+
+
+def _random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States over the whole operating range (phi past the end stops, 1..7 bar), inputs to the valve limits."""
+    x = np.column_stack(
+        [
+            rng.uniform(-0.5, 0.5, n),
+            rng.uniform(-3.0, 3.0, n),
+            rng.uniform(1.0e5, 7.0e5, n),
+            rng.uniform(1.0e5, 7.0e5, n),
+        ]
+    )
+    u = rng.uniform(-2.0e3, 2.0e3, (n, 2))
+    tau_u = rng.uniform(-50.0, 50.0, n)
+    return x, u, tau_u
+
+
+def test_peer_dynamics_equal_the_control_model(model):
+    """The CasADi expressions of eq. (1) + (6) equal control.model.rhs to 1e-9 relative at random states."""
+    peer_model = _bench_module("peer_model")
+    f = peer_model.rhs_function(model)
+    rng = np.random.default_rng(20260614)
+    x, u, tau_u = _random_states(rng, 200)
+    for xi, ui, ti in zip(x, u, tau_u, strict=True):
+        got = np.asarray(f(xi, ui, ti)).ravel()
+        want = model.rhs(xi, ui, ti)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=0.0)
+
+
+def test_peer_euler_step_equals_the_control_model(model):
+    """The peer's discrete map is the project's explicit-Euler step at t_s = 2 ms."""
+    peer_model = _bench_module("peer_model")
+    ts = 0.002
+    step = peer_model.euler_function(model, ts)
+    rng = np.random.default_rng(7)
+    x, u, tau_u = _random_states(rng, 50)
+    for xi, ui, ti in zip(x, u, tau_u, strict=True):
+        np.testing.assert_allclose(
+            np.asarray(step(xi, ui, ti)).ravel(), model.step(xi, ui, ti, ts), rtol=1e-9
+        )
+
+
+def test_peer_input_bounds_equal_the_project_bounds(model):
+    """The peer's valve-capacity constraint is the bound the project's NMPC projects onto, over 0.5..7.5 bar."""
+    peer_model = _bench_module("peer_model")
+    bounds = peer_model.input_bounds_function(model)
+    for p in np.linspace(0.5e5, 7.5e5, 57):
+        lo, hi = (float(v) for v in bounds(p))
+        want_lo, want_hi = model.input_bounds(p)
+        assert lo == pytest.approx(want_lo, rel=1e-12, abs=1e-9)
+        assert hi == pytest.approx(want_hi, rel=1e-12, abs=1e-9)
+        assert lo < hi
+
+
+def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
+    """On the control model itself the IPOPT peer (M = 75) settles phi at a set point within the valve bounds."""
+    peer_nmpc = _bench_module("peer_nmpc")
+    from control.flatness import flat_point
+
+    cfg = peer_nmpc.PeerConfig()
+    ctrl = peer_nmpc.IpoptNmpc(model, cfg)
+    th = model.theta
+    target = 0.02
+    d = flat_point(th, target, 0.0, 0.0, 0.0, 4.0e5, 0.0, 0.0)
+    xd = np.tile(np.array(d[:4]), (cfg.horizon, 1))
+    ud = np.zeros((cfg.horizon, 2))
+    x = np.array([0.0, 0.0, 4.0e5, 4.0e5])
+    saturated = 0
+    for _ in range(300):
+        u = ctrl.solve(x, xd, ud, 0.0)
+        for side in (0, 1):
+            lo, hi = model.input_bounds(x[2 + side])
+            assert lo <= u[side] <= hi
+            saturated += min(u[side] - lo, hi - u[side]) < 1e-3 * (hi - lo)
+        # The bounds are IPOPT's constraints, not a clip after the fact: its U_0 meets them to its tolerance.
+        assert ctrl.last.bound_excess <= 1e-3 * 2.0e3
+        x = model.step(x, u, 0.0, cfg.sample_time)
+    assert saturated > 0  # the 20 mrad step is fast enough to drive a valve to its limit
+    assert abs(x[0] - target) < 1e-4
+    assert abs(x[1]) < 1e-2
+    assert ctrl.stats.failures == 0
+
+
+@pytest.mark.parametrize("script", ["peer_ipopt", "closed_loop"])
+def test_benchmark_script_runs_quick(script: str, tmp_path: Path):
+    """Each benchmark script runs end to end with --quick, exits 0 and writes its JSON and markdown."""
+    json_out = tmp_path / f"{script}.json"
+    md_out = tmp_path / f"{script}.md"
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            f"benchmarks.{script}",
+            "--quick",
+            "--json-out",
+            str(json_out),
+            "--md-out",
+            str(md_out),
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    data = json.loads(json_out.read_text())
+    assert data["machine"]["nproc"] >= 1
+    assert md_out.read_text().lstrip().startswith(("|", "#", "Measured"))
+    assert "|" in md_out.read_text()

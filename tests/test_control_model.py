@@ -1,0 +1,142 @@
+"""The controller's model: eq. (1)-(7) composed from the shared physics, its Euler map and exact Jacobians."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from control.model import (
+    LAYOUT,
+    N_INPUT,
+    N_STATE,
+    OFFSET,
+    THETA_SIZE,
+    NominalModel,
+    drive_torque,
+    mechanics_terms,
+)
+from twin.muscle import force_coefficients, muscle_force
+from twin.params import PlantParameters
+
+TS = 0.002
+
+
+@pytest.fixture(scope="module")
+def model() -> NominalModel:
+    return NominalModel.nominal()
+
+
+def _states(rng: np.random.Generator, n: int):
+    x = np.column_stack([
+        rng.uniform(-0.45, 0.45, n),
+        rng.uniform(-2.5, 2.5, n),
+        rng.uniform(1.5e5, 6.8e5, n),
+        rng.uniform(1.5e5, 6.8e5, n),
+    ])
+    u = rng.uniform(-1.8e3, 1.8e3, (n, 2))
+    return x, u, rng.uniform(-30.0, 30.0, n)
+
+
+def test_layout_packs_every_parameter_once(model):
+    sizes = sum(size for _, size in LAYOUT)
+    assert sizes == THETA_SIZE == model.theta.size
+    assert len({name for name, _ in LAYOUT}) == len(LAYOUT)
+    assert not model.theta.flags.writeable
+    p = PlantParameters()
+    assert model.theta[OFFSET["carriage_mass"]] == p.mechanics.carriage_mass == 18.0
+    assert model.theta[OFFSET["frame_mount_offset"]] == pytest.approx(p.frame_mount_offset)
+    fa, fb = force_coefficients(p.muscle)
+    np.testing.assert_array_equal(model.theta[OFFSET["force_a"] : OFFSET["force_a"] + 4], fa)
+    np.testing.assert_array_equal(model.theta[OFFSET["force_b"] : OFFSET["force_b"] + 5], fb)
+
+
+def test_nominal_valve_is_assumed_ten_percent_low(model):
+    true = PlantParameters().valve.sonic_conductance
+    assert model.theta[OFFSET["sonic_conductance"]] == pytest.approx(0.9 * true)
+    assert model.valve.sonic_conductance == pytest.approx(0.9 * true)
+    with pytest.raises(ValueError, match="conductance_factor"):
+        NominalModel.from_parameters(PlantParameters(), 0.0)
+
+
+def test_mechanics_terms_are_eq1(model):
+    m = PlantParameters().mechanics
+    for phi, w in [(0.0, 0.0), (0.3, 1.2), (-0.41, -2.0)]:
+        sec2 = 1.0 + math.tan(phi) ** 2
+        j = m.carriage_mass * m.lever_length**2 * sec2**2 + m.rocker_inertia + m.rod_mass * m.mount_height**2
+        k = (2.0 * m.carriage_mass * m.lever_length**2 * sec2**2 * math.tan(phi) * w * w
+             - (0.5 * m.rocker_mass * m.lever_length + m.rod_mass * m.mount_height) * m.gravity * math.sin(phi))
+        jj, _, kk, _, _ = mechanics_terms(model.theta, phi, w)
+        assert jj == pytest.approx(j, rel=1e-12)
+        assert kk == pytest.approx(k, rel=1e-12, abs=1e-12)
+    # parameters.md: J(0) = 10.9 kg m^2, J(phi at 0.33 m) = 15.2 kg m^2
+    assert mechanics_terms(model.theta, 0.0, 0.0)[0] == pytest.approx(10.9, abs=0.05)
+    assert mechanics_terms(model.theta, math.atan(0.33 / 0.75), 0.0)[0] == pytest.approx(15.2, abs=0.1)
+
+
+def test_drive_torque_is_eq2_cross_product(model):
+    """tau = e_x . sum_i F_i r_Fi x e_Mi with the mount points of eq. (3), against the virtual-work form."""
+    p = PlantParameters()
+    m, mu = p.mechanics, p.muscle
+    la, b, a, lm = m.mount_height, m.rocker_mount_offset, p.frame_mount_offset, mu.length
+    fa, fb = force_coefficients(mu)
+    for phi, pl, pr in [(0.0, 5e5, 3e5), (0.35, 4e5, 4.5e5), (-0.2, 2.5e5, 6e5)]:
+        tau = 0.0
+        for side, pres in ((1.0, pl), (-1.0, pr)):
+            # (y, z) of the rocker mount and the frame mount; d = frame - rocker as in eq. (3)
+            r = np.array([la * math.cos(phi) - side * b * math.sin(phi), la * math.sin(phi) + side * b * math.cos(phi)])
+            frame = np.array([la, side * a])
+            d = frame - r
+            force, _, _ = muscle_force(fa, fb, lm - np.linalg.norm(d), pres)
+            e = d / np.linalg.norm(d)
+            tau += force * (r[0] * e[1] - r[1] * e[0])  # x-component of r x F in the (x, y, z) frame
+        assert drive_torque(model.theta, phi, pl, pr)[0] == pytest.approx(tau, rel=1e-10)
+    # a higher left pressure turns the rocker towards +phi (left muscle pulls towards +z)
+    assert drive_torque(model.theta, 0.0, 5e5, 3e5)[0] > 0.0
+
+
+def test_rhs_is_eq1_and_eq6(model):
+    rng = np.random.default_rng(1)
+    x, u, tau_u = _states(rng, 20)
+    for xi, ui, ti in zip(x, u, tau_u, strict=True):
+        f = model.rhs(xi, ui, ti)
+        jj, _, k, _, _ = mechanics_terms(model.theta, xi[0], xi[1])
+        tau = drive_torque(model.theta, xi[0], xi[2], xi[3])[0]
+        assert f[0] == xi[1]
+        assert jj * f[1] + k == pytest.approx(tau - ti, rel=1e-10, abs=1e-9)
+        np.testing.assert_allclose(model.step(xi, ui, ti, TS), xi + TS * f, rtol=1e-14)
+
+
+def test_exact_jacobians_match_finite_differences(model):
+    rng = np.random.default_rng(2)
+    x, u, tau_u = _states(rng, 40)
+    hx = np.array([1e-6, 1e-5, 1.0, 1.0])
+    for xi, ui, ti in zip(x, u, tau_u, strict=True):
+        a, b = model.jacobians(xi, ui, ti, TS)
+        assert a.shape == (N_STATE, N_STATE) and b.shape == (N_STATE, N_INPUT)
+        a_fd = np.empty((4, 4))
+        for j in range(4):
+            dx = np.zeros(4)
+            dx[j] = hx[j]
+            a_fd[:, j] = (model.step(xi + dx, ui, ti, TS) - model.step(xi - dx, ui, ti, TS)) / (2 * hx[j])
+        b_fd = np.empty((4, 2))
+        for j in range(2):
+            du = np.zeros(2)
+            du[j] = 1.0
+            b_fd[:, j] = (model.step(xi, ui + du, ti, TS) - model.step(xi, ui - du, ti, TS)) / 2.0
+        np.testing.assert_allclose(a, a_fd, rtol=1e-6, atol=1e-9 * np.abs(a_fd).max())
+        np.testing.assert_allclose(b, b_fd, rtol=1e-6, atol=1e-12)
+
+
+def test_input_bounds_are_the_nominal_valve_capacity(model):
+    lo, hi = model.input_bounds(4e5)
+    assert lo < 0.0 < hi
+    v = PlantParameters().valve
+    s = PlantParameters().supply
+    # choked filling from 7 bar: u = R T0 * 0.9 C rho0 p_s (leaking vent port aside)
+    choked = s.gas_constant * s.temperature * 0.9 * v.sonic_conductance * v.reference_density * s.supply_pressure
+    assert model.input_bounds(1.5e5)[1] == pytest.approx(choked, rel=0.02)
+    # at the supply pressure nothing more can flow in; at the exhaust nothing more can flow out
+    assert model.input_bounds(s.supply_pressure)[1] <= 0.0
+    assert model.input_bounds(s.exhaust_pressure)[0] >= 0.0

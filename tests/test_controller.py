@@ -1,0 +1,157 @@
+"""The controller: configuration, velocity estimate, and closed loops on a plant made of the model itself."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from control.controller import Controller, ControllerConfig, StepInfo
+from control.estimator import VelocityEstimator
+from control.model import NominalModel
+from control.trajectory import Reference
+from twin.params import PlantParameters
+from twin.readings import SensorReading
+from twin.valve import conductances, muscle_mass_flow
+
+TS = 0.002
+
+
+class ModelPlant:
+    """A test plant: the eq. (1)-(7) model with TRUE parameters, Euler at 0.25 ms, the true valve (no lag)."""
+
+    def __init__(self, params: PlantParameters, z0: float, resolution: float = 1e-5, tau_u: float = 0.0):
+        self.model = NominalModel.from_parameters(params, 1.0)
+        self.params = params
+        from control.flatness import flat_point
+
+        phi0 = math.atan(z0 / params.mechanics.lever_length)
+        self.x = np.array(flat_point(self.model.theta, phi0, 0.0, 0.0, 0.0, 4.0e5, 0.0, tau_u)[:4])
+        self.t = 0.0
+        self.tau_u = tau_u
+        self.resolution = resolution
+
+    def _flow(self, voltage: float, p: float) -> float:
+        v, s = self.params.valve, self.params.supply
+        cf, cv = conductances(voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage)
+        mdot = muscle_mass_flow(cf, cv, v.critical_ratio, v.reference_density, v.reference_temperature, p,
+                                s.supply_pressure, s.exhaust_pressure, s.temperature)
+        return s.gas_constant * s.temperature * mdot
+
+    def sensors(self) -> SensorReading:
+        z = self.params.mechanics.lever_length * math.tan(self.x[0])
+        z = round(z / self.resolution) * self.resolution
+        return SensorReading(self.t, z, float(self.x[2]), float(self.x[3]))
+
+    def step(self, volts) -> None:
+        for _ in range(8):
+            u = np.array([self._flow(volts[0], self.x[2]), self._flow(volts[1], self.x[3])])
+            self.x = self.model.step(self.x, u, self.tau_u, TS / 8)
+        self.t += TS
+
+    @property
+    def z(self) -> float:
+        return self.params.mechanics.lever_length * math.tan(self.x[0])
+
+
+def _loop(ctrl: Controller, plant: ModelPlant, duration: float):
+    n = int(round(duration / TS))
+    err, pm_err, volts = np.empty(n), np.empty(n), np.empty((n, 2))
+    for k in range(n):
+        r = plant.sensors()
+        if k == 0:
+            ctrl.reset(r)
+        v = ctrl.step(r)
+        rp = ctrl.reference.at(plant.t)
+        err[k] = plant.z - rp.z
+        pm_err[k] = 0.5 * (plant.x[2] + plant.x[3]) - rp.p_mean
+        volts[k] = v
+        plant.step(v)
+    return err, pm_err, volts
+
+
+def _stroke(acc: float = 3.0) -> Reference:
+    return Reference.plan(start_m=-0.33, waypoints_m=[0.33], dwell_s=1.0, max_velocity=0.8, max_acceleration=acc,
+                          max_jerk=30.0, mean_pressure=4.0e5)
+
+
+def test_config_validation():
+    for kwargs, match in [
+        ({"sample_time": 0.0}, "sample_time"),
+        ({"horizon": 1}, "horizon"),
+        ({"iterations": 0}, "iterations"),
+        ({"observer_gain": 100.0}, "observer_gain"),
+        ({"error_scales": (1.0, 1.0, 0.0, 1.0)}, "error_scales"),
+        ({"velocity_filter": 0.0}, "velocity_filter"),
+        ({"jacobian": "autodiff"}, "jacobian"),
+        ({"armijo_sigma": 0.7}, "armijo_sigma"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            ControllerConfig(**kwargs)
+    assert ControllerConfig().prediction_horizon == pytest.approx(0.15)
+
+
+def test_velocity_estimate_from_the_quantised_encoder():
+    est = VelocityEstimator(0.75, TS, 0.3)
+    est.reset(0.0)
+    v = 0.5  # m/s
+    rates = []
+    for k in range(1, 400):
+        z = round(v * k * TS / 1e-5) * 1e-5
+        rates.append(est.update(z)[1])
+    rates = np.array(rates[100:])
+    true = v / 0.75  # phi_dot at z ~ 0.05..0.4 m: slightly less than v / l
+    assert np.all(np.abs(rates - true) < 0.06 * true)
+    raw_step = 1e-5 / TS / 0.75
+    assert rates.std() < 0.3 * raw_step  # quantisation noise attenuated
+    with pytest.raises(ValueError):
+        VelocityEstimator(0.75, TS, 1.5)
+
+
+def test_step_before_reset_raises():
+    ctrl = Controller(ControllerConfig(horizon=10), _stroke())
+    with pytest.raises(RuntimeError, match="reset"):
+        ctrl.step(SensorReading(0.0, -0.33, 4e5, 4e5))
+
+
+def test_tracks_a_stroke_on_the_model_plant_with_valve_error():
+    """Nominal mass, true valve 10 % stronger than assumed, a constant unknown torque: tracking within 1 mm."""
+    ref = _stroke()
+    ctrl = Controller(ControllerConfig(), ref)
+    plant = ModelPlant(PlantParameters(), -0.33, tau_u=3.0)
+    err, pm_err, volts = _loop(ctrl, plant, ref.duration)
+    assert np.abs(err).max() < 1.0e-3
+    assert np.abs(err[-100:]).max() < 0.05e-3
+    assert np.abs(pm_err).max() < 0.3e5
+    assert np.all((volts >= 0.0) & (volts <= 10.0))
+    last = ctrl.last
+    assert isinstance(last, StepInfo)
+    assert last.nmpc_time_s > 0.0 and last.step_time_s >= last.nmpc_time_s
+    assert abs(last.tau_u_hat - 3.0) < 0.3  # the observer found the torque
+    stats = ctrl.stats
+    assert stats["steps"] == err.size
+    assert stats["cholesky_fallbacks"] == 0
+
+
+def test_the_run_is_deterministic():
+    ref = _stroke()
+    out = []
+    for _ in range(2):
+        ctrl = Controller(ControllerConfig(horizon=40), ref)
+        out.append(_loop(ctrl, ModelPlant(PlantParameters(), -0.33), 0.6)[2])
+    np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_saturation_does_not_destabilise_the_loop():
+    """43 kg and a 6 m/s^2 reference: beyond the valves' capacity mid-stroke. The projected NMPC saturates the
+    valves, the error stays bounded and the carriage settles at rest."""
+    ref = _stroke(acc=6.0)
+    ctrl = Controller(ControllerConfig(), ref)
+    plant = ModelPlant(PlantParameters().with_carriage_mass(43.0), -0.33)
+    err, _, volts = _loop(ctrl, plant, ref.duration + 0.5)
+    saturated = np.mean((volts <= 0.0) | (volts >= 10.0))
+    assert saturated > 0.02  # the valves hit their rails
+    assert ctrl.stats["active_inputs"] > 0
+    assert np.abs(err).max() < 0.03
+    assert np.abs(err[-100:]).max() < 0.1e-3

@@ -1,0 +1,215 @@
+"""NMPC kernels: horizon Jacobian by eq. (23), minimum-norm step, fallback, Armijo, projection, shift (eq. 18)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from control.flatness import flat_inverse, flat_point
+from control.model import NominalModel
+from control.nmpc import (
+    INFO_ACTIVE,
+    INFO_COST0,
+    INFO_COST1,
+    INFO_ETA,
+    INFO_FALLBACK,
+    INFO_SIZE,
+    JAC_EXACT,
+    JAC_FD,
+    end_cost,
+    horizon_jacobian,
+    line_search,
+    min_norm_step,
+    nmpc_iterate,
+    nmpc_track_step,
+    rollout,
+    work_size,
+)
+from control.trajectory import Reference
+
+TS = 0.002
+M = 30
+W = 1.0 / np.array([1e-3, 1e-2, 1e4, 1e4])
+US = np.array([1e3, 1e3])
+
+
+@pytest.fixture(scope="module")
+def model() -> NominalModel:
+    return NominalModel.nominal()
+
+
+def _setup(model, m=M, seed=0):
+    rng = np.random.default_rng(seed)
+    x0 = np.array([0.05, 0.3, 4.4e5, 3.7e5])
+    u = rng.uniform(-300.0, 300.0, (m, 2))
+    return x0, u
+
+
+def _roll(model, x0, u, tau=0.0, project=False):
+    m = u.shape[0]
+    x = np.empty((m + 1, 4))
+    v = np.empty((m, 2))
+    lo = np.empty((m, 2))
+    hi = np.empty((m, 2))
+    rollout(model.theta, TS, x0, tau, u, x, v, lo, hi, project)
+    return x, v, lo, hi
+
+
+def test_rollout_is_repeated_euler_steps(model):
+    x0, u = _setup(model)
+    x, v, _, _ = _roll(model, x0, u, 2.0)
+    xs = x0.copy()
+    for i in range(M):
+        xs = model.step(xs, u[i], 2.0, TS)
+    np.testing.assert_allclose(x[-1], xs, rtol=1e-13)
+    np.testing.assert_array_equal(v, u)
+
+
+@pytest.mark.parametrize("mode", [JAC_EXACT, JAC_FD])
+def test_horizon_jacobian_matches_finite_differences_of_the_rollout(model, mode):
+    x0, u = _setup(model)
+    tau = 3.0
+    x, _, _, _ = _roll(model, x0, u, tau)
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, tau, W, US, jac, mode)
+    fd = np.empty((4, 2 * M))
+    for i in range(M):
+        for c in range(2):
+            up, um = u.copy(), u.copy()
+            up[i, c] += 1.0
+            um[i, c] -= 1.0
+            d = (_roll(model, x0, up, tau)[0][-1] - _roll(model, x0, um, tau)[0][-1]) / 2.0
+            fd[:, 2 * i + c] = W * d * US[c]
+    rtol = 1e-6 if mode == JAC_EXACT else 2e-3
+    np.testing.assert_allclose(jac, fd, rtol=rtol, atol=rtol * np.abs(fd).max())
+
+
+def test_min_norm_step_is_the_pseudo_inverse(model):
+    x0, u = _setup(model)
+    x, _, _, _ = _roll(model, x0, u)
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    e = np.array([0.3, -1.0, 2.0, 0.5])
+    du = np.empty(2 * M)
+    fallback, cond = min_norm_step(jac, e, du, 1e12)
+    assert not fallback and 1.0 <= cond < 1e12
+    np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
+
+
+def test_badly_conditioned_s_uses_the_damped_fallback():
+    rng = np.random.default_rng(3)
+    jac = rng.normal(size=(4, 20))
+    jac[3] = jac[2]  # rank 3: S singular
+    e = np.array([1.0, 0.5, 0.2, 0.2])
+    du = np.empty(20)
+    fallback, _ = min_norm_step(jac, e, du, 1e12)
+    assert fallback
+    assert np.all(np.isfinite(du))
+    # the damped step still solves the consistent part: J du = -e in the range of J
+    np.testing.assert_allclose(jac @ du, -e, atol=1e-5)
+    jac2 = rng.normal(size=(4, 20))
+    jac2[0] *= 1e-8  # full rank but condition ~1e16
+    assert min_norm_step(jac2, e, du, 1e12)[0]
+
+
+def test_step_is_invariant_to_the_error_weights(model):
+    """The minimum-norm step does not depend on the diagonal state weighting (it shapes only Armijo)."""
+    x0, u = _setup(model)
+    x, _, _, _ = _roll(model, x0, u)
+    xd = x[-1] + np.array([2e-3, 0.01, 3e3, -2e3])
+    steps = []
+    for w in (W, np.array([1.0, 1.0, 1e-5, 1e-5])):
+        jac = np.empty((4, 2 * M))
+        horizon_jacobian(model.theta, TS, x, u, 0.0, w, US, jac, JAC_EXACT)
+        e = np.empty(4)
+        end_cost(x, xd, w, e)
+        du = np.empty(2 * M)
+        min_norm_step(jac, e, du, 1e30)
+        steps.append(du)
+    np.testing.assert_allclose(steps[0], steps[1], rtol=1e-7, atol=1e-12)
+
+
+def _iterate(model, x0, u, xd, iterations, project, tau=0.0):
+    info = np.zeros(INFO_SIZE)
+    work = np.zeros(work_size(u.shape[0]))
+    nmpc_iterate(model.theta, TS, x0, tau, u, xd, W, US, iterations, 6, 1e-4, 1e12, project, JAC_EXACT, work, info)
+    return info
+
+
+def test_newton_iterations_reach_the_end_point(model):
+    x0, u = _setup(model)
+    x, _, _, _ = _roll(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
+    info1 = _iterate(model, x0, u.copy(), xd, 1, False)
+    assert info1[INFO_COST1] < 0.05 * info1[INFO_COST0]
+    assert info1[INFO_ETA] == 1.0
+    u5 = u.copy()
+    info5 = _iterate(model, x0, u5, xd, 4, False)
+    assert info5[INFO_COST1] < 1e-8 * info5[INFO_COST0]
+    np.testing.assert_allclose(_roll(model, x0, u5)[0][-1], xd, rtol=0, atol=1e-5 * np.abs(xd).max())
+
+
+def test_armijo_keeps_the_inputs_when_no_step_decreases_the_cost(model):
+    x0, u = _setup(model)
+    x, _, _, _ = _roll(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.0, 0.0, 0.0])
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    du = np.empty(2 * M)
+    min_norm_step(jac, e, du, 1e12)
+    bufs = [np.empty((M, 2)), np.empty((M, 2)), np.empty((M + 1, 4)), np.empty((M, 2)), np.empty((M, 2)), np.empty(4)]
+    eta, c, h = line_search(model.theta, TS, x0, 0.0, u, du, US, xd, W, cost, 6, 1e-4, False, *bufs)
+    assert eta == 1.0 and c <= (1 - 2e-4) * cost and h == 0
+    eta, c, h = line_search(model.theta, TS, x0, 0.0, u, -du, US, xd, W, cost, 6, 1e-4, False, *bufs)
+    assert eta == 0.0 and c == pytest.approx(cost) and h == 6
+    np.testing.assert_array_equal(bufs[1], u)
+
+
+def test_projection_keeps_inputs_inside_the_valve_capacity(model):
+    x0 = np.array([0.0, 0.0, 4.0e5, 4.0e5])
+    u = np.full((M, 2), [5000.0, -5000.0])  # far beyond what a valve delivers
+    x, v, lo, hi = _roll(model, x0, u, project=True)
+    assert np.all(v <= hi + 1e-9) and np.all(v >= lo - 1e-9)
+    np.testing.assert_array_equal(v, np.column_stack([hi[:, 0], lo[:, 1]]))
+    for i in range(M):  # the bounds are the nominal valve's at the PREDICTED pressure
+        assert (lo[i, 0], hi[i, 0]) == model.input_bounds(x[i, 2])
+    # a fast pressure change (3 bar in 60 ms) needs more flow than the valves give: the iterate saturates,
+    # stays feasible and still reduces the error
+    xd = np.array(flat_point(model.theta, 0.0, 0.0, 0.0, 0.0, 5.5e5, 0.0, 0.0)[:4])
+    xd[2] += 1.5e5
+    xd[3] -= 1.5e5
+    u = np.zeros((M, 2))
+    info = _iterate(model, x0, u, xd, 3, True)
+    x, v, lo, hi = _roll(model, x0, u, project=True)
+    np.testing.assert_array_equal(v, u)
+    assert info[INFO_COST1] < info[INFO_COST0]
+    assert info[INFO_ACTIVE] > 0
+    assert np.any(np.isclose(u, hi) | np.isclose(u, lo))
+
+
+def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
+    ref = Reference.plan(start_m=-0.33, waypoints_m=[0.33], dwell_s=0.5, max_velocity=0.8, max_acceleration=3.0,
+                         max_jerk=30.0)
+    t = np.arange(0.0, ref.duration + 0.2, TS)
+    s = ref.sample(t)
+    grid = np.column_stack([s[c] for c in ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")])
+    xd, ud = flat_inverse(model.theta, s, 0.0)
+    k = 100
+    u = ud[k : k + M].copy()
+    u_applied = np.empty(2)
+    info = np.zeros(INFO_SIZE)
+    x0 = xd[k] + np.array([1e-3, 0.0, 0.0, 0.0])
+    nmpc_track_step(model.theta, TS, x0, 0.0, u, grid, k, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT,
+                    np.zeros(work_size(M)), info, u_applied)
+    r = flat_point(model.theta, *grid[k + M], 0.0)
+    np.testing.assert_allclose(u[-1], r[4:])
+    # replay: v = [u_applied, u[:-1]] is the improved sequence, and it drives the end point onto x_d(t_k + T_P)
+    v = np.vstack([u_applied, u[:-1]])
+    x_end = _roll(model, x0, v)[0][-1]
+    x_old = _roll(model, x0, ud[k : k + M])[0][-1]
+    err_new = np.abs(W * (x_end - np.array(r[:4]))).max()
+    err_old = np.abs(W * (x_old - np.array(r[:4]))).max()
+    assert err_new < 0.03 * err_old  # one Newton step; the rest is the nonlinearity
+    assert info[INFO_FALLBACK] == 0

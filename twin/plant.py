@@ -1,0 +1,328 @@
+"""The digital twin: the MuJoCo model of the axis with its muscles, valves, friction and sensors.
+
+Usage::
+
+    twin = Twin(PlantParameters(), seed=0)
+    with twin:                                   # installs the actuator callbacks, restores them on exit
+        p_l, p_r = twin.equilibrium_pressures(z=-0.33, p_mean=4e5)
+        twin.reset(z=-0.33, p_left=p_l, p_right=p_r)
+        reading = twin.sensors()
+        twin.step((v_left, v_right))             # one control period, voltages held
+
+One control period (2 ms) is ``Simulation.substeps`` plant steps. Before each plant step the twin advances the
+two valve spools exactly over the step (:mod:`twin.spool`), sets the valve conductances at the mid-step spool
+position, writes the Coulomb friction into ``qfrc_applied`` and calls ``mj_step``; the muscles' force and
+pressure dynamics run inside MuJoCo through :mod:`twin.callbacks`.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from twin import callbacks, kinematics
+from twin.builder import build_model, split_carriage_mass
+from twin.callbacks import MusclePhysics
+from twin.friction import FrictionModel
+from twin.muscle import force_coefficients, poly
+from twin.params import PlantParameters
+from twin.readings import SensorReading, TrueState
+from twin.sensors import SensorModel
+from twin.spool import Spool
+
+#: The chain counts as apart above this distance between head bearing and carriage, m.
+CHAIN_LIMIT = 1.0e-3
+#: MuJoCo warnings that mean the step went wrong (MuJoCo resets the data on a bad qacc).
+_FATAL_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                   mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
+
+
+class TwinError(RuntimeError):
+    """The twin's state became invalid (non-finite, chain apart, carriage past an end stop)."""
+
+
+class Twin:
+    """MuJoCo digital twin of the pneumatic-muscle linear axis.
+
+    Parameters
+    ----------
+    params : the true plant parameters.
+    seed : seed of the sensor noise.
+    filename : MJCF file to build from (``linear_axis.xml`` or ``scene.xml``).
+    """
+
+    def __init__(self, params: PlantParameters | None = None, seed: int = 0,
+                 filename: str = "linear_axis.xml") -> None:
+        self.params = params if params is not None else PlantParameters()
+        self.model = build_model(self.params, filename)
+        self.data = mujoco.MjData(self.model)
+        self.physics = MusclePhysics(self.model, self.params)
+        self.physics.bind(self.data)
+        callbacks.register(self.model, self.physics)
+        weakref.finalize(self, callbacks.unregister, self.model)
+        #: The callback module (``install()`` / ``uninstall()``), e.g. for pool-worker initialisers.
+        self.callbacks = callbacks
+        self._saved: list[callbacks.Saved] = []
+
+        m, d = self.model, self.data
+        self._act_ids = (m.actuator("muscle_left").id, m.actuator("muscle_right").id)
+        self._ten_ids = (m.tendon("muscle_left").id, m.tendon("muscle_right").id)
+        self._hinge_q = m.joint("rocker_hinge").qposadr[0]
+        self._slide_q = m.joint("head_slide").qposadr[0]
+        self._cart_q = m.joint("carriage_slide").qposadr[0]
+        self._hinge_v = m.joint("rocker_hinge").dofadr[0]
+        self._slide_v = m.joint("head_slide").dofadr[0]
+        self._cart_v = m.joint("carriage_slide").dofadr[0]
+        self._carriage_body = m.body("carriage").id
+        self._slider_body = m.body("head_slider").id
+        self._bearing_site = m.site("head_bearing").id
+        self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl
+        self._qfrc = d.qfrc_applied
+
+        sim = self.params.simulation
+        self.substeps = sim.substeps
+        self.spools = (Spool(self.params.valve, sim.timestep), Spool(self.params.valve, sim.timestep))
+        self.friction = FrictionModel(self.params.friction)
+        self._sensors = SensorModel(self.params.sensors, seed)
+        self._force_a, self._force_b = force_coefficients(self.params.muscle)
+        self.reset(0.0, 4.0e5, 4.0e5)
+
+    # ------------------------------------------------------------------ context: the callbacks
+    def __enter__(self) -> Twin:
+        self._saved.append(callbacks.install())
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        callbacks.uninstall(self._saved.pop())
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def time(self) -> float:
+        """Sim time, s."""
+        return float(self.data.time)
+
+    @property
+    def carriage_mass(self) -> float:
+        """The carriage mass m_C in the model (carriage body + head slider), kg."""
+        m = self.model
+        return float(m.body_mass[self._carriage_body] + m.body_mass[self._slider_body])
+
+    @property
+    def supply_pressure(self) -> float:
+        """Current supply pressure, Pa (absolute)."""
+        return self.physics.supply
+
+    # ------------------------------------------------------------------ statics and reset
+    def gravity_torque_coefficient(self) -> float:
+        """(m_R s_R + m_A l_A) g, N m: the destabilising gravity term of eq. (1) is this times sin(phi)."""
+        mech = self.params.mechanics
+        return (mech.rocker_mass * mech.rocker_com + mech.rod_mass * mech.mount_height) * mech.gravity
+
+    def moment_arms(self, phi: float) -> tuple[float, float]:
+        """d(dl_i)/dphi of both muscles, m/rad: the torque of tension F_i on the rocker is F_i d(dl_i)/dphi."""
+        mech = self.params.mechanics
+        a = self.params.frame_mount_offset
+        arms = []
+        for side in (kinematics.LEFT, kinematics.RIGHT):
+            _, d1, _ = kinematics.contraction(phi, self.params.muscle.length, mech.mount_height, a,
+                                              mech.rocker_mount_offset, side)
+            arms.append(d1)
+        return arms[0], arms[1]
+
+    def contractions(self, phi: float) -> tuple[float, float]:
+        """Contraction lengths dl_i(phi) of eq. (4), m."""
+        mech = self.params.mechanics
+        a = self.params.frame_mount_offset
+        return tuple(  # type: ignore[return-value]
+            kinematics.contraction(phi, self.params.muscle.length, mech.mount_height, a,
+                                   mech.rocker_mount_offset, side)[0]
+            for side in (kinematics.LEFT, kinematics.RIGHT)
+        )
+
+    def equilibrium_pressures(self, z: float, p_mean: float) -> tuple[float, float]:
+        """Absolute pressures (p_left, p_right) with mean ``p_mean`` that hold the true plant at rest at ``z``.
+
+        Torque balance at rest (eq. 1 with phi_dot = 0, no friction, no hysteresis at rest):
+        sum_i (Fbar_i p_i - f_i) d(dl_i)/dphi + (m_R s_R + m_A l_A) g sin(phi) = 0, p_l + p_r = 2 p_mean.
+
+        Raises
+        ------
+        ValueError
+            If ``z`` is outside the end stops, or the pressures needed leave the supply range or a muscle slack.
+        """
+        self._check_position(z)
+        phi = kinematics.rocker_angle(z, self.params.mechanics.lever_length)
+        r_l, r_r = self.moment_arms(phi)
+        dl_l, dl_r = self.contractions(phi)
+        fa, fb = self._force_a, self._force_b
+        g_l, g_r = poly(fa, dl_l)[0] * r_l, poly(fa, dl_r)[0] * r_r
+        rhs = poly(fb, dl_l)[0] * r_l + poly(fb, dl_r)[0] * r_r - self.gravity_torque_coefficient() * math.sin(phi)
+        # g_l p_l + g_r p_r = rhs, p_l + p_r = 2 p_mean
+        p_l = (rhs - g_r * 2.0 * p_mean) / (g_l - g_r)
+        p_r = 2.0 * p_mean - p_l
+        sup = self.params.supply
+        for name, p, dl in (("left", p_l, dl_l), ("right", p_r, dl_r)):
+            if not sup.exhaust_pressure <= p <= self.physics.supply:
+                raise ValueError(
+                    f"holding z = {z} m at a mean pressure of {p_mean} Pa needs p_{name} = {p:.6g} Pa, outside "
+                    f"{sup.exhaust_pressure:.6g}..{self.physics.supply:.6g} Pa"
+                )
+            if poly(fa, dl)[0] * p - poly(fb, dl)[0] <= 0.0:
+                raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
+        return p_l, p_r
+
+    def reset(self, z: float = 0.0, p_left: float = 4.0e5, p_right: float = 4.0e5) -> None:
+        """Put the plant at rest at carriage position ``z`` with the given absolute muscle pressures.
+
+        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), velocities zero,
+        spools at the closed voltage, time zero; the chain is checked closed.
+        """
+        self._check_position(z)
+        for name, p in (("p_left", p_left), ("p_right", p_right)):
+            if not (math.isfinite(p) and p > 0.0):
+                raise ValueError(f"{name} = {p!r} Pa must be a finite absolute pressure > 0")
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        l = self.params.mechanics.lever_length
+        phi = kinematics.rocker_angle(z, l)
+        d.qpos[self._hinge_q] = phi
+        d.qpos[self._slide_q] = l / math.cos(phi) - l
+        d.qpos[self._cart_q] = z
+        d.act[self._act_ids[0]] = p_left
+        d.act[self._act_ids[1]] = p_right
+        closed = self.params.valve.closed_voltage
+        d.ctrl[:] = closed
+        for spool, act_id in zip(self.spools, self._act_ids, strict=True):
+            spool.reset(closed)
+            self.physics.set_spool(act_id, closed)
+        mujoco.mj_forward(m, d)
+        err = self.chain_error()
+        if err > 1e-9:
+            raise TwinError(f"t = {self.time:.4f} s: chain not closed after reset ({err:.3g} m)")
+
+    def _check_position(self, z: float) -> None:
+        stop = self.params.mechanics.end_stop
+        if not (math.isfinite(z) and abs(z) < stop):
+            raise ValueError(f"carriage position z = {z!r} m must lie inside the end stops (+-{stop} m)")
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, voltages: Sequence[float]) -> None:
+        """Advance one control period with the valve voltages (left, right) held, V.
+
+        Voltages are clipped to the valve's 0..max range (the valve's input saturates).
+
+        Raises
+        ------
+        TwinError
+            If the state becomes non-finite, the chain comes apart or the carriage passes an end stop.
+        ValueError
+            If a voltage is not finite.
+        """
+        v_left, v_right = float(voltages[0]), float(voltages[1])
+        if not (math.isfinite(v_left) and math.isfinite(v_right)):
+            raise ValueError(f"valve voltages must be finite, got ({v_left!r}, {v_right!r})")
+        vmax = self.params.valve.max_voltage
+        v_left = min(max(v_left, 0.0), vmax)
+        v_right = min(max(v_right, 0.0), vmax)
+        m, d, phys, fr = self.model, self.data, self.physics, self.friction
+        id_l, id_r = self._act_ids
+        self._ctrl[id_l] = v_left
+        self._ctrl[id_r] = v_right
+        spool_l, spool_r = self.spools
+        qvel, qfrc = self._qvel, self._qfrc
+        cv, hv = self._cart_v, self._hinge_v
+        for _ in range(self.substeps):
+            phys.set_spool(id_l, spool_l.advance(v_left))
+            phys.set_spool(id_r, spool_r.advance(v_right))
+            qfrc[cv] = fr.carriage(qvel.item(cv))
+            qfrc[hv] = fr.pivot(qvel.item(hv))
+            mujoco.mj_step(m, d)
+        self._check()
+
+    def _check(self) -> None:
+        d = self.data
+        for w in _FATAL_WARNINGS:
+            if d.warning[w].number:
+                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {w.name} (state reset by MuJoCo)")
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() and np.isfinite(d.act).all()):
+            raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
+        err = self.chain_error()
+        if err > CHAIN_LIMIT:
+            raise TwinError(f"t = {self.time:.4f} s: kinematic chain apart ({err * 1e3:.3g} mm at the head bearing)")
+        z = self._qpos.item(self._cart_q)
+        stop = self.params.mechanics.end_stop
+        if abs(z) >= stop:
+            raise TwinError(f"t = {self.time:.4f} s: carriage at z = {z:.4f} m, past the end stop (+-{stop} m)")
+
+    # ------------------------------------------------------------------ outputs
+    def chain_error(self) -> float:
+        """Distance between the head bearing point and the carriage's bearing point, m."""
+        d = self.data
+        diff = d.site_xpos[self._bearing_site] - d.xpos[self._carriage_body]
+        return float(math.sqrt(float(diff @ diff)))
+
+    def sensors(self) -> SensorReading:
+        """What the controller sees at :attr:`time`: quantised encoder, noisy (seeded) pressures with offset."""
+        q, act = self._qpos, self._act
+        return self._sensors.read(self.time, q.item(self._cart_q), act.item(self._act_ids[0]),
+                                  act.item(self._act_ids[1]))
+
+    def muscle_forces(self) -> tuple[float, float]:
+        """Muscle tensions at the current state, N (what the actuators apply, hysteresis and clipping included)."""
+        d = self.data
+        fmax = self.params.muscle.max_force
+        out = []
+        for act_id, ten_id in zip(self._act_ids, self._ten_ids, strict=True):
+            dl = self.params.muscle.length - d.ten_length.item(ten_id)
+            out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(act_id), fmax))
+        return out[0], out[1]
+
+    def state(self) -> TrueState:
+        """The true state at :attr:`time` (for logging and tests; never for the controller)."""
+        d = self.data
+        lm = self.params.muscle.length
+        f_l, f_r = self.muscle_forces()
+        return TrueState(
+            t=self.time,
+            phi=d.qpos.item(self._hinge_q),
+            phi_dot=d.qvel.item(self._hinge_v),
+            z=d.qpos.item(self._cart_q),
+            z_dot=d.qvel.item(self._cart_v),
+            p_left=d.act.item(self._act_ids[0]),
+            p_right=d.act.item(self._act_ids[1]),
+            force_left=f_l,
+            force_right=f_r,
+            contraction_left=lm - d.ten_length.item(self._ten_ids[0]),
+            contraction_right=lm - d.ten_length.item(self._ten_ids[1]),
+            spool_left=self.spools[0].position,
+            spool_right=self.spools[1].position,
+        )
+
+    # ------------------------------------------------------------------ scenario events
+    def set_carriage_mass(self, mass: float) -> None:
+        """Change the carriage mass now (a payload step), kg; the state is kept."""
+        if not (math.isfinite(mass) and mass > 0.0):
+            raise ValueError(f"carriage mass = {mass!r} kg must be finite and > 0")
+        m, d = self.model, self.data
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        m.body_mass[self._carriage_body], m.body_mass[self._slider_body] = split_carriage_mass(mass)
+        mujoco.mj_setConst(m, d)
+        mujoco.mj_setState(m, d, state, spec)
+        mujoco.mj_forward(m, d)
+
+    def set_supply_pressure(self, pressure: float) -> None:
+        """Change the supply pressure now, Pa (absolute); must exceed the exhaust pressure."""
+        exhaust = self.params.supply.exhaust_pressure
+        if not (math.isfinite(pressure) and pressure > exhaust):
+            raise ValueError(f"supply pressure = {pressure!r} Pa must be finite and above the exhaust ({exhaust} Pa)")
+        self.physics.supply = float(pressure)
+
+    def set_pressure_sensor_offset(self, offset: float) -> None:
+        """Offset added to both pressure readings from now on, Pa."""
+        self._sensors.set_offset(offset)

@@ -1,0 +1,58 @@
+"""The rig's sensors as the controller sees them.
+
+- carriage position: incremental linear encoder with 10 um resolution: the true position rounded to the
+  nearest count;
+- muscle pressures: true absolute pressure + offset + Gaussian noise (5 mbar rms), drawn from a
+  :class:`numpy.random.Generator` seeded explicitly, so that one seed gives identical readings.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from twin.params import Sensors
+from twin.readings import SensorReading
+
+
+def quantise(value: float, resolution: float) -> float:
+    """``value`` rounded to the nearest multiple of ``resolution`` (unchanged if the resolution is 0)."""
+    if resolution == 0.0:
+        return value
+    return round(value / resolution) * resolution
+
+
+class SensorModel:
+    """Encoder quantisation and seeded pressure noise.
+
+    Parameters
+    ----------
+    sensors : the sensor parameters.
+    seed : seed of the noise generator.
+    """
+
+    def __init__(self, sensors: Sensors, seed: int = 0) -> None:
+        self.resolution = sensors.encoder_resolution
+        self.noise = sensors.pressure_noise
+        self.offset = sensors.pressure_offset
+        self._rng = np.random.default_rng(seed)
+
+    def set_offset(self, offset: float) -> None:
+        """Pressure sensor offset (both sensors), Pa."""
+        if not math.isfinite(offset):
+            raise ValueError(f"pressure sensor offset must be finite, got {offset!r}")
+        self.offset = float(offset)
+
+    def read(self, t: float, z: float, p_left: float, p_right: float) -> SensorReading:
+        """The reading of the true carriage position ``z`` (m) and pressures (Pa) at time ``t``."""
+        if self.noise > 0.0:
+            n_left, n_right = self._rng.normal(0.0, self.noise, 2).tolist()
+        else:
+            n_left = n_right = 0.0
+        return SensorReading(
+            t=t,
+            z=quantise(z, self.resolution),
+            p_left=p_left + self.offset + n_left,
+            p_right=p_right + self.offset + n_right,
+        )
