@@ -1,8 +1,6 @@
-"""The nominal scenario end to end, headless, without and with a Rerun recording: wall time, real-time
-factor, memory.
+"""The nominal scenario end to end, without and with a Rerun recording: wall time, real-time factor, memory.
 
-Two cases, measured in this one process with interleaved repeats (AB, BA, AB, ...), after one warm-up run of
-each:
+Two cases, measured in one process with interleaved repeats (AB, BA, AB, ...) after a warm-up run of each:
 
 - ``headless``: :func:`scenarios.runner.run_prepared` (twin + controller + metrics), no recording;
 - ``rerun``: the same run, then the whole run logged into a Rerun recording saved to a temporary ``.rrd`` file
@@ -127,7 +125,7 @@ def memory_child(scenario_source: str, duration_s: float | None, case: str) -> d
 
 
 def measure_memory(scenario_source: str, duration_s: float | None, case: str) -> dict[str, Any]:
-    """Start a fresh child process (``python -m benchmarks.closed_loop --memory-child CASE``) and read its report."""
+    """Run ``python -m benchmarks.closed_loop --memory-child CASE`` in a fresh process; its report."""
     cmd = [
         sys.executable,
         "-m",
@@ -156,8 +154,7 @@ def profile_run(prepared: Prepared, top: int = 20) -> dict[str, Any]:
     stats = pstats.Stats(prof)
     total = stats.total_tt
     rows = []
-    for (filename, line, func), (_cc, ncalls, tottime, cumtime, _callers) in stats.stats.items():  # type:
-    ignore[attr-defined]
+    for (filename, line, func), (_cc, ncalls, tottime, cumtime, _callers) in stats.stats.items():  # type: ignore
         rows.append(
             {
                 "function": f"{Path(filename).name}:{line}({func})",
@@ -362,8 +359,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "runs": runs,
         "summary": summary,
         "memory": memory,
-        "memory_method": "ru_maxrss of a fresh child process per case (whole process, bytes); growth over the
-        " "child's peak after its imports",
+        "memory_method": "ru_maxrss of a fresh child process per case (whole process, bytes); growth over "
+        "the child's peak after its imports",
         "table": table_rows(summary, memory),
         "verdict": verdicts(summary),
         "profile": profile,

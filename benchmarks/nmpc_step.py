@@ -1,14 +1,18 @@
-"""NMPC step timing: the compiled step at M = 25 .. 150, its parts, and the finite-difference variant beside it.
+"""NMPC step timing: the compiled step at M = 25 .. 150, its parts, and the finite-difference variant beside
+it.
 
 Run from the repository root::
 
     python -m benchmarks.nmpc_step            # full: M = 25, 50, 75, 100, 150 over two strokes each
     python -m benchmarks.nmpc_step --quick    # tiny configuration (keeps the script from rotting)
 
-For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the wall
+For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the
+wall
 time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky of S,
-Armijo line search, shift), as :attr:`control.controller.StepInfo.nmpc_time_s` measures it. The same run is repeated
-with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is measured in the
+Armijo line search, shift), as :attr:`control.controller.StepInfo.nmpc_time_s` measures it. The same run is
+repeated
+with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is measured in
+the
 same process. The share of the parts is measured at M = 75 by re-running each compiled part on states recorded
 along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation (S = J J^T,
 Cholesky, solve) and line search (its candidate rollouts).
@@ -46,8 +50,15 @@ HORIZONS = (25, 50, 75, 100, 150)
 def nominal_reference(strokes: int) -> Reference:
     """The paper's trajectory: -0.33 <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar, 1.5 s dwell."""
     waypoints = [0.33 if i % 2 == 0 else -0.33 for i in range(strokes)]
-    return Reference.plan(start_m=-0.33, waypoints_m=waypoints, dwell_s=1.5, max_velocity=0.8,
-                          max_acceleration=3.0, max_jerk=30.0, mean_pressure=4.0e5)
+    return Reference.plan(
+        start_m=-0.33,
+        waypoints_m=waypoints,
+        dwell_s=1.5,
+        max_velocity=0.8,
+        max_acceleration=3.0,
+        max_jerk=30.0,
+        mean_pressure=4.0e5,
+    )
 
 
 def run_loop(horizon: int, jacobian: str, ref: Reference, duration: float, record_every: int = 0):
@@ -55,7 +66,7 @@ def run_loop(horizon: int, jacobian: str, ref: Reference, duration: float, recor
     cfg = ControllerConfig(horizon=horizon, jacobian=jacobian)
     ctrl = Controller(cfg, ref)
     twin = Twin(PlantParameters(), seed=0)
-    n = int(round(duration / cfg.sample_time))
+    n = round(duration / cfg.sample_time)
     times = np.empty(n)
     snaps = []
     with twin:
@@ -109,8 +120,27 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
             min_norm_step(jac, e, du, cfg.cond_max)
         t3 = time.perf_counter()
         for _ in range(repeats):
-            line_search(th, ts, x0, tau, u_proj, du, us, xd, w, cost, cfg.max_halvings, cfg.armijo_sigma, True,
-                        cand, v, xc, lo, hi, e.copy())
+            line_search(
+                th,
+                ts,
+                x0,
+                tau,
+                u_proj,
+                du,
+                us,
+                xd,
+                w,
+                cost,
+                cfg.max_halvings,
+                cfg.armijo_sigma,
+                True,
+                cand,
+                v,
+                xc,
+                lo,
+                hi,
+                e.copy(),
+            )
         t4 = time.perf_counter()
         parts["rollout"].append((t1 - t0) / repeats)
         parts["jacobian"].append((t2 - t1) / repeats)
@@ -122,7 +152,9 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="tiny configuration: M = 25, 75 over 0.4 s")
-    parser.add_argument("--repeats", type=int, default=20, help="calls per recorded state for the part timings")
+    parser.add_argument(
+        "--repeats", type=int, default=20, help="calls per recorded state for the part timings"
+    )
     add_output_args(parser, "nmpc_step")
     args = parser.parse_args(argv)
     horizons = (25, 75) if args.quick else HORIZONS
@@ -138,26 +170,59 @@ def main(argv: list[str] | None = None) -> int:
         ratio = tf["median_s"] / te["median_s"]
         if m == 75:
             parts = time_parts(ctrl, snaps, max(1, args.repeats))
-        results.append({"horizon": m, "exact": te, "finite_difference": tf, "fd_over_exact_median": ratio,
-                        "cholesky_fallbacks": stats["cholesky_fallbacks"],
-                        "line_search_failures": stats["line_search_failures"],
-                        "mean_halvings": stats["mean_halvings"]})
-        rows.append([str(m), fmt(te["median_s"] * 1e3, ".4f"), fmt(te["p99_s"] * 1e3, ".4f"),
-                     fmt(te["max_s"] * 1e3, ".3f"), fmt(tf["median_s"] * 1e3, ".4f"), fmt(ratio, ".2f"),
-                     str(stats["cholesky_fallbacks"]), fmt(stats["mean_halvings"], ".2f")])
-    headers = ["M", "median ms", "p99 ms", "max ms", "FD median ms", "FD / exact", "Cholesky fallbacks",
-               "mean halvings"]
+        results.append(
+            {
+                "horizon": m,
+                "exact": te,
+                "finite_difference": tf,
+                "fd_over_exact_median": ratio,
+                "cholesky_fallbacks": stats["cholesky_fallbacks"],
+                "line_search_failures": stats["line_search_failures"],
+                "mean_halvings": stats["mean_halvings"],
+            }
+        )
+        rows.append(
+            [
+                str(m),
+                fmt(te["median_s"] * 1e3, ".4f"),
+                fmt(te["p99_s"] * 1e3, ".4f"),
+                fmt(te["max_s"] * 1e3, ".3f"),
+                fmt(tf["median_s"] * 1e3, ".4f"),
+                fmt(ratio, ".2f"),
+                str(stats["cholesky_fallbacks"]),
+                fmt(stats["mean_halvings"], ".2f"),
+            ]
+        )
+    headers = [
+        "M",
+        "median ms",
+        "p99 ms",
+        "max ms",
+        "FD median ms",
+        "FD / exact",
+        "Cholesky fallbacks",
+        "mean halvings",
+    ]
     total = sum(parts.values())
     share_rows = [[name, fmt(t * 1e6, ".2f"), fmt(100.0 * t / total, ".0f")] for name, t in parts.items()]
     print(f"NMPC step on the twin, nominal trajectory, {duration:.2f} s per run ({machine_line(info)})")
     print(text_table(headers, rows))
     print("\nParts at M = 75 (median per call over recorded states):")
     print(text_table(["part", "us", "% of parts"], share_rows))
-    payload = {"machine": info, "duration_s": duration, "results": results, "parts_m75_s": parts,
-               "targets_m75": {"median_s": 1.0e-4, "p99_s": 5.0e-4}}
+    payload = {
+        "machine": info,
+        "duration_s": duration,
+        "results": results,
+        "parts_m75_s": parts,
+        "targets_m75": {"median_s": 1.0e-4, "p99_s": 5.0e-4},
+    }
     write_json(args.json_out, payload)
-    md = (f"Measured on {machine_line(info)}.\n\n" + markdown_table(headers, rows) + "\n\n"
-          + markdown_table(["part (M = 75)", "us", "%"], share_rows))
+    md = (
+        f"Measured on {machine_line(info)}.\n\n"
+        + markdown_table(headers, rows)
+        + "\n\n"
+        + markdown_table(["part (M = 75)", "us", "%"], share_rows)
+    )
     write_text(args.md_out, md)
     return 0
 

@@ -46,8 +46,8 @@ class PeerController(Controller):
         peer = peer or PeerConfig(horizon=config.horizon, sample_time=config.sample_time)
         if peer.horizon != config.horizon or peer.sample_time != config.sample_time:
             raise ValueError(
-                f"peer horizon / sample time ({peer.horizon}, {peer.sample_time} s) must equal the
-                controller's " f"({config.horizon}, {config.sample_time} s)"
+                f"peer horizon / sample time ({peer.horizon}, {peer.sample_time} s) must equal the "
+                f"controller's ({config.horizon}, {config.sample_time} s)"
             )
         self.nmpc = IpoptNmpc(self.model, peer)
         m = config.horizon

@@ -52,7 +52,7 @@ EXPECTED_SPEEDUP = 50.0
 #: ... at a maximum position error within this factor of the peer's.
 EXPECTED_ERROR_FACTOR = 1.5
 #: --quick: simulated time, s.
-QUICK_DURATION_S = 0.4
+QUICK_DURATION_S = 0.2
 
 
 class _StepTimes(LoopHooks):
@@ -68,7 +68,7 @@ class _StepTimes(LoopHooks):
 
 
 def run_case(prepared: Prepared, controller: Controller) -> dict[str, Any]:
-    """Close the loop around a fresh twin of the prepared scenario with ``controller``; metrics and timings."""
+    """Close the loop around a fresh twin of the scenario with ``controller``; metrics and timings."""
     scenario = prepared.scenario
     twin = Twin(prepared.plant, seed=scenario.plant.seed)
     start = prepared.reference.at(0.0)
@@ -122,8 +122,8 @@ def compare(project: dict[str, Any], project_again: dict[str, Any], peer: dict[s
     )
     if err_ratio <= 1.0:
         verdict.append(
-            f"Tracking: the project's maximum position error is {1.0 / err_ratio:.2f}x SMALLER than the
-            peer's."
+            f"Tracking: the project's maximum position error is {1.0 / err_ratio:.2f}x SMALLER than the "
+            "peer's."
         )
     else:
         verdict.append(
@@ -277,8 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     description = (
         f"scenario '{sc.name}' ({sc.duration_s:g} s simulated"
         + (f" of {full.scenario.duration_s:g} s: SHORTENED, both controllers" if shortened else ", in full")
-        + f"; M = {cfg.horizon}, t_s = {1e3 * cfg.sample_time:g} ms, carriage {sc.plant.carriage_mass_kg:g}
-        kg)"
+        + f"; M = {cfg.horizon}, t_s = {1e3 * cfg.sample_time:g} ms, "
+        + f"carriage {sc.plant.carriage_mass_kg:g} kg)"
     )
     print(f"Task: {description}", flush=True)
 

@@ -108,7 +108,7 @@ def rhs_function(model: NominalModel) -> ca.Function:
 
 
 def euler_function(model: NominalModel, ts: float) -> ca.Function:
-    """CasADi function ``F(x, u, tau_u) -> x + t_s f(x, u)``: the explicit-Euler control model at t_s (eq. 8)."""
+    """CasADi function ``F(x, u, tau_u) -> x + t_s f(x, u)``: the explicit-Euler model at t_s (eq. 8)."""
     if not ts > 0.0:
         raise ValueError(f"ts = {ts!r} s must be > 0")
     x = ca.SX.sym("x", N_STATE)
@@ -119,7 +119,7 @@ def euler_function(model: NominalModel, ts: float) -> ca.Function:
 
 
 def _flow_function(r: Any, b: float) -> Any:
-    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as :func:`twin.valve.flow_function`)."""
+    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as ``twin.valve``)."""
     x = ca.fmin(ca.fmax((r - b) / (1.0 - b), 0.0), 1.0)
     return ca.if_else(r <= b, 1.0, ca.sqrt(1.0 - x * x))
 

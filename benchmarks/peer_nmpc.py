@@ -3,11 +3,13 @@
 This is the formulation a control engineer would set up with the usual tool chain (do-mpc builds the same
 kind of problem for a discrete-time model and hands it to IPOPT through ``casadi.nlpsol``):
 
-    min_{X, U}  sum_{k=1..M} |W_x (X_k - x_d(t + k t_s))|^2  +  r sum_{k=0..M-1} |W_u (U_k - u_d(t + k
-    t_s))|^2 s.t.        X_0 = x_hat,   X_{k+1} = X_k + t_s f(X_k, U_k, tau_U_hat)   (explicit Euler, eq. 8)
-                u_min(p_k) <= U_k <= u_max(p_k)                               (valve capacity)
+    min_{X, U}  sum_{k=1..M} |W_x (X_k - x_d(t_k))|^2  +  r sum_{k=0..M-1} |W_u (U_k - u_d(t_k))|^2
+    s.t.        X_0 = x_hat,   X_{k+1} = X_k + t_s f(X_k, U_k, tau_U_hat)      (explicit Euler, eq. 8)
+                u_min(p_k) <= U_k <= u_max(p_k)                                (valve capacity)
 
-with the project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`control.model`), the same
+with t_k = t + k t_s,
+
+the project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`control.model`), the same
 horizon M and sample time t_s, the desired state x_d and input u_d of the flatness inverse, and the estimate
 tau_U_hat of the project's disturbance observer held over the horizon. The input bounds are the ones the
 project's NMPC projects onto: the mass flow the nominal valve delivers fully venting / fully filling at the
@@ -45,9 +47,8 @@ class PeerConfig:
     ----------
     horizon : M, prediction steps.
     sample_time : t_s, s.
-    state_weight : W_x, weight of each state error per unit (1/rad, s/rad, 1/Pa, 1/Pa): the error is divided
-    by
-        its "acceptable" size (0.1 mrad about 0.075 mm of carriage, 10 mrad/s, 20 mbar).
+    state_weight : W_x, weight of each state error per unit (1/rad, s/rad, 1/Pa, 1/Pa): each error is divided
+        by its "acceptable" size (0.1 mrad, about 0.075 mm of carriage; 10 mrad/s; 20 mbar).
     input_weight : r, weight of the input deviation from u_d in units of :data:`INPUT_SCALE`.
     max_iter : IPOPT iteration limit per sample.
     tol : IPOPT convergence tolerance.
@@ -124,8 +125,8 @@ class IpoptNmpc:
         tau_u = ca.SX.sym("tau_u")
 
         cost = 0
-        # Constraint rows, stage-major: [X_0 - x0], then per stage k [dynamics (4), U_k - u_min (2), U_k -
-        # u_max (2)].
+        # Constraint rows, stage-major: [X_0 - x0], then per stage k
+        # [dynamics (4), U_k - u_min (2), U_k - u_max (2)].
         cons = [xs[:, 0] - x0 / sx]
         for k in range(m):
             xk = xs[:, k] * sx

@@ -1,9 +1,12 @@
 """The paper's controller for one 2 ms sample: estimate -> observer -> NMPC -> valve inverse -> voltages.
 
-The controller sees only :class:`twin.readings.SensorReading` values (encoder position, two measured pressures)
+The controller sees only :class:`twin.readings.SensorReading` values (encoder position, two measured
+pressures)
 and its own :class:`control.model.NominalModel`. The reference is sampled once, at construction, on the sample
-grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled NMPC kernel computes the end
-point x_d(t_k + T_P) and u_d with the current disturbance estimate. The controller's clock is the reading's time
+grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled NMPC kernel computes the
+end
+point x_d(t_k + T_P) and u_d with the current disturbance estimate. The controller's clock is the reading's
+time
 stamp: sample k uses the reference at t = k t_s, k = round(reading.t / t_s).
 """
 
@@ -18,7 +21,7 @@ import numpy as np
 
 from control.estimator import VelocityEstimator
 from control.flatness import REF_COLUMNS, flat_grid, reference_grid
-from control.model import NominalModel
+from control.model import NominalModel, model_acceleration
 from control.nmpc import (
     INFO_ACTIVE,
     INFO_COST0,
@@ -55,29 +58,40 @@ class ControllerConfig:
     horizon : M; T_P = M t_s (eq. 9).
     iterations : Newton iterations per sample (the paper: 1).
     observer : disturbance observer and its compensation on/off.
-    observer_gain : h_1, N m s (negative; parameters.md advises -300..-1000).
+    observer_gain : h_1, N m s (negative; parameters.md advises -300..-1000). Default -800 (error time
+    constant
+        J / 800 = 14 ms at the centre): on the twin it settled faster than -500 at 43 kg (steady 0.15 vs 0.32
+        mm
+        with the predicted rate) and halved the steady error at 18 kg.
     max_halvings : Armijo halvings of eta from 1.
     armijo_sigma : sufficient-decrease constant of the Armijo test.
     cond_max : bound on the Cholesky condition estimate of S beyond which the damped fallback is used.
     input_scale : u scaling inside the NMPC, Pa m^3/s (inputs of order one).
     error_scales : per-state scales of e_M (rad, rad/s, Pa, Pa); the weights are their inverses.
     project_inputs : project inputs onto what the nominal valve can deliver (input constraints).
-    velocity_filter : weight alpha of the new sample in the rate low-pass.
-    jacobian : ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical variant).
+    velocity_filter : weight alpha of the new sample in the rate low-pass. Default 0.5: with the
+    model-predicted
+        rate the filter does not need to be slower to reject the encoder quantisation.
+    velocity_prediction : weight (0..1) of the model's acceleration (drive torque from the measured pressures,
+        observer's tau_U) used to predict the rate inside the low-pass (:mod:`control.estimator`); 0: plain
+        low-pass.
+    jacobian : ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical
+    variant).
     """
 
     sample_time: float = 0.002
     horizon: int = 75
     iterations: int = 1
     observer: bool = True
-    observer_gain: float = -500.0
+    observer_gain: float = -800.0
     max_halvings: int = 6
     armijo_sigma: float = 1e-4
     cond_max: float = 1e12
     input_scale: float = 1000.0
     error_scales: tuple[float, float, float, float] = (1e-3, 1e-2, 1e4, 1e4)
     project_inputs: bool = True
-    velocity_filter: float = 0.3
+    velocity_filter: float = 0.5
+    velocity_prediction: float = 1.0
     jacobian: str = "exact"
 
     def __post_init__(self) -> None:
@@ -88,7 +102,9 @@ class ControllerConfig:
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ValueError(f"ControllerConfig.iterations = {self.iterations!r} must be an integer >= 1")
         if not self.observer_gain < 0.0:
-            raise ValueError(f"ControllerConfig.observer_gain = {self.observer_gain!r} N m s must be negative")
+            raise ValueError(
+                f"ControllerConfig.observer_gain = {self.observer_gain!r} N m s must be negative"
+            )
         if not (isinstance(self.max_halvings, int) and self.max_halvings >= 0):
             raise ValueError(f"ControllerConfig.max_halvings = {self.max_halvings!r} must be an integer >= 0")
         if not 0.0 < self.armijo_sigma < 0.5:
@@ -98,9 +114,17 @@ class ControllerConfig:
         if not self.input_scale > 0.0:
             raise ValueError(f"ControllerConfig.input_scale = {self.input_scale!r} must be > 0")
         if len(self.error_scales) != 4 or not all(s > 0.0 for s in self.error_scales):
-            raise ValueError(f"ControllerConfig.error_scales = {self.error_scales!r} must be 4 positive scales")
+            raise ValueError(
+                f"ControllerConfig.error_scales = {self.error_scales!r} must be 4 positive scales"
+            )
         if not 0.0 < self.velocity_filter <= 1.0:
-            raise ValueError(f"ControllerConfig.velocity_filter = {self.velocity_filter!r} must lie in (0, 1]")
+            raise ValueError(
+                f"ControllerConfig.velocity_filter = {self.velocity_filter!r} must lie in (0, 1]"
+            )
+        if not 0.0 <= self.velocity_prediction <= 1.0:
+            raise ValueError(
+                f"ControllerConfig.velocity_prediction = {self.velocity_prediction!r} must lie in [0, 1]"
+            )
         if self.jacobian not in ("exact", "fd"):
             raise ValueError(f"ControllerConfig.jacobian = {self.jacobian!r} is not one of 'exact', 'fd'")
 
@@ -178,7 +202,7 @@ class Controller:
         duration = float(reference.duration)
         if not (math.isfinite(duration) and duration >= 0.0):
             raise ValueError(f"reference duration = {duration!r} s must be finite and >= 0")
-        n = int(math.ceil(duration / ts)) + m + 2
+        n = math.ceil(duration / ts) + m + 2
         t = np.minimum(np.arange(n) * ts, duration)
         self._grid = reference_grid(reference.sample(t))
         self._xd0 = np.empty((n, 4))
@@ -192,22 +216,40 @@ class Controller:
         self._info = np.zeros(INFO_SIZE)
         self._x0 = np.zeros(4)
         self._u_applied = np.zeros(2)
-        self.estimator = VelocityEstimator(self.model.params.mechanics.lever_length, ts, config.velocity_filter)
+        self.estimator = VelocityEstimator(
+            self.model.params.mechanics.lever_length, ts, config.velocity_filter
+        )
         self.observer = DisturbanceObserver(th, ts, config.observer_gain, config.observer)
         self._stats = _Stats()
         self.last: StepInfo | None = None
         self._is_reset = False
+        self._acc = 0.0
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Run every compiled kernel once on scratch copies (compilation or cache load before the first sample)."""
+        """Run every compiled kernel once on scratch copies (compile or load the cache before sample 0)."""
         th, cfg = self.model.theta, self.config
         x0 = self._xd0[0].copy()
         u = np.repeat(self._ud0[:1], cfg.horizon, axis=0)
         nmpc_track_step(
-            th, cfg.sample_time, x0, 0.0, u, self._grid, 0, self._weights, self._u_scale, cfg.iterations,
-            cfg.max_halvings, cfg.armijo_sigma, cfg.cond_max, cfg.project_inputs, self._jac_mode,
-            np.zeros_like(self._work), np.zeros(INFO_SIZE), np.zeros(2),
+            th,
+            cfg.sample_time,
+            x0,
+            0.0,
+            u,
+            self._grid,
+            0,
+            self._weights,
+            self._u_scale,
+            cfg.iterations,
+            cfg.max_halvings,
+            cfg.armijo_sigma,
+            cfg.cond_max,
+            cfg.project_inputs,
+            self._jac_mode,
+            np.zeros_like(self._work),
+            np.zeros(INFO_SIZE),
+            np.zeros(2),
         )
         valve_voltage(th, 0.0, float(x0[2]))
         DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
@@ -228,7 +270,7 @@ class Controller:
 
     @property
     def stats(self) -> dict[str, Any]:
-        """Counters since the last reset: steps, cholesky_fallbacks, line_search_failures, mean_halvings, ..."""
+        """Counters since reset: steps, cholesky_fallbacks, line_search_failures, mean_halvings, ..."""
         s = self._stats
         return {
             "steps": s.steps,
@@ -239,7 +281,7 @@ class Controller:
         }
 
     def _index(self, t: float) -> int:
-        k = int(round(t / self.config.sample_time))
+        k = round(t / self.config.sample_time)
         return min(max(k, 0), self._grid.shape[0] - 1)
 
     def reset(self, reading: SensorReading) -> None:
@@ -254,6 +296,7 @@ class Controller:
         flat_grid(self.model.theta, self._grid[rows], self.observer.tau_hat, xd, self._u)
         self._stats = _Stats()
         self.last = None
+        self._acc = 0.0
         self._is_reset = True
 
     def step(self, reading: SensorReading) -> tuple[float, float]:
@@ -263,21 +306,39 @@ class Controller:
             raise RuntimeError("Controller.step called before Controller.reset(reading)")
         cfg = self.config
         th = self.model.theta
-        phi, w = self.estimator.update(reading.z)
+        phi, w = self.estimator.update(reading.z, self._acc)
         tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
         x0 = self._x0
         x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
         k = self._index(reading.t)
         t_nmpc = time.perf_counter()
         nmpc_track_step(
-            th, cfg.sample_time, x0, tau_hat, self._u, self._grid, k, self._weights, self._u_scale,
-            cfg.iterations, cfg.max_halvings, cfg.armijo_sigma, cfg.cond_max, cfg.project_inputs,
-            self._jac_mode, self._work, self._info, self._u_applied,
+            th,
+            cfg.sample_time,
+            x0,
+            tau_hat,
+            self._u,
+            self._grid,
+            k,
+            self._weights,
+            self._u_scale,
+            cfg.iterations,
+            cfg.max_halvings,
+            cfg.armijo_sigma,
+            cfg.cond_max,
+            cfg.project_inputs,
+            self._jac_mode,
+            self._work,
+            self._info,
+            self._u_applied,
         )
         nmpc_time = time.perf_counter() - t_nmpc
         ul, ur = float(self._u_applied[0]), float(self._u_applied[1])
         vl = valve_voltage(th, ul, reading.p_left)
         vr = valve_voltage(th, ur, reading.p_right)
+        if cfg.velocity_prediction:
+            acc = model_acceleration(th, phi, w, reading.p_left, reading.p_right, tau_hat)
+            self._acc = cfg.velocity_prediction * acc
         info = self._info
         fb = int(info[INFO_FALLBACK])
         s = self._stats
@@ -287,10 +348,23 @@ class Controller:
         s.halvings += int(info[INFO_HALVINGS])
         s.active_inputs += int(info[INFO_ACTIVE])
         self.last = StepInfo(
-            t=reading.t, k=k, phi=phi, phi_dot=w, tau_u_hat=tau_hat, u_left=ul, u_right=ur, v_left=vl,
-            v_right=vr, cost_before=float(info[INFO_COST0]), cost_after=float(info[INFO_COST1]),
-            eta=float(info[INFO_ETA]), halvings=int(info[INFO_HALVINGS]), fallbacks=fb,
-            active=int(info[INFO_ACTIVE]), nmpc_time_s=nmpc_time, step_time_s=time.perf_counter() - t_start,
+            t=reading.t,
+            k=k,
+            phi=phi,
+            phi_dot=w,
+            tau_u_hat=tau_hat,
+            u_left=ul,
+            u_right=ur,
+            v_left=vl,
+            v_right=vr,
+            cost_before=float(info[INFO_COST0]),
+            cost_after=float(info[INFO_COST1]),
+            eta=float(info[INFO_ETA]),
+            halvings=int(info[INFO_HALVINGS]),
+            fallbacks=fb,
+            active=int(info[INFO_ACTIVE]),
+            nmpc_time_s=nmpc_time,
+            step_time_s=time.perf_counter() - t_start,
         )
         return vl, vr
 

@@ -1,15 +1,19 @@
 """Flatness-based inverse of the control model, eq. (24)-(29).
 
-The flat outputs are y1 = phi and y2 = p_M = (p_l + p_r) / 2. From y1 and its derivatives up to the third and from
+The flat outputs are y1 = phi and y2 = p_M = (p_l + p_r) / 2. From y1 and its derivatives up to the third and
+from
 y2 and its rate, the torque balance of eq. (1) with the observer's disturbance estimate,
 
     J(phi) phi_dd + k(phi, phi_dot) + tau_U = tau(phi, p_l, p_r) = c_l(phi) p_l + c_r(phi) p_r + tau_0(phi),
 
-(the force map eq. 7 is affine in pressure, so tau is affine in p_l, p_r) together with p_l + p_r = 2 p_M gives
-the desired pressures p_ld, p_rd; its time derivative (tau_U held constant) with p_l_dot + p_r_dot = 2 p_M_dot gives
+(the force map eq. 7 is affine in pressure, so tau is affine in p_l, p_r) together with p_l + p_r = 2 p_M
+gives
+the desired pressures p_ld, p_rd; its time derivative (tau_U held constant) with p_l_dot + p_r_dot = 2
+p_M_dot gives
 the desired pressure rates; eq. (6), affine in u, then gives the desired inputs u_d = [u_ld, u_rd].
 
-:func:`flat_point` is the compiled kernel for one instant (the NMPC calls it once per sample for the end of the
+:func:`flat_point` is the compiled kernel for one instant (the NMPC calls it once per sample for the end of
+the
 horizon); :func:`flat_inverse` is the vectorised Python-facing version over a sampled reference.
 """
 
@@ -55,7 +59,7 @@ def flat_point(
 
 @numba.njit(cache=True)
 def flat_grid(th: np.ndarray, grid: np.ndarray, tau_u: float, xd: np.ndarray, ud: np.ndarray) -> None:
-    """:func:`flat_point` over every row of ``grid`` (columns :data:`REF_COLUMNS`) into ``xd`` (N, 4), ``ud`` (N, 2)."""
+    """:func:`flat_point` per row of ``grid`` (:data:`REF_COLUMNS`) into ``xd`` (N, 4), ``ud`` (N, 2)."""
     for i in range(grid.shape[0]):
         r = flat_point(th, grid[i, 0], grid[i, 1], grid[i, 2], grid[i, 3], grid[i, 4], grid[i, 5], tau_u)
         xd[i, 0], xd[i, 1], xd[i, 2], xd[i, 3] = r[0], r[1], r[2], r[3]
@@ -63,7 +67,7 @@ def flat_grid(th: np.ndarray, grid: np.ndarray, tau_u: float, xd: np.ndarray, ud
 
 
 def reference_grid(samples: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Stack sampled reference fields (``Reference.sample`` output) into an (N, 6) grid in :data:`REF_COLUMNS` order."""
+    """Stack sampled reference fields (``Reference.sample``) into an (N, 6) grid (:data:`REF_COLUMNS`)."""
     missing = [c for c in REF_COLUMNS if c not in samples]
     if missing:
         raise ValueError(f"reference samples lack the fields {missing}")

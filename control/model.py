@@ -1,7 +1,9 @@
 """The controller's own control model: eq. (1)-(7) with x = [phi, phi_dot, p_l, p_r], u = [u_l, u_r].
 
-The model is built ONCE from the nominal parameter set (:class:`twin.params.PlantParameters` defaults: force fit A,
-18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the controller knows
+The model is built ONCE from the nominal parameter set (:class:`twin.params.PlantParameters` defaults: force
+fit A,
+18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the controller
+knows
 the valve only approximately. It never reads a twin.
 
 States and inputs (SI):
@@ -10,9 +12,11 @@ States and inputs (SI):
 - ``p_l``, ``p_r`` ABSOLUTE muscle pressures, Pa;
 - ``u_l``, ``u_r`` = R_L T_0 mdot, Pa m^3/s (eq. 6).
 
-The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`; the
+The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`;
+the
 compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
-:mod:`twin.kinematics`, :mod:`twin.muscle` and :mod:`twin.valve` (one source for plant and controller); this module
+:mod:`twin.kinematics`, :mod:`twin.muscle` and :mod:`twin.valve` (one source for plant and controller); this
+module
 only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians
 A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
 """
@@ -202,22 +206,26 @@ class NominalModel:
         euler_step(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out)
         return out
 
-    def jacobians(self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    def jacobians(
+        self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Exact Jacobians (A, B) of the explicit-Euler map at (x, u), eq. (21)-(22)."""
         a = np.empty((N_STATE, N_STATE))
         b = np.empty((N_STATE, N_INPUT))
         out = np.empty(N_STATE)
-        euler_step_jac(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out, a, b)
+        euler_step_jac(
+            self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out, a, b
+        )
         return a, b
 
     def input_bounds(self, p: float) -> tuple[float, float]:
-        """(u_min, u_max) the nominal valve can deliver at muscle pressure p (vent fully / fill fully), Pa m^3/s."""
+        """(u_min, u_max) the nominal valve delivers at pressure p (vent / fill fully open), Pa m^3/s."""
         return input_bounds(self.theta, float(p))
 
 
-# ---------------------------------------------------------------------------------------------------------------
+# ----------------------------------------------------------------------------------------------------
 # Compiled kernels
-# ---------------------------------------------------------------------------------------------------------------
+# ----------------------------------------------------------------------------------------------------
 
 
 @numba.njit(cache=True)
@@ -247,7 +255,7 @@ def muscle_geometry(th: np.ndarray, phi: float, side: float) -> tuple[float, flo
 
 @numba.njit(cache=True)
 def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[float, float, float, float]:
-    """Drive torque tau (eq. 2, by virtual work: tau = sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
+    """Drive torque tau (eq. 2 by virtual work: sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
     fa = th[FA : FA + 4]
     fb = th[FB : FB + 5]
     dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
@@ -273,7 +281,6 @@ def pressure_terms(
     v, vp, vl, vll, vlp = volume(va, th[VB0], th[VB1], dl, p)
     pdot = pressure_rate(va, th[VB0], th[VB1], n, dl, dl1 * w, p, u)
     d = v + n * p * vp
-    num = u - vl * p * dl1 * w
     dd_dp = vp + n * vp
     dd_ddl = vl + n * p * vlp
     dn_dp = -(vlp * p + vl) * dl1 * w
@@ -307,7 +314,9 @@ def rhs(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float) -> np.ndarra
 
 
 @numba.njit(cache=True)
-def euler_step(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, out: np.ndarray) -> None:
+def euler_step(
+    th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, out: np.ndarray
+) -> None:
     """out = x + t_s f(x, u) (explicit Euler, eq. 8); ``out`` may alias ``x``."""
     f0, f1, f2, f3 = rhs_terms(th, x[0], x[1], x[2], x[3], u[0], u[1], tau_u)
     out[0] = x[0] + ts * f0
@@ -327,7 +336,7 @@ def euler_step_jac(
     a: np.ndarray,
     b: np.ndarray,
 ) -> None:
-    """Euler step into ``out`` and its exact Jacobians A = I + t_s df/dx into ``a`` (4x4), B = t_s df/du into ``b``."""
+    """Euler step into ``out``; exact Jacobians A = I + t_s df/dx into ``a``, B = t_s df/du into ``b``."""
     phi, w, pl, pr = x[0], x[1], x[2], x[3]
     jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
     tau, dtau, dtau_l, dtau_r = drive_torque(th, phi, pl, pr)
@@ -364,15 +373,21 @@ def euler_step_jac(
 @numba.njit(cache=True)
 def valve_flow(th: np.ndarray, c_fill: float, c_vent: float, p: float) -> float:
     """u = R_L T_0 mdot into a muscle at pressure p through the nominal valve with the given conductances."""
-    mdot = muscle_mass_flow(
-        c_fill, c_vent, th[BCRIT], th[RHO0], th[TREF], p, th[PSUP], th[PEXH], th[TEMP]
-    )
+    mdot = muscle_mass_flow(c_fill, c_vent, th[BCRIT], th[RHO0], th[TREF], p, th[PSUP], th[PEXH], th[TEMP])
     return th[RT0] * mdot
 
 
 @numba.njit(cache=True)
 def input_bounds(th: np.ndarray, p: float) -> tuple[float, float]:
-    """(u_min, u_max) of the nominal valve at pressure p: fully venting / fully filling (other port leaking)."""
+    """(u_min, u_max) of the nominal valve at pressure p: fully venting / filling (other port leaking)."""
     cmax = th[CMAX]
     leak = cmax * th[LEAK]
     return valve_flow(th, leak, cmax, p), valve_flow(th, cmax, leak, p)
+
+
+@numba.njit(cache=True)
+def model_acceleration(th: np.ndarray, phi: float, w: float, pl: float, pr: float, tau_u: float) -> float:
+    """phi_dd of eq. (1) at the given state: (tau(phi, p) - tau_U - k(phi, phi_dot)) / J(phi), rad/s^2."""
+    jj, _, k, _, _ = mechanics_terms(th, phi, w)
+    tau, _, _, _ = drive_torque(th, phi, pl, pr)
+    return (tau - tau_u - k) / jj

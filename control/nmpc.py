@@ -1,13 +1,18 @@
-"""The NMPC of section III: minimise the predicted error at the end of the horizon by one Newton step per sample.
+"""The NMPC of section III: minimise the predicted error at the end of the horizon by one Newton step per
+sample.
 
 Per sample k (eq. 10-19, 23):
 
-1. roll the Euler control model out over the horizon from the measured state x_k with the input sequence u_{k,M}
-   (the observer's disturbance torque tau_U held constant over the horizon), projecting every input onto what the
+1. roll the Euler control model out over the horizon from the measured state x_k with the input sequence
+u_{k,M}
+   (the observer's disturbance torque tau_U held constant over the horizon), projecting every input onto what
+   the
    nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
-3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of the
-   Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences of the
+3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
+the
+   Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences of
+   the
    Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
@@ -18,15 +23,19 @@ Per sample k (eq. 10-19, 23):
 6. apply the first element (eq. 19), shift by one sample and append u_d at the end (eq. 18).
 
 Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled inputs
-u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution and keeps S
+u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution and
+keeps S
 well conditioned. The end-point error is weighted per state by ``weights`` = 1 / (1 mrad, 10 mrad/s, 0.1 bar,
-0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so it only shapes the Armijo
+0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so it only shapes the
+Armijo
 test and the conditioning of S.
 
 Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every rollout (initial and each
 line-search candidate) u_i is clipped to [u_min(p_i), u_max(p_i)], the mass flow of the fully venting / fully
-filling nominal valve at the predicted pressure. Inputs held at a bound that the Newton step would push further out
-are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so the remaining
+filling nominal valve at the predicted pressure. Inputs held at a bound that the Newton step would push
+further out
+are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so the
+remaining
 inputs take over the correction.
 """
 
@@ -65,7 +74,7 @@ def rollout(
     hi: np.ndarray,
     project: bool,
 ) -> None:
-    """Predict x (M+1, 4) from x0 with inputs u (M, 2); the (projected) inputs go to u_out, bounds to lo/hi."""
+    """Predict x (M+1, 4) from x0 with inputs u (M, 2); projected inputs into u_out, bounds into lo/hi."""
     m = u.shape[0]
     x[0, 0], x[0, 1], x[0, 2], x[0, 3] = x0[0], x0[1], x0[2], x0[3]
     for i in range(m):
@@ -188,7 +197,7 @@ def _cholesky4(s: np.ndarray, el: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: float) -> tuple[bool, float]:
-    """du = -J^T (J J^T)^-1 e (flattened, scaled inputs); returns (fallback used, Cholesky condition estimate)."""
+    """du = -J^T (J J^T)^-1 e (flat, scaled inputs); returns (fallback used, Cholesky condition estimate)."""
     n2 = jac.shape[1]
     s = np.zeros((4, 4))
     el = np.zeros((4, 4))
@@ -317,7 +326,8 @@ def nmpc_iterate(
     work: np.ndarray,
     info: np.ndarray,
 ) -> None:
-    """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; ``info`` receives the statistics.
+    """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; ``info`` receives the
+    statistics.
 
     ``work`` is a float64 scratch array of at least 8 (M + 1) * 4 + 16 M + ... elements (see
     :func:`work_size`).
@@ -363,7 +373,25 @@ def nmpc_iterate(
             info[INFO_ACTIVE] = n_act
         info[INFO_COND] = cond
         eta, cost_new, halv = line_search(
-            th, ts, x0, tau_u, u, du, u_scale, xd, weights, cost, max_halvings, sigma, project, cand, v, xc, lo, hi, e
+            th,
+            ts,
+            x0,
+            tau_u,
+            u,
+            du,
+            u_scale,
+            xd,
+            weights,
+            cost,
+            max_halvings,
+            sigma,
+            project,
+            cand,
+            v,
+            xc,
+            lo,
+            hi,
+            e,
         )
         info[INFO_ETA] = eta
         info[INFO_HALVINGS] = halv
@@ -404,8 +432,10 @@ def nmpc_track_step(
     info: np.ndarray,
     u_applied: np.ndarray,
 ) -> None:
-    """One NMPC sample at grid index k: end point x_d(t_k + T_P) and u_d by :func:`control.flatness.flat_point`
-    (with tau_U), Newton iteration(s), apply the first element (eq. 19) into ``u_applied``, shift and append u_d
+    """One NMPC sample at grid index k: end point x_d(t_k + T_P) and u_d by
+    :func:`control.flatness.flat_point`
+    (with tau_U), Newton iteration(s), apply the first element (eq. 19) into ``u_applied``, shift and append
+    u_d
     (eq. 18) in ``u``."""
     m = u.shape[0]
     n = grid.shape[0]
@@ -413,8 +443,24 @@ def nmpc_track_step(
     r = flat_point(th, grid[j, 0], grid[j, 1], grid[j, 2], grid[j, 3], grid[j, 4], grid[j, 5], tau_u)
     xd = np.empty(4)
     xd[0], xd[1], xd[2], xd[3] = r[0], r[1], r[2], r[3]
-    nmpc_iterate(th, ts, x0, tau_u, u, xd, weights, u_scale, iterations, max_halvings, sigma, cond_max, project,
-                 jac_mode, work, info)
+    nmpc_iterate(
+        th,
+        ts,
+        x0,
+        tau_u,
+        u,
+        xd,
+        weights,
+        u_scale,
+        iterations,
+        max_halvings,
+        sigma,
+        cond_max,
+        project,
+        jac_mode,
+        work,
+        info,
+    )
     u_applied[0], u_applied[1] = u[0, 0], u[0, 1]
     for i in range(m - 1):
         u[i, 0], u[i, 1] = u[i + 1, 0], u[i + 1, 1]

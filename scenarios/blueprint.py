@@ -41,6 +41,8 @@ PRESSURES = f"{PLOTS}/pressure_bar"
 VALVES = f"{PLOTS}/valve_v"
 TAU_U = f"{PLOTS}/tau_u_hat_nm"
 NMPC_TIME = f"{PLOTS}/nmpc_time_ms"
+#: Scenario events (payload steps, supply drops, faults) as text entries on the timeline.
+EVENTS = "events"
 
 #: Every temporal scalar entity, each one series.
 SERIES_ENTITIES = (
@@ -92,6 +94,8 @@ def make_blueprint() -> rrb.Blueprint:
         _series_view(VALVES, "Valve voltages [V]"),
         _series_view(TAU_U, "Disturbance estimate tau_U [N m]"),
         _series_view(NMPC_TIME, "NMPC compute time per step [ms]"),
+        rrb.TextLogView(origin=EVENTS, name="Scenario events"),
+        row_shares=[3, 3, 3, 1],
         name="Controller",
     )
     return rrb.Blueprint(

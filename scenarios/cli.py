@@ -17,6 +17,7 @@ SUBCOMMAND_MODULES = (
     "scenarios.cmd_list",
     "scenarios.cmd_run",
     "scenarios.cmd_sweep",
+    "scenarios.cmd_replay",
 )
 
 EXIT_OK = 0

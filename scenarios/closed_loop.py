@@ -9,7 +9,8 @@ Per sample k at sim time t_k:
 5. ``twin.step(v)`` advances one control period with v held.
 
 The controller is reset on the first reading. A :class:`twin.plant.TwinError` ends the run with
-``LoopResult(diverged=True, error=...)`` and the rows recorded so far; the loop has a fixed number of samples, so
+``LoopResult(diverged=True, error=...)`` and the rows recorded so far; the loop has a fixed number of
+samples, so
 it cannot hang.
 """
 
@@ -102,7 +103,7 @@ def simulate(
         raise ValueError(f"duration_s = {duration_s!r} s must be finite and > 0")
     hooks = hooks if hooks is not None else LoopHooks()
     period = twin.params.simulation.control_period
-    n = int(round(duration_s / period))
+    n = round(duration_s / period)
     cols = {c: np.full(n, np.nan) for c in COLUMNS}
     ref = controller.reference
     every = max(1, n // 100)

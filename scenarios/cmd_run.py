@@ -76,11 +76,11 @@ def _rerun_modes(args: argparse.Namespace) -> list[str]:
 
 
 def _mm(x: Any) -> str:
-    return "n/a" if x is None or x != x else f"{1e3 * x:8.3f} mm"
+    return f"{'n/a':>8}" if x is None or x != x else f"{1e3 * x:8.3f} mm"
 
 
 def _bar(x: Any) -> str:
-    return "n/a" if x is None or x != x else f"{x:8.3f} bar"
+    return f"{'n/a':>8}" if x is None or x != x else f"{x:8.3f} bar"
 
 
 def _ms(x: Any) -> str:
@@ -116,7 +116,7 @@ def _serve_until_interrupted(url: str | None, out: TextIO) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; returns the exit code."""
-    from scenarios import rerun_log
+    from scenarios import rerun_log, rerun_sink
     from scenarios.runner import prepare, run_prepared
 
     out_stream = sys.stderr if args.stdout else sys.stdout
@@ -138,17 +138,25 @@ def run(args: argparse.Namespace) -> int:
     except OutputError as exc:
         raise BadInput(str(exc)) from None
     try:
-        recording = rerun_log.open_recording(args, name=scenario.name)
+        recording = rerun_sink.open_recording(args, name=scenario.name)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 
     def run_and_write() -> tuple[Any, Path]:
         assert scenario.duration_s is not None
         with ProgressBar(scenario.duration_s, label=scenario.name) as bar:
-            result = run_prepared(prepared, progress=lambda frac: bar(frac * scenario.duration_s))
+            try:
+                result = run_prepared(prepared, progress=lambda frac: bar(frac * scenario.duration_s))
+            except ScenarioError as exc:
+                raise BadInput(f"{scenario.name}: {exc}") from None
         if recording is not None:
-            rerun_log.log_run(recording.rec, result.series, prepared.plant,
-                              scenario_properties=scenario.to_dict())  # fmt: skip
+            rerun_log.log_run(
+                recording.rec,
+                result.series,
+                prepared.plant,
+                scenario_properties=scenario.to_dict(),
+                events=result.events,
+            )
         written = write_run(
             out,
             series=result.series,

@@ -19,7 +19,7 @@ import contextlib
 import importlib
 import multiprocessing
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 
 ENGINES = ("local", "dask")
@@ -51,16 +51,22 @@ def _start_method() -> str:
 
 @contextlib.contextmanager
 def local_executor(
-    workers: int | None = None, initializer: Callable[[], None] | None = install_callbacks
+    workers: int | None = None,
+    initializer: Callable[[], None] | None = install_callbacks,
+    preload: Sequence[str] = (),
 ) -> Iterator[Executor]:
     """A process pool of ``workers`` processes (default: one per core), shut down on exit.
 
-    On exit the pending work is cancelled (an interrupted sweep does not keep running in the background).
+    ``preload`` names modules the forkserver imports once, before it forks the workers (so that every new
+    pool's workers start with them loaded; the forkserver lives as long as this process). On exit the pending
+    work is cancelled (an interrupted sweep does not keep running in the background).
     """
     n = default_workers() if workers is None else workers
     if n < 1:
         raise EngineError(f"workers = {n}: needs at least one worker")
     context = multiprocessing.get_context(_start_method())
+    if preload and context.get_start_method() == "forkserver":
+        context.set_forkserver_preload(list(preload))
     pool = ProcessPoolExecutor(max_workers=n, mp_context=context, initializer=initializer)
     try:
         yield pool
@@ -89,6 +95,7 @@ def open_executor(
     workers: int | None = None,
     scheduler: str | None = None,
     initializer: Callable[[], None] | None = install_callbacks,
+    preload: Sequence[str] = (),
 ) -> contextlib.AbstractContextManager[Executor]:
     """A context manager yielding the executor of ``engine`` (``"local"`` or ``"dask"``).
 
@@ -104,6 +111,8 @@ def open_executor(
     initializer : callable, optional
         Run once in every worker process before any task; default :func:`install_callbacks`. Must be a
         module-level function (it is pickled).
+    preload : sequence of str
+        Modules the local engine's forkserver imports before forking workers (e.g. the task's module).
     """
     if engine not in ENGINES:
         raise EngineError(f"engine = {engine!r} is not one of {list(ENGINES)}")
@@ -112,5 +121,5 @@ def open_executor(
     if engine == "local":
         if scheduler is not None:
             raise EngineError("a scheduler address only goes with engine 'dask'")
-        return local_executor(workers=workers, initializer=initializer)
+        return local_executor(workers=workers, initializer=initializer, preload=preload)
     return dask_executor(workers=workers, scheduler=scheduler, initializer=initializer)

@@ -44,8 +44,13 @@ def is_plant_event(ev: Event) -> bool:
 
 def describe_event(ev: Event) -> str:
     """A short human-readable description, e.g. ``valve_stuck_v = 10 V (left) for 0.2 s``."""
-    unit = {"carriage_mass_kg": " kg", "supply_pressure_bar": " bar", "pressure_sensor_offset_bar": " bar",
-            "encoder_glitch_m": " m", "valve_stuck_v": " V"}.get(ev.action, "")
+    unit = {
+        "carriage_mass_kg": " kg",
+        "supply_pressure_bar": " bar",
+        "pressure_sensor_offset_bar": " bar",
+        "encoder_glitch_m": " m",
+        "valve_stuck_v": " V",
+    }.get(ev.action, "")
     text = ev.action if ev.action == "pressure_sensor_freeze" else f"{ev.action} = {ev.value:g}{unit}"
     if ev.side is not None:
         text += f" ({ev.side})"

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +57,9 @@ def _target(path: str | os.PathLike[str]) -> tuple[Path, str]:
     return target, fmt
 
 
-def build_figure(series: Mapping[str, Any], title: str | None = None) -> Figure:
+def build_figure(
+    series: Mapping[str, Any], title: str | None = None, events: Sequence[tuple[float, str]] = ()
+) -> Figure:
     """The run figure as a matplotlib :class:`~matplotlib.figure.Figure` (not written).
 
     Parameters
@@ -66,6 +68,8 @@ def build_figure(series: Mapping[str, Any], title: str | None = None) -> Figure:
         Columns of the closed-loop series contract (SI); at least :data:`FIGURE_COLUMNS`.
     title
         Figure title (e.g. the scenario name and carriage mass).
+    events
+        Scenario events ``(t_s, text)`` (e.g. a payload step), marked by a dotted line on every panel.
     """
     c = _columns(series)
     t = c["t_s"]
@@ -103,6 +107,21 @@ def build_figure(series: Mapping[str, Any], title: str | None = None) -> Figure:
             )
     for ax in axes:
         ax.grid(True, lw=0.4, alpha=0.6)
+        for t_event, _ in events:
+            ax.axvline(float(t_event), color="tab:purple", lw=0.9, ls=":")
+    for t_event, text in events:
+        ax_z.annotate(
+            str(text),
+            xy=(float(t_event), 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(2, -2),
+            textcoords="offset points",
+            ha="left",
+            va="top",
+            fontsize="x-small",
+            color="tab:purple",
+            bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8),
+        )
     ax_z.set_title("Desired and actual trajectories", fontsize="medium", loc="left")
     ax_ez.set_title("Tracking errors, actual - desired", fontsize="medium", loc="left")
     handles, labels = ax_z.get_legend_handles_labels()
@@ -112,7 +131,12 @@ def build_figure(series: Mapping[str, Any], title: str | None = None) -> Figure:
     return fig
 
 
-def plot_run(series: Mapping[str, Any], path: str | os.PathLike[str], title: str | None = None) -> Path:
+def plot_run(
+    series: Mapping[str, Any],
+    path: str | os.PathLike[str],
+    title: str | None = None,
+    events: Sequence[tuple[float, str]] = (),
+) -> Path:
     """Draw the run figure and write it atomically (temporary file in the same directory, then rename).
 
     Parameters
@@ -123,6 +147,8 @@ def plot_run(series: Mapping[str, Any], path: str | os.PathLike[str], title: str
         Output file; the suffix picks the format (``.png``, ``.pdf`` or ``.svg``).
     title
         Figure title.
+    events
+        Scenario events ``(t_s, text)`` to mark (``RunResult.events``).
 
     Returns
     -------
@@ -137,7 +163,7 @@ def plot_run(series: Mapping[str, Any], path: str | os.PathLike[str], title: str
         The directory of ``path`` does not exist.
     """
     target, fmt = _target(path)
-    fig = build_figure(series, title)
+    fig = build_figure(series, title, events)
     fd, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as fh:

@@ -2,10 +2,11 @@
 
 Usage from a runner (flags of :func:`rerun.script_add_args`, sinks in :mod:`scenarios.rerun_sink`)::
 
-    recording = open_recording(args, recording_id=run_id, name=scenario_name)   # None: no sink requested
+    recording = open_recording(args, name=scenario.name)     # None: no sink requested
     if recording is not None:
         with recording:                      # a file sink is committed on success, removed on an exception
-            log_run(recording.rec, result.series, params, scenario_properties=resolved_scenario)
+            log_run(recording.rec, result.series, result.plant, scenario_properties=scenario.to_dict(),
+                    events=result.events)
 
 or, to watch a run while it is computed, feed a :class:`LiveLogger` with the rows as they arrive. Without a
 sink nothing must be logged at all: a recording with no sink keeps everything in memory.
@@ -19,7 +20,7 @@ its rocker mount (eq. 3 of the paper: its length is :func:`twin.kinematics.muscl
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +40,8 @@ __all__ = [
     "AxisGeometry",
     "LiveLogger",
     "RunRecording",
+    "flatten_properties",
+    "log_events",
     "log_properties",
     "log_run",
     "log_series",
@@ -240,6 +243,19 @@ def log_series(
     return n
 
 
+def log_events(rec: rr.RecordingStream, events: Sequence[tuple[float, str]]) -> int:
+    """Log scenario events ``(t_s, text)`` (e.g. ``RunResult.events``) as text entries on ``sim_time``."""
+    if not events:
+        return 0
+    times = np.array([float(t) for t, _ in events])
+    texts = [str(text) for _, text in events]
+    index = [rr.TimeColumn(bp.TIMELINE, duration=times)]
+    rec.send_columns(
+        bp.EVENTS, indexes=index, columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(texts))
+    )
+    return len(texts)
+
+
 def flatten_properties(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Flatten nested mappings and lists of mappings into dotted keys (``events.0.time_s``); drop ``None``."""
     out: dict[str, Any] = {}
@@ -284,6 +300,7 @@ def log_run(
     params: PlantParameters,
     scenario_properties: Mapping[str, Any] | None = None,
     model: mujoco.MjModel | None = None,
+    events: Sequence[tuple[float, str]] = (),
 ) -> int:
     """Log a whole run: properties, static geometry and styles, then every sample with ``send_columns``.
 
@@ -300,6 +317,8 @@ def log_run(
         ``name`` becomes the recording name.
     model
         The twin's model (``twin.model``) to draw; default: built from ``params``.
+    events
+        The run's scenario events ``(t_s, text)`` (``RunResult.events``), shown in the events log.
 
     Returns
     -------
@@ -308,6 +327,7 @@ def log_run(
     """
     log_properties(rec, params, scenario_properties)
     log_static_geometry(rec, params, model)
+    log_events(rec, events)
     return log_series(rec, series, params)
 
 

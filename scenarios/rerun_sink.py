@@ -39,13 +39,40 @@ class RunRecording:
     """A run's recording stream and its sink; a ``--save`` file is written atomically (temp + rename).
 
     Use as a context manager: on a normal exit the stream is closed and a saved file moved into place; on an
-    exception (also Ctrl-C) the partial file is removed.
+    exception (also Ctrl-C) the partial file, and any directory made for it, is removed.
+
+    Attributes
+    ----------
+    rec : rerun.RecordingStream
+        The stream to log to.
+    save_path : pathlib.Path or None
+        The ``.rrd`` file once committed (``--save``), else ``None``.
+    url : str or None
+        The gRPC address served (``--serve``), else ``None``.
     """
 
-    def __init__(self, rec: rr.RecordingStream, save_path: Path | None = None, temp_path: Path | None = None):
-        self.rec, self.save_path, self._temp = rec, save_path, temp_path
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self.save_path: Path | None = None
         self.url: str | None = None
+        self._temp: Path | None = None
+        self._made_dirs: list[Path] = []
         self._closed = False
+
+    def _save(self, path: Path, blueprint: rrb.Blueprint) -> None:
+        parent = path.parent
+        while not parent.exists():
+            self._made_dirs.append(parent)  # innermost first
+            parent = parent.parent
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(
+                f"--save {path}: cannot create directory {path.parent} ({exc.strerror})"
+            ) from None
+        self._temp = path.with_name(f".{path.name}.{os.getpid()}.partial")
+        self.save_path = path
+        self.rec.save(self._temp, default_blueprint=blueprint)
 
     def close(self, commit: bool = True) -> None:
         """Close the stream; move a saved file into place (``commit``) or delete it."""
@@ -53,12 +80,17 @@ class RunRecording:
             return
         self._closed = True
         self.rec.disconnect()
-        if self._temp is not None and self.save_path is not None:
-            if commit:
-                os.replace(self._temp, self.save_path)
-            else:
-                with contextlib.suppress(FileNotFoundError):
-                    self._temp.unlink()
+        if self._temp is None or self.save_path is None:
+            return
+        if commit:
+            os.replace(self._temp, self.save_path)
+            return
+        with contextlib.suppress(FileNotFoundError):
+            self._temp.unlink()
+        for directory in self._made_dirs:
+            with contextlib.suppress(OSError):
+                directory.rmdir()
+        self.save_path = None
 
     def __enter__(self) -> RunRecording:
         return self
@@ -84,7 +116,8 @@ def open_recording(
         Parsed arguments with the attributes of :func:`rerun.script_add_args` (``save``, ``serve``,
         ``connect``, ``url``, ``stdout``) and optionally ``spawn``. ``connect`` may be a flag (then ``url`` or
         the default viewer address is used) or the URL itself. One sink is used, in the order stdout, serve,
-        connect, save, spawn.
+        connect, save, spawn. Missing directories of a ``--save`` path are made (and removed again if the run
+        fails). With an ``out`` attribute (the run's ``--out``), the ``--save`` file must lie outside it.
     recording_id
         The run's id (default: a fresh UUID), so that every run is a recording of its own.
     name
@@ -95,19 +128,23 @@ def open_recording(
     Raises
     ------
     ValueError
-        If ``--save`` names a file in a directory that does not exist or a path without the ``.rrd`` suffix.
+        If ``--save`` does not end in ``.rrd``, names a directory, lies inside ``--out``, or its directory
+        cannot be made.
     """
     if not wants_recording(args):
         return None
     save = getattr(args, "save", None)
     connect = getattr(args, "connect", None)
-    live = getattr(args, "stdout", False) or getattr(args, "serve", False) or connect
-    if save and not live:
+    stdout, serve = getattr(args, "stdout", False), getattr(args, "serve", False)
+    if save and not (stdout or serve or connect):
         path = Path(save)
         if path.suffix != ".rrd":
             raise ValueError(f"--save {save}: the file name must end in .rrd")
-        if not path.parent.is_dir():
-            raise ValueError(f"--save {save}: directory {path.parent} does not exist")
+        if path.is_dir():
+            raise ValueError(f"--save {save}: is a directory")
+        out = getattr(args, "out", None)
+        if out and path.resolve().is_relative_to(Path(out).resolve()):
+            raise ValueError(f"--save {save}: must lie outside --out {out} (that directory is written whole)")
     else:
         save = None
     layout = blueprint if blueprint is not None else bp.make_blueprint()
@@ -115,20 +152,16 @@ def open_recording(
         APPLICATION_ID, recording_id=recording_id if recording_id is not None else uuid.uuid4()
     )
     run = RunRecording(rec)
-    if getattr(args, "stdout", False):
+    if stdout:
         rec.stdout(default_blueprint=layout)
-    elif getattr(args, "serve", False):
+    elif serve:
         run.url = rec.serve_grpc(default_blueprint=layout)
         rr.serve_web_viewer(open_browser=False, connect_to=run.url)
     elif connect:
-        rec.connect_grpc(
-            connect if isinstance(connect, str) else getattr(args, "url", None), default_blueprint=layout
-        )
+        url = connect if isinstance(connect, str) else getattr(args, "url", None)
+        rec.connect_grpc(url, default_blueprint=layout)
     elif save:
-        path = Path(save)
-        temp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-        rec.save(temp, default_blueprint=layout)
-        run.save_path, run._temp = path, temp
+        run._save(Path(save), layout)
     else:
         rec.spawn(default_blueprint=layout)
     if name:

@@ -141,6 +141,11 @@ def prepare(
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"controller: {exc}") from None
     params = plant_parameters(scenario) if plant is None else plant
+    if not math.isclose(params.simulation.control_period, config.sample_time, rel_tol=1e-12):
+        raise ScenarioError(
+            f"controller.sample_time_s = {config.sample_time!r} must equal the plant's control period "
+            f"({params.simulation.control_period!r} s)"
+        )
     return Prepared(scenario=scenario, plant=params, config=config, reference=reference)
 
 
@@ -172,7 +177,14 @@ class RunResult:
 
 
 def run_prepared(prepared: Prepared, *, progress: Callable[[float], None] | None = None) -> RunResult:
-    """Run a :class:`Prepared` scenario; ``progress`` gets the completed fraction 0..1."""
+    """Run a :class:`Prepared` scenario; ``progress`` gets the completed fraction 0..1.
+
+    Raises
+    ------
+    ScenarioError
+        If the plant cannot rest at the start of the reference (pressures outside the supply range, a slack
+        muscle); nothing has been simulated then.
+    """
     scenario = prepared.scenario
     assert scenario.duration_s is not None
     controller = Controller(prepared.config, prepared.reference)
@@ -180,7 +192,10 @@ def run_prepared(prepared: Prepared, *, progress: Callable[[float], None] | None
     twin = Twin(prepared.plant, seed=scenario.plant.seed)
     start = prepared.reference.at(0.0)
     with twin:
-        p_left, p_right = twin.equilibrium_pressures(start.z, start.p_mean)
+        try:
+            p_left, p_right = twin.equilibrium_pressures(start.z, start.p_mean)
+        except ValueError as exc:
+            raise ScenarioError(f"trajectory: the plant cannot rest at the start: {exc}") from None
         twin.reset(z=start.z, p_left=p_left, p_right=p_right)
         loop = simulate(twin, controller, scenario.duration_s, hooks=schedule, progress=progress)
     series = loop.series
@@ -195,7 +210,7 @@ def run_prepared(prepared: Prepared, *, progress: Callable[[float], None] | None
             "real_time_factor": sim_time / loop.wall_time_s if loop.wall_time_s > 0 else float("nan"),
             "diverged": bool(loop.diverged),
             "error": loop.error,
-            "carriage_mass_kg": scenario.plant.carriage_mass_kg,
+            "carriage_mass_kg": prepared.plant.mechanics.carriage_mass,
             "seed": scenario.plant.seed,
             "events": [{"t_s": round(t, 9), "event": text} for t, text in schedule.log],
             "controller_stats": dict(loop.controller_stats),
@@ -233,6 +248,7 @@ def run_scenario(
     Raises
     ------
     ScenarioError
-        If the scenario cannot be run (a trajectory the planner rejects, bad overrides).
+        If the scenario cannot be run (a trajectory the planner rejects, bad overrides, a start the plant
+        cannot rest at).
     """
     return run_prepared(prepare(scenario, plant=plant, controller=controller), progress=progress)

@@ -84,7 +84,12 @@ class TrajectorySpec(Section):
         -0.33, "float", "m", -WORKSPACE_M, WORKSPACE_M, workspace=True, doc="carriage position at t = 0"
     )
     waypoints_m: tuple[float, ...] = key(
-        [0.33, -0.33, 0.33], "floats", "m", -WORKSPACE_M, WORKSPACE_M, workspace=True,
+        [0.33, -0.33, 0.33],
+        "floats",
+        "m",
+        -WORKSPACE_M,
+        WORKSPACE_M,
+        workspace=True,
         doc="targets, visited in order",
     )
     lead_in_s: float = key(0.0, "float", "s", 0.0, 60.0, doc="rest at the start before the first move")
@@ -93,12 +98,26 @@ class TrajectorySpec(Section):
     max_acceleration_m_s2: float = key(3.0, "float", "m/s^2", 0.0, 50.0, lo_open=True, doc="EST: 3 m/s^2")
     max_jerk_m_s3: float = key(30.0, "float", "m/s^3", 0.0, 5000.0, lo_open=True, doc="EST: 30 m/s^3")
     mean_pressure_bar: float = key(
-        4.0, "float", "bar", EXHAUST_BAR, MAX_SUPPLY_BAR, lo_open=True, hi_open=True,
+        4.0,
+        "float",
+        "bar",
+        EXHAUST_BAR,
+        MAX_SUPPLY_BAR,
+        lo_open=True,
+        hi_open=True,
         doc="absolute mean muscle pressure at the start (constant unless waypoints are given)",
     )
     mean_pressure_waypoints_bar: tuple[float, ...] | None = optional(
-        key(None, "floats", "bar", EXHAUST_BAR, MAX_SUPPLY_BAR, lo_open=True, hi_open=True,
-            doc="mean pressure reached at each waypoint, moved synchronously with the position")
+        key(
+            None,
+            "floats",
+            "bar",
+            EXHAUST_BAR,
+            MAX_SUPPLY_BAR,
+            lo_open=True,
+            hi_open=True,
+            doc="mean pressure reached at each waypoint, moved synchronously with the position",
+        )
     )
     center_m: float = key(0.0, "float", "m", -WORKSPACE_M, WORKSPACE_M, workspace=True, doc="sine: centre")
     amplitude_m: float = key(0.25, "float", "m", 0.0, WORKSPACE_M, lo_open=True, doc="sine: amplitude")
@@ -130,7 +149,12 @@ class TrajectorySpec(Section):
     def keys_for_kind(self) -> tuple[str, ...]:
         """The keys that mean something for this kind (what :func:`dump_scenario` writes)."""
         common = (
-            "kind", "lead_in_s", "dwell_s", "max_velocity_m_s", "max_acceleration_m_s2", "max_jerk_m_s3",
+            "kind",
+            "lead_in_s",
+            "dwell_s",
+            "max_velocity_m_s",
+            "max_acceleration_m_s2",
+            "max_jerk_m_s3",
             "mean_pressure_bar",
         )
         if self.kind == "sine":
@@ -152,7 +176,12 @@ class PlantSpec(Section):
     )
     force_map: str = key("datasheet", "str", choices=tuple(sorted(FORCE_MAPS)), doc="fit A or fit B")
     supply_pressure_bar: float = key(
-        _NOMINAL_SUPPLY.supply_pressure / BAR, "float", "bar", EXHAUST_BAR, MAX_SUPPLY_BAR, lo_open=True,
+        _NOMINAL_SUPPLY.supply_pressure / BAR,
+        "float",
+        "bar",
+        EXHAUST_BAR,
+        MAX_SUPPLY_BAR,
+        lo_open=True,
         doc="absolute supply pressure",
     )
     seed: int = key(0, "int", "", 0, 2**32 - 1, doc="seed of the sensor noise")
@@ -165,7 +194,11 @@ class ControllerSpec(Section):
     section = "controller"
 
     sample_time_s: float = key(
-        _NOMINAL_SIMULATION.control_period, "float", "s", 5e-4, 1e-2,
+        _NOMINAL_SIMULATION.control_period,
+        "float",
+        "s",
+        5e-4,
+        1e-2,
         doc="t_s; also the twin's control period, a whole number of plant time steps",
     )
     horizon_steps: int = key(75, "int", "", 2, 500, doc="M")
@@ -265,8 +298,9 @@ class Scenario:
                 "starting with a letter or digit"
             )
         if self.duration_s is not None:
-            object.__setattr__(self, "duration_s", check_value("duration_s", self.duration_s,
-                                                                _TOP_META["duration_s"]))
+            object.__setattr__(
+                self, "duration_s", check_value("duration_s", self.duration_s, _TOP_META["duration_s"])
+            )
         mpw = self.trajectory.mean_pressure_waypoints_bar or ()
         for path, p in [("trajectory.mean_pressure_bar", self.trajectory.mean_pressure_bar)] + [
             (f"trajectory.mean_pressure_waypoints_bar[{i}]", v) for i, v in enumerate(mpw)
@@ -488,7 +522,7 @@ def load_builtin(name: str) -> Scenario:
 def resolve_source(source: str) -> Scenario:
     """A scenario from a built-in name or a path to a ``.toml`` file."""
     path = Path(source)
-    if source.endswith(".toml") or path.exists() or "/" in source:
+    if source.endswith(".toml") or path.is_file() or "/" in source:
         if not path.is_file():
             raise ScenarioError(f"{source}: no such scenario file")
         return load_scenario_file(path)

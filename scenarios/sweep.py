@@ -222,7 +222,9 @@ def run_sweep(
     executed = 0
     try:
         if todo:
-            with open_executor(engine, workers=workers, scheduler=scheduler, initializer=initializer) as ex:
+            with open_executor(
+                engine, workers=workers, scheduler=scheduler, initializer=initializer, preload=(__name__,)
+            ) as ex:
                 pending: dict[Future, SampleTask] = {ex.submit(run_fn, t): t for t in todo}
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)

@@ -47,14 +47,16 @@ def write_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _format(value: Any) -> str:
+def _format(value: Any, kind: str) -> str:
     if value is None:
         return ""
-    if isinstance(value, bool):
+    if kind == "bool":
         return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+    if kind == "int":
+        return str(int(value))
+    if kind == "float":
+        return repr(float(value))
+    return " ".join(str(value).split("\n"))  # one line per row
 
 
 def _parse(text: str, kind: str) -> Any:
@@ -154,10 +156,12 @@ class ResultsStore:
         unknown = set(row) - set(self.columns)
         if unknown:
             raise KeyError(f"row has columns the sweep does not declare: {sorted(unknown)}")
-        full = {name: row.get(name) for name in self.columns}
+        fields = [_format(row.get(name), kind) for name, kind in self.columns.items()]
+        # the row as it reads back from the file: a resumed sweep holds exactly the same values
+        full = {name: _parse(v, kind) for (name, kind), v in zip(self.columns.items(), fields, strict=True)}
         if self._fh is None:
             self._fh = (self.out_dir / CSV_FILE).open("a", encoding="utf-8", newline="")
-        csv.writer(self._fh, lineterminator="\n").writerow(_format(full[n]) for n in self.columns)
+        csv.writer(self._fh, lineterminator="\n").writerow(fields)
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self.rows[full["sample"]] = full
@@ -180,7 +184,7 @@ class ResultsStore:
         buf.write(self._header())
         writer = csv.writer(buf, lineterminator="\n")
         for row in rows:
-            writer.writerow(_format(row[n]) for n in self.columns)
+            writer.writerow(_format(row[n], kind) for n, kind in self.columns.items())
         write_atomic(self.out_dir / CSV_FILE, buf.getvalue().encode())
         sink = pa.BufferOutputStream()
         pq.write_table(to_table(rows, self.columns), sink)

@@ -28,7 +28,8 @@ def _cross(u: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, fl
 def _drive_torque(params: PlantParameters, phi: float, f_left: float, f_right: float) -> float:
     """Eq. (2) in the paper's xyz frame (y up, z along the guide): tau = e_x . sum_i F_Mi r_Fi x e_Mi.
 
-    r_Fi is the rocker-side mount, (0, l_A cos(phi) -+ b sin(phi), l_A sin(phi) +- b cos(phi)); d_Mi points from
+    r_Fi is the rocker-side mount, (0, l_A cos(phi) -+ b sin(phi), l_A sin(phi) +- b cos(phi)); d_Mi
+    points from
     it to the frame-side mount (0, l_A, +-a); e_Mi = d_Mi / |d_Mi|.
     """
     mech = params.mechanics
@@ -67,7 +68,9 @@ def _k_term(params: PlantParameters, phi: float, phi_dot: float) -> float:
 @pytest.fixture
 def paper() -> SimpleNamespace:
     """The paper's mechanical model, eq. (1)-(2), written out independently of the twin."""
-    return SimpleNamespace(drive_torque=_drive_torque, inertia=_inertia, k_term=_k_term, frictionless=_frictionless)
+    return SimpleNamespace(
+        drive_torque=_drive_torque, inertia=_inertia, k_term=_k_term, frictionless=_frictionless
+    )
 
 
 @pytest.fixture

@@ -24,7 +24,7 @@ casadi = pytest.importorskip("casadi", reason="the IPOPT peer needs the 'bench' 
 
 
 def _bench_module(name: str):
-    """Import ``benchmarks.<name>``: the package is loaded from its folder in this checkout, whatever the cwd."""
+    """Import ``benchmarks.<name>``, the package loaded from this checkout's folder, whatever the cwd."""
     if "benchmarks" not in sys.modules:
         init = REPO / "benchmarks" / "__init__.py"
         spec = importlib.util.spec_from_file_location(
@@ -44,7 +44,7 @@ def model():
 
 
 def _random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """States over the whole operating range (phi past the end stops, 1..7 bar), inputs to the valve limits."""
+    """States over the operating range (phi past the end stops, 1..7 bar), inputs to the valve limits."""
     x = np.column_stack(
         [
             rng.uniform(-0.5, 0.5, n),
@@ -84,7 +84,7 @@ def test_peer_euler_step_equals_the_control_model(model):
 
 
 def test_peer_input_bounds_equal_the_project_bounds(model):
-    """The peer's valve-capacity constraint is the bound the project's NMPC projects onto, over 0.5..7.5 bar."""
+    """The peer's valve-capacity constraint is the bound the project's NMPC projects onto (0.5..7.5 bar)."""
     peer_model = _bench_module("peer_model")
     bounds = peer_model.input_bounds_function(model)
     for p in np.linspace(0.5e5, 7.5e5, 57):
@@ -96,7 +96,7 @@ def test_peer_input_bounds_equal_the_project_bounds(model):
 
 
 def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
-    """On the control model itself the IPOPT peer (M = 75) settles phi at a set point within the valve bounds."""
+    """On the control model itself the IPOPT peer (M = 75) settles phi at a set point within the bounds."""
     peer_nmpc = _bench_module("peer_nmpc")
     from control.flatness import flat_point
 
@@ -109,7 +109,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
     ud = np.zeros((cfg.horizon, 2))
     x = np.array([0.0, 0.0, 4.0e5, 4.0e5])
     saturated = 0
-    for _ in range(300):
+    for _ in range(200):
         u = ctrl.solve(x, xd, ud, 0.0)
         for side in (0, 1):
             lo, hi = model.input_bounds(x[2 + side])

@@ -29,12 +29,14 @@ def model() -> NominalModel:
 
 
 def _states(rng: np.random.Generator, n: int):
-    x = np.column_stack([
-        rng.uniform(-0.45, 0.45, n),
-        rng.uniform(-2.5, 2.5, n),
-        rng.uniform(1.5e5, 6.8e5, n),
-        rng.uniform(1.5e5, 6.8e5, n),
-    ])
+    x = np.column_stack(
+        [
+            rng.uniform(-0.45, 0.45, n),
+            rng.uniform(-2.5, 2.5, n),
+            rng.uniform(1.5e5, 6.8e5, n),
+            rng.uniform(1.5e5, 6.8e5, n),
+        ]
+    )
     u = rng.uniform(-1.8e3, 1.8e3, (n, 2))
     return x, u, rng.uniform(-30.0, 30.0, n)
 
@@ -65,8 +67,9 @@ def test_mechanics_terms_are_eq1(model):
     for phi, w in [(0.0, 0.0), (0.3, 1.2), (-0.41, -2.0)]:
         sec2 = 1.0 + math.tan(phi) ** 2
         j = m.carriage_mass * m.lever_length**2 * sec2**2 + m.rocker_inertia + m.rod_mass * m.mount_height**2
-        k = (2.0 * m.carriage_mass * m.lever_length**2 * sec2**2 * math.tan(phi) * w * w
-             - (0.5 * m.rocker_mass * m.lever_length + m.rod_mass * m.mount_height) * m.gravity * math.sin(phi))
+        k = 2.0 * m.carriage_mass * m.lever_length**2 * sec2**2 * math.tan(phi) * w * w - (
+            0.5 * m.rocker_mass * m.lever_length + m.rod_mass * m.mount_height
+        ) * m.gravity * math.sin(phi)
         jj, _, kk, _, _ = mechanics_terms(model.theta, phi, w)
         assert jj == pytest.approx(j, rel=1e-12)
         assert kk == pytest.approx(k, rel=1e-12, abs=1e-12)
@@ -85,7 +88,9 @@ def test_drive_torque_is_eq2_cross_product(model):
         tau = 0.0
         for side, pres in ((1.0, pl), (-1.0, pr)):
             # (y, z) of the rocker mount and the frame mount; d = frame - rocker as in eq. (3)
-            r = np.array([la * math.cos(phi) - side * b * math.sin(phi), la * math.sin(phi) + side * b * math.cos(phi)])
+            r = np.array(
+                [la * math.cos(phi) - side * b * math.sin(phi), la * math.sin(phi) + side * b * math.cos(phi)]
+            )
             frame = np.array([la, side * a])
             d = frame - r
             force, _, _ = muscle_force(fa, fb, lm - np.linalg.norm(d), pres)
@@ -135,7 +140,9 @@ def test_input_bounds_are_the_nominal_valve_capacity(model):
     v = PlantParameters().valve
     s = PlantParameters().supply
     # choked filling from 7 bar: u = R T0 * 0.9 C rho0 p_s (leaking vent port aside)
-    choked = s.gas_constant * s.temperature * 0.9 * v.sonic_conductance * v.reference_density * s.supply_pressure
+    choked = (
+        s.gas_constant * s.temperature * 0.9 * v.sonic_conductance * v.reference_density * s.supply_pressure
+    )
     assert model.input_bounds(1.5e5)[1] == pytest.approx(choked, rel=0.02)
     # at the supply pressure nothing more can flow in; at the exhaust nothing more can flow out
     assert model.input_bounds(s.supply_pressure)[1] <= 0.0

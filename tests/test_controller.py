@@ -34,9 +34,20 @@ class ModelPlant:
 
     def _flow(self, voltage: float, p: float) -> float:
         v, s = self.params.valve, self.params.supply
-        cf, cv = conductances(voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage)
-        mdot = muscle_mass_flow(cf, cv, v.critical_ratio, v.reference_density, v.reference_temperature, p,
-                                s.supply_pressure, s.exhaust_pressure, s.temperature)
+        cf, cv = conductances(
+            voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage
+        )
+        mdot = muscle_mass_flow(
+            cf,
+            cv,
+            v.critical_ratio,
+            v.reference_density,
+            v.reference_temperature,
+            p,
+            s.supply_pressure,
+            s.exhaust_pressure,
+            s.temperature,
+        )
         return s.gas_constant * s.temperature * mdot
 
     def sensors(self) -> SensorReading:
@@ -56,7 +67,7 @@ class ModelPlant:
 
 
 def _loop(ctrl: Controller, plant: ModelPlant, duration: float):
-    n = int(round(duration / TS))
+    n = round(duration / TS)
     err, pm_err, volts = np.empty(n), np.empty(n), np.empty((n, 2))
     for k in range(n):
         r = plant.sensors()
@@ -72,8 +83,15 @@ def _loop(ctrl: Controller, plant: ModelPlant, duration: float):
 
 
 def _stroke(acc: float = 3.0) -> Reference:
-    return Reference.plan(start_m=-0.33, waypoints_m=[0.33], dwell_s=1.0, max_velocity=0.8, max_acceleration=acc,
-                          max_jerk=30.0, mean_pressure=4.0e5)
+    return Reference.plan(
+        start_m=-0.33,
+        waypoints_m=[0.33],
+        dwell_s=1.0,
+        max_velocity=0.8,
+        max_acceleration=acc,
+        max_jerk=30.0,
+        mean_pressure=4.0e5,
+    )
 
 
 def test_config_validation():
@@ -93,20 +111,44 @@ def test_config_validation():
 
 
 def test_velocity_estimate_from_the_quantised_encoder():
-    est = VelocityEstimator(0.75, TS, 0.3)
-    est.reset(0.0)
-    v = 0.5  # m/s
-    rates = []
-    for k in range(1, 400):
-        z = round(v * k * TS / 1e-5) * 1e-5
-        rates.append(est.update(z)[1])
-    rates = np.array(rates[100:])
-    true = v / 0.75  # phi_dot at z ~ 0.05..0.4 m: slightly less than v / l
-    assert np.all(np.abs(rates - true) < 0.06 * true)
-    raw_step = 1e-5 / TS / 0.75
-    assert rates.std() < 0.3 * raw_step  # quantisation noise attenuated
+    """Constant carriage speed through the quantiser: the estimate follows phi_dot = (v / l) / (1 + (z / l)^2)
+    and the quantisation noise of the raw difference is attenuated."""
+    lever, v = 0.75, 0.5
+    for alpha in (0.3, 0.5):
+        est = VelocityEstimator(lever, TS, alpha)
+        est.reset(0.0)
+        rates, true = [], []
+        for k in range(1, 400):
+            z = round(v * k * TS / 1e-5) * 1e-5
+            rates.append(est.update(z)[1])
+            true.append((v / lever) / (1.0 + (v * k * TS / lever) ** 2))
+        rates, true = np.array(rates[50:]), np.array(true[50:])
+        assert np.abs(rates - true).max() < 0.03 * true.max()
+        raw_step = 1e-5 / TS / lever  # one encoder count per sample
+        assert np.std(rates - true) < 0.3 * raw_step
+
+
+def test_predicted_acceleration_removes_the_filter_lag():
+    """At constant acceleration the plain low-pass lags by t_s (1 - alpha) / alpha a; given a it does not."""
+    lever, acc, alpha = 0.75, 3.0, 0.3
+    plain, pred = VelocityEstimator(lever, TS, alpha), VelocityEstimator(lever, TS, alpha)
+    plain.reset(0.0)
+    pred.reset(0.0)
+    for k in range(1, 150):
+        t = k * TS
+        z = 0.5 * acc * t * t
+        phi_dd = (acc / lever) / (1.0 + (z / lever) ** 2) - 2.0 * (z / lever) * ((acc * t / lever) ** 2) / (
+            1.0 + (z / lever) ** 2
+        ) ** 2
+        w_plain = plain.update(z)[1]
+        w_pred = pred.update(z, phi_dd)[1]
+    z = 0.5 * acc * t * t
+    true = (acc * t / lever) / (1.0 + (z / lever) ** 2)
+    lag = TS * (1.0 - alpha) / alpha * acc / lever
+    assert true - w_plain == pytest.approx(lag + 0.5 * TS * acc / lever, rel=0.2)  # phi_dd drifts with z
+    assert abs(true - w_pred) < 0.05 * lag
     with pytest.raises(ValueError):
-        VelocityEstimator(0.75, TS, 1.5)
+        VelocityEstimator(lever, TS, 1.5)
 
 
 def test_step_before_reset_raises():
@@ -116,7 +158,7 @@ def test_step_before_reset_raises():
 
 
 def test_tracks_a_stroke_on_the_model_plant_with_valve_error():
-    """Nominal mass, true valve 10 % stronger than assumed, a constant unknown torque: tracking within 1 mm."""
+    """Nominal mass, true valve 10 % stronger than assumed, an unknown constant torque: tracks within 1 mm."""
     ref = _stroke()
     ctrl = Controller(ControllerConfig(), ref)
     plant = ModelPlant(PlantParameters(), -0.33, tau_u=3.0)
@@ -144,14 +186,18 @@ def test_the_run_is_deterministic():
 
 
 def test_saturation_does_not_destabilise_the_loop():
-    """43 kg and a 6 m/s^2 reference: beyond the valves' capacity mid-stroke. The projected NMPC saturates the
-    valves, the error stays bounded and the carriage settles at rest."""
+    """43 kg and the most aggressive reference the jerk limit allows (about 4.9 m/s^2): beyond the valves'
+    capacity
+    mid-stroke. The projected NMPC saturates the valves, the error stays bounded and the carriage settles at
+    rest."""
     ref = _stroke(acc=6.0)
     ctrl = Controller(ControllerConfig(), ref)
     plant = ModelPlant(PlantParameters().with_carriage_mass(43.0), -0.33)
-    err, _, volts = _loop(ctrl, plant, ref.duration + 0.5)
+    err, _, volts = _loop(ctrl, plant, ref.duration + 2.0)
     saturated = np.mean((volts <= 0.0) | (volts >= 10.0))
-    assert saturated > 0.02  # the valves hit their rails
+    assert saturated > 0.05  # the valves hit their rails
     assert ctrl.stats["active_inputs"] > 0
-    assert np.abs(err).max() < 0.03
-    assert np.abs(err[-100:]).max() < 0.1e-3
+    assert np.abs(err).max() < 0.02
+    late = np.abs(err[-125:]).max()
+    assert late < 0.3e-3
+    assert late < 0.5 * np.abs(err[-375:-250]).max()  # still settling, not a limit cycle

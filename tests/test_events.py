@@ -1,4 +1,4 @@
-"""Timed events and faults as closed-loop hooks: timing, what they act on, restoring, and their effect in a run."""
+"""Timed events and faults as closed-loop hooks: timing, targets, restoring, and their effect in a run."""
 
 from __future__ import annotations
 
@@ -52,15 +52,20 @@ def test_plant_events_fire_once_at_their_sample_and_restore():
         Event(0.010, "supply_pressure_bar", 5.0, duration_s=0.006),
         Event(0.020, "pressure_sensor_offset_bar", 0.2, side="both"),
     ]
-    twin, _, _ = drive(EventSchedule(events, PlantParameters()), 20)
+    twin, _, _ = drive(EventSchedule(events, PlantParameters()), 10)
     calls = [(round(t / TS), what, v) for t, what, v in twin.calls]
     assert calls == [(5, "mass", 43.0), (5, "supply", 5.0 * BAR), (8, "supply", 7.0 * BAR)]
     twin, _, _ = drive(EventSchedule(events, PlantParameters()), 11)
-    assert [what for _, what, _ in twin.calls][-1] == "offset" and twin.calls[-1][2] == pytest.approx(0.2 * BAR)
+    assert [what for _, what, _ in twin.calls][-1] == "offset" and twin.calls[-1][2] == pytest.approx(
+        0.2 * BAR
+    )
 
 
 def test_overlapping_supply_events_restore_what_they_replaced():
-    events = [Event(0.002, "supply_pressure_bar", 6.0), Event(0.004, "supply_pressure_bar", 5.0, duration_s=0.004)]
+    events = [
+        Event(0.002, "supply_pressure_bar", 6.0),
+        Event(0.004, "supply_pressure_bar", 5.0, duration_s=0.004),
+    ]
     twin, _, _ = drive(EventSchedule(events, PlantParameters()), 6)
     assert [v / BAR for _, _, v in twin.calls] == [6.0, 5.0, 6.0]
 
@@ -100,7 +105,9 @@ def test_valve_stuck_overrides_the_command_for_its_duration():
     _, _, volts = drive(schedule, 5, volts=(6.0, 4.0))
     assert volts == [(6.0, 4.0), (10.0, 4.0), (0.0, 0.0), (6.0, 4.0), (6.0, 4.0)]
     texts = [text for _, text in schedule.log]
-    assert texts[0].startswith("start valve_stuck_v = 10 V (left)") and any(t.startswith("end") for t in texts)
+    assert texts[0].startswith("start valve_stuck_v = 10 V (left)") and any(
+        t.startswith("end") for t in texts
+    )
 
 
 NO_MOTION = """
@@ -114,7 +121,7 @@ lead_in_s = 2.0
 
 
 def test_encoder_glitch_moves_the_true_carriage_in_closed_loop():
-    """The controller trusts its encoder: after a +2 mm glitch at rest it holds the TRUE carriage 2 mm short."""
+    """The controller trusts its encoder: after a +2 mm glitch at rest it holds the true carriage 2 mm off."""
     sc = loads_scenario(NO_MOTION + "[[events]]\ntime_s = 0.2\nencoder_glitch_m = 0.002\n")
     res = run_scenario(sc)
     s = res.series

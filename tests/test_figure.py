@@ -102,3 +102,11 @@ def test_bad_series_is_rejected_and_an_existing_figure_kept(tmp_path: Path) -> N
         plot_run({k: v[:1] for k, v in series().items()}, target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["figure.png"]
+
+
+def test_events_are_marked_on_every_panel() -> None:
+    fig = build_figure(series(), events=[(0.3, "start carriage_mass = 43 kg"), (0.6, "end valve_stuck")])
+    for ax in fig.axes:
+        marks = [line.get_xdata()[0] for line in ax.get_lines() if line.get_linestyle() == ":"]
+        assert marks == [0.3, 0.6]
+    assert [t.get_text() for t in fig.axes[0].texts] == ["start carriage_mass = 43 kg", "end valve_stuck"]

@@ -19,12 +19,19 @@ def model() -> NominalModel:
 
 @pytest.fixture(scope="module")
 def stroke() -> Reference:
-    return Reference.plan(start_m=-0.33, waypoints_m=[0.33], dwell_s=0.3, max_velocity=0.8, max_acceleration=3.0,
-                          max_jerk=30.0, mean_pressure=4.0e5)
+    return Reference.plan(
+        start_m=-0.33,
+        waypoints_m=[0.33],
+        dwell_s=0.3,
+        max_velocity=0.8,
+        max_acceleration=3.0,
+        max_jerk=30.0,
+        mean_pressure=4.0e5,
+    )
 
 
 def test_desired_state_satisfies_the_model(model, stroke):
-    """rhs(x_d, u_d) reproduces phi_dd of the reference, and p_l + p_r = 2 p_M, p_l_dot + p_r_dot = 2 p_M_dot."""
+    """rhs(x_d, u_d) gives phi_dd of the reference, p_l + p_r = 2 p_M and p_l_dot + p_r_dot = 2 p_M_dot."""
     t = np.linspace(0.0, stroke.duration, 301)
     s = stroke.sample(t)
     for tau_u in (0.0, 7.5):
@@ -86,7 +93,8 @@ def _replay_rk4(model, ud_half, tau_plant, x0, h):
 
 
 def test_replay_on_the_continuous_model_converges_to_the_reference(model, stroke):
-    """The continuous model driven by u_d (RK4, u_d at the stage times) converges onto the reference as h -> 0.
+    """The continuous model driven by u_d (RK4, u_d at the stage times) converges onto the reference as h ->
+    0.
 
     u_d contains phi_dddot, which jumps at the jerk switches of the profile, so the integration is first order
     there; away from that the inverse is exact (the tests above).
@@ -107,7 +115,7 @@ def test_replay_on_the_continuous_model_converges_to_the_reference(model, stroke
 
 @pytest.mark.parametrize("tau_u", [0.0, 8.0])
 def test_replaying_u_d_open_loop_tracks_the_reference(model, stroke, tau_u):
-    """u_d replayed open loop on the Euler control model follows the whole stroke (with the disturbance known)."""
+    """u_d replayed open loop on the Euler control model follows the stroke (with the disturbance known)."""
     t = np.arange(0.0, stroke.duration, TS)
     s = stroke.sample(t)
     xd, ud = flat_inverse(model.theta, s, tau_u)

@@ -18,13 +18,13 @@ PHIS = np.linspace(-0.48, 0.48, 13)  # beyond the end stops (+-0.40 m is +-0.49 
 
 def set_motion(twin: Twin, phi: float, phi_dot: float, p_left: float, p_right: float) -> None:
     """Put the twin at (phi, phi_dot) with all three joints consistent, then mj_forward."""
-    l = twin.params.mechanics.lever_length
-    twin.reset(l * math.tan(phi), p_left, p_right)
+    lever = twin.params.mechanics.lever_length
+    twin.reset(lever * math.tan(phi), p_left, p_right)
     d, m = twin.data, twin.model
     sec = 1.0 / math.cos(phi)
     d.qvel[m.joint("rocker_hinge").dofadr[0]] = phi_dot
-    d.qvel[m.joint("head_slide").dofadr[0]] = l * sec * math.tan(phi) * phi_dot  # d/dt (l / cos phi)
-    d.qvel[m.joint("carriage_slide").dofadr[0]] = l * sec * sec * phi_dot  # d/dt (l tan phi)
+    d.qvel[m.joint("head_slide").dofadr[0]] = lever * sec * math.tan(phi) * phi_dot  # d/dt (l / cos phi)
+    d.qvel[m.joint("carriage_slide").dofadr[0]] = lever * sec * sec * phi_dot  # d/dt (l tan phi)
     mujoco.mj_forward(m, d)
 
 
@@ -36,8 +36,9 @@ def test_tendon_length_is_eq3() -> None:
     for phi in PHIS:
         twin.reset(mech.lever_length * math.tan(phi), 4e5, 4e5)
         for name, side in (("muscle_left", kinematics.LEFT), ("muscle_right", kinematics.RIGHT)):
-            d_eq3 = kinematics.muscle_length(phi, mech.mount_height, params.frame_mount_offset,
-                                             mech.rocker_mount_offset, side)[0]
+            d_eq3 = kinematics.muscle_length(
+                phi, mech.mount_height, params.frame_mount_offset, mech.rocker_mount_offset, side
+            )[0]
             assert abs(twin.data.tendon(name).length[0] - d_eq3) < 1e-6
 
 
@@ -90,7 +91,8 @@ def test_actuator_sign_pulls() -> None:
 
 
 def test_tension_only_clipping() -> None:
-    """At low pressure and high contraction the polynomial goes negative; the tendon goes slack, never pushes."""
+    """At low pressure and high contraction the polynomial goes negative; the tendon goes slack, never
+    pushes."""
     twin = Twin(PlantParameters())
     with twin:
         twin.reset(0.33, 1.0e5, 4e5)  # left muscle contracted 16 % at 1 bar: eq. (7) is negative there
@@ -101,8 +103,9 @@ def test_tension_only_clipping() -> None:
 
 @pytest.mark.parametrize("phi", [-0.42, -0.2, 0.0, 0.15, 0.42])
 @pytest.mark.parametrize("phi_dot", [0.0, -1.5, 2.0])
-def test_rocker_acceleration_is_eq1(paper: SimpleNamespace, frictionless_params: PlantParameters,
-                                    phi: float, phi_dot: float) -> None:
+def test_rocker_acceleration_is_eq1(
+    paper: SimpleNamespace, frictionless_params: PlantParameters, phi: float, phi_dot: float
+) -> None:
     """phi_ddot of the closed chain = (tau - k(phi, phi_dot)) / J(phi) of eq. (1) within 1 % (friction,
     hysteresis off). Measured: 0.14 % at most away from a near cancellation (the connect constraint's
     regularisation)."""
@@ -113,9 +116,9 @@ def test_rocker_acceleration_is_eq1(paper: SimpleNamespace, frictionless_params:
         for p_l, p_r in ((6.5e5, 2.5e5), (2.5e5, 6.5e5)):
             set_motion(twin, phi, phi_dot, p_l, p_r)
             f_l, f_r = twin.muscle_forces()
-            ref = (paper.drive_torque(params, phi, f_l, f_r) - paper.k_term(params, phi, phi_dot)) / paper.inertia(
-                params, phi
-            )
+            ref = (
+                paper.drive_torque(params, phi, f_l, f_r) - paper.k_term(params, phi, phi_dot)
+            ) / paper.inertia(params, phi)
             assert abs(ref) > 0.5  # a real acceleration (rad/s^2), so that 1 % means something
             assert twin.data.qacc[hinge] == pytest.approx(ref, rel=0.01)
 
@@ -124,7 +127,7 @@ def test_chain_error_small_at_task_accelerations(paper: SimpleNamespace) -> None
     """Full valve authority (bang-bang, beyond the task's 3-4 m/s^2): carriage = l tan(phi) within 0.1 mm."""
     params = PlantParameters()
     twin = Twin(params)
-    l = params.mechanics.lever_length
+    lever = params.mechanics.lever_length
     worst_chain = worst_kin = 0.0
     max_acc = 0.0
     with twin:
@@ -134,7 +137,7 @@ def test_chain_error_small_at_task_accelerations(paper: SimpleNamespace) -> None
             u = (9.0, 1.0) if k < 120 else (1.0, 9.0)
             twin.step(u)
             s = twin.state()
-            worst_kin = max(worst_kin, abs(s.z - l * math.tan(s.phi)))
+            worst_kin = max(worst_kin, abs(s.z - lever * math.tan(s.phi)))
             worst_chain = max(worst_chain, twin.chain_error())
             if v_prev is not None:
                 max_acc = max(max_acc, abs(s.z_dot - v_prev) / 2e-3)

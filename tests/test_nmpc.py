@@ -1,4 +1,4 @@
-"""NMPC kernels: horizon Jacobian by eq. (23), minimum-norm step, fallback, Armijo, projection, shift (eq. 18)."""
+"""NMPC kernels: horizon Jacobian (eq. 23), min-norm step, fallback, Armijo, projection, shift (eq. 18)."""
 
 from __future__ import annotations
 
@@ -132,7 +132,9 @@ def test_step_is_invariant_to_the_error_weights(model):
 def _iterate(model, x0, u, xd, iterations, project, tau=0.0):
     info = np.zeros(INFO_SIZE)
     work = np.zeros(work_size(u.shape[0]))
-    nmpc_iterate(model.theta, TS, x0, tau, u, xd, W, US, iterations, 6, 1e-4, 1e12, project, JAC_EXACT, work, info)
+    nmpc_iterate(
+        model.theta, TS, x0, tau, u, xd, W, US, iterations, 6, 1e-4, 1e12, project, JAC_EXACT, work, info
+    )
     return info
 
 
@@ -159,7 +161,14 @@ def test_armijo_keeps_the_inputs_when_no_step_decreases_the_cost(model):
     cost = end_cost(x, xd, W, e)
     du = np.empty(2 * M)
     min_norm_step(jac, e, du, 1e12)
-    bufs = [np.empty((M, 2)), np.empty((M, 2)), np.empty((M + 1, 4)), np.empty((M, 2)), np.empty((M, 2)), np.empty(4)]
+    bufs = [
+        np.empty((M, 2)),
+        np.empty((M, 2)),
+        np.empty((M + 1, 4)),
+        np.empty((M, 2)),
+        np.empty((M, 2)),
+        np.empty(4),
+    ]
     eta, c, h = line_search(model.theta, TS, x0, 0.0, u, du, US, xd, W, cost, 6, 1e-4, False, *bufs)
     assert eta == 1.0 and c <= (1 - 2e-4) * cost and h == 0
     eta, c, h = line_search(model.theta, TS, x0, 0.0, u, -du, US, xd, W, cost, 6, 1e-4, False, *bufs)
@@ -190,22 +199,44 @@ def test_projection_keeps_inputs_inside_the_valve_capacity(model):
 
 
 def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
-    ref = Reference.plan(start_m=-0.33, waypoints_m=[0.33], dwell_s=0.5, max_velocity=0.8, max_acceleration=3.0,
-                         max_jerk=30.0)
+    ref = Reference.plan(
+        start_m=-0.33, waypoints_m=[0.33], dwell_s=0.5, max_velocity=0.8, max_acceleration=3.0, max_jerk=30.0
+    )
     t = np.arange(0.0, ref.duration + 0.2, TS)
     s = ref.sample(t)
-    grid = np.column_stack([s[c] for c in ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")])
+    grid = np.column_stack(
+        [s[c] for c in ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")]
+    )
     xd, ud = flat_inverse(model.theta, s, 0.0)
     k = 100
     u = ud[k : k + M].copy()
     u_applied = np.empty(2)
     info = np.zeros(INFO_SIZE)
     x0 = xd[k] + np.array([1e-3, 0.0, 0.0, 0.0])
-    nmpc_track_step(model.theta, TS, x0, 0.0, u, grid, k, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT,
-                    np.zeros(work_size(M)), info, u_applied)
+    nmpc_track_step(
+        model.theta,
+        TS,
+        x0,
+        0.0,
+        u,
+        grid,
+        k,
+        W,
+        US,
+        1,
+        6,
+        1e-4,
+        1e12,
+        False,
+        JAC_EXACT,
+        np.zeros(work_size(M)),
+        info,
+        u_applied,
+    )
     r = flat_point(model.theta, *grid[k + M], 0.0)
     np.testing.assert_allclose(u[-1], r[4:])
-    # replay: v = [u_applied, u[:-1]] is the improved sequence, and it drives the end point onto x_d(t_k + T_P)
+    # replay: v = [u_applied, u[:-1]] is the improved sequence, and it drives the end point onto x_d(t_k +
+    # T_P)
     v = np.vstack([u_applied, u[:-1]])
     x_end = _roll(model, x0, v)[0][-1]
     x_old = _roll(model, x0, ud[k : k + M])[0][-1]

@@ -1,4 +1,4 @@
-"""Disturbance observer eq. (30)-(35): converges to a step disturbance torque with the designed time constant."""
+"""Disturbance observer eq. (30)-(35): converges to a step disturbance with the designed time constant."""
 
 from __future__ import annotations
 
@@ -18,14 +18,14 @@ def model() -> NominalModel:
 
 
 def _run(model, gain, tau_step, t_step=0.05, duration=0.3, phi0=0.0):
-    """Control model with a torque step, valves closed (u = 0); observer fed with the exact phi, phi_dot, p."""
+    """Control model with a torque step, valves closed (u = 0); observer fed the exact phi, phi_dot, p."""
     from control.flatness import flat_point
 
     r = flat_point(model.theta, phi0, 0.0, 0.0, 0.0, 4.0e5, 0.0, 0.0)
     x = np.array(r[:4])
     obs = DisturbanceObserver(model.theta, TS, gain)
     obs.reset(*x)
-    n = int(round(duration / TS))
+    n = round(duration / TS)
     t = np.arange(n) * TS
     est = np.empty(n)
     for k in range(n):
@@ -51,7 +51,8 @@ def test_converges_to_a_step_with_the_designed_time_constant(model, gain):
     assert frac == pytest.approx(1.0 - np.exp(-1.0), abs=0.05), frac
     # five time constants: converged
     assert abs(est[np.searchsorted(t, t_step + 5 * time_constant)] / tau_step - 1.0) < 0.02
-    # afterwards within 1 %: what remains is the sampling of the plant's oscillation (the valves are closed, the
+    # afterwards within 1 %: what remains is the sampling of the plant's oscillation (the valves are closed,
+    # the
     # model has no damping) by the 2 ms Euler discretisation
     assert np.abs(est[t > t_step + 5 * time_constant] - tau_step).max() < 0.01 * tau_step
     assert est[:k_tc].max() < tau_step  # no overshoot while converging: a first-order error dynamics
@@ -60,7 +61,7 @@ def test_converges_to_a_step_with_the_designed_time_constant(model, gain):
 def test_error_follows_the_discrete_design(model):
     """e_{k+1} / e_k = 1 + t_s h_1 / J(phi) sample by sample (up to the plant's motion within a sample)."""
     gain, tau_step = -500.0, 10.0
-    t, est = _run(model, gain, tau_step, t_step=0.0, duration=0.1)
+    _, est = _run(model, gain, tau_step, t_step=0.0, duration=0.1)
     err = tau_step - est
     ratio = err[2:30] / err[1:29]
     design = 1.0 + TS * gain / mechanics_terms(model.theta, 0.0, 0.0)[0]

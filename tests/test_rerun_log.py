@@ -202,6 +202,16 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
     assert plant["mechanics.carriage_mass [kg]"] == [[PARAMS.mechanics.carriage_mass]]
     assert ["nominal"] in store["/__properties"]["static"]["RecordingInfo:name"]
 
+    reader = RrdReader(path)
+    assert [r.recording_id for r in reader.recordings()] == ["test-run"]
+    origins = []
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in batch.schema.names:
+            origins += [o[0] for o in batch.column("ViewBlueprint:space_origin").to_pylist()]
+    views = (bp.AXIS, bp.POSITION, bp.POSITION_ERROR, bp.MEAN_PRESSURE, bp.PRESSURES, bp.VALVES, bp.TAU_U)
+    assert sorted(origins) == sorted((*views, bp.NMPC_TIME, bp.EVENTS))
+
 
 def test_open_loop_twin_run_matches_the_twin_bodies(tmp_path: Path) -> None:
     """The recorded frames, composed as the viewer does, put carriage and rocker where MuJoCo has them."""
@@ -251,6 +261,16 @@ def test_open_loop_twin_run_matches_the_twin_bodies(tmp_path: Path) -> None:
     np.testing.assert_allclose(np.array([s[0][1] for s in strips]), twin_sites, atol=1e-6)
 
 
+def test_scenario_events_are_logged_on_the_timeline(tmp_path: Path) -> None:
+    path = tmp_path / "events.rrd"
+    events = [(0.2, "start carriage_mass = 43 kg"), (0.5, "start supply_pressure = 5 bar")]
+    with rl.open_recording(save_args(path)) as run:
+        rl.log_run(run.rec, synthetic_series(300), PARAMS, {"name": "payload_step"}, events=events)
+    entry = read_rrd(path)[f"/{bp.EVENTS}"]["temporal"]
+    assert [t.total_seconds() for t in entry["sim_time"]] == [0.2, 0.5]
+    assert entry["TextLog:text"] == [[text] for _, text in events]
+
+
 def test_live_logger_in_chunks_sends_the_same_samples(tmp_path: Path) -> None:
     series = synthetic_series(237)
     path = tmp_path / "live.rrd"
@@ -277,21 +297,36 @@ def test_no_sink_asked_means_no_recording() -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "message"), [("missing/run.rrd", "does not exist"), ("run.txt", "must end in .rrd")]
+    ("name", "message"),
+    [("run.txt", "must end in .rrd"), ("adir.rrd", "is a directory"), ("afile/run.rrd", "cannot create")],
 )
 def test_bad_save_path_is_a_clear_error(tmp_path: Path, name: str, message: str) -> None:
+    (tmp_path / "adir.rrd").mkdir()
+    (tmp_path / "afile").write_text("")
     with pytest.raises(ValueError, match=message):
         rl.open_recording(save_args(tmp_path / name))
-    assert not any(tmp_path.rglob("*"))
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["adir.rrd", "afile"]
 
 
-def test_failed_run_leaves_no_file(tmp_path: Path) -> None:
-    path = tmp_path / "run.rrd"
+def test_save_inside_the_run_directory_is_refused(tmp_path: Path) -> None:
+    args = save_args(tmp_path / "runs" / "nominal" / "run.rrd")
+    args.out = str(tmp_path / "runs" / "nominal")
+    with pytest.raises(ValueError, match="must lie outside --out"):
+        rl.open_recording(args)
+    assert not any(tmp_path.iterdir())
+
+
+def test_failed_run_leaves_no_file_nor_the_directories_made_for_it(tmp_path: Path) -> None:
+    path = tmp_path / "runs" / "new" / "run.rrd"
     with pytest.raises(RuntimeError, match="diverged"):
         with rl.open_recording(save_args(path)) as run:
+            assert path.parent.is_dir()
             rl.log_run(run.rec, synthetic_series(10), PARAMS)
             raise RuntimeError("diverged at t = 0.02 s")
     assert not any(tmp_path.iterdir())
+    with rl.open_recording(save_args(path)) as run:
+        rl.log_run(run.rec, synthetic_series(10), PARAMS)
+    assert run.save_path == path and [p.name for p in path.parent.iterdir()] == ["run.rrd"]
 
 
 def test_series_without_contract_columns_is_rejected(tmp_path: Path) -> None:
@@ -304,3 +339,25 @@ def test_series_without_contract_columns_is_rejected(tmp_path: Path) -> None:
 def test_synthetic_series_is_kinematically_consistent() -> None:
     s = synthetic_series(50)
     np.testing.assert_allclose(s["z_m"], [carriage_position(p, LEVER) for p in s["phi_rad"]])
+
+
+def test_cli_run_saves_a_recording_that_matches_its_timeseries(tmp_path: Path) -> None:
+    """``pam-axis run nominal --save``: the .rrd holds every closed-loop sample of ``timeseries.csv``."""
+    from scenarios.cli import main
+    from scenarios.results import read_timeseries_csv
+
+    out, path = tmp_path / "out", tmp_path / "run.rrd"
+    code = main(["run", "nominal", "--duration-s", "0.4", "--out", str(out), "--save", str(path)])
+    assert code == 0
+    series = read_timeseries_csv(out / "timeseries.csv")
+    n = len(series["t_s"])
+    assert n == 200
+    store = read_rrd(path)
+    for entity in (*bp.SERIES_ENTITIES, *bp.MOTION_ENTITIES):
+        assert len(store[f"/{entity}"]["temporal"]["sim_time"]) == n, entity
+    carriage = vectors(store[f"/{bp.CARRIAGE}"]["temporal"]["Transform3D:translation"])
+    np.testing.assert_allclose(carriage[:, 0], series["z_m"], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(scalars(store, f"{bp.NMPC_TIME}/step"), 1e3 * series["nmpc_time_s"], rtol=1e-6)
+    props = store["/__properties/scenario"]["static"]
+    assert props["name"] == [["nominal"]] and props["duration_s"] == [[0.4]]
+    assert ["nominal"] in store["/__properties"]["static"]["RecordingInfo:name"]

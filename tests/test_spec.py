@@ -88,7 +88,10 @@ def test_defaults_are_the_parameter_set():
     assert plant.supply_pressure_bar * BAR == Supply().supply_pressure
     assert ctrl.sample_time_s == Simulation().control_period == cfg.sample_time
     assert (ctrl.horizon_steps, ctrl.iterations, ctrl.observer, ctrl.observer_gain_n_m_s) == (
-        cfg.horizon, cfg.iterations, cfg.observer, cfg.observer_gain
+        cfg.horizon,
+        cfg.iterations,
+        cfg.observer,
+        cfg.observer_gain,
     )
     tr = TrajectorySpec()
     assert (tr.max_velocity_m_s, tr.max_acceleration_m_s2, tr.max_jerk_m_s3) == (0.8, 3.0, 30.0)
@@ -127,65 +130,123 @@ BAD = {
     "unknown section key": ('name = "a"\n[plant]\nmass = 3', ["unknown key plant.mass", "carriage_mass_kg"]),
     "missing name": ("duration_s = 1.0", ["name is missing"]),
     "bad name": ('name = "a b"', ["name = 'a b'", "letters, digits"]),
-    "wrong type float": ('name = "a"\n[plant]\ncarriage_mass_kg = "heavy"', ["plant.carriage_mass_kg", "(0, 500] kg"]),
+    "wrong type float": (
+        'name = "a"\n[plant]\ncarriage_mass_kg = "heavy"',
+        ["plant.carriage_mass_kg", "(0, 500] kg"],
+    ),
     "wrong type int": ('name = "a"\n[plant]\nseed = 1.5', ["plant.seed", "must be an integer"]),
     "wrong type bool": ('name = "a"\n[controller]\nobserver = 1', ["controller.observer", "true or false"]),
     "wrong type table": ('name = "a"\nplant = 3', ["plant must be a table"]),
-    "negative mass": ('name = "a"\n[plant]\ncarriage_mass_kg = -1.0', ["plant.carriage_mass_kg = -1.0",
-                                                                      "(0, 500] kg"]),
+    "negative mass": (
+        'name = "a"\n[plant]\ncarriage_mass_kg = -1.0',
+        ["plant.carriage_mass_kg = -1.0", "(0, 500] kg"],
+    ),
     "force map": ('name = "a"\n[plant]\nforce_map = "fit_c"', ["plant.force_map", "'datasheet', 'measured'"]),
     "supply": ('name = "a"\n[plant]\nsupply_pressure_bar = 8.0', ["plant.supply_pressure_bar", "(1, 7] bar"]),
-    "velocity": ('name = "a"\n[trajectory]\nmax_velocity_m_s = 0', ["trajectory.max_velocity_m_s", "(0, 5] m/s"]),
+    "velocity": (
+        'name = "a"\n[trajectory]\nmax_velocity_m_s = 0',
+        ["trajectory.max_velocity_m_s", "(0, 5] m/s"],
+    ),
     "horizon": ('name = "a"\n[controller]\nhorizon_steps = 1', ["controller.horizon_steps", "[2, 500]"]),
-    "observer gain": ('name = "a"\n[controller]\nobserver_gain_n_m_s = 500.0',
-                      ["controller.observer_gain_n_m_s", "[-1000, -300] N m s"]),
-    "sample time": ('name = "a"\n[controller]\nsample_time_s = 0.0011', ["controller.sample_time_s",
-                                                                         "whole multiple"]),
-    "waypoint outside": ('name = "a"\n[trajectory]\nwaypoints_m = [0.2, 0.5]',
-                         ["trajectory.waypoints_m[1] = 0.5", "outside the workspace", "[-0.33, 0.33] m"]),
-    "start outside": ('name = "a"\n[trajectory]\nstart_m = -0.4', ["trajectory.start_m", "outside the workspace"]),
-    "empty waypoints": ('name = "a"\n[trajectory]\nwaypoints_m = []', ["trajectory.waypoints_m", "non-empty"]),
-    "sine outside": ('name = "a"\n[trajectory]\nkind = "sine"\ncenter_m = 0.2\namplitude_m = 0.2',
-                     ["center_m +- amplitude_m", "outside the workspace"]),
-    "sine with waypoints": ('name = "a"\n[trajectory]\nkind = "sine"\nwaypoints_m = [0.1]',
-                            ["trajectory.waypoints_m is not used with kind = 'sine'"]),
-    "pressure waypoints length": ('name = "a"\n[trajectory]\nwaypoints_m = [0.1]\n'
-                                  "mean_pressure_waypoints_bar = [4.0, 4.5]", ["mean_pressure_waypoints_bar",
-                                                                               "one per waypoint"]),
-    "mean pressure above supply": ('name = "a"\n[trajectory]\nmean_pressure_bar = 5.5\n[plant]\n'
-                                   "supply_pressure_bar = 5.0", ["trajectory.mean_pressure_bar", "(1, 5) bar"]),
+    "observer gain": (
+        'name = "a"\n[controller]\nobserver_gain_n_m_s = 500.0',
+        ["controller.observer_gain_n_m_s", "[-1000, -300] N m s"],
+    ),
+    "sample time": (
+        'name = "a"\n[controller]\nsample_time_s = 0.0011',
+        ["controller.sample_time_s", "whole multiple"],
+    ),
+    "waypoint outside": (
+        'name = "a"\n[trajectory]\nwaypoints_m = [0.2, 0.5]',
+        ["trajectory.waypoints_m[1] = 0.5", "outside the workspace", "[-0.33, 0.33] m"],
+    ),
+    "start outside": (
+        'name = "a"\n[trajectory]\nstart_m = -0.4',
+        ["trajectory.start_m", "outside the workspace"],
+    ),
+    "empty waypoints": (
+        'name = "a"\n[trajectory]\nwaypoints_m = []',
+        ["trajectory.waypoints_m", "non-empty"],
+    ),
+    "sine outside": (
+        'name = "a"\n[trajectory]\nkind = "sine"\ncenter_m = 0.2\namplitude_m = 0.2',
+        ["center_m +- amplitude_m", "outside the workspace"],
+    ),
+    "sine with waypoints": (
+        'name = "a"\n[trajectory]\nkind = "sine"\nwaypoints_m = [0.1]',
+        ["trajectory.waypoints_m is not used with kind = 'sine'"],
+    ),
+    "pressure waypoints length": (
+        'name = "a"\n[trajectory]\nwaypoints_m = [0.1]\nmean_pressure_waypoints_bar = [4.0, 4.5]',
+        ["mean_pressure_waypoints_bar", "one per waypoint"],
+    ),
+    "mean pressure above supply": (
+        'name = "a"\n[trajectory]\nmean_pressure_bar = 5.5\n[plant]\nsupply_pressure_bar = 5.0',
+        ["trajectory.mean_pressure_bar", "(1, 5) bar"],
+    ),
     "duration": ('name = "a"\nduration_s = 0.0', ["duration_s = 0.0", "(0, 3600] s"]),
-    "events out of order": ('name = "a"\n[[events]]\ntime_s = 2.0\ncarriage_mass_kg = 40.0\n'
-                            "[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 30.0",
-                            ["events[1].time_s = 1.0", "out of order", ">= 2 s"]),
-    "event after the end": ('name = "a"\nduration_s = 1.0\n[[events]]\ntime_s = 2.0\ncarriage_mass_kg = 40.0',
-                            ["events[0].time_s = 2.0", "[0, 1) s"]),
+    "events out of order": (
+        'name = "a"\n[[events]]\ntime_s = 2.0\ncarriage_mass_kg = 40.0\n'
+        "[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 30.0",
+        ["events[1].time_s = 1.0", "out of order", ">= 2 s"],
+    ),
+    "event after the end": (
+        'name = "a"\nduration_s = 1.0\n[[events]]\ntime_s = 2.0\ncarriage_mass_kg = 40.0',
+        ["events[0].time_s = 2.0", "[0, 1) s"],
+    ),
     "event without action": ('name = "a"\n[[events]]\ntime_s = 1.0', ["events[0]", "exactly one action"]),
-    "event with two actions": ('name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 40.0\n'
-                               "valve_stuck_v = 3.0", ["events[0]", "exactly one action"]),
-    "event without time": ('name = "a"\n[[events]]\ncarriage_mass_kg = 40.0', ["events[0].time_s is missing"]),
-    "event negative time": ('name = "a"\n[[events]]\ntime_s = -1.0\ncarriage_mass_kg = 40.0',
-                            ["events[0].time_s = -1.0", "[0, 3600] s"]),
-    "event unknown modifier": ('name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 40.0\nsensor = "left"',
-                               ["unknown key events[0].sensor"]),
-    "stuck without duration": ('name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 3.0',
-                               ["events[0].duration_s is missing", "(0, 3600] s"]),
-    "freeze without duration": ('name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_freeze = true',
-                                ["events[0].duration_s is missing"]),
-    "freeze false": ('name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_freeze = false\nduration_s = 1.0',
-                     ["events[0].pressure_sensor_freeze must be true"]),
-    "stuck voltage": ('name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 12.0\nduration_s = 0.1',
-                      ["events[0].valve_stuck_v = 12.0", "[0, 10] V"]),
-    "bad valve side": ('name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 2.0\nduration_s = 0.1\n'
-                       'valve = "middle"', ["events[0].valve", "'left', 'right', 'both'"]),
-    "offset range": ('name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_offset_bar = 2.0',
-                     ["events[0].pressure_sensor_offset_bar = 2.0", "[-1, 1] bar"]),
-    "glitch range": ('name = "a"\n[[events]]\ntime_s = 1.0\nencoder_glitch_m = 0.5',
-                     ["events[0].encoder_glitch_m = 0.5", "[-0.1, 0.1] m"]),
-    "supply event range": ('name = "a"\n[[events]]\ntime_s = 1.0\nsupply_pressure_bar = 0.5',
-                           ["events[0].supply_pressure_bar = 0.5", "(1, 7] bar"]),
-    "mass event range": ('name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 0.0',
-                         ["events[0].carriage_mass_kg = 0.0", "(0, 500] kg"]),
+    "event with two actions": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 40.0\nvalve_stuck_v = 3.0',
+        ["events[0]", "exactly one action"],
+    ),
+    "event without time": (
+        'name = "a"\n[[events]]\ncarriage_mass_kg = 40.0',
+        ["events[0].time_s is missing"],
+    ),
+    "event negative time": (
+        'name = "a"\n[[events]]\ntime_s = -1.0\ncarriage_mass_kg = 40.0',
+        ["events[0].time_s = -1.0", "[0, 3600] s"],
+    ),
+    "event unknown modifier": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 40.0\nsensor = "left"',
+        ["unknown key events[0].sensor"],
+    ),
+    "stuck without duration": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 3.0',
+        ["events[0].duration_s is missing", "(0, 3600] s"],
+    ),
+    "freeze without duration": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_freeze = true',
+        ["events[0].duration_s is missing"],
+    ),
+    "freeze false": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_freeze = false\nduration_s = 1.0',
+        ["events[0].pressure_sensor_freeze must be true"],
+    ),
+    "stuck voltage": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 12.0\nduration_s = 0.1',
+        ["events[0].valve_stuck_v = 12.0", "[0, 10] V"],
+    ),
+    "bad valve side": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\nvalve_stuck_v = 2.0\nduration_s = 0.1\nvalve = "middle"',
+        ["events[0].valve", "'left', 'right', 'both'"],
+    ),
+    "offset range": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\npressure_sensor_offset_bar = 2.0',
+        ["events[0].pressure_sensor_offset_bar = 2.0", "[-1, 1] bar"],
+    ),
+    "glitch range": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\nencoder_glitch_m = 0.5',
+        ["events[0].encoder_glitch_m = 0.5", "[-0.1, 0.1] m"],
+    ),
+    "supply event range": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\nsupply_pressure_bar = 0.5',
+        ["events[0].supply_pressure_bar = 0.5", "(1, 7] bar"],
+    ),
+    "mass event range": (
+        'name = "a"\n[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 0.0',
+        ["events[0].carriage_mass_kg = 0.0", "(0, 500] kg"],
+    ),
     "events not an array": ('name = "a"\nevents = 3', ["events must be an array of tables"]),
     "not toml": ('name = "a', ["not valid TOML"]),
 }
@@ -228,7 +289,7 @@ def test_resolve_source(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text('name = "mine"\n[plant]\nforce_map = "measured"\n')
     assert resolve_source(str(path)).plant.force_map == "measured"
-    with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*one of .*nominal"):
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'nope'.*one of .*nominal"):
         resolve_source("nope")
     with pytest.raises(ScenarioError, match="no such scenario file"):
         resolve_source(str(tmp_path / "absent.toml"))

@@ -40,24 +40,51 @@ class ReducedModel:
         phi, phi_dot, p_l, p_r, x_l, v_l, x_r, v_r = (float(v) for v in y)
         forces, pdots = [], []
         for side, p, x in ((kinematics.LEFT, p_l, x_l), (kinematics.RIGHT, p_r, x_r)):
-            dl, dl1, _ = kinematics.contraction(phi, mus.length, mech.mount_height, prm.frame_mount_offset,
-                                                mech.rocker_mount_offset, side)
+            dl, dl1, _ = kinematics.contraction(
+                phi, mus.length, mech.mount_height, prm.frame_mount_offset, mech.rocker_mount_offset, side
+            )
             f = muscle_force(self.fa, self.fb, dl, p)[0]
             forces.append(min(max(f, 0.0), mus.max_force))
-            c_fill, c_vent = conductances(x, val.sonic_conductance, val.closed_voltage, val.max_voltage,
-                                          val.overlap, val.leakage)
-            mdot = muscle_mass_flow(c_fill, c_vent, val.critical_ratio, val.reference_density,
-                                    val.reference_temperature, p, sup.supply_pressure, sup.exhaust_pressure,
-                                    sup.temperature)
+            c_fill, c_vent = conductances(
+                x, val.sonic_conductance, val.closed_voltage, val.max_voltage, val.overlap, val.leakage
+            )
+            mdot = muscle_mass_flow(
+                c_fill,
+                c_vent,
+                val.critical_ratio,
+                val.reference_density,
+                val.reference_temperature,
+                p,
+                sup.supply_pressure,
+                sup.exhaust_pressure,
+                sup.temperature,
+            )
             u = sup.gas_constant * sup.temperature * mdot
-            pdots.append(pressure_rate(mus.volume_a, mus.volume_b0, mus.volume_b1, mus.polytropic_exponent,
-                                       dl, dl1 * phi_dot, p, u))
+            pdots.append(
+                pressure_rate(
+                    mus.volume_a,
+                    mus.volume_b0,
+                    mus.volume_b1,
+                    mus.polytropic_exponent,
+                    dl,
+                    dl1 * phi_dot,
+                    p,
+                    u,
+                )
+            )
         tau = self.paper.drive_torque(prm, phi, forces[0], forces[1])
         phi_ddot = (tau - self.paper.k_term(prm, phi, phi_dot)) / self.paper.inertia(prm, phi)
         w, z = self.omega, val.spool_damping
-        return [phi_dot, phi_ddot, pdots[0], pdots[1],
-                v_l, w * w * (u_l - x_l) - 2 * z * w * v_l,
-                v_r, w * w * (u_r - x_r) - 2 * z * w * v_r]
+        return [
+            phi_dot,
+            phi_ddot,
+            pdots[0],
+            pdots[1],
+            v_l,
+            w * w * (u_l - x_l) - 2 * z * w * v_l,
+            v_r,
+            w * w * (u_r - x_r) - 2 * z * w * v_r,
+        ]
 
     def simulate(self, y0: list[float], voltages: np.ndarray) -> np.ndarray:
         """States at the end of each 2 ms period, voltages held per period (rows of ``voltages``)."""
@@ -129,7 +156,6 @@ def test_open_loop_matches_reduced_model(open_loop: dict[str, np.ndarray]) -> No
     assert phi_err < 1e-3, f"max phi error {phi_err:.3g} rad"
     assert p_err < 0.05e5, f"max pressure error {p_err / 1e5:.3g} bar"
     # and the chain stayed closed all along: carriage position = l tan(phi) within 0.1 mm
-    l = PlantParameters().mechanics.lever_length
-    assert np.abs(z - l * np.tan(twin_rows[:, 0])).max() < 1e-4
+    lever = PlantParameters().mechanics.lever_length
+    assert np.abs(z - lever * np.tan(twin_rows[:, 0])).max() < 1e-4
     assert twin_rows[:, 4].max() < 1e-4
-

@@ -18,10 +18,20 @@ def model() -> NominalModel:
 def _forward(model: NominalModel, voltage: float, p: float) -> float:
     """u = R_L T_0 mdot of the controller's nominal valve at the given voltage and pressure."""
     v, s = model.valve, model.params.supply
-    c_fill, c_vent = conductances(voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap,
-                                  v.leakage)
-    mdot = muscle_mass_flow(c_fill, c_vent, v.critical_ratio, v.reference_density, v.reference_temperature, p,
-                            s.supply_pressure, s.exhaust_pressure, s.temperature)
+    c_fill, c_vent = conductances(
+        voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage
+    )
+    mdot = muscle_mass_flow(
+        c_fill,
+        c_vent,
+        v.critical_ratio,
+        v.reference_density,
+        v.reference_temperature,
+        p,
+        s.supply_pressure,
+        s.exhaust_pressure,
+        s.temperature,
+    )
     return s.gas_constant * s.temperature * mdot
 
 

@@ -1,11 +1,13 @@
 """Build the MuJoCo model of the axis from a :class:`~twin.params.PlantParameters` set.
 
-The MJCF file (``mjcf/linear_axis.xml``) carries the structure and the visual geometry; every physical number is
+The MJCF file (``mjcf/linear_axis.xml``) carries the structure and the visual geometry; every physical
+number is
 written here from the parameter set through :class:`mujoco.MjSpec`, by name:
 
 - carriage: mass m_C (split between the carriage body and the head slider, which moves with it), body at the
   guide height l, viscous friction as joint damping (exactly viscous);
-- rocker: mass m_R at s_R = l / 2, inertia about its COM J_R - m_R (l / 2)^2 (so that it is J_R about the pivot);
+- rocker: mass m_R at s_R = l / 2, inertia about its COM J_R - m_R (l / 2)^2 (so that it is J_R about the
+  pivot);
 - connecting rods: point mass m_A welded to the rocker at l_A;
 - head slider at l on the rocker (q = 0 there), so that the ``head_bearing`` connect is closed at qpos0;
 - muscle mounts: frame (+-a, l_A), rocker (+-b, l_A) in the rocker frame;
@@ -23,14 +25,18 @@ from twin import callbacks
 from twin.mjcf_files import mjcf_path
 from twin.params import PlantParameters
 
-#: Mass of the head bearing unit (the head slider body), kg. It moves exactly with the carriage (the chain holds it
-#: at (l tan(phi), l)), so it is counted IN m_C: the carriage body gets m_C minus this. A real mass here keeps the
+#: Mass of the head bearing unit (the head slider body), kg. It moves exactly with the carriage (the
+#: chain holds it
+#: at (l tan(phi), l)), so it is counted IN m_C: the carriage body gets m_C minus this. A real mass here
+#: keeps the
 #: connect constraint's regularisation (MuJoCo scales it with the bodies' inverse masses) at 1e-4 of the
 #: chain's own compliance; a 1 g slider made the chain 60 % soft at zero violation (mjcf/README.md).
 HEAD_SLIDER_MASS = 0.5
-#: Rotational inertia of the point masses (head slider, connecting rods), kg m^2: negligible, but MuJoCo needs > 0.
+#: Rotational inertia of the point masses (head slider, connecting rods), kg m^2: negligible, but MuJoCo
+#: needs > 0.
 POINT_INERTIA = 1.0e-7
-#: Height of the carriage's centre of mass above its head bearing point, m (visual layout; no effect on a slide).
+#: Height of the carriage's centre of mass above its head bearing point, m (visual layout; no effect on a
+#: slide).
 CARRIAGE_COM_HEIGHT = 0.04
 
 
@@ -50,7 +56,7 @@ def build_spec(params: PlantParameters, filename: str = "linear_axis.xml") -> mu
     """The MJCF spec with every physical number taken from ``params``."""
     spec = mujoco.MjSpec.from_file(str(mjcf_path(filename)))
     mech, mus = params.mechanics, params.muscle
-    l, la, b = mech.lever_length, mech.mount_height, mech.rocker_mount_offset
+    lever, la, b = mech.lever_length, mech.mount_height, mech.rocker_mount_offset
     a = params.frame_mount_offset
 
     spec.option.timestep = params.simulation.timestep
@@ -59,7 +65,7 @@ def build_spec(params: PlantParameters, filename: str = "linear_axis.xml") -> mu
     spec.equality("head_bearing").solref = [2.0 * params.simulation.timestep, 1.0]
 
     carriage = spec.body("carriage")
-    carriage.pos = [0.0, 0.0, l]
+    carriage.pos = [0.0, 0.0, lever]
     carriage_body_mass, slider_mass = split_carriage_mass(mech.carriage_mass)
     carriage.mass = carriage_body_mass
     carriage.ipos = [0.0, 0.0, CARRIAGE_COM_HEIGHT]
@@ -78,7 +84,7 @@ def build_spec(params: PlantParameters, filename: str = "linear_axis.xml") -> mu
     rods.inertia = [POINT_INERTIA] * 3
 
     slider = spec.body("head_slider")
-    slider.pos = [0.0, 0.0, l]
+    slider.pos = [0.0, 0.0, lever]
     slider.mass = slider_mass
     slider.inertia = [POINT_INERTIA] * 3
 
@@ -99,16 +105,16 @@ def build_spec(params: PlantParameters, filename: str = "linear_axis.xml") -> mu
 def _layout_visuals(spec: mujoco.MjSpec, params: PlantParameters) -> None:
     """Move the visual geometry with the geometry parameters (no physical effect)."""
     mech = params.mechanics
-    l, la, a = mech.lever_length, mech.mount_height, params.frame_mount_offset
+    lever, la, a = mech.lever_length, mech.mount_height, params.frame_mount_offset
     half_post = 0.5 * (la + 0.085)
     for name, sign in (("post_left", 1.0), ("post_right", -1.0)):
         geom = spec.geom(name)
         geom.pos = [sign * (a + 0.02), 0.0, la - half_post]
         geom.size = [0.02, 0.04, half_post]
     profile = spec.geom("rocker_profile")
-    profile.pos = [0.0, 0.0, 0.5 * (l - 0.03)]
-    profile.size = [0.02, 0.02, 0.5 * (l - 0.03)]
-    rail_z = l + 0.04
+    profile.pos = [0.0, 0.0, 0.5 * (lever - 0.03)]
+    profile.size = [0.02, 0.02, 0.5 * (lever - 0.03)]
+    rail_z = lever + 0.04
     for name in ("guideway_front", "guideway_back"):
         body = spec.body(name)
         body.pos = [0.0, body.pos[1], rail_z]

@@ -17,7 +17,8 @@ Per muscle (actuator on the spatial tendon, act = ABSOLUTE pressure p in Pa, dl 
   -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of its current spool position
   (set by the twin before each plant step) between the supply (may change during a run) and the exhaust.
 
-The callbacks are scalar Python (the :mod:`twin.muscle` and :mod:`twin.valve` formulas, no numpy scalars): they
+The callbacks are scalar Python (the :mod:`twin.muscle` and :mod:`twin.valve` formulas, no numpy
+scalars): they
 run six times per ``mj_step``.
 """
 
@@ -69,8 +70,14 @@ class MusclePhysics:
         self.t_ref = val.reference_temperature
         #: Actuator ids of the two muscles, by name.
         self.ids = {name: model.actuator(name).id for name in ("muscle_left", "muscle_right")}
-        closed = conductances(val.closed_voltage, val.sonic_conductance, val.closed_voltage, val.max_voltage,
-                              val.overlap, val.leakage)
+        closed = conductances(
+            val.closed_voltage,
+            val.sonic_conductance,
+            val.closed_voltage,
+            val.max_voltage,
+            val.overlap,
+            val.leakage,
+        )
         #: Sonic conductances (fill, vent) per actuator id, m^3/(s Pa), set from the spool before each step.
         self.c_fill = [closed[0]] * model.nu
         self.c_vent = [closed[1]] * model.nu
@@ -85,12 +92,18 @@ class MusclePhysics:
     def set_spool(self, actuator_id: int, spool_voltage: float) -> None:
         """Conductances of one valve at the spool position ``spool_voltage`` (V)."""
         val = self.valve
-        fill, vent = conductances(spool_voltage, val.sonic_conductance, val.closed_voltage, val.max_voltage,
-                                  val.overlap, val.leakage)
+        fill, vent = conductances(
+            spool_voltage,
+            val.sonic_conductance,
+            val.closed_voltage,
+            val.max_voltage,
+            val.overlap,
+            val.leakage,
+        )
         self.c_fill[actuator_id] = fill
         self.c_vent[actuator_id] = vent
 
-    def _arrays(self, d: mujoco.MjData):  # noqa: ANN202 - the three numpy views
+    def _arrays(self, d: mujoco.MjData) -> tuple:
         if d is self._data:
             return self._length, self._velocity, self._act
         return d.actuator_length, d.actuator_velocity, d.act
@@ -114,8 +127,17 @@ class MusclePhysics:
 
     def mass_flow(self, i: int, p: float) -> float:
         """Net mass flow into muscle ``i`` at pressure ``p`` through its valve, kg/s."""
-        return muscle_mass_flow(self.c_fill[i], self.c_vent[i], self.b, self.rho0, self.t_ref, p,
-                                self.supply, self.exhaust, self.temperature)
+        return muscle_mass_flow(
+            self.c_fill[i],
+            self.c_vent[i],
+            self.b,
+            self.rho0,
+            self.t_ref,
+            p,
+            self.supply,
+            self.exhaust,
+            self.temperature,
+        )
 
     def act_dot(self, d: mujoco.MjData, i: int) -> float:
         """Pressure rate of eq. (6), Pa/s."""
@@ -123,7 +145,9 @@ class MusclePhysics:
         dl = self.length - length.item(i)
         p = act.item(i)
         u = self.rt * self.mass_flow(i, p)
-        return pressure_rate(self.volume_a, self.volume_b0, self.volume_b1, self.n, dl, -velocity.item(i), p, u)
+        return pressure_rate(
+            self.volume_a, self.volume_b0, self.volume_b1, self.n, dl, -velocity.item(i), p, u
+        )
 
     def tension(self, dl: float, dl_rate: float, p: float, max_force: float) -> float:
         """Muscle tension the plant applies, N (>= 0, <= ``max_force``): what the actuator force clamps to."""

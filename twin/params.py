@@ -66,7 +66,7 @@ class _Validated:
                 for i, v in enumerate(value):
                     _check_number(owner, f"{f.name}[{i}]", v, {})
                 continue
-            if isinstance(value, str):
+            if isinstance(value, str) and isinstance(f.default, str):
                 continue
             _check_number(owner, f.name, value, f.metadata)
         self._check()

@@ -37,8 +37,12 @@ from twin.spool import Spool
 #: The chain counts as apart above this distance between head bearing and carriage, m.
 CHAIN_LIMIT = 1.0e-3
 #: MuJoCo warnings that mean the step went wrong (MuJoCo resets the data on a bad qacc).
-_FATAL_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
-                   mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
+_FATAL_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
 
 
 class TwinError(RuntimeError):
@@ -55,8 +59,9 @@ class Twin:
     filename : MJCF file to build from (``linear_axis.xml`` or ``scene.xml``).
     """
 
-    def __init__(self, params: PlantParameters | None = None, seed: int = 0,
-                 filename: str = "linear_axis.xml") -> None:
+    def __init__(
+        self, params: PlantParameters | None = None, seed: int = 0, filename: str = "linear_axis.xml"
+    ) -> None:
         self.params = params if params is not None else PlantParameters()
         self.model = build_model(self.params, filename)
         self.data = mujoco.MjData(self.model)
@@ -123,13 +128,15 @@ class Twin:
         return (mech.rocker_mass * mech.rocker_com + mech.rod_mass * mech.mount_height) * mech.gravity
 
     def moment_arms(self, phi: float) -> tuple[float, float]:
-        """d(dl_i)/dphi of both muscles, m/rad: the torque of tension F_i on the rocker is F_i d(dl_i)/dphi."""
+        """d(dl_i)/dphi of both muscles, m/rad: the torque of tension F_i on the rocker is F_i
+        d(dl_i)/dphi."""
         mech = self.params.mechanics
         a = self.params.frame_mount_offset
         arms = []
         for side in (kinematics.LEFT, kinematics.RIGHT):
-            _, d1, _ = kinematics.contraction(phi, self.params.muscle.length, mech.mount_height, a,
-                                              mech.rocker_mount_offset, side)
+            _, d1, _ = kinematics.contraction(
+                phi, self.params.muscle.length, mech.mount_height, a, mech.rocker_mount_offset, side
+            )
             arms.append(d1)
         return arms[0], arms[1]
 
@@ -138,13 +145,15 @@ class Twin:
         mech = self.params.mechanics
         a = self.params.frame_mount_offset
         return tuple(  # type: ignore[return-value]
-            kinematics.contraction(phi, self.params.muscle.length, mech.mount_height, a,
-                                   mech.rocker_mount_offset, side)[0]
+            kinematics.contraction(
+                phi, self.params.muscle.length, mech.mount_height, a, mech.rocker_mount_offset, side
+            )[0]
             for side in (kinematics.LEFT, kinematics.RIGHT)
         )
 
     def equilibrium_pressures(self, z: float, p_mean: float) -> tuple[float, float]:
-        """Absolute pressures (p_left, p_right) with mean ``p_mean`` that hold the true plant at rest at ``z``.
+        """Absolute pressures (p_left, p_right) with mean ``p_mean`` that hold the true plant at rest at
+        ``z``.
 
         Torque balance at rest (eq. 1 with phi_dot = 0, no friction, no hysteresis at rest):
         sum_i (Fbar_i p_i - f_i) d(dl_i)/dphi + (m_R s_R + m_A l_A) g sin(phi) = 0, p_l + p_r = 2 p_mean.
@@ -152,7 +161,8 @@ class Twin:
         Raises
         ------
         ValueError
-            If ``z`` is outside the end stops, or the pressures needed leave the supply range or a muscle slack.
+            If ``z`` is outside the end stops, or the pressures needed leave the supply range or a muscle
+            slack.
         """
         self._check_position(z)
         phi = kinematics.rocker_angle(z, self.params.mechanics.lever_length)
@@ -160,7 +170,11 @@ class Twin:
         dl_l, dl_r = self.contractions(phi)
         fa, fb = self._force_a, self._force_b
         g_l, g_r = poly(fa, dl_l)[0] * r_l, poly(fa, dl_r)[0] * r_r
-        rhs = poly(fb, dl_l)[0] * r_l + poly(fb, dl_r)[0] * r_r - self.gravity_torque_coefficient() * math.sin(phi)
+        rhs = (
+            poly(fb, dl_l)[0] * r_l
+            + poly(fb, dl_r)[0] * r_r
+            - self.gravity_torque_coefficient() * math.sin(phi)
+        )
         # g_l p_l + g_r p_r = rhs, p_l + p_r = 2 p_mean
         p_l = (rhs - g_r * 2.0 * p_mean) / (g_l - g_r)
         p_r = 2.0 * p_mean - p_l
@@ -168,8 +182,8 @@ class Twin:
         for name, p, dl in (("left", p_l, dl_l), ("right", p_r, dl_r)):
             if not sup.exhaust_pressure <= p <= self.physics.supply:
                 raise ValueError(
-                    f"holding z = {z} m at a mean pressure of {p_mean} Pa needs p_{name} = {p:.6g} Pa, outside "
-                    f"{sup.exhaust_pressure:.6g}..{self.physics.supply:.6g} Pa"
+                    f"holding z = {z} m at a mean pressure of {p_mean} Pa needs p_{name} = {p:.6g} Pa, "
+                    f"outside {sup.exhaust_pressure:.6g}..{self.physics.supply:.6g} Pa"
                 )
             if poly(fa, dl)[0] * p - poly(fb, dl)[0] <= 0.0:
                 raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
@@ -178,7 +192,8 @@ class Twin:
     def reset(self, z: float = 0.0, p_left: float = 4.0e5, p_right: float = 4.0e5) -> None:
         """Put the plant at rest at carriage position ``z`` with the given absolute muscle pressures.
 
-        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), velocities zero,
+        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)),
+        velocities zero,
         spools at the closed voltage, time zero; the chain is checked closed.
         """
         self._check_position(z)
@@ -187,10 +202,10 @@ class Twin:
                 raise ValueError(f"{name} = {p!r} Pa must be a finite absolute pressure > 0")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        l = self.params.mechanics.lever_length
-        phi = kinematics.rocker_angle(z, l)
+        lever = self.params.mechanics.lever_length
+        phi = kinematics.rocker_angle(z, lever)
         d.qpos[self._hinge_q] = phi
-        d.qpos[self._slide_q] = l / math.cos(phi) - l
+        d.qpos[self._slide_q] = lever / math.cos(phi) - lever
         d.qpos[self._cart_q] = z
         d.act[self._act_ids[0]] = p_left
         d.act[self._act_ids[1]] = p_right
@@ -241,6 +256,12 @@ class Twin:
             qfrc[cv] = fr.carriage(qvel.item(cv))
             qfrc[hv] = fr.pivot(qvel.item(hv))
             mujoco.mj_step(m, d)
+        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions) at the
+        # start of
+        # its step: bring them to the new state for state(), the chain check and any reader of the data.
+        # (Position and velocity stages only: the actuator callbacks are not run here.)
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
         self._check()
 
     def _check(self) -> None:
@@ -252,11 +273,15 @@ class Twin:
             raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
         err = self.chain_error()
         if err > CHAIN_LIMIT:
-            raise TwinError(f"t = {self.time:.4f} s: kinematic chain apart ({err * 1e3:.3g} mm at the head bearing)")
+            raise TwinError(
+                f"t = {self.time:.4f} s: kinematic chain apart ({err * 1e3:.3g} mm at the head bearing)"
+            )
         z = self._qpos.item(self._cart_q)
         stop = self.params.mechanics.end_stop
         if abs(z) >= stop:
-            raise TwinError(f"t = {self.time:.4f} s: carriage at z = {z:.4f} m, past the end stop (+-{stop} m)")
+            raise TwinError(
+                f"t = {self.time:.4f} s: carriage at z = {z:.4f} m, past the end stop (+-{stop} m)"
+            )
 
     # ------------------------------------------------------------------ outputs
     def chain_error(self) -> float:
@@ -266,13 +291,16 @@ class Twin:
         return float(math.sqrt(float(diff @ diff)))
 
     def sensors(self) -> SensorReading:
-        """What the controller sees at :attr:`time`: quantised encoder, noisy (seeded) pressures with offset."""
+        """What the controller sees at :attr:`time`: quantised encoder, noisy (seeded) pressures with
+        offset."""
         q, act = self._qpos, self._act
-        return self._sensors.read(self.time, q.item(self._cart_q), act.item(self._act_ids[0]),
-                                  act.item(self._act_ids[1]))
+        return self._sensors.read(
+            self.time, q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
+        )
 
     def muscle_forces(self) -> tuple[float, float]:
-        """Muscle tensions at the current state, N (what the actuators apply, hysteresis and clipping included)."""
+        """Muscle tensions at the current state, N (what the actuators apply, hysteresis and clipping
+        included)."""
         d = self.data
         fmax = self.params.muscle.max_force
         out = []
@@ -320,7 +348,9 @@ class Twin:
         """Change the supply pressure now, Pa (absolute); must exceed the exhaust pressure."""
         exhaust = self.params.supply.exhaust_pressure
         if not (math.isfinite(pressure) and pressure > exhaust):
-            raise ValueError(f"supply pressure = {pressure!r} Pa must be finite and above the exhaust ({exhaust} Pa)")
+            raise ValueError(
+                f"supply pressure = {pressure!r} Pa must be finite and above the exhaust ({exhaust} Pa)"
+            )
         self.physics.supply = float(pressure)
 
     def set_pressure_sensor_offset(self, offset: float) -> None:

@@ -1,0 +1,191 @@
+"""Open-loop replay: drive the twin with recorded valve voltages and record what it does.
+
+This is how a user compares the twin with data recorded on the rig: the same voltage sequence, the same start,
+side by side. The input is a CSV file with (at least) the columns ``t_s, valve_left_v, valve_right_v``; extra
+columns are ignored. Time must increase strictly; the voltages must be finite and inside the valve's range.
+
+The twin runs in control periods (2 ms). The voltage of each period is the input's sample-and-hold at the
+period's start (the latest row with ``t_s <= t``), as a recorded command would have been applied. The output
+has one row for the initial state and one after each period, on the input's time base; its valve columns are
+the voltages held from that row's time on (as in the input).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin.plant import Twin, TwinError
+
+#: Columns the input must have.
+INPUT_COLUMNS = ("t_s", "valve_left_v", "valve_right_v")
+#: Columns of the output ``timeseries.csv`` (true plant values, then what the sensors read), SI.
+OUTPUT_COLUMNS = (
+    "t_s",
+    "z_m",
+    "z_dot_m_s",
+    "phi_rad",
+    "phi_dot_rad_s",
+    "p_left_pa",
+    "p_right_pa",
+    "force_left_n",
+    "force_right_n",
+    "contraction_left_m",
+    "contraction_right_m",
+    "valve_left_v",
+    "valve_right_v",
+    "spool_left_v",
+    "spool_right_v",
+    "z_sensor_m",
+    "p_left_sensor_pa",
+    "p_right_sensor_pa",
+)
+
+
+class ReplayInputError(ValueError):
+    """The replay input file is unusable; the message is one line naming the file and the line."""
+
+
+@dataclass(frozen=True)
+class ReplayInput:
+    """A validated voltage recording: times (s, strictly increasing) and voltages (V), one per row."""
+
+    t: np.ndarray
+    valve_left: np.ndarray
+    valve_right: np.ndarray
+
+    def voltages_at(self, t: float) -> tuple[float, float]:
+        """Sample-and-hold: the voltages of the latest row with ``t_s <= t`` (the first row before it)."""
+        i = max(int(np.searchsorted(self.t, t + 1e-12, side="right")) - 1, 0)
+        return float(self.valve_left[i]), float(self.valve_right[i])
+
+
+def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
+    """Read and validate a replay input CSV.
+
+    Raises
+    ------
+    ReplayInputError
+        Missing file or column, a non-numeric or non-finite value, time not strictly increasing, a voltage
+        outside 0..``max_voltage``, fewer than two rows.
+    """
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            if header is None:
+                raise ReplayInputError(f"{path}: empty file (expected columns {', '.join(INPUT_COLUMNS)})")
+            names = [h.strip() for h in header]
+            missing = [c for c in INPUT_COLUMNS if c not in names]
+            if missing:
+                raise ReplayInputError(
+                    f"{path}: missing column(s) {', '.join(missing)} (has {', '.join(names)})"
+                )
+            idx = [names.index(c) for c in INPUT_COLUMNS]
+            rows: list[tuple[float, float, float]] = []
+            for line_no, row in enumerate(reader, start=2):
+                if not row or all(not cell.strip() for cell in row):
+                    continue
+                rows.append(_parse_row(path, line_no, row, idx, max_voltage, rows[-1][0] if rows else None))
+    except OSError as exc:
+        raise ReplayInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ReplayInputError(f"{path}: not a text (UTF-8) CSV file") from None
+    if len(rows) < 2:
+        raise ReplayInputError(f"{path}: needs at least two rows of data, has {len(rows)}")
+    data = np.array(rows)
+    return ReplayInput(t=data[:, 0], valve_left=data[:, 1], valve_right=data[:, 2])
+
+
+def _parse_row(
+    path: Path, line_no: int, row: list[str], idx: list[int], max_voltage: float, t_prev: float | None
+) -> tuple[float, float, float]:
+    values = []
+    for col, i in zip(INPUT_COLUMNS, idx, strict=True):
+        text = row[i].strip() if i < len(row) else ""
+        try:
+            value = float(text)
+        except ValueError:
+            raise ReplayInputError(f"{path} line {line_no}: {col} = {text!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ReplayInputError(f"{path} line {line_no}: {col} = {text} is not finite")
+        values.append(value)
+    t, u_l, u_r = values
+    if t_prev is not None and t <= t_prev:
+        raise ReplayInputError(f"{path} line {line_no}: t_s = {t!r} does not increase (previous {t_prev!r})")
+    for col, u in (("valve_left_v", u_l), ("valve_right_v", u_r)):
+        if not 0.0 <= u <= max_voltage:
+            raise ReplayInputError(f"{path} line {line_no}: {col} = {u!r} V is outside 0..{max_voltage:g} V")
+    return t, u_l, u_r
+
+
+@dataclass
+class ReplayResult:
+    """The replay's series (columns :data:`OUTPUT_COLUMNS`) and, if the twin failed, its error message."""
+
+    series: dict[str, np.ndarray]
+    error: str | None = None
+
+
+def replay(
+    twin: Twin,
+    inputs: ReplayInput,
+    progress: Callable[[float], None] | None = None,
+) -> ReplayResult:
+    """Run the (already reset) ``twin`` open loop through ``inputs``; the twin's callbacks must be installed.
+
+    Parameters
+    ----------
+    twin : the twin at its initial state (time 0 is the input's first ``t_s``).
+    inputs : the validated voltage recording.
+    progress : called with the fraction done, now and then.
+    """
+    period = twin.params.simulation.control_period
+    t0 = float(inputs.t[0])
+    periods = math.floor((float(inputs.t[-1]) - t0) / period + 1e-9)
+    rows: list[tuple[float, ...]] = [_row(twin, t0, inputs.voltages_at(t0))]
+    error = None
+    for k in range(periods):
+        volts = inputs.voltages_at(t0 + k * period)
+        try:
+            twin.step(volts)
+        except TwinError as exc:
+            error = str(exc)
+            break
+        t_next = t0 + (k + 1) * period
+        rows.append(_row(twin, t_next, inputs.voltages_at(t_next)))
+        if progress is not None and k % 500 == 0:
+            progress(k / max(periods, 1))
+    data = np.array(rows)
+    return ReplayResult(series={c: data[:, i].copy() for i, c in enumerate(OUTPUT_COLUMNS)}, error=error)
+
+
+def _row(twin: Twin, t: float, volts: tuple[float, float]) -> tuple[float, ...]:
+    s = twin.state()
+    r = twin.sensors()
+    return (
+        t,
+        s.z,
+        s.z_dot,
+        s.phi,
+        s.phi_dot,
+        s.p_left,
+        s.p_right,
+        s.force_left,
+        s.force_right,
+        s.contraction_left,
+        s.contraction_right,
+        volts[0],
+        volts[1],
+        s.spool_left,
+        s.spool_right,
+        r.z,
+        r.p_left,
+        r.p_right,
+    )

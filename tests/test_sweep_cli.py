@@ -1,0 +1,112 @@
+"""``pam-axis sweep``: bad input fails fast (exit 2, one line, nothing written); a small sweep runs end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from scenarios.cli import main
+from scenarios.sweep_store import CSV_FILE, PARQUET_FILE, read_rows
+from scenarios.sweep_summary import FIGURE_FILE, SUMMARY_FILE
+
+SHORT_SCENARIO = """
+name = "short_move"
+[trajectory]
+start_m = -0.33
+waypoints_m = [-0.1]
+dwell_s = 0.6
+"""
+
+GOOD = """
+name = "cli_grid"
+scenario = "short_move.toml"
+[grid]
+carriage_mass_kg = [18.0, 43.0]
+"""
+
+
+@pytest.fixture
+def folder(tmp_path: Path) -> Path:
+    (tmp_path / "short_move.toml").write_text(SHORT_SCENARIO)
+    return tmp_path
+
+
+def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+BAD_SPECS = {
+    "unknown variation": ('name = "x"\n[grid]\ncarriage_weight_kg = [18.0]\n', "not a known variation"),
+    "negative mass": ('name = "x"\n[grid]\ncarriage_mass_kg = [18.0, -4.0]\n', "carriage_mass_kg = -4.0 is out of"),
+    "empty grid": ('name = "x"\n[grid]\ncarriage_mass_kg = []\n', "grid.carriage_mass_kg is empty"),
+    "empty grid table": ('name = "x"\n[grid]\n', "[grid] is empty"),
+    "negative drawn mass": (
+        'name = "x"\n[monte_carlo]\nsamples = 4\ncarriage_mass_kg = { uniform = [-10.0, 20.0] }\n',
+        "carriage_mass_kg = -10.0 is out of range",
+    ),
+    "unknown scenario": ('name = "x"\nscenario = "no_such"\n[grid]\ncarriage_mass_kg = [18.0]\n', "no_such"),
+    "not toml": ("name = \n", "not a readable TOML file"),
+    "bad controller value": ('name = "x"\n[grid]\nhorizon_steps = [75, 1]\n', "horizon_steps = 1 is out of range"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SPECS))
+def test_bad_specs_exit_2_with_one_line_and_write_nothing(
+    case: str, folder: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text, message = BAD_SPECS[case]
+    spec = write_spec(folder, text)
+    out = folder / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pam-axis: error: ") and err.count("\n") == 1, err
+    assert message in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--workers", "0"], "--workers = 0 is out of range"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --engine dask"),
+        (["--resume"], "--resume needs --out"),
+        (["--duration-s", "-1"], "--duration-s = -1.0 is out of range"),
+    ],
+)
+def test_bad_options_exit_2(extra: list[str], message: str, folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = write_spec(folder, GOOD)
+    assert main(["sweep", str(spec), *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not (folder / "runs").exists()
+
+
+def test_missing_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sweep", str(tmp_path / "none.toml"), "--out", str(tmp_path / "out")]) == 2
+    assert "no such sweep spec" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_small_sweep_end_to_end_and_resume(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = write_spec(folder, GOOD)
+    out = folder / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "sweep cli_grid: 2 samples (2 run now" in text and "samples/min" in text
+    for name in (CSV_FILE, PARQUET_FILE, SUMMARY_FILE, FIGURE_FILE):
+        assert (out / name).is_file(), name
+    rows = read_rows(out / PARQUET_FILE)
+    assert [r["carriage_mass_kg"] for r in rows] == [18.0, 43.0]
+    # the same folder again: refused without --resume, nothing changed; with --resume nothing to run
+    before = (out / CSV_FILE).read_bytes()
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    assert "already holds sweep results" in capsys.readouterr().err
+    assert (out / CSV_FILE).read_bytes() == before
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0
+    assert "(0 run now" in capsys.readouterr().out
+    # a different duration is a different sweep
+    assert main(["sweep", str(spec), "--out", str(out), "--resume", "--duration-s", "0.5"]) == 2
+    assert "different sweep spec" in capsys.readouterr().err

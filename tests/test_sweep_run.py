@@ -1,0 +1,162 @@
+"""Sweeps end to end on real (short) closed-loop runs: rows, determinism across engines, failures, resume."""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import pytest
+import sweep_helpers
+
+from scenarios.sweep import TIMING_COLUMNS, SweepInterrupted, build_tasks, run_sample, run_sweep
+from scenarios.sweep_spec import parse_spec
+from scenarios.sweep_store import CSV_FILE, PARQUET_FILE, SPEC_FILE, StoreError, read_rows
+from scenarios.sweep_summary import FIGURE_FILE, SUMMARY_FILE
+
+#: One short move (-0.33 -> -0.1 m) with a 0.6 s dwell each side: moving and steady phases in about 1.3 s.
+SHORT_SCENARIO = """
+name = "short_move"
+[trajectory]
+start_m = -0.33
+waypoints_m = [-0.1]
+dwell_s = 0.6
+"""
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path) -> Path:
+    path = tmp_path / "short_move.toml"
+    path.write_text(SHORT_SCENARIO)
+    return path
+
+
+def mc_spec(scenario_file: Path, samples: int = 6):
+    return parse_spec(
+        {
+            "name": "mc_small",
+            "scenario": str(scenario_file),
+            "seed": 11,
+            "monte_carlo": {
+                "samples": samples,
+                "seed": 5,
+                "carriage_mass_kg": {"uniform": [18.0, 43.0]},
+                "friction_scale": {"log_uniform": [0.5, 2.0]},
+                "valve_conductance_scale": {"uniform": [0.8, 1.2]},
+            },
+        }
+    )
+
+
+def deterministic(rows: list[dict]) -> list[dict]:
+    """The rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
+    return [
+        {k: ("nan" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items() if k not in TIMING_COLUMNS}
+        for r in rows
+    ]
+
+
+def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_file: Path) -> None:
+    spec = mc_spec(scenario_file)
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, workers=2, progress=False)
+    rows = read_rows(out / PARQUET_FILE)
+    assert result.executed == 6 and [r["sample"] for r in rows] == list(range(6))
+    for row, sample in zip(rows, spec.samples(), strict=True):
+        assert row["seed"] == 11 + sample.index
+        assert row["carriage_mass_kg"] == sample.values["carriage_mass_kg"]
+        assert row["friction_scale"] == sample.values["friction_scale"]  # exact: floats round-trip
+        assert not row["diverged"] and row["error"] is None
+        assert 0.0 < row["max_position_error_moving_m"] < 0.05
+        assert 0.0 <= row["max_position_error_steady_m"] < 0.05
+        assert row["sim_time_s"] == pytest.approx(1.264, abs=0.01)
+        assert "series" not in row and "t_s" not in row  # workers return the row only
+    # the heavier carriages track worse: the variations reach the plant
+    by_mass = sorted(rows, key=lambda r: r["carriage_mass_kg"])
+    assert by_mass[-1]["max_position_error_moving_m"] > by_mass[0]["max_position_error_moving_m"]
+    summary = (out / SUMMARY_FILE).read_text()
+    assert "## Pass rates" in summary and "all bars" in summary and "## Worst" in summary
+    assert f"![errors]({FIGURE_FILE})" in summary
+    assert (out / FIGURE_FILE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # a worker row is exactly what the same sample gives in this process
+    local = run_sample(build_tasks(spec)[2])
+    assert deterministic([local]) == deterministic([rows[2]])
+
+
+def test_local_and_dask_give_identical_rows_for_identical_seeds(tmp_path: Path, scenario_file: Path) -> None:
+    spec = mc_spec(scenario_file, samples=4)
+    local = run_sweep(spec, tmp_path / "local", engine="local", workers=2, progress=False, summary=False)
+    dask = run_sweep(spec, tmp_path / "dask", engine="dask", workers=2, progress=False, summary=False)
+    assert deterministic(local.rows) == deterministic(dask.rows)
+    assert len({r["max_position_error_moving_m"] for r in local.rows}) == 4  # the samples differ
+
+
+def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(tmp_path: Path, scenario_file: Path) -> None:
+    spec = parse_spec(
+        {"name": "supply", "scenario": str(scenario_file), "grid": {"supply_pressure_bar": [1.5, 7.0]}}
+    )
+    result = run_sweep(spec, tmp_path / "out", workers=2, progress=False)
+    bad, good = result.rows
+    assert bad["error"].startswith("ValueError") and "holding" in bad["error"]
+    assert math.isnan(bad["max_position_error_moving_m"])
+    assert good["error"] is None and good["max_position_error_moving_m"] < 0.01
+    summary = (tmp_path / "out" / SUMMARY_FILE).read_text()
+    assert "1 failed" in summary and "error: ValueError" in summary
+    assert "**1 / 2 (50.0 %)**" in summary
+
+
+def test_a_killed_worker_keeps_the_finished_rows_and_resume_runs_only_the_missing(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    spec = mc_spec(scenario_file)
+    out, log = tmp_path / "out", tmp_path / "executions.log"
+    with pytest.raises(SweepInterrupted, match="--resume"):
+        run_sweep(spec, out, workers=1, run_fn=functools.partial(sweep_helpers.dying_run, str(log), 3))
+    first = sweep_helpers.executions(log)
+    assert first[:4] == [0, 1, 2, 3]  # one worker: in order, until the worker dies on sample 3
+    kept = [int(line.split(",")[0]) for line in (out / CSV_FILE).read_text().splitlines()[1:]]
+    assert set(kept) <= {0, 1, 2} and kept
+    assert not (out / PARQUET_FILE).exists() and not (out / SUMMARY_FILE).exists()
+    # a kill while writing leaves half a line: it is dropped on resume
+    with (out / CSV_FILE).open("a") as fh:
+        fh.write("5,16,30.0,1.2")
+    log.unlink()
+    result = run_sweep(spec, out, workers=2, resume=True, run_fn=functools.partial(sweep_helpers.counting_run, str(log)))
+    second = sweep_helpers.executions(log)
+    assert sorted(second) == sorted(set(range(6)) - set(kept))  # each missing sample once, nothing redone
+    assert result.executed == len(second)
+    assert [r["sample"] for r in read_rows(out / PARQUET_FILE)] == list(range(6))
+    assert (out / SUMMARY_FILE).exists()
+
+
+def test_stop_after_n_rows_then_resume_completes_without_redoing(tmp_path: Path, scenario_file: Path) -> None:
+    spec = mc_spec(scenario_file)
+    out, log = tmp_path / "out", tmp_path / "executions.log"
+    run = functools.partial(sweep_helpers.counting_run, str(log))
+    with pytest.raises(SweepInterrupted, match="stopped after 2 rows"):
+        run_sweep(spec, out, workers=2, run_fn=run, stop_after=2)
+    kept = {int(line.split(",")[0]) for line in (out / CSV_FILE).read_text().splitlines()[1:]}
+    assert len(kept) == 2
+    before = len(sweep_helpers.executions(log))
+    result = run_sweep(spec, out, workers=2, run_fn=run, resume=True)
+    again = sweep_helpers.executions(log)[before:]
+    assert sorted(again) == sorted(set(range(6)) - kept)
+    assert result.executed == 4 and len(result.rows) == 6
+    # resuming a complete sweep runs nothing
+    done = run_sweep(spec, out, workers=2, run_fn=run, resume=True)
+    assert done.executed == 0 and len(sweep_helpers.executions(log)) == before + 4
+    assert deterministic(done.rows) == deterministic(result.rows)
+
+
+def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> None:
+    spec = mc_spec(scenario_file, samples=2)
+    out = tmp_path / "out"
+    run_sweep(spec, out, workers=1, progress=False, summary=False)
+    with pytest.raises(StoreError, match="already holds sweep results"):
+        run_sweep(spec, out, workers=1)
+    other = mc_spec(scenario_file, samples=3)
+    with pytest.raises(StoreError, match="different sweep spec"):
+        run_sweep(other, out, workers=1, resume=True)
+    with pytest.raises(StoreError, match="no sweep to resume"):
+        run_sweep(spec, tmp_path / "empty", workers=1, resume=True)
+    assert (out / SPEC_FILE).exists() and not (tmp_path / "empty" / SPEC_FILE).exists()

@@ -1,0 +1,208 @@
+"""Valve: ISO 6358 flow with overlap and leakage, and the spool's second-order lag."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from twin.muscle import pressure_rate
+from twin.params import PlantParameters, Valve
+from twin.plant import Twin
+from twin.spool import Spool
+from twin.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow
+
+P = PlantParameters()
+V, S = P.valve, P.supply
+
+
+def flow(voltage: float, p: float, supply: float = S.supply_pressure) -> float:
+    c_fill, c_vent = conductances(
+        voltage, V.sonic_conductance, V.closed_voltage, V.max_voltage, V.overlap, V.leakage
+    )
+    return muscle_mass_flow(
+        c_fill,
+        c_vent,
+        V.critical_ratio,
+        V.reference_density,
+        V.reference_temperature,
+        p,
+        supply,
+        S.exhaust_pressure,
+        S.temperature,
+    )
+
+
+def choked(conductance: float, p_up: float) -> float:
+    """ISO 6358 choked flow: C rho_0 p_up sqrt(T_0 / T_up)."""
+    return conductance * V.reference_density * p_up * math.sqrt(V.reference_temperature / S.temperature)
+
+
+@pytest.mark.parametrize("p", [1.5e5, 4e5, 6.5e5])
+def test_closed_valve_only_leaks(p: float) -> None:
+    """5 V (and anywhere inside the overlap): both ports at the 1 % leakage conductance, nothing more."""
+    leak = V.leakage * V.sonic_conductance
+    for u in (5.0, 5.05, 4.95):
+        assert conductances(
+            u, V.sonic_conductance, V.closed_voltage, V.max_voltage, V.overlap, V.leakage
+        ) == (leak, leak)
+    expected = iso6358_flow(
+        leak,
+        V.critical_ratio,
+        V.reference_density,
+        V.reference_temperature,
+        S.supply_pressure,
+        p,
+        S.temperature,
+    ) - iso6358_flow(
+        leak,
+        V.critical_ratio,
+        V.reference_density,
+        V.reference_temperature,
+        p,
+        S.exhaust_pressure,
+        S.temperature,
+    )
+    assert flow(5.0, p) == pytest.approx(expected, rel=1e-12)
+    assert abs(flow(5.0, p)) < 0.02 * choked(V.sonic_conductance, S.supply_pressure)
+
+
+def test_full_open_at_1_bar_is_choked_formula() -> None:
+    """10 V with the muscle at 1 bar: r = 1/7 < b, choked fill C rho_0 p_s sqrt(T_0/T); the vent leak carries
+    nothing at 1 bar against 1 bar. 22.8 g/s (parameters.md)."""
+    mdot = flow(10.0, 1.0e5)
+    assert mdot == pytest.approx(choked(V.sonic_conductance, S.supply_pressure), rel=1e-12)
+    assert mdot == pytest.approx(22.8e-3, rel=0.01)
+
+
+def test_twin_pressure_rate_uses_the_valve_flow() -> None:
+    """Inside the twin: spool at 10 V, muscle at 1 bar, at rest: dp/dt = eq. (6) with u = R T * choked
+    flow."""
+    twin = Twin()
+    with twin:
+        twin.reset(0.0, 1.0e5, 4e5)
+        left = twin.model.actuator("muscle_left").id
+        twin.physics.set_spool(left, 10.0)
+        twin.data.qfrc_applied[:] = 0.0
+        mujoco.mj_forward(twin.model, twin.data)
+        mus = P.muscle
+        dl = twin.state().contraction_left
+        u = S.gas_constant * S.temperature * choked(V.sonic_conductance, S.supply_pressure)
+        expected = pressure_rate(
+            mus.volume_a, mus.volume_b0, mus.volume_b1, mus.polytropic_exponent, dl, 0.0, 1.0e5, u
+        )
+        assert twin.data.act_dot[left] == pytest.approx(expected, rel=1e-9)
+
+
+def test_vent_at_4_bar() -> None:
+    """0 V at 4 bar: choked vent, 13.0 g/s (parameters.md), less the (subsonic) fill leak."""
+    leak_in = iso6358_flow(
+        V.leakage * V.sonic_conductance,
+        V.critical_ratio,
+        V.reference_density,
+        V.reference_temperature,
+        S.supply_pressure,
+        4e5,
+        S.temperature,
+    )
+    assert -flow(0.0, 4e5) == pytest.approx(choked(V.sonic_conductance, 4e5) - leak_in, rel=1e-12)
+    assert choked(V.sonic_conductance, 4e5) == pytest.approx(13.0e-3, rel=0.01)
+
+
+def test_flow_continuous_at_critical_ratio() -> None:
+    b = V.critical_ratio
+    eps = 1e-9
+    assert flow_function(b - eps, b) == 1.0
+    assert flow_function(b + eps, b) == pytest.approx(1.0, abs=1e-8)
+    p_up = 6e5
+    below = iso6358_flow(
+        V.sonic_conductance,
+        b,
+        V.reference_density,
+        V.reference_temperature,
+        p_up,
+        (b - eps) * p_up,
+        S.temperature,
+    )
+    above = iso6358_flow(
+        V.sonic_conductance,
+        b,
+        V.reference_density,
+        V.reference_temperature,
+        p_up,
+        (b + eps) * p_up,
+        S.temperature,
+    )
+    assert above == pytest.approx(below, rel=1e-8)
+    # and continuous (monotone, zero at equal pressures) over the whole range of the fill port
+    ps = np.linspace(1e5, S.supply_pressure, 2001)
+    mdots = np.array([flow(10.0, p) for p in ps])
+    assert np.all(np.diff(mdots) <= 1e-12)
+    assert np.abs(np.diff(mdots)).max() < 0.05 * mdots[0]
+    assert flow(10.0, S.supply_pressure) == pytest.approx(
+        -iso6358_flow(
+            V.leakage * V.sonic_conductance,
+            b,
+            V.reference_density,
+            V.reference_temperature,
+            S.supply_pressure,
+            S.exhaust_pressure,
+            S.temperature,
+        ),
+        rel=1e-12,
+    )
+
+
+def test_opening_is_linear_past_the_overlap() -> None:
+    c = [conductances(u, 1.0, 5.0, 10.0, 0.1, 0.0)[0] for u in (5.1, 7.55, 10.0)]
+    assert c == pytest.approx([0.0, 0.5, 1.0])
+    c = [conductances(u, 1.0, 5.0, 10.0, 0.1, 0.0)[1] for u in (4.9, 2.45, 0.0)]
+    assert c == pytest.approx([0.0, 0.5, 1.0])
+
+
+def test_spool_exact_discretisation_matches_the_ode() -> None:
+    """Held command over one plant step: the exact discretisation equals the continuous 2nd-order response."""
+    valve = Valve()
+    dt = P.simulation.timestep
+    spool = Spool(valve, dt)
+    w, z = 2 * math.pi * valve.spool_frequency, valve.spool_damping
+
+    def rhs(_t: float, y: np.ndarray, u: float) -> list[float]:
+        return [y[1], w * w * (u - y[0]) - 2 * z * w * y[1]]
+
+    y = np.array([5.0, 0.0])
+    commands = [8.0] * 10 + [3.0] * 10 + [5.5] * 10
+    for u in commands:
+        mid_ref = solve_ivp(rhs, (0, dt / 2), y, args=(u,), rtol=1e-12, atol=1e-12).y[:, -1]
+        y = solve_ivp(rhs, (0, dt), y, args=(u,), rtol=1e-12, atol=1e-12).y[:, -1]
+        mid = spool.advance(u)
+        assert mid == pytest.approx(mid_ref[0], abs=1e-9)
+        assert spool.position == pytest.approx(y[0], abs=1e-9)
+        assert spool.velocity == pytest.approx(y[1], abs=1e-6)
+
+
+def test_spool_step_response_90_hz() -> None:
+    """Second order, 90 Hz, damping 0.7: overshoot exp(-pi zeta / sqrt(1 - zeta^2)) = 4.6 %, settles."""
+    spool = Spool(Valve(), 1e-5)
+    xs = []
+    for _ in range(3000):
+        spool.advance(7.0)
+        xs.append(spool.position)
+    xs = np.array(xs)
+    zeta = 0.7
+    overshoot = math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
+    assert (xs.max() - 7.0) / 2.0 == pytest.approx(overshoot, rel=1e-3)
+    assert xs[-1] == pytest.approx(7.0, abs=1e-4)
+
+
+def test_spool_travel_is_physical() -> None:
+    spool = Spool(Valve(), 5e-4)
+    for _ in range(100):
+        spool.advance(10.0)
+    assert spool.position == 10.0 and spool.velocity == 0.0  # overshoot stopped at the end of travel
+    for _ in range(100):
+        spool.advance(0.0)
+    assert spool.position == 0.0
