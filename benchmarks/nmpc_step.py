@@ -15,7 +15,9 @@ with the paper's numerical variant (A_i, B_i by finite differences); the ratio o
 the
 same process. The share of the parts is measured at M = 75 by re-running each compiled part on states recorded
 along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation (S = J J^T,
-Cholesky, solve) and line search (its candidate rollouts).
+Cholesky, solve) and line search (its candidate rollouts); "other" is the rest of the median step (end
+point by the flatness inverse, shift, bookkeeping, the call from Python). The whole controller sample
+(velocity estimate, observer, NMPC, valve inverse, Python glue) is reported beside it.
 """
 
 from __future__ import annotations
@@ -62,12 +64,13 @@ def nominal_reference(strokes: int) -> Reference:
 
 
 def run_loop(horizon: int, jacobian: str, ref: Reference, duration: float, record_every: int = 0):
-    """Closed loop on the twin; returns (NMPC step times, controller stats, recorded snapshots)."""
+    """Closed loop on the twin: (NMPC step times, whole-sample times, stats, snapshots, controller)."""
     cfg = ControllerConfig(horizon=horizon, jacobian=jacobian)
     ctrl = Controller(cfg, ref)
     twin = Twin(PlantParameters(), seed=0)
     n = round(duration / cfg.sample_time)
     times = np.empty(n)
+    step_times = np.empty(n)
     snaps = []
     with twin:
         p_l, p_r = twin.equilibrium_pressures(-0.33, 4.0e5)
@@ -80,11 +83,12 @@ def run_loop(horizon: int, jacobian: str, ref: Reference, duration: float, recor
             v = ctrl.step(reading)
             last = ctrl.last
             times[k] = last.nmpc_time_s
+            step_times[k] = last.step_time_s
             if u_before is not None:
                 x0 = np.array([last.phi, last.phi_dot, reading.p_left, reading.p_right])
                 snaps.append((x0, last.tau_u_hat, u_before, last.k))
             twin.step(v)
-    return times, ctrl.stats, snaps, ctrl
+    return times, step_times, ctrl.stats, snaps, ctrl
 
 
 def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
@@ -164,18 +168,23 @@ def main(argv: list[str] | None = None) -> int:
     rows, results = [], []
     parts: dict[str, float] = {}
     for m in horizons:
-        exact, stats, snaps, ctrl = run_loop(m, "exact", ref, duration, record_every=25 if m == 75 else 0)
-        fd, _, _, _ = run_loop(m, "fd", ref, duration)
-        te, tf = time_summary(exact), time_summary(fd)
+        exact, whole, stats, snaps, ctrl = run_loop(
+            m, "exact", ref, duration, record_every=25 if m == 75 else 0
+        )
+        fd, _, _, _, _ = run_loop(m, "fd", ref, duration)
+        te, tf, tw = time_summary(exact), time_summary(fd), time_summary(whole)
         ratio = tf["median_s"] / te["median_s"]
         if m == 75:
             parts = time_parts(ctrl, snaps, max(1, args.repeats))
+            # end point (flatness inverse), shift, bookkeeping and the call from Python
+            parts["other"] = max(te["median_s"] - sum(parts.values()), 0.0)
         results.append(
             {
                 "horizon": m,
                 "exact": te,
                 "finite_difference": tf,
                 "fd_over_exact_median": ratio,
+                "whole_controller_step": tw,
                 "cholesky_fallbacks": stats["cholesky_fallbacks"],
                 "line_search_failures": stats["line_search_failures"],
                 "mean_halvings": stats["mean_halvings"],
@@ -189,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
                 fmt(te["max_s"] * 1e3, ".3f"),
                 fmt(tf["median_s"] * 1e3, ".4f"),
                 fmt(ratio, ".2f"),
+                fmt(tw["median_s"] * 1e3, ".4f"),
                 str(stats["cholesky_fallbacks"]),
                 fmt(stats["mean_halvings"], ".2f"),
             ]
@@ -200,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         "max ms",
         "FD median ms",
         "FD / exact",
+        "whole step median ms",
         "Cholesky fallbacks",
         "mean halvings",
     ]
@@ -207,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     share_rows = [[name, fmt(t * 1e6, ".2f"), fmt(100.0 * t / total, ".0f")] for name, t in parts.items()]
     print(f"NMPC step on the twin, nominal trajectory, {duration:.2f} s per run ({machine_line(info)})")
     print(text_table(headers, rows))
-    print("\nParts at M = 75 (median per call over recorded states):")
+    print(
+        "\nParts at M = 75 (median per call over recorded states; other = end point, shift, call overhead):"
+    )
     print(text_table(["part", "us", "% of parts"], share_rows))
     payload = {
         "machine": info,

@@ -78,8 +78,16 @@ def run_case(prepared: Prepared, controller: Controller) -> dict[str, Any]:
         twin.reset(z=start.z, p_left=p_left, p_right=p_right)
         loop = simulate(twin, controller, scenario.duration_s, hooks=hooks)
     metrics = compute_metrics(loop.series)
+    volts = np.column_stack([loop.series["valve_left_v"], loop.series["valve_right_v"]])
+    vmax = prepared.plant.valve.max_voltage
     return {
         "metrics": metrics,
+        "valve_activity": {
+            "rms_voltage_change_v": float(np.sqrt(np.mean(np.diff(volts, axis=0) ** 2)))
+            if len(volts) > 1
+            else 0.0,
+            "saturated_share": float(np.mean((volts <= 0.0) | (volts >= vmax))),
+        },
         "nmpc_time": time_summary(loop.series["nmpc_time_s"]),
         "step_time": time_summary(hooks.times),
         "wall_time_s": loop.wall_time_s,
@@ -177,6 +185,23 @@ def _rows(project: dict[str, Any], peer: dict[str, Any], cmp: dict[str, Any]) ->
         ("mean-pressure error at rest [bar]", "max_mean_pressure_error_steady_bar"),
     ):
         rows.append([label, fmt(mp[key], ".3f"), fmt(mq[key], ".3f"), ratio(mp[key], mq[key])])
+    va, vb = project["valve_activity"], peer["valve_activity"]
+    rows.append(
+        [
+            "valve command change rms [V/sample]",
+            fmt(va["rms_voltage_change_v"], ".3f"),
+            fmt(vb["rms_voltage_change_v"], ".3f"),
+            ratio(va["rms_voltage_change_v"], vb["rms_voltage_change_v"]),
+        ]
+    )
+    rows.append(
+        [
+            "valve commands saturated [%]",
+            fmt(100 * va["saturated_share"], ".1f"),
+            fmt(100 * vb["saturated_share"], ".1f"),
+            "-",
+        ]
+    )
     for label, a, b in (
         ("NMPC time median [ms]", tp["median_s"], peer["nmpc_time"]["median_s"]),
         ("NMPC time p99 [ms]", tp["p99_s"], peer["nmpc_time"]["p99_s"]),

@@ -48,17 +48,27 @@ class PeerConfig:
     horizon : M, prediction steps.
     sample_time : t_s, s.
     state_weight : W_x, weight of each state error per unit (1/rad, s/rad, 1/Pa, 1/Pa): each error is divided
-        by its "acceptable" size (0.1 mrad, about 0.075 mm of carriage; 10 mrad/s; 20 mbar).
+        by its "acceptable" size (20 urad, i.e. 15 um of carriage; 3.3 mrad/s; 20 mbar).
     input_weight : r, weight of the input deviation from u_d in units of :data:`INPUT_SCALE`.
+    rate_weight : r_d, weight of the input change between samples (do-mpc's ``rterm``), U_{-1} being the input
+        applied at the previous sample, in units of :data:`INPUT_SCALE`.
     max_iter : IPOPT iteration limit per sample.
     tol : IPOPT convergence tolerance.
     mu_init : initial barrier parameter of the warm-started solves.
+
+    Notes
+    -----
+    The weights were tuned on one stroke of the nominal scenario (``benchmarks/README.md``): more weight on
+    phi than 1 / 0.1 mrad halves the peer's maximum error, 30x more makes IPOPT hit its iteration limit;
+    without the rate penalty the stage cost answers the 5 mbar pressure noise with valve commands that jump by
+    about 3 V every sample, r_d = 1000 brings that down to what the project's controller commands.
     """
 
     horizon: int = 75
     sample_time: float = 0.002
-    state_weight: tuple[float, float, float, float] = (1.0 / 1.0e-4, 1.0 / 1.0e-2, 1.0 / 2.0e3, 1.0 / 2.0e3)
+    state_weight: tuple[float, float, float, float] = (1.0 / 2.0e-5, 3.0e2, 1.0 / 2.0e3, 1.0 / 2.0e3)
     input_weight: float = 1.0e-2
+    rate_weight: float = 1.0e3
     max_iter: int = 30
     tol: float = 1.0e-6
     mu_init: float = 1.0e-5
@@ -74,6 +84,8 @@ class PeerConfig:
             )
         if not self.input_weight >= 0.0:
             raise ValueError(f"PeerConfig.input_weight = {self.input_weight!r} must be >= 0")
+        if not self.rate_weight >= 0.0:
+            raise ValueError(f"PeerConfig.rate_weight = {self.rate_weight!r} must be >= 0")
         if self.max_iter < 1:
             raise ValueError(f"PeerConfig.max_iter = {self.max_iter!r} must be >= 1")
 
@@ -122,6 +134,7 @@ class IpoptNmpc:
         x0 = ca.SX.sym("x0", N_STATE)
         xd = ca.SX.sym("xd", N_STATE, m)  # desired states at stages 1..M (SI)
         ud = ca.SX.sym("ud", N_INPUT, m)  # desired inputs at stages 0..M-1 (SI)
+        u_prev = ca.SX.sym("u_prev", N_INPUT)  # input applied at the previous sample (SI)
         tau_u = ca.SX.sym("tau_u")
 
         cost = 0
@@ -138,14 +151,15 @@ class IpoptNmpc:
             cons.append(us[:, k] - ca.vertcat(hi_l, hi_r) / INPUT_SCALE)
             e = wx * (xs[:, k + 1] - xd[:, k] / sx)
             du = us[:, k] - ud[:, k] / INPUT_SCALE
-            cost += ca.dot(e, e) + cfg.input_weight * ca.dot(du, du)
+            rate = us[:, k] - (u_prev / INPUT_SCALE if k == 0 else us[:, k - 1])
+            cost += ca.dot(e, e) + cfg.input_weight * ca.dot(du, du) + cfg.rate_weight * ca.dot(rate, rate)
         # Stage-major ordering of the decision vector: [x_0, u_0, x_1, u_1, ..., x_M].
         blocks = []
         for k in range(m):
             blocks += [xs[:, k], us[:, k]]
         blocks.append(xs[:, m])
         w = ca.vertcat(*blocks)
-        p = ca.vertcat(x0, ca.vec(xd), ca.vec(ud), tau_u)
+        p = ca.vertcat(x0, ca.vec(xd), ca.vec(ud), tau_u, u_prev)
         opts = {
             "expand": True,
             "print_time": False,
@@ -177,6 +191,7 @@ class IpoptNmpc:
         self._u_idx = np.array([[k * stride + N_STATE + i for i in range(N_INPUT)] for k in range(m)])
         self._stride = stride
         self._w0: np.ndarray | None = None
+        self._u_prev: np.ndarray | None = None
         self._lam_x0 = np.zeros(self._n_w)
         self._lam_g0 = np.zeros(self._n_g)
         self.last = SolveInfo()
@@ -190,6 +205,7 @@ class IpoptNmpc:
     def reset(self) -> None:
         """Forget the warm start."""
         self._w0 = None
+        self._u_prev = None
         self._lam_x0 = np.zeros(self._n_w)
         self._lam_g0 = np.zeros(self._n_g)
         self.stats = SolverStats()
@@ -243,7 +259,8 @@ class IpoptNmpc:
             lam_x0 = self._shift(self._lam_x0)
             g = self._lam_g0
             lam_g0 = np.concatenate([g[:N_STATE], g[N_STATE + self._g_stride :], g[-self._g_stride :]])
-        p = np.concatenate([x0, xd.ravel(), ud.ravel(), [tau_u]])
+        u_prev = ud[0] if self._u_prev is None else self._u_prev
+        p = np.concatenate([x0, xd.ravel(), ud.ravel(), [tau_u], u_prev])
         t0 = time.perf_counter()
         sol = self._solver(x0=w0, p=p, lbg=self._lbg, ubg=self._ubg, lam_x0=lam_x0, lam_g0=lam_g0)
         wall = time.perf_counter() - t0
@@ -273,4 +290,5 @@ class IpoptNmpc:
         lo = np.array([self.model.input_bounds(x0[2])[0], self.model.input_bounds(x0[3])[0]])
         hi = np.array([self.model.input_bounds(x0[2])[1], self.model.input_bounds(x0[3])[1]])
         self.last.bound_excess = float(np.max(np.maximum(lo - u0, 0.0) + np.maximum(u0 - hi, 0.0)))
-        return np.clip(u0, lo, hi)
+        self._u_prev = np.clip(u0, lo, hi)
+        return self._u_prev.copy()

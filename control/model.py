@@ -24,15 +24,55 @@ A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import pathlib
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
+import twin.kinematics
+import twin.muscle
+import twin.valve
 from twin.kinematics import LEFT, RIGHT, contraction
 from twin.muscle import force_coefficients, muscle_force, pressure_rate, volume
 from twin.params import PlantParameters, Valve
 from twin.valve import muscle_mass_flow
+
+#: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call.
+_KERNEL_SOURCES = ("model.py", "flatness.py", "nmpc.py", "observer.py", "valve_inverse.py")
+_PHYSICS_MODULES = (twin.kinematics, twin.muscle, twin.valve)
+
+
+def _refresh_kernel_cache() -> None:
+    """Drop numba's on-disk cache of the control kernels when any source they are compiled from has changed.
+
+    numba checks only the source file of the cached function itself, not the files of the functions it calls
+    (the shared physics in :mod:`twin`, or another control module): an edit there would otherwise leave stale
+    machine code in use. A digest of all those sources is kept beside the cache; on a mismatch the cache index
+    files are removed before anything is compiled. Best effort: a read-only cache directory is left alone.
+    """
+    here = pathlib.Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    try:
+        for name in _KERNEL_SOURCES:
+            digest.update((here / name).read_bytes())
+        for mod in _PHYSICS_MODULES:
+            digest.update(pathlib.Path(mod.__file__).read_bytes())
+        cache_dir = here / "__pycache__"
+        stamp = cache_dir / "kernel_sources.sha256"
+        value = digest.hexdigest()
+        if stamp.is_file() and stamp.read_text() == value:
+            return
+        for f in cache_dir.glob("*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        cache_dir.mkdir(exist_ok=True)
+        stamp.write_text(value)
+    except OSError:
+        pass
+
+
+_refresh_kernel_cache()
 
 #: State and input names, declared once.
 STATE_NAMES = ("phi", "phi_dot", "p_left", "p_right")
@@ -254,17 +294,33 @@ def muscle_geometry(th: np.ndarray, phi: float, side: float) -> tuple[float, flo
 
 
 @numba.njit(cache=True)
-def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[float, float, float, float]:
-    """Drive torque tau (eq. 2 by virtual work: sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
+def torque_terms(
+    th: np.ndarray,
+    dll: float,
+    dll1: float,
+    dll2: float,
+    dlr: float,
+    dlr1: float,
+    dlr2: float,
+    pl: float,
+    pr: float,
+) -> tuple[float, float, float, float]:
+    """:func:`drive_torque` from the contractions and their phi-derivatives (computed once by the caller)."""
     fa = th[FA : FA + 4]
     fb = th[FB : FB + 5]
-    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
-    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
     fl, fl_dl, fl_p = muscle_force(fa, fb, dll, pl)
     fr, fr_dl, fr_p = muscle_force(fa, fb, dlr, pr)
     tau = fl * dll1 + fr * dlr1
     dtau = fl_dl * dll1 * dll1 + fl * dll2 + fr_dl * dlr1 * dlr1 + fr * dlr2
     return tau, dtau, fl_p * dll1, fr_p * dlr1
+
+
+@numba.njit(cache=True)
+def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[float, float, float, float]:
+    """Drive torque tau (eq. 2 by virtual work: sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
+    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    return torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
 
 
 @numba.njit(cache=True)
@@ -296,9 +352,9 @@ def pressure_terms(
 def rhs_terms(th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float):
     """Continuous f(x, u) of eq. (1) and (6) as a tuple (no allocation): J phi_dd + k = tau - tau_U."""
     jj, _, k, _, _ = mechanics_terms(th, phi, w)
-    tau, _, _, _ = drive_torque(th, phi, pl, pr)
-    dll, dll1, _ = muscle_geometry(th, phi, LEFT)
-    dlr, dlr1, _ = muscle_geometry(th, phi, RIGHT)
+    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    tau, _, _, _ = torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
     va = th[VA : VA + 4]
     dpl = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dll, dll1 * w, pl, ul)
     dpr = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dlr, dlr1 * w, pr, ur)
@@ -339,9 +395,9 @@ def euler_step_jac(
     """Euler step into ``out``; exact Jacobians A = I + t_s df/dx into ``a``, B = t_s df/du into ``b``."""
     phi, w, pl, pr = x[0], x[1], x[2], x[3]
     jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
-    tau, dtau, dtau_l, dtau_r = drive_torque(th, phi, pl, pr)
     dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
     dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    tau, dtau, dtau_l, dtau_r = torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
     acc = (tau - tau_u - k) / jj
     fl, fl_phi, fl_w, fl_p, fl_u = pressure_terms(th, dll, dll1, dll2, w, pl, u[0])
     fr, fr_phi, fr_w, fr_p, fr_u = pressure_terms(th, dlr, dlr1, dlr2, w, pr, u[1])
@@ -382,7 +438,10 @@ def input_bounds(th: np.ndarray, p: float) -> tuple[float, float]:
     """(u_min, u_max) of the nominal valve at pressure p: fully venting / filling (other port leaking)."""
     cmax = th[CMAX]
     leak = cmax * th[LEAK]
-    return valve_flow(th, leak, cmax, p), valve_flow(th, cmax, leak, p)
+    # the flow is linear in each port's conductance: two ISO 6358 evaluations serve both bounds
+    fill = valve_flow(th, 1.0, 0.0, p)
+    vent = -valve_flow(th, 0.0, 1.0, p)
+    return leak * fill - cmax * vent, cmax * fill - leak * vent
 
 
 @numba.njit(cache=True)

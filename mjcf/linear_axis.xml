@@ -11,7 +11,10 @@
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
 
   <!-- 0.5 ms plant step: see mjcf/README.md for the accuracy and cost figures behind it. -->
-  <option timestep="0.0005" integrator="Euler" gravity="0 0 -9.81"/>
+  <option timestep="0.0005" integrator="Euler" gravity="0 0 -9.81">
+    <!-- No silent reset on a diverging state: the twin raises an error that names the sim time instead. -->
+    <flag autoreset="disable"/>
+  </option>
 
   <default>
     <!-- The axis has no contacts (the carriage runs on guideways, the end stops are checked by the twin):

@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
         help="run a scenario headless and write its result files",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
+        description=__doc__.split("\n\n")[1].replace("``", "") if __doc__ else None,
+        conflict_handler="resolve",  # --connect below takes an optional URL, --save names its file
     )
     p.add_argument(
         "scenario", metavar="SCENARIO|FILE.toml", help="a built-in name (see 'pam-axis list') or a file"
@@ -49,6 +50,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)
+    p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
+    p.add_argument(
+        "--connect",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="URL",
+        help="stream the run to a running Rerun viewer (its default address, or URL; --url URL also works)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -166,18 +176,24 @@ def run(args: argparse.Namespace) -> int:
         )
         return result, written
 
+    def report(result: Any, written: Path) -> None:
+        print(metrics_table(result.metrics), file=out_stream)
+        print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+
     if recording is None:
         result, written = run_and_write()
+        report(result, written)
     else:
         with recording:
             result, written = run_and_write()
+            report(result, written)
             if args.serve:
                 _serve_until_interrupted(recording.url, out_stream)
-
-    print(metrics_table(result.metrics), file=out_stream)
-    print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
-    if recording is not None and recording.save_path is not None:
-        print(f"recording: {recording.save_path}", file=out_stream)
+        if recording.save_path is not None:
+            print(
+                f"recording: {recording.save_path} (open it with: rerun {recording.save_path})",
+                file=out_stream,
+            )
     if result.diverged:
         print(f"pam-axis: run failed: {result.error}", file=sys.stderr)
         return EXIT_FAILED

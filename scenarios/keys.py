@@ -143,3 +143,13 @@ def optional(meta_field: Any) -> Any:
     meta = dict(meta_field.metadata)
     meta["optional"] = True
     return field(default=None, metadata=meta)
+
+
+def check_keys(path: str, table: Any, allowed: list[str]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{path} must be a table, got {table!r}")
+    for k in table:
+        if k not in allowed:
+            where = f"{path}." if path else ""
+            raise ScenarioError(f"unknown key {where}{k}: accepted keys are {', '.join(allowed)}")
+    return table

@@ -41,7 +41,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from scenarios.keys import ScenarioError, Section, check_value, key, optional
+from control.controller import ControllerConfig
+from scenarios.event_spec import (
+    EXHAUST_BAR,
+    MAX_SUPPLY_BAR,
+    Event,
+    parse_event,
+)
+from scenarios.keys import ScenarioError, Section, check_keys, check_value, key, optional
 from twin.params import BAR, FORCE_MAPS, Mechanics, Simulation, Supply
 
 #: Scenario names become directory names: letters, digits, ``_`` and ``-`` only.
@@ -50,17 +57,14 @@ NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 _NOMINAL_MECHANICS = Mechanics()
 _NOMINAL_SUPPLY = Supply()
 _NOMINAL_SIMULATION = Simulation()
+#: The controller's own defaults: the scenario's [controller] defaults are taken from them.
+_CONTROLLER = ControllerConfig()
 
 #: The carriage workspace (+-), m: waypoints and sine excursions must stay inside it.
 WORKSPACE_M = _NOMINAL_MECHANICS.workspace
-#: Lowest absolute pressure anywhere (exhaust), bar.
-EXHAUST_BAR = _NOMINAL_SUPPLY.exhaust_pressure / BAR
-#: Highest supply pressure the rig allows, bar absolute.
-MAX_SUPPLY_BAR = 7.0
 
 TRAJECTORY_KINDS = ("waypoints", "sine")
 TOP_KEYS = ("name", "description", "duration_s", "trajectory", "plant", "controller", "events")
-SIDES = ("left", "right", "both")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -201,10 +205,12 @@ class ControllerSpec(Section):
         1e-2,
         doc="t_s; also the twin's control period, a whole number of plant time steps",
     )
-    horizon_steps: int = key(75, "int", "", 2, 500, doc="M")
-    iterations: int = key(1, "int", "", 1, 10, doc="Newton steps per sample")
-    observer: bool = key(True, "bool", doc="disturbance observer on/off")
-    observer_gain_n_m_s: float = key(-500.0, "float", "N m s", -1000.0, -300.0, doc="h_1")
+    horizon_steps: int = key(_CONTROLLER.horizon, "int", "", 2, 500, doc="M")
+    iterations: int = key(_CONTROLLER.iterations, "int", "", 1, 10, doc="Newton steps per sample")
+    observer: bool = key(_CONTROLLER.observer, "bool", doc="disturbance observer on/off")
+    observer_gain_n_m_s: float = key(
+        _CONTROLLER.observer_gain, "float", "N m s", -1000.0, -300.0, doc="h_1 (parameters.md: -300..-1000)"
+    )
 
     def _check(self) -> None:
         ratio = self.sample_time_s / _NOMINAL_SIMULATION.timestep
@@ -213,63 +219,6 @@ class ControllerSpec(Section):
                 f"controller.sample_time_s = {self.sample_time_s!r} is not accepted: must be a whole "
                 f"multiple of the plant time step ({_NOMINAL_SIMULATION.timestep:g} s) in [0.0005, 0.01] s"
             )
-
-
-#: Event actions: the key that names the action and how it is checked.
-ACTIONS: dict[str, dict[str, Any]] = {
-    "carriage_mass_kg": key(None, "float", "kg", 0.0, 500.0, lo_open=True).metadata,
-    "supply_pressure_bar": key(None, "float", "bar", EXHAUST_BAR, MAX_SUPPLY_BAR, lo_open=True).metadata,
-    "pressure_sensor_offset_bar": key(None, "float", "bar", -1.0, 1.0).metadata,
-    "pressure_sensor_freeze": key(None, "bool").metadata,
-    "encoder_glitch_m": key(None, "float", "m", -0.1, 0.1).metadata,
-    "valve_stuck_v": key(None, "float", "V", 0.0, 10.0).metadata,
-}
-#: Which modifiers each action accepts; ``duration_s`` required where marked.
-ACTION_MODIFIERS: dict[str, dict[str, str]] = {
-    "carriage_mass_kg": {},
-    "supply_pressure_bar": {"duration_s": "optional"},
-    "pressure_sensor_offset_bar": {"duration_s": "optional", "sensor": "optional"},
-    "pressure_sensor_freeze": {"duration_s": "required", "sensor": "optional"},
-    "encoder_glitch_m": {"duration_s": "optional"},
-    "valve_stuck_v": {"duration_s": "required", "valve": "optional"},
-}
-_EVENT_TIME = key(None, "float", "s", 0.0, 3600.0).metadata
-_EVENT_DURATION = key(None, "float", "s", 0.0, 3600.0, lo_open=True).metadata
-_EVENT_SIDE = key(None, "str", choices=SIDES).metadata
-
-
-@dataclass(frozen=True)
-class Event:
-    """One timed event or fault.
-
-    Attributes
-    ----------
-    time_s : when it starts, s of sim time.
-    action : one of :data:`ACTIONS`.
-    value : the action's value (SI-suffixed as the key says; ``True`` for a freeze).
-    duration_s : how long it lasts (None = to the end of the run), s.
-    side : which sensor or valve (``left``, ``right``, ``both``) where that applies, else None.
-    """
-
-    time_s: float
-    action: str
-    value: float | bool
-    duration_s: float | None = None
-    side: str | None = None
-
-    @property
-    def end_s(self) -> float:
-        """End of the event (inf if it lasts to the end of the run), s."""
-        return math.inf if self.duration_s is None else self.time_s + self.duration_s
-
-    def to_table(self) -> dict[str, Any]:
-        """The event as it is written in a scenario file."""
-        out: dict[str, Any] = {"time_s": self.time_s, self.action: self.value}
-        if self.duration_s is not None:
-            out["duration_s"] = self.duration_s
-        if self.side is not None:
-            out["valve" if self.action == "valve_stuck_v" else "sensor"] = self.side
-        return out
 
 
 _TOP_META = {
@@ -381,53 +330,13 @@ def _plain(value: Any) -> Any:
 # ----------------------------------------------------------------------------------------------------------
 
 
-def _check_keys(path: str, table: Any, allowed: list[str]) -> dict[str, Any]:
-    if not isinstance(table, dict):
-        raise ScenarioError(f"{path} must be a table, got {table!r}")
-    for k in table:
-        if k not in allowed:
-            where = f"{path}." if path else ""
-            raise ScenarioError(f"unknown key {where}{k}: accepted keys are {', '.join(allowed)}")
-    return table
-
-
 def _section_keys(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls)]
 
 
 def _parse_section(cls: type, name: str, table: Any) -> Any:
-    table = _check_keys(name, table, _section_keys(cls))
+    table = check_keys(name, table, _section_keys(cls))
     return cls(**table)
-
-
-def _parse_event(i: int, table: Any) -> Event:
-    path = f"events[{i}]"
-    if not isinstance(table, dict):
-        raise ScenarioError(f"{path} must be a table, got {table!r}")
-    actions = [k for k in table if k in ACTIONS]
-    if len(actions) != 1:
-        raise ScenarioError(
-            f"{path} must have exactly one action, got {len(actions)}: the actions are {', '.join(ACTIONS)}"
-        )
-    action = actions[0]
-    mods = ACTION_MODIFIERS[action]
-    _check_keys(path, table, ["time_s", action, *mods])
-    if "time_s" not in table:
-        raise ScenarioError(f"{path}.time_s is missing: every event needs a start time in [0, 3600] s")
-    time_s = check_value(f"{path}.time_s", table["time_s"], _EVENT_TIME)
-    value = check_value(f"{path}.{action}", table[action], ACTIONS[action])
-    if action == "pressure_sensor_freeze" and value is not True:
-        raise ScenarioError(f"{path}.pressure_sensor_freeze must be true (use sensor = ... to choose)")
-    duration = None
-    if "duration_s" in table:
-        duration = check_value(f"{path}.duration_s", table["duration_s"], _EVENT_DURATION)
-    elif mods.get("duration_s") == "required":
-        raise ScenarioError(f"{path}.duration_s is missing: {action} needs a duration in (0, 3600] s")
-    side = None
-    for side_key in ("sensor", "valve"):
-        if side_key in mods:
-            side = check_value(f"{path}.{side_key}", table.get(side_key, "both"), _EVENT_SIDE)
-    return Event(time_s=time_s, action=action, value=value, duration_s=duration, side=side)
 
 
 def parse_scenario(data: dict[str, Any]) -> Scenario:
@@ -438,7 +347,7 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
     ScenarioError
         Unknown key, wrong type, value out of range, waypoint outside the workspace, event out of order.
     """
-    _check_keys("", data, list(TOP_KEYS))
+    check_keys("", data, list(TOP_KEYS))
     if "name" not in data:
         raise ScenarioError("name is missing: every scenario needs a name (letters, digits, '_' or '-')")
     name = check_value("name", data["name"], _TOP_META["name"])
@@ -461,7 +370,7 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
     raw_events = data.get("events", [])
     if not isinstance(raw_events, list):
         raise ScenarioError(f"events must be an array of tables ([[events]]), got {raw_events!r}")
-    events = tuple(_parse_event(i, t) for i, t in enumerate(raw_events))
+    events = tuple(parse_event(i, t) for i, t in enumerate(raw_events))
     return Scenario(
         name=name,
         description=description,

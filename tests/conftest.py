@@ -28,9 +28,8 @@ def _cross(u: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, fl
 def _drive_torque(params: PlantParameters, phi: float, f_left: float, f_right: float) -> float:
     """Eq. (2) in the paper's xyz frame (y up, z along the guide): tau = e_x . sum_i F_Mi r_Fi x e_Mi.
 
-    r_Fi is the rocker-side mount, (0, l_A cos(phi) -+ b sin(phi), l_A sin(phi) +- b cos(phi)); d_Mi
-    points from
-    it to the frame-side mount (0, l_A, +-a); e_Mi = d_Mi / |d_Mi|.
+    r_Fi is the rocker-side mount, (0, l_A cos(phi) -+ b sin(phi), l_A sin(phi) +- b cos(phi)); d_Mi points
+    from it to the frame-side mount (0, l_A, +-a); e_Mi = d_Mi / |d_Mi|.
     """
     mech = params.mechanics
     la, b, a = mech.mount_height, mech.rocker_mount_offset, params.frame_mount_offset

@@ -295,3 +295,19 @@ def test_progress_bar_draws_on_a_terminal_only():
     with progress.ProgressBar(2.0, stream=pipe) as bar:
         bar(1.0)
     assert pipe.text == ""
+
+
+def test_rerun_flags_parse_as_documented():
+    parser = cli.build_parser()
+    args = parser.parse_args(["run", "nominal", "--connect", "rerun+http://127.0.0.1:9876/proxy"])
+    assert args.connect == "rerun+http://127.0.0.1:9876/proxy" and args.scenario == "nominal"
+    args = parser.parse_args(["run", "nominal", "--connect"])
+    assert args.connect is True
+    args = parser.parse_args(["run", "nominal", "--save", "x.rrd"])
+    assert (args.save, args.spawn, args.serve, args.connect, args.stdout) == (
+        "x.rrd",
+        False,
+        False,
+        False,
+        False,
+    )

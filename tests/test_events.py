@@ -148,3 +148,33 @@ def test_valve_stuck_and_payload_reach_the_twin():
     assert s["p_left_pa"][k0 + 10] - s["p_left_pa"][k0] > 0.1 * BAR
     assert not res.diverged and np.all(np.isfinite(s["z_m"]))
     assert res.metrics["events"][0] == {"t_s": pytest.approx(0.3), "event": "start carriage_mass_kg = 43 kg"}
+
+
+HARSH_FAULTS = {
+    "supply to 1.5 bar": "supply_pressure_bar = 1.5",
+    "both sensors frozen 1 s": "pressure_sensor_freeze = true\nduration_s = 1.0",
+    "50 mm encoder glitch": "encoder_glitch_m = 0.05",
+    "both valves shut 1 s": 'valve_stuck_v = 0.0\nvalve = "both"\nduration_s = 1.0',
+    "1 bar sensor offset": 'pressure_sensor_offset_bar = 1.0\nsensor = "left"',
+    "payload to 200 kg": "carriage_mass_kg = 200.0",
+}
+
+
+@pytest.mark.parametrize("fault", sorted(HARSH_FAULTS))
+def test_harsh_faults_stay_finite_or_end_with_a_diagnosis(fault):
+    """Mid-stroke faults far beyond the rig's margins: the loop either stays finite or stops with a message
+    that names the sim time; it never hangs (a fixed number of samples) and never hides a NaN."""
+    sc = loads_scenario(
+        'name = "harsh"\nduration_s = 2.5\n[trajectory]\nwaypoints_m = [0.33, -0.33]\n'
+        f"[[events]]\ntime_s = 0.6\n{HARSH_FAULTS[fault]}\n"
+    )
+    res = run_scenario(sc)
+    s = res.series
+    finite = all(np.all(np.isfinite(s[c])) for c in s)
+    assert finite  # the rows recorded before a failure are finite too
+    if res.diverged:
+        assert res.error.startswith("t = ") and float(res.error.split()[2]) >= 0.6
+        assert len(s["t_s"]) < round(2.5 / TS)
+    else:
+        assert len(s["t_s"]) == round(2.5 / TS) and res.error is None
+    assert res.metrics["events"][0]["t_s"] == pytest.approx(0.6)

@@ -183,7 +183,7 @@ def test_projection_keeps_inputs_inside_the_valve_capacity(model):
     assert np.all(v <= hi + 1e-9) and np.all(v >= lo - 1e-9)
     np.testing.assert_array_equal(v, np.column_stack([hi[:, 0], lo[:, 1]]))
     for i in range(M):  # the bounds are the nominal valve's at the PREDICTED pressure
-        assert (lo[i, 0], hi[i, 0]) == model.input_bounds(x[i, 2])
+        assert (lo[i, 0], hi[i, 0]) == pytest.approx(model.input_bounds(x[i, 2]), rel=1e-13)
     # a fast pressure change (3 bar in 60 ms) needs more flow than the valves give: the iterate saturates,
     # stays feasible and still reduces the error
     xd = np.array(flat_point(model.theta, 0.0, 0.0, 0.0, 0.0, 5.5e5, 0.0, 0.0)[:4])

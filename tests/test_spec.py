@@ -9,8 +9,8 @@ import pytest
 
 from control.controller import ControllerConfig
 from control.trajectory import Reference
+from scenarios.event_spec import ACTIONS
 from scenarios.spec import (
-    ACTIONS,
     ControllerSpec,
     Event,
     PlantSpec,
@@ -313,3 +313,17 @@ def test_trajectory_keys_reach_the_planner():
     plant = plant_parameters(load_builtin("measured_force_map"))
     assert plant.muscle.force_alpha == FORCE_MAP_MEASURED["alpha"]
     assert plant_parameters(load_builtin("mass_change")).mechanics.carriage_mass == 43.0
+
+
+def test_events_built_in_code_are_checked_like_files():
+    assert Event(1.0, "pressure_sensor_freeze", True, duration_s=0.1).side == "both"
+    with pytest.raises(ScenarioError, match="event action 'explode' is not one of"):
+        Event(1.0, "explode", 1.0)
+    with pytest.raises(
+        ScenarioError, match=r"event.valve_stuck_v = 11.0 is out of range: must be in \[0, 10\] V"
+    ):
+        Event(1.0, "valve_stuck_v", 11.0, duration_s=1.0)
+    with pytest.raises(ScenarioError, match=r"event\.duration_s is missing"):
+        Event(1.0, "valve_stuck_v", 1.0)
+    with pytest.raises(ScenarioError, match=r"event\.side is not accepted with carriage_mass_kg"):
+        Event(1.0, "carriage_mass_kg", 30.0, side="left")

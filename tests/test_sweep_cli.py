@@ -1,4 +1,4 @@
-"""``pam-axis sweep``: bad input fails fast (exit 2, one line, nothing written); a small sweep runs end to end."""
+"""``pam-axis sweep``: bad input fails fast (exit 2, one line, nothing written); a small sweep runs."""
 
 from __future__ import annotations
 
@@ -40,7 +40,10 @@ def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
 
 BAD_SPECS = {
     "unknown variation": ('name = "x"\n[grid]\ncarriage_weight_kg = [18.0]\n', "not a known variation"),
-    "negative mass": ('name = "x"\n[grid]\ncarriage_mass_kg = [18.0, -4.0]\n', "carriage_mass_kg = -4.0 is out of"),
+    "negative mass": (
+        'name = "x"\n[grid]\ncarriage_mass_kg = [18.0, -4.0]\n',
+        "carriage_mass_kg = -4.0 is out of",
+    ),
     "empty grid": ('name = "x"\n[grid]\ncarriage_mass_kg = []\n', "grid.carriage_mass_kg is empty"),
     "empty grid table": ('name = "x"\n[grid]\n', "[grid] is empty"),
     "negative drawn mass": (
@@ -49,7 +52,10 @@ BAD_SPECS = {
     ),
     "unknown scenario": ('name = "x"\nscenario = "no_such"\n[grid]\ncarriage_mass_kg = [18.0]\n', "no_such"),
     "not toml": ("name = \n", "not a readable TOML file"),
-    "bad controller value": ('name = "x"\n[grid]\nhorizon_steps = [75, 1]\n', "horizon_steps = 1 is out of range"),
+    "bad controller value": (
+        'name = "x"\n[grid]\nhorizon_steps = [75, 1]\n',
+        "horizon_steps = 1 is out of range",
+    ),
 }
 
 
@@ -76,7 +82,9 @@ def test_bad_specs_exit_2_with_one_line_and_write_nothing(
         (["--duration-s", "-1"], "--duration-s = -1.0 is out of range"),
     ],
 )
-def test_bad_options_exit_2(extra: list[str], message: str, folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_options_exit_2(
+    extra: list[str], message: str, folder: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     spec = write_spec(folder, GOOD)
     assert main(["sweep", str(spec), *extra]) == 2
     err = capsys.readouterr().err

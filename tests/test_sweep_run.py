@@ -51,7 +51,11 @@ def mc_spec(scenario_file: Path, samples: int = 6):
 def deterministic(rows: list[dict]) -> list[dict]:
     """The rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
     return [
-        {k: ("nan" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items() if k not in TIMING_COLUMNS}
+        {
+            k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in r.items()
+            if k not in TIMING_COLUMNS
+        }
         for r in rows
     ]
 
@@ -91,7 +95,9 @@ def test_local_and_dask_give_identical_rows_for_identical_seeds(tmp_path: Path, 
     assert len({r["max_position_error_moving_m"] for r in local.rows}) == 4  # the samples differ
 
 
-def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(tmp_path: Path, scenario_file: Path) -> None:
+def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(
+    tmp_path: Path, scenario_file: Path
+) -> None:
     spec = parse_spec(
         {"name": "supply", "scenario": str(scenario_file), "grid": {"supply_pressure_bar": [1.5, 7.0]}}
     )
@@ -121,7 +127,9 @@ def test_a_killed_worker_keeps_the_finished_rows_and_resume_runs_only_the_missin
     with (out / CSV_FILE).open("a") as fh:
         fh.write("5,16,30.0,1.2")
     log.unlink()
-    result = run_sweep(spec, out, workers=2, resume=True, run_fn=functools.partial(sweep_helpers.counting_run, str(log)))
+    result = run_sweep(
+        spec, out, workers=2, resume=True, run_fn=functools.partial(sweep_helpers.counting_run, str(log))
+    )
     second = sweep_helpers.executions(log)
     assert sorted(second) == sorted(set(range(6)) - set(kept))  # each missing sample once, nothing redone
     assert result.executed == len(second)

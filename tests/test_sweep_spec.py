@@ -36,23 +36,39 @@ def test_each_plant_variation_changes_only_its_field_relative_to_nominal() -> No
         "carriage_mass_kg": (43.0, lambda p: p.mechanics.carriage_mass, 43.0),
         "force_map_scale": (1.1, lambda p: p.muscle.force_alpha[0], 1.1 * nominal.muscle.force_alpha[0]),
         "hysteresis_scale": (2.0, lambda p: p.muscle.hysteresis, 2.0 * nominal.muscle.hysteresis),
-        "friction_scale": (0.5, lambda p: p.friction.carriage_viscous, 0.5 * nominal.friction.carriage_viscous),
+        "friction_scale": (
+            0.5,
+            lambda p: p.friction.carriage_viscous,
+            0.5 * nominal.friction.carriage_viscous,
+        ),
         "valve_conductance_scale": (
-            0.8, lambda p: p.valve.sonic_conductance, 0.8 * nominal.valve.sonic_conductance),
-        "valve_critical_ratio_scale": (1.2, lambda p: p.valve.critical_ratio, 1.2 * nominal.valve.critical_ratio),
+            0.8,
+            lambda p: p.valve.sonic_conductance,
+            0.8 * nominal.valve.sonic_conductance,
+        ),
+        "valve_critical_ratio_scale": (
+            1.2,
+            lambda p: p.valve.critical_ratio,
+            1.2 * nominal.valve.critical_ratio,
+        ),
         "supply_pressure_bar": (6.0, lambda p: p.supply.supply_pressure, 6.0e5),
-        "pressure_noise_scale": (3.0, lambda p: p.sensors.pressure_noise, 3.0 * nominal.sensors.pressure_noise),
+        "pressure_noise_scale": (
+            3.0,
+            lambda p: p.sensors.pressure_noise,
+            3.0 * nominal.sensors.pressure_noise,
+        ),
         "pressure_sensor_offset_bar": (0.05, lambda p: p.sensors.pressure_offset, 5.0e3),
-    }  # fmt: skip
+    }
     for name, (value, get, expected) in cases.items():
         applied = apply_variations({name: value}, nominal)
         assert get(applied.plant) == pytest.approx(expected, rel=1e-12), name
         assert applied.controller == {}
         # every other part of the parameter set is untouched
         changed = [
-            part for part in ("mechanics", "muscle", "supply", "valve", "friction", "sensors", "simulation")
+            part
+            for part in ("mechanics", "muscle", "supply", "valve", "friction", "sensors", "simulation")
             if getattr(applied.plant, part) != getattr(nominal, part)
-        ]  # fmt: skip
+        ]
         assert len(changed) == 1, (name, changed)
     assert apply_variations({"carriage_mass_add_kg": 25.0}, heavy).plant.mechanics.carriage_mass == 55.0
     assert apply_variations({"carriage_mass_add_kg": 25.0}).plant.mechanics.carriage_mass == 43.0
@@ -100,9 +116,15 @@ def test_bad_variation_values_are_rejected_with_the_name(values: dict, message: 
 
 def test_grid_is_the_cartesian_product_with_explicit_seeds() -> None:
     spec = parse_spec(
-        {"name": "g", "seed": 100, "grid": {"carriage_mass_kg": {"start": 10.0, "stop": 45.0, "step": 5.0},
-                                            "observer": [True, False]}}
-    )  # fmt: skip
+        {
+            "name": "g",
+            "seed": 100,
+            "grid": {
+                "carriage_mass_kg": {"start": 10.0, "stop": 45.0, "step": 5.0},
+                "observer": [True, False],
+            },
+        }
+    )
     samples = spec.samples()
     assert len(samples) == 16
     assert [s.index for s in samples] == list(range(16))
@@ -144,7 +166,10 @@ def test_grid_with_monte_carlo_shares_the_draws_across_grid_points() -> None:
     ("data", "message"),
     [
         ({"name": "x", "grid": {"mass_kg": [1.0]}}, "grid.mass_kg is not a known variation"),
-        ({"name": "x", "grid": {"carriage_mass_kg": [18.0, -5.0]}}, "carriage_mass_kg = -5.0 is out of range"),
+        (
+            {"name": "x", "grid": {"carriage_mass_kg": [18.0, -5.0]}},
+            "carriage_mass_kg = -5.0 is out of range",
+        ),
         ({"name": "x", "grid": {"carriage_mass_kg": []}}, "grid.carriage_mass_kg is empty"),
         ({"name": "x", "grid": {}}, r"\[grid\] is empty"),
         ({"name": "x"}, "defines no samples"),
@@ -154,14 +179,19 @@ def test_grid_with_monte_carlo_shares_the_draws_across_grid_points() -> None:
         ({"name": "x", "monte_carlo": {"samples": 4}}, "varies nothing"),
         ({"name": "x", "monte_carlo": {"samples": 4, "friction_scale": {"uniform": [2.0, 1.0]}}}, "lo < hi"),
         ({"name": "x", "monte_carlo": {"samples": 4, "friction_scale": {"gauss": [1, 2]}}}, "must be one of"),
-        ({"name": "x", "monte_carlo": {"samples": 4, "carriage_mass_kg": {"uniform": [-1.0, 20.0]}}},
-         "carriage_mass_kg = -1.0 is out of range"),
+        (
+            {"name": "x", "monte_carlo": {"samples": 4, "carriage_mass_kg": {"uniform": [-1.0, 20.0]}}},
+            "carriage_mass_kg = -1.0 is out of range",
+        ),
         ({"name": "x", "fixed": {"friction_scale": 1.0}, "grid": {"friction_scale": [1.0]}}, "already set"),
-        ({"name": "x", "grid": {"carriage_mass_kg": {"start": 10.0, "stop": 5.0, "step": 1.0}}}, "stop >= start"),
+        (
+            {"name": "x", "grid": {"carriage_mass_kg": {"start": 10.0, "stop": 5.0, "step": 1.0}}},
+            "stop >= start",
+        ),
         ({"name": "x", "duration_s": -1.0, "grid": {"carriage_mass_kg": [18.0]}}, "duration_s = -1.0"),
         ({"name": "x", "grid": {"carriage_mass_add_kg": [-30.0]}}, "gives an invalid plant"),
     ],
-)  # fmt: skip
+)
 def test_bad_specs_fail_with_a_one_line_error_naming_the_key(data: dict, message: str) -> None:
     with pytest.raises(SpecError, match=message) as info:
         parse_spec(data).samples()

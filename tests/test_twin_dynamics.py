@@ -42,10 +42,9 @@ def test_equal_pressures_at_centre_hold_still(frictionless_params: PlantParamete
 
 
 def test_muscles_stabilise_the_inverted_pendulum(frictionless_params: PlantParameters) -> None:
-    """1 mm off centre at equal pressures, valves closed: the muscles' stiffness (elastic and trapped
-    air) beats
-    the unstable gravity term, so the carriage swings back and stays bounded (2 s, no friction) instead of
-    falling as it does with slack muscles (next test)."""
+    """1 mm off centre at equal pressures, valves closed: the muscles' stiffness (elastic and trapped air)
+    beats the unstable gravity term, so the carriage swings back and stays bounded (2 s, no friction) instead
+    of falling as it does with slack muscles (next test)."""
     twin = Twin(frictionless_params)
     with twin:
         twin.reset(1e-3, 4e5, 4e5)
@@ -141,6 +140,7 @@ def test_set_carriage_mass_mid_run_equals_a_heavy_build() -> None:
         after = twin.state()
         assert dataclasses.astuple(after) == dataclasses.astuple(before)
         assert twin.carriage_mass == pytest.approx(43.0)
+        assert twin.params.mechanics.carriage_mass == 43.0
         # the heavy build in the same state
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(twin.model, spec))
@@ -169,8 +169,11 @@ def test_supply_pressure_change_reaches_the_valves() -> None:
             run(twin, (10.0, 5.0), 600)
             assert twin.state().p_left == pytest.approx(supply, rel=0.01)
     assert rates[5e5] < 0.8 * rates[7e5]
-    with pytest.raises(ValueError, match="exhaust"):
+    with pytest.raises(ValueError, match=r"Supply\.supply_pressure = 90000\.0 Pa is out of range"):
         Twin().set_supply_pressure(0.9e5)
+    twin = Twin()
+    twin.set_supply_pressure(6e5)
+    assert twin.params.supply.supply_pressure == 6e5 == twin.supply_pressure
 
 
 def test_hysteresis_is_dissipative() -> None:

@@ -29,7 +29,8 @@ def test_non_finite_state_raises(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         twin.reset(0.0, 4e5, 4e5)
         twin.step((5.0, 5.0))
         twin.data.qvel[twin.model.joint("rocker_hinge").dofadr[0]] = math.nan
-        with pytest.raises(TwinError, match=r"t = \d+\.\d+ s"):
+        # the state is not reset by MuJoCo: the message names the time of the period that failed
+        with pytest.raises(TwinError, match=r"t = 0\.0040 s: non-finite plant state"):
             twin.step((5.0, 5.0))
 
 
@@ -39,7 +40,7 @@ def test_non_finite_pressure_raises(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     with twin:
         twin.reset(0.0, 4e5, 4e5)
         twin.data.act[0] = math.inf
-        with pytest.raises(TwinError, match=r"t = \d+\.\d+ s"):
+        with pytest.raises(TwinError, match=r"t = 0\.0020 s: non-finite plant state"):
             twin.step((5.0, 5.0))
 
 
@@ -55,14 +56,21 @@ def test_chain_apart_raises() -> None:
 
 def test_bad_inputs() -> None:
     twin = Twin()
-    with pytest.raises(ValueError, match="voltages must be finite"):
+    with twin, pytest.raises(ValueError, match="voltages must be finite"):
         twin.step((math.nan, 5.0))
     with pytest.raises(ValueError, match="end stops"):
         twin.reset(0.41, 4e5, 4e5)
     with pytest.raises(ValueError, match="p_right"):
         twin.reset(0.0, 4e5, -1.0)
-    with pytest.raises(ValueError, match="carriage mass"):
+    with pytest.raises(ValueError, match="carriage_mass"):
         twin.set_carriage_mass(0.0)
+
+
+def test_step_without_callbacks_raises() -> None:
+    """Outside ``with twin:`` MuJoCo would run the muscles with zero force: refuse to."""
+    twin = Twin()
+    with pytest.raises(TwinError, match="callbacks are not installed"):
+        twin.step((6.0, 4.0))
 
 
 def test_voltages_saturate_at_the_valve_range() -> None:

@@ -67,8 +67,7 @@ def test_plain_file_loads_and_steps(filename: str) -> None:
 
 @pytest.mark.parametrize("filename", SCENES)
 def test_twin_scene_steps_without_warnings(filename: str) -> None:
-    """Every scene, built into a twin, steps 0.4 s under deterministic valve commands with no MuJoCo
-    warning."""
+    """Every scene, built into a twin, steps 0.4 s under deterministic valve commands, no MuJoCo warning."""
     twin = Twin(PlantParameters(), filename=filename)
     with twin:
         twin.reset(0.0, 4e5, 4e5)

@@ -79,8 +79,7 @@ def test_full_open_at_1_bar_is_choked_formula() -> None:
 
 
 def test_twin_pressure_rate_uses_the_valve_flow() -> None:
-    """Inside the twin: spool at 10 V, muscle at 1 bar, at rest: dp/dt = eq. (6) with u = R T * choked
-    flow."""
+    """Inside the twin: spool at 10 V, muscle at 1 bar, at rest: dp/dt = eq. (6), u = R T * choked flow."""
     twin = Twin()
     with twin:
         twin.reset(0.0, 1.0e5, 4e5)

@@ -1,8 +1,7 @@
 """Build the MuJoCo model of the axis from a :class:`~twin.params.PlantParameters` set.
 
 The MJCF file (``mjcf/linear_axis.xml``) carries the structure and the visual geometry; every physical
-number is
-written here from the parameter set through :class:`mujoco.MjSpec`, by name:
+number is written here from the parameter set through :class:`mujoco.MjSpec`, by name:
 
 - carriage: mass m_C (split between the carriage body and the head slider, which moves with it), body at the
   guide height l, viscous friction as joint damping (exactly viscous);
@@ -25,18 +24,14 @@ from twin import callbacks
 from twin.mjcf_files import mjcf_path
 from twin.params import PlantParameters
 
-#: Mass of the head bearing unit (the head slider body), kg. It moves exactly with the carriage (the
-#: chain holds it
-#: at (l tan(phi), l)), so it is counted IN m_C: the carriage body gets m_C minus this. A real mass here
-#: keeps the
-#: connect constraint's regularisation (MuJoCo scales it with the bodies' inverse masses) at 1e-4 of the
-#: chain's own compliance; a 1 g slider made the chain 60 % soft at zero violation (mjcf/README.md).
+#: Mass of the head bearing unit (the head slider body), kg. The chain holds it at (l tan(phi), l): it moves
+#: exactly with the carriage, so it is counted IN m_C (the carriage body gets m_C minus this). A real mass
+#: keeps the connect constraint's regularisation (MuJoCo scales it with the bodies' inverse masses) small:
+#: phi_ddot within 0.14 % of eq. (1), where a 1 g slider made the chain 60 % soft (mjcf/README.md).
 HEAD_SLIDER_MASS = 0.5
-#: Rotational inertia of the point masses (head slider, connecting rods), kg m^2: negligible, but MuJoCo
-#: needs > 0.
+#: Rotational inertia of the point masses (head slider, connecting rods), kg m^2: negligible but > 0.
 POINT_INERTIA = 1.0e-7
-#: Height of the carriage's centre of mass above its head bearing point, m (visual layout; no effect on a
-#: slide).
+#: Height of the carriage's centre of mass above its head bearing point, m (no effect on a slide).
 CARRIAGE_COM_HEIGHT = 0.04
 
 

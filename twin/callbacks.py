@@ -17,9 +17,8 @@ Per muscle (actuator on the spatial tendon, act = ABSOLUTE pressure p in Pa, dl 
   -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of its current spool position
   (set by the twin before each plant step) between the supply (may change during a run) and the exhaust.
 
-The callbacks are scalar Python (the :mod:`twin.muscle` and :mod:`twin.valve` formulas, no numpy
-scalars): they
-run six times per ``mj_step``.
+The callbacks are scalar Python (the :mod:`twin.muscle` and :mod:`twin.valve` formulas, no numpy scalars):
+they run six times per ``mj_step``.
 """
 
 from __future__ import annotations
@@ -103,27 +102,27 @@ class MusclePhysics:
         self.c_fill[actuator_id] = fill
         self.c_vent[actuator_id] = vent
 
-    def _arrays(self, d: mujoco.MjData) -> tuple:
-        if d is self._data:
-            return self._length, self._velocity, self._act
-        return d.actuator_length, d.actuator_velocity, d.act
-
     def _hyst(self, dl_rate: float) -> float:
+        """H = 1 - h tanh(d(dl)/dt / v_h)."""
         if self.hysteresis == 0.0:
             return 1.0
         return 1.0 - self.hysteresis * math.tanh(dl_rate / self.hysteresis_rate)
 
     def gain(self, d: mujoco.MjData, i: int) -> float:
         """Actuator gain -Fbar(dl) H, N/Pa."""
-        length, velocity, _ = self._arrays(d)
-        dl = self.length - length.item(i)
-        return -poly(self.force_a, dl)[0] * self._hyst(-velocity.item(i))
+        if d is self._data:
+            ten_len, ten_vel = self._length.item(i), self._velocity.item(i)
+        else:
+            ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
+        return -poly(self.force_a, self.length - ten_len)[0] * self._hyst(-ten_vel)
 
     def bias(self, d: mujoco.MjData, i: int) -> float:
         """Actuator bias f(dl) H, N."""
-        length, velocity, _ = self._arrays(d)
-        dl = self.length - length.item(i)
-        return poly(self.force_b, dl)[0] * self._hyst(-velocity.item(i))
+        if d is self._data:
+            ten_len, ten_vel = self._length.item(i), self._velocity.item(i)
+        else:
+            ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
+        return poly(self.force_b, self.length - ten_len)[0] * self._hyst(-ten_vel)
 
     def mass_flow(self, i: int, p: float) -> float:
         """Net mass flow into muscle ``i`` at pressure ``p`` through its valve, kg/s."""
@@ -141,12 +140,13 @@ class MusclePhysics:
 
     def act_dot(self, d: mujoco.MjData, i: int) -> float:
         """Pressure rate of eq. (6), Pa/s."""
-        length, velocity, act = self._arrays(d)
-        dl = self.length - length.item(i)
-        p = act.item(i)
+        if d is self._data:
+            ten_len, ten_vel, p = self._length.item(i), self._velocity.item(i), self._act.item(i)
+        else:
+            ten_len, ten_vel, p = d.actuator_length.item(i), d.actuator_velocity.item(i), d.act.item(i)
         u = self.rt * self.mass_flow(i, p)
         return pressure_rate(
-            self.volume_a, self.volume_b0, self.volume_b1, self.n, dl, -velocity.item(i), p, u
+            self.volume_a, self.volume_b0, self.volume_b1, self.n, self.length - ten_len, -ten_vel, p, u
         )
 
     def tension(self, dl: float, dl_rate: float, p: float, max_force: float) -> float:

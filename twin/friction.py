@@ -1,14 +1,12 @@
-"""Friction of the carriage guideways and the rocker pivot (plant only; the controller's observer must
-find it).
+"""Friction of the carriage guideways and the rocker pivot (plant only: the controller's observer finds it).
 
 - carriage: Coulomb, tanh-smoothed, F = -F_c tanh(v / v_eps), plus viscous -c v. The viscous part is exactly
   linear, so the builder puts it into the joint damping of ``carriage_slide`` (integrated implicitly by
   MuJoCo);
 - pivot: Coulomb, tanh-smoothed, tau = -tau_c tanh(phi_dot / omega_eps).
 
-The Coulomb parts are generalised forces written into ``qfrc_applied`` of the named dofs before each
-plant step
-(explicit in the velocity; the smoothing slopes F_c / v_eps are far below the stability limit of the step).
+The Coulomb parts are generalised forces written into ``qfrc_applied`` of the named dofs before each plant
+step (explicit in the velocity; the smoothing slopes F_c / v_eps are far below the step's stability limit).
 Zero coefficients switch a part off exactly.
 """
 

@@ -17,6 +17,7 @@ pressure dynamics run inside MuJoCo through :mod:`twin.callbacks`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import weakref
 from collections.abc import Sequence
@@ -36,7 +37,8 @@ from twin.spool import Spool
 
 #: The chain counts as apart above this distance between head bearing and carriage, m.
 CHAIN_LIMIT = 1.0e-3
-#: MuJoCo warnings that mean the step went wrong (MuJoCo resets the data on a bad qacc).
+#: MuJoCo warnings that mean the step went wrong (the model disables MuJoCo's auto-reset, so the state and
+#: the sim time are kept for the error message).
 _FATAL_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -128,8 +130,7 @@ class Twin:
         return (mech.rocker_mass * mech.rocker_com + mech.rod_mass * mech.mount_height) * mech.gravity
 
     def moment_arms(self, phi: float) -> tuple[float, float]:
-        """d(dl_i)/dphi of both muscles, m/rad: the torque of tension F_i on the rocker is F_i
-        d(dl_i)/dphi."""
+        """Moment arms d(dl_i)/dphi, m/rad: tension F_i puts the torque F_i d(dl_i)/dphi on the rocker."""
         mech = self.params.mechanics
         a = self.params.frame_mount_offset
         arms = []
@@ -152,8 +153,7 @@ class Twin:
         )
 
     def equilibrium_pressures(self, z: float, p_mean: float) -> tuple[float, float]:
-        """Absolute pressures (p_left, p_right) with mean ``p_mean`` that hold the true plant at rest at
-        ``z``.
+        """Absolute pressures (p_left, p_right) with mean ``p_mean`` that hold the true plant at rest at z.
 
         Torque balance at rest (eq. 1 with phi_dot = 0, no friction, no hysteresis at rest):
         sum_i (Fbar_i p_i - f_i) d(dl_i)/dphi + (m_R s_R + m_A l_A) g sin(phi) = 0, p_l + p_r = 2 p_mean.
@@ -161,8 +161,8 @@ class Twin:
         Raises
         ------
         ValueError
-            If ``z`` is outside the end stops, or the pressures needed leave the supply range or a muscle
-            slack.
+            If ``z`` is outside the end stops, or the pressures needed leave the supply range or a
+            muscle slack.
         """
         self._check_position(z)
         phi = kinematics.rocker_angle(z, self.params.mechanics.lever_length)
@@ -192,9 +192,8 @@ class Twin:
     def reset(self, z: float = 0.0, p_left: float = 4.0e5, p_right: float = 4.0e5) -> None:
         """Put the plant at rest at carriage position ``z`` with the given absolute muscle pressures.
 
-        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)),
-        velocities zero,
-        spools at the closed voltage, time zero; the chain is checked closed.
+        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), velocities
+        zero, spools at the closed voltage, time zero; the chain is checked closed.
         """
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
@@ -233,10 +232,16 @@ class Twin:
         Raises
         ------
         TwinError
-            If the state becomes non-finite, the chain comes apart or the carriage passes an end stop.
+            If the state becomes non-finite, the chain comes apart or the carriage passes an end stop, or the
+            actuator callbacks are not installed (MuJoCo would run the muscles with zero force).
         ValueError
             If a voltage is not finite.
         """
+        if not callbacks.is_installed():
+            raise TwinError(
+                f"t = {self.time:.4f} s: the muscle callbacks are not installed (use 'with twin:' or "
+                "twin.callbacks.install())"
+            )
         v_left, v_right = float(voltages[0]), float(voltages[1])
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
             raise ValueError(f"valve voltages must be finite, got ({v_left!r}, {v_right!r})")
@@ -256,9 +261,8 @@ class Twin:
             qfrc[cv] = fr.carriage(qvel.item(cv))
             qfrc[hv] = fr.pivot(qvel.item(hv))
             mujoco.mj_step(m, d)
-        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions) at the
-        # start of
-        # its step: bring them to the new state for state(), the chain check and any reader of the data.
+        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions) at the start
+        # of its step: bring them to the new state for state(), the chain check and any reader of the data.
         # (Position and velocity stages only: the actuator callbacks are not run here.)
         mujoco.mj_fwdPosition(m, d)
         mujoco.mj_fwdVelocity(m, d)
@@ -266,11 +270,13 @@ class Twin:
 
     def _check(self) -> None:
         d = self.data
+        q, v, act = self._qpos, self._qvel, self._act
+        total = sum(q.tolist()) + sum(v.tolist()) + sum(act.tolist())  # nan/inf propagate
+        if not math.isfinite(total):
+            raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
         for w in _FATAL_WARNINGS:
             if d.warning[w].number:
-                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {w.name} (state reset by MuJoCo)")
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all() and np.isfinite(d.act).all()):
-            raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
+                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {w.name} (unstable step)")
         err = self.chain_error()
         if err > CHAIN_LIMIT:
             raise TwinError(
@@ -287,20 +293,19 @@ class Twin:
     def chain_error(self) -> float:
         """Distance between the head bearing point and the carriage's bearing point, m."""
         d = self.data
-        diff = d.site_xpos[self._bearing_site] - d.xpos[self._carriage_body]
-        return float(math.sqrt(float(diff @ diff)))
+        bx, by, bz = d.site_xpos[self._bearing_site].tolist()
+        cx, cy, cz = d.xpos[self._carriage_body].tolist()
+        return math.sqrt((bx - cx) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2)
 
     def sensors(self) -> SensorReading:
-        """What the controller sees at :attr:`time`: quantised encoder, noisy (seeded) pressures with
-        offset."""
+        """What the controller sees at :attr:`time`: quantised encoder, seeded noisy pressures, offset."""
         q, act = self._qpos, self._act
         return self._sensors.read(
             self.time, q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
         )
 
     def muscle_forces(self) -> tuple[float, float]:
-        """Muscle tensions at the current state, N (what the actuators apply, hysteresis and clipping
-        included)."""
+        """Muscle tensions at the current state, N (as the actuators apply them: hysteresis, clipping)."""
         d = self.data
         fmax = self.params.muscle.max_force
         out = []
@@ -332,9 +337,8 @@ class Twin:
 
     # ------------------------------------------------------------------ scenario events
     def set_carriage_mass(self, mass: float) -> None:
-        """Change the carriage mass now (a payload step), kg; the state is kept."""
-        if not (math.isfinite(mass) and mass > 0.0):
-            raise ValueError(f"carriage mass = {mass!r} kg must be finite and > 0")
+        """Change the carriage mass now (a payload step), kg; the state is kept and :attr:`params` follows."""
+        params = self.params.with_carriage_mass(float(mass))  # validates the mass
         m, d = self.model, self.data
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(m, spec))
@@ -343,15 +347,16 @@ class Twin:
         mujoco.mj_setConst(m, d)
         mujoco.mj_setState(m, d, state, spec)
         mujoco.mj_forward(m, d)
+        self.params = params
 
     def set_supply_pressure(self, pressure: float) -> None:
-        """Change the supply pressure now, Pa (absolute); must exceed the exhaust pressure."""
-        exhaust = self.params.supply.exhaust_pressure
-        if not (math.isfinite(pressure) and pressure > exhaust):
-            raise ValueError(
-                f"supply pressure = {pressure!r} Pa must be finite and above the exhaust ({exhaust} Pa)"
-            )
-        self.physics.supply = float(pressure)
+        """Change the supply pressure now, Pa (absolute): within the supply range and above the exhaust.
+
+        :attr:`params` follows (mass and supply changes are reflected there, so it describes the plant now).
+        """
+        supply = dataclasses.replace(self.params.supply, supply_pressure=float(pressure))  # validates
+        self.params = dataclasses.replace(self.params, supply=supply)
+        self.physics.supply = supply.supply_pressure
 
     def set_pressure_sensor_offset(self, offset: float) -> None:
         """Offset added to both pressure readings from now on, Pa."""

@@ -4,8 +4,7 @@ x'' + 2 zeta omega x' + omega^2 x = omega^2 u, with x the spool position as its 
 omega = 2 pi f (f = 90 Hz, zeta = 0.7 by default). The command u is held over one plant step (zero-order hold
 inside the control period), so the step is discretised EXACTLY: [x, v]_{k+1} = A_d [x, v]_k + B_d u with
 A_d = expm(A dt) and B_d = A^-1 (A_d - I) B, computed once. The valve flow of a plant step is evaluated at the
-spool position in the middle of the step (second-order accurate in dt), from the same exact solution at
-dt / 2.
+spool position in the middle of the step (second-order accurate in dt), from the exact solution at dt / 2.
 
 The spool travel is physical: it stops at 0 and at the maximum voltage (velocity set to zero there).
 The per-step update is plain scalar Python (it runs a few thousand times per simulated second).

@@ -1,0 +1,67 @@
+"""The shipped robustness sweeps: the 64-sample Monte Carlo on both engines, the carriage-mass grid."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from scenarios.sweep import TIMING_COLUMNS, build_tasks, run_sweep
+from scenarios.sweep_spec import load_spec
+from scenarios.sweep_summary import SUMMARY_FILE, failed, moving_bar_m
+
+SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
+
+#: The Monte Carlo runs are shortened to the first full stroke (-0.33 -> +0.33 m, 1.2 s) and 1.4 s of the
+#: dwell after it (steady from 0.5 s after the stop), to keep two 64-run sweeps within the CI budget.
+MC_DURATION_S = 2.6
+
+
+def deterministic(rows: list[dict]) -> list[dict]:
+    return [
+        {
+            k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in r.items()
+            if k not in TIMING_COLUMNS
+        }
+        for r in rows
+    ]
+
+
+@pytest.mark.slow
+def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -> None:
+    spec = dataclasses.replace(load_spec(SWEEPS / "monte_carlo.toml"), duration_s=MC_DURATION_S)
+    tasks = build_tasks(spec)
+    assert len(tasks) == 64
+    local = run_sweep(spec, tmp_path / "local", tasks=tasks, engine="local", workers=2, progress=False)
+    dask = run_sweep(spec, tmp_path / "dask", tasks=tasks, engine="dask", workers=2, progress=False)
+    assert len(local.rows) == len(dask.rows) == 64
+    assert deterministic(local.rows) == deterministic(dask.rows)
+    assert not [r["sample"] for r in local.rows if failed(r)], "every sample must finish"
+    assert all(r["sim_time_s"] == pytest.approx(MC_DURATION_S, abs=0.002) for r in local.rows)
+    for name in ("local", "dask"):
+        summary = (tmp_path / name / SUMMARY_FILE).read_text()
+        assert re.search(r"\| \*\*all bars\*\* \| .* \| \*\*\d+ / 64 \(\d+\.\d %\)\*\* \|", summary), summary
+    assert (tmp_path / "local" / SUMMARY_FILE).read_text() == (tmp_path / "dask" / SUMMARY_FILE).read_text()
+
+
+@pytest.mark.slow
+def test_mass_grid_reports_the_error_growth(tmp_path: Path) -> None:
+    spec = load_spec(SWEEPS / "mass_grid.toml")
+    result = run_sweep(spec, tmp_path / "out", workers=2, progress=False)
+    rows = {r["carriage_mass_kg"]: r for r in result.rows}
+    assert sorted(rows) == [10.0, 15.0, 18.0, 20.0, 25.0, 30.0, 35.0, 40.0, 43.0, 45.0]
+    assert not [m for m, r in rows.items() if failed(r)]
+    moving = {m: r["max_position_error_moving_m"] for m, r in rows.items()}
+    # heavier than the controller's 18 kg model: the error grows with the mass
+    assert moving[25.0] < moving[35.0] < moving[45.0]
+    assert moving[43.0] > 2.0 * moving[18.0]
+    for m in (18.0, 25.0, 43.0):  # the paper's cases meet their bars
+        assert moving[m] <= moving_bar_m(m)
+        assert rows[m]["max_position_error_steady_m"] <= 0.3e-3
+    summary = (tmp_path / "out" / SUMMARY_FILE).read_text()
+    table = summary.split("## By carriage_mass_kg", 1)[1]
+    assert all(f"| {m:.4g} |" in table for m in rows)
