@@ -45,7 +45,7 @@ import numba
 import numpy as np
 
 from control.flatness import flat_point
-from control.model import euler_step, euler_step_jac, input_bounds, rhs_terms
+from control.model import euler_step_jac, input_bounds, rhs_terms
 
 JAC_EXACT = 0
 JAC_FD = 1
@@ -108,26 +108,34 @@ def end_cost(x: np.ndarray, xd: np.ndarray, weights: np.ndarray, e: np.ndarray) 
 def step_jacobians_fd(
     th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, a: np.ndarray, b: np.ndarray
 ) -> None:
-    """A_i, B_i of the Euler map by forward differences (the paper's numerical approach)."""
-    f0 = np.empty(4)
-    f1 = np.empty(4)
-    xp = np.empty(4)
-    up = np.empty(2)
-    euler_step(th, x, u, tau_u, ts, f0)
+    """A_i, B_i of the Euler map by forward differences of f (the paper's numerical approach), no allocation.
+
+    A = I + t_s (f(x + h_j e_j, u) - f(x, u)) / h_j, B = t_s (f(x, u + h_u e_j) - f(x, u)) / h_u with steps
+    h = (1e-7 rad, 1e-6 rad/s, 0.1 Pa, 0.1 Pa) and h_u = 1e-3 Pa m^3/s.
+    """
+    phi, w, pl, pr, ul, ur = x[0], x[1], x[2], x[3], u[0], u[1]
+    f0 = rhs_terms(th, phi, w, pl, pr, ul, ur, tau_u)
     hx = (1e-7, 1e-6, 1e-1, 1e-1)
+    hu = 1e-3
     for j in range(4):
+        h = hx[j]
+        if j == 0:
+            f1 = rhs_terms(th, phi + h, w, pl, pr, ul, ur, tau_u)
+        elif j == 1:
+            f1 = rhs_terms(th, phi, w + h, pl, pr, ul, ur, tau_u)
+        elif j == 2:
+            f1 = rhs_terms(th, phi, w, pl + h, pr, ul, ur, tau_u)
+        else:
+            f1 = rhs_terms(th, phi, w, pl, pr + h, ul, ur, tau_u)
         for i in range(4):
-            xp[i] = x[i]
-        xp[j] += hx[j]
-        euler_step(th, xp, u, tau_u, ts, f1)
-        for i in range(4):
-            a[i, j] = (f1[i] - f0[i]) / hx[j]
+            a[i, j] = (1.0 if i == j else 0.0) + ts * (f1[i] - f0[i]) / h
     for j in range(2):
-        up[0], up[1] = u[0], u[1]
-        up[j] += 1e-3
-        euler_step(th, x, up, tau_u, ts, f1)
+        if j == 0:
+            f1 = rhs_terms(th, phi, w, pl, pr, ul + hu, ur, tau_u)
+        else:
+            f1 = rhs_terms(th, phi, w, pl, pr, ul, ur + hu, tau_u)
         for i in range(4):
-            b[i, j] = (f1[i] - f0[i]) / 1e-3
+            b[i, j] = ts * (f1[i] - f0[i]) / hu
 
 
 @numba.njit(cache=True)

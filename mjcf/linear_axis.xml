@@ -83,7 +83,8 @@
     <body name="rocker">
       <joint name="rocker_hinge" type="hinge" axis="0 1 0"/>
       <inertial pos="0 0 0.375" mass="3" diaginertia="0.328125 0.328125 0.00328125"/>
-      <geom class="rocker" name="rocker_profile" type="box" size="0.02 0.02 0.36" pos="0 0 0.36"/>
+      <!-- Reaches past the head bearing at the end stops: sqrt(l^2 + 0.4^2) + 0.05 = 0.90 m. -->
+      <geom class="rocker" name="rocker_profile" type="box" size="0.02 0.02 0.45" pos="0 0 0.45"/>
       <!-- Rocker-side muscle mounts (local x = +-b, z = l_A). -->
       <site class="mount" name="mount_rocker_left" pos="0.06 0 0.14"/>
       <site class="mount" name="mount_rocker_right" pos="-0.06 0 0.14"/>

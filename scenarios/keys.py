@@ -146,6 +146,7 @@ def optional(meta_field: Any) -> Any:
 
 
 def check_keys(path: str, table: Any, allowed: list[str]) -> dict[str, Any]:
+    """Check that ``table`` is a TOML table holding only ``allowed`` keys; returns it."""
     if not isinstance(table, dict):
         raise ScenarioError(f"{path} must be a table, got {table!r}")
     for k in table:

@@ -2,7 +2,8 @@
 
 A scenario is a TOML file (stdlib :mod:`tomllib`) with SI, unit-suffixed keys. Everything but ``name`` is
 optional; the defaults are those of the project's parameter set. Each key is declared once, with its type,
-unit and accepted range, by :func:`key`; :func:`parse_scenario` rejects unknown keys, wrong types, values out
+unit and accepted range, by :func:`scenarios.keys.key` (events: :mod:`scenarios.event_spec`);
+:func:`parse_scenario` rejects unknown keys, wrong types, values out
 of range, waypoints outside the workspace and events out of time order with a :class:`ScenarioError` whose
 one-line message names the key and the accepted range.
 
@@ -10,7 +11,7 @@ Example::
 
     name = "nominal"
     description = "Fig. 6 of the paper"
-    duration_s = 9.0                  # default: end of the trajectory + final dwell
+    duration_s = 11.0                 # default: end of the trajectory + final dwell
     [trajectory]
     start_m = -0.33
     waypoints_m = [0.33, -0.33, 0.33]
@@ -23,8 +24,9 @@ Example::
     horizon_steps = 75
     [[events]]
     time_s = 5.0
-    carriage_mass_kg = 43.0
+    carriage_mass_kg = 43.0           # payload step; see scenarios.event_spec for the faults
 
+Built-in scenarios are the ``*.toml`` files of the ``scenarios`` package (:func:`builtin_names`).
 :func:`dump_scenario` writes a scenario back as TOML with every default filled in, so that a run can be
 repeated exactly from its ``scenario.toml``.
 """

@@ -18,6 +18,8 @@ actuators, and a callback of an unregistered model raises on purpose (:mod:`twin
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 
 from twin import callbacks
@@ -106,9 +108,11 @@ def _layout_visuals(spec: mujoco.MjSpec, params: PlantParameters) -> None:
         geom = spec.geom(name)
         geom.pos = [sign * (a + 0.02), 0.0, la - half_post]
         geom.size = [0.02, 0.04, half_post]
+    # The rocker reaches past the head bearing at the end stops, where it sits at sqrt(l^2 + z_stop^2).
+    half_profile = 0.5 * (math.hypot(lever, mech.end_stop) + 0.05)
     profile = spec.geom("rocker_profile")
-    profile.pos = [0.0, 0.0, 0.5 * (lever - 0.03)]
-    profile.size = [0.02, 0.02, 0.5 * (lever - 0.03)]
+    profile.pos = [0.0, 0.0, half_profile]
+    profile.size = [0.02, 0.02, half_profile]
     rail_z = lever + 0.04
     for name in ("guideway_front", "guideway_back"):
         body = spec.body(name)

@@ -1,0 +1,138 @@
+"""Cost of the digital twin: one MuJoCo plant step with and without the muscle callbacks, and one 2 ms period.
+
+Run from the repository root::
+
+    python -m benchmarks.twin_step            # full
+    python -m benchmarks.twin_step --quick    # tiny configuration (keeps the script from rotting)
+
+Three cases, measured in one run, interleaved over ``--repeats`` rounds (median of the rounds):
+
+- ``mj_step`` on the twin's model with no callbacks installed (MuJoCo alone: user actuators give zero force);
+- ``mj_step`` on the twin's model with its six Python callbacks (force gain and bias, pressure dynamics);
+- ``Twin.step``: one control period of ``Simulation.substeps`` plant steps with spool, valve conductances,
+  friction, the state refresh and the checks.
+
+The twin is driven open loop by a slow symmetric voltage wave around the closed voltage, so the carriage moves
+and the valves work while the plant stays inside its end stops.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from benchmarks.common import (
+    add_output_args,
+    fmt,
+    machine_info,
+    machine_line,
+    markdown_table,
+    text_table,
+    write_json,
+    write_text,
+)
+from twin.builder import build_model
+from twin.params import PlantParameters
+from twin.plant import Twin
+
+
+def _voltages(k: int) -> tuple[float, float]:
+    """A slow antagonistic wave: +-0.6 V around 5 V at 0.5 Hz (2 ms periods)."""
+    dv = 0.6 * math.sin(2.0 * math.pi * 0.5 * k * 2e-3)
+    return 5.0 + dv, 5.0 - dv
+
+
+def time_bare_step(model: mujoco.MjModel, steps: int) -> float:
+    """Seconds per ``mj_step`` of the model with no callbacks installed (call outside the twin's context)."""
+    data = mujoco.MjData(model)
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return (time.perf_counter() - start) / steps
+
+
+def time_callback_step(twin: Twin, steps: int) -> float:
+    """Seconds per ``mj_step`` of the twin's model with its Python callbacks (spool held)."""
+    model, data = twin.model, twin.data
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return (time.perf_counter() - start) / steps
+
+
+def time_period(twin: Twin, periods: int) -> float:
+    """Seconds per ``Twin.step`` (one 2 ms control period)."""
+    start = time.perf_counter()
+    for k in range(periods):
+        twin.step(_voltages(k))
+    return (time.perf_counter() - start) / periods
+
+
+def measure(repeats: int, steps: int, periods: int) -> dict:
+    """Interleaved medians of the three cases."""
+    params = PlantParameters()
+    bare, callback, period = [], [], []
+    bare_model = build_model(params)
+    twin = Twin(params, seed=0)
+    p_l, p_r = twin.equilibrium_pressures(0.0, 4e5)
+    with twin:  # warm-up: first calls, caches
+        twin.reset(0.0, p_l, p_r)
+        time_period(twin, 20)
+    for _ in range(repeats):
+        bare.append(time_bare_step(bare_model, steps))
+        with twin:
+            twin.reset(0.0, p_l, p_r)
+            callback.append(time_callback_step(twin, steps))
+            twin.reset(0.0, p_l, p_r)
+            period.append(time_period(twin, periods))
+    substeps = twin.substeps
+    per_period = float(np.median(period))
+    return {
+        "plant_timestep_s": params.simulation.timestep,
+        "substeps_per_period": substeps,
+        "mj_step_bare_median_s": float(np.median(bare)),
+        "mj_step_callbacks_median_s": float(np.median(callback)),
+        "period_median_s": per_period,
+        "twin_real_time_factor": params.simulation.control_period / per_period,
+        "repeats": repeats,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, write JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny configuration")
+    parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds (default 7)")
+    add_output_args(parser, "twin_step")
+    args = parser.parse_args(argv)
+    repeats, steps, periods = (2, 200, 50) if args.quick else (args.repeats, 4000, 1000)
+    if repeats < 1:
+        parser.error("--repeats must be >= 1")
+    res = measure(repeats, steps, periods)
+    info = machine_info()
+    headers = ["case", "median [us]"]
+    rows = [
+        ["mj_step, no callbacks (MuJoCo alone)", fmt(res["mj_step_bare_median_s"] * 1e6, ".1f")],
+        ["mj_step, muscle callbacks", fmt(res["mj_step_callbacks_median_s"] * 1e6, ".1f")],
+        [
+            f"Twin.step (2 ms = {res['substeps_per_period']} plant steps)",
+            fmt(res["period_median_s"] * 1e6, ".1f"),
+        ],
+    ]
+    print(text_table(headers, rows))
+    rtf = res["twin_real_time_factor"]
+    dt_ms = res["plant_timestep_s"] * 1e3
+    print(f"plant dt {dt_ms:g} ms; the twin alone runs {rtf:.1f}x faster than real time")
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": res})
+    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{machine_line(info)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
