@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -177,7 +177,7 @@ class _Stats:
     line_search_failures: int = 0
     halvings: int = 0
     active_inputs: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
+    restarts: int = 0
 
 
 class Controller:
@@ -270,7 +270,8 @@ class Controller:
 
     @property
     def stats(self) -> dict[str, Any]:
-        """Counters since reset: steps, cholesky_fallbacks, line_search_failures, mean_halvings, ..."""
+        """Counters since reset: steps, cholesky_fallbacks, line_search_failures, mean_halvings,
+        active_inputs (inputs held at a valve bound, summed over samples), restarts (non-finite steps)."""
         s = self._stats
         return {
             "steps": s.steps,
@@ -278,22 +279,26 @@ class Controller:
             "line_search_failures": s.line_search_failures,
             "mean_halvings": s.halvings / s.steps if s.steps else 0.0,
             "active_inputs": s.active_inputs,
+            "restarts": s.restarts,
         }
 
     def _index(self, t: float) -> int:
         k = round(t / self.config.sample_time)
         return min(max(k, 0), self._grid.shape[0] - 1)
 
+    def _restart_sequence(self, k: int, tau_u: float) -> None:
+        """u_{k,M} = u_d(t_k .. t_{k+M-1}) by the flatness inverse with the disturbance estimate tau_u."""
+        n, m = self._grid.shape[0], self.config.horizon
+        rows = np.minimum(np.arange(k, k + m), n - 1)
+        xd = np.empty((m, 4))
+        flat_grid(self.model.theta, self._grid[rows], tau_u, xd, self._u)
+
     def reset(self, reading: SensorReading) -> None:
         """Start at a reading (plant at rest): estimator, observer, and u_{k,M} from the flatness inverse."""
         self.estimator.reset(reading.z)
         phi = self.estimator.phi
         self.observer.reset(phi, 0.0, reading.p_left, reading.p_right)
-        k = self._index(reading.t)
-        n, m = self._grid.shape[0], self.config.horizon
-        rows = np.minimum(np.arange(k, k + m), n - 1)
-        xd = np.empty((m, 4))
-        flat_grid(self.model.theta, self._grid[rows], self.observer.tau_hat, xd, self._u)
+        self._restart_sequence(self._index(reading.t), self.observer.tau_hat)
         self._stats = _Stats()
         self.last = None
         self._acc = 0.0
@@ -304,6 +309,8 @@ class Controller:
         t_start = time.perf_counter()
         if not self._is_reset:
             raise RuntimeError("Controller.step called before Controller.reset(reading)")
+        if not all(math.isfinite(v) for v in (reading.z, reading.p_left, reading.p_right)):
+            raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
         cfg = self.config
         th = self.model.theta
         phi, w = self.estimator.update(reading.z, self._acc)
@@ -334,6 +341,11 @@ class Controller:
         )
         nmpc_time = time.perf_counter() - t_nmpc
         ul, ur = float(self._u_applied[0]), float(self._u_applied[1])
+        if not (math.isfinite(ul) and math.isfinite(ur)):
+            # numerical breakdown of the step: restart the sequence from the flatness inverse, hold u_d now
+            self._restart_sequence(k, tau_hat)
+            ul, ur = float(self._u[0, 0]), float(self._u[0, 1])
+            self._stats.restarts += 1
         vl = valve_voltage(th, ul, reading.p_left)
         vr = valve_voltage(th, ur, reading.p_right)
         if cfg.velocity_prediction:

@@ -201,3 +201,18 @@ def test_saturation_does_not_destabilise_the_loop():
     late = np.abs(err[-125:]).max()
     assert late < 0.3e-3
     assert late < 0.5 * np.abs(err[-375:-250]).max()  # still settling, not a limit cycle
+
+
+def test_bad_readings_and_numerical_breakdown():
+    ref = _stroke()
+    ctrl = Controller(ControllerConfig(horizon=20), ref)
+    plant = ModelPlant(PlantParameters(), -0.33)
+    ctrl.reset(plant.sensors())
+    with pytest.raises(ValueError, match="non-finite sensor reading"):
+        ctrl.step(SensorReading(0.0, float("nan"), 4e5, 4e5))
+    # a corrupted input sequence (non-finite) is restarted from the flatness inverse, not passed to the valves
+    ctrl._u[:] = np.nan
+    v = ctrl.step(plant.sensors())
+    assert all(math.isfinite(x) and 0.0 <= x <= 10.0 for x in v)
+    assert ctrl.stats["restarts"] == 1
+    assert np.all(np.isfinite(ctrl.input_sequence))
