@@ -95,23 +95,20 @@ def run_case(prepared: Prepared, controller: Controller) -> dict[str, Any]:
         "error": loop.error,
         "controller_stats": dict(loop.controller_stats),
         "samples": len(loop.series["t_s"]),
+        "_raw": {"nmpc_time": np.asarray(loop.series["nmpc_time_s"]), "step_time": np.asarray(hooks.times)},
     }
 
 
-def _merged_times(a: dict[str, Any], b: dict[str, Any], key: str) -> dict[str, float]:
-    """Counts-weighted view of two runs' summaries: median of the two medians, worst p99 and max."""
-    return {
-        "median_s": 0.5 * (a[key]["median_s"] + b[key]["median_s"]),
-        "p99_s": max(a[key]["p99_s"], b[key]["p99_s"]),
-        "max_s": max(a[key]["max_s"], b[key]["max_s"]),
-    }
+def _pooled_times(a: dict[str, Any], b: dict[str, Any], key: str) -> dict[str, float]:
+    """Summary of the samples of two runs pooled (the project's runs before and after the peer)."""
+    return time_summary(np.concatenate([a["_raw"][key], b["_raw"][key]]))
 
 
 def compare(project: dict[str, Any], project_again: dict[str, Any], peer: dict[str, Any]) -> dict[str, Any]:
     """Ratios and verdicts of the comparison."""
     mp, mq = project["metrics"], peer["metrics"]
-    t_proj = _merged_times(project, project_again, "nmpc_time")
-    s_proj = _merged_times(project, project_again, "step_time")
+    t_proj = _pooled_times(project, project_again, "nmpc_time")
+    s_proj = _pooled_times(project, project_again, "step_time")
     speedup = peer["nmpc_time"]["median_s"] / t_proj["median_s"]
     speedup_step = peer["step_time"]["median_s"] / s_proj["median_s"]
     err_ratio = mp["max_position_error_m"] / mq["max_position_error_m"]
@@ -140,6 +137,16 @@ def compare(project: dict[str, Any], project_again: dict[str, Any], peer: dict[s
         )
         if err_ratio > EXPECTED_ERROR_FACTOR:
             verdict.append("The IPOPT peer tracks clearly better than the project's controller on this task.")
+    for label, key in (
+        ("steady-state position error", "max_position_error_steady_m"),
+        ("mean-pressure error while moving", "max_mean_pressure_error_moving_bar"),
+        ("mean-pressure error at rest", "max_mean_pressure_error_steady_bar"),
+    ):
+        a, b = mp[key], mq[key]
+        if np.isfinite(a) and np.isfinite(b) and b > 0.0 and a / b > EXPECTED_ERROR_FACTOR:
+            verdict.append(
+                f"The IPOPT peer is clearly better in the {label}: {a / b:.1f}x smaller than the project's."
+            )
     if drift > 0.2:
         verdict.append(
             f"Machine load changed during the run: the project's median step differs by {100 * drift:.0f} % "
@@ -357,6 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(v)
     print(f"\nPeer NLP built in {build_s:.2f} s; benchmark wall time {total_s:.1f} s.")
     print(f"Machine: {machine_line(result['machine'])}")
+    for r in (project, project_again, peer):
+        r.pop("_raw", None)
     write_json(args.json_out, result)
     write_text(args.md_out, markdown(result))
     print(f"Wrote {args.json_out} and {args.md_out}")

@@ -172,7 +172,12 @@ def run(args: argparse.Namespace) -> int:
             series=result.series,
             metrics=result.metrics,
             scenario_toml=dump_scenario(scenario),
-            figure=lambda series, path: default_figure(series, path, title=scenario.name),
+            figure=lambda series, path: default_figure(
+                series,
+                path,
+                title=f"{scenario.name}: m_C = {prepared.plant.mechanics.carriage_mass:g} kg at start",
+                events=result.events,
+            ),
         )
         return result, written
 

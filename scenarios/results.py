@@ -15,7 +15,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -119,11 +119,16 @@ def atomic_write(path: str | Path, data: str | bytes) -> None:
     _write_file(Path(path), data)
 
 
-def default_figure(series: Mapping[str, np.ndarray], path: Path, title: str | None = None) -> None:
-    """``figure.png`` as :func:`scenarios.figure.plot_run` draws it."""
+def default_figure(
+    series: Mapping[str, np.ndarray],
+    path: Path,
+    title: str | None = None,
+    events: Sequence[tuple[float, str]] = (),
+) -> None:
+    """``figure.png`` as :func:`scenarios.figure.plot_run` draws it, with the run's events marked."""
     from scenarios.figure import plot_run
 
-    plot_run(series, path, title=title)
+    plot_run(series, path, title=title, events=events)
 
 
 def write_run(
