@@ -25,11 +25,8 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import cProfile
 import dataclasses
-import io
 import json
-import pstats
 import resource
 import subprocess
 import sys
@@ -52,6 +49,7 @@ from benchmarks.common import (
     write_json,
     write_text,
 )
+from benchmarks.loop_profile import profile_run, time_split
 from scenarios import rerun_log
 from scenarios.runner import Prepared, prepare, run_prepared
 from scenarios.spec import ScenarioError, resolve_source
@@ -99,6 +97,8 @@ def run_case(prepared: Prepared, case: str, rrd_dir: Path) -> dict[str, Any]:
         "error": result.error,
         "rrd_bytes": rrd_bytes,
         "max_position_error_m": result.metrics["max_position_error_m"],
+        # Without profiler overhead: the share of the closed loop's wall time spent in the NMPC kernel.
+        "nmpc_share_of_loop": float(np.sum(result.series["nmpc_time_s"]) / result.wall_time_s),
     }
 
 
@@ -145,36 +145,6 @@ def measure_memory(scenario_source: str, duration_s: float | None, case: str) ->
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def profile_run(prepared: Prepared, top: int = 20) -> dict[str, Any]:
-    """cProfile one headless run; the functions with the most own time (and the run's totals)."""
-    prof = cProfile.Profile()
-    prof.enable()
-    result = run_prepared(prepared)
-    prof.disable()
-    stats = pstats.Stats(prof)
-    total = stats.total_tt
-    rows = []
-    for (filename, line, func), (_cc, ncalls, tottime, cumtime, _callers) in stats.stats.items():  # type: ignore
-        rows.append(
-            {
-                "function": f"{Path(filename).name}:{line}({func})",
-                "calls": ncalls,
-                "own_s": tottime,
-                "cumulative_s": cumtime,
-                "own_share": tottime / total if total else 0.0,
-            }
-        )
-    rows.sort(key=lambda r: r["own_s"], reverse=True)
-    text = io.StringIO()
-    pstats.Stats(prof, stream=text).sort_stats("cumulative").print_stats(25)
-    return {
-        "total_s": total,
-        "samples": len(result.series["t_s"]),
-        "top_own_time": rows[:top],
-        "cumulative_report": text.getvalue(),
-    }
-
-
 def _prepare(source: str, duration_s: float | None) -> Prepared:
     prepared = prepare(resolve_source(source))
     if duration_s is not None and duration_s < prepared.scenario.duration_s:
@@ -206,11 +176,15 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
     )
     out["rerun_over_headless_per_repeat_median"] = float(np.median(per_repeat))
     out["rerun_over_headless_per_repeat"] = per_repeat
+    out["nmpc_share_of_loop_median"] = float(np.median([r["nmpc_share_of_loop"] for r in runs]))
+    out["rerun_logging_median_s"] = float(
+        np.median([r["wall_time_s"] - r["loop_wall_time_s"] for r in runs if r["case"] == "rerun"])
+    )
     return out
 
 
 def _mib(b: float) -> str:
-    return f"{b / 2**20:.0f}"
+    return f"{b / 2**20:.1f}"
 
 
 def table_rows(summary: dict[str, Any], memory: dict[str, dict[str, Any]]) -> list[list[str]]:
@@ -252,8 +226,18 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
         f"{'met' if rtf >= TARGET_RTF else 'NOT met'}).",
         f"Rerun recording adds {100 * over:.1f} % wall time (median of the per-repeat ratios: "
         f"{100 * (summary['rerun_over_headless_per_repeat_median'] - 1.0):.1f} %; target <= "
-        f"{100 * TARGET_RERUN_OVERHEAD:.0f} %: {'met' if over <= TARGET_RERUN_OVERHEAD else 'NOT met'}).",
+        f"{100 * TARGET_RERUN_OVERHEAD:.0f} %: {'met' if over <= TARGET_RERUN_OVERHEAD else 'NOT met'}); "
+        f"logging and writing the recording take {summary['rerun_logging_median_s']:.3f} s after the loop.",
+        f"The NMPC kernel takes {100 * summary['nmpc_share_of_loop_median']:.0f} % of the closed loop's wall "
+        "time (sum of its per-sample times); the rest is the twin (MuJoCo with the Python muscle and valve "
+        "callbacks), sensors, estimator, observer, valve inverse and the loop itself.",
     ]
+
+
+MEMORY_NOTE = (
+    "- Peak RSS: `ru_maxrss` of a fresh child process per case (the whole Python process); growth: over that "
+    "child's peak after its imports."
+)
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -266,8 +250,7 @@ def markdown(result: dict[str, Any]) -> str:
         markdown_table(HEADERS, result["table"]),
         "",
         *[f"- {v}" for v in result["verdict"]],
-        "- Peak RSS: `ru_maxrss` of a fresh child process per case (the whole Python process); growth: over "
-        "that child's peak after its imports.",
+        *([MEMORY_NOTE] if result["memory"] else []),
         "",
         f"Machine: {machine_line(result['machine'])}.",
     ]
@@ -342,6 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     flush=True,
                 )
     summary = summarize(runs)
+    split = time_split(prepared)
     memory: dict[str, dict[str, Any]] = {}
     if not args.no_memory:
         for case in CASES:
@@ -363,6 +347,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "the child's peak after its imports",
         "table": table_rows(summary, memory),
         "verdict": verdicts(summary),
+        "time_split": split,
         "profile": profile,
         "benchmark_wall_time_s": time.perf_counter() - t0,
         "machine": machine_info(),
@@ -372,6 +357,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     for v in result["verdict"]:
         print(v)
+    split_rows = [
+        [k, fmt(split["per_sample_us"][k], ".1f"), fmt(100 * v, ".1f")] for k, v in split["shares"].items()
+    ]
+    print("\nWhere a headless sample's wall time goes (timestamps, no profiler):")
+    print(text_table(["part", "per sample [us]", "share [%]"], split_rows))
+    print("  per call: " + ", ".join(f"{k} {v:.1f} us" for k, v in split["per_call_us"].items()))
     if profile is not None:
         print(f"\nProfile of one headless run ({profile['total_s']:.2f} s under cProfile), most own time:")
         prof_rows = [
@@ -379,6 +370,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             for r in profile["top_own_time"][:15]
         ]
         print(text_table(["function", "calls", "own time [s]", "share [%]"], prof_rows))
+        area_rows = [
+            [r["area"], fmt(r["own_s"], ".3f"), fmt(100 * r["own_share"], ".1f")] for r in profile["by_area"]
+        ]
+        print("\nOwn time by area:")
+        print(text_table(["area", "own time [s]", "share [%]"], area_rows))
     print(f"\nMachine: {machine_line(result['machine'])}")
     write_json(args.json_out, result)
     write_text(args.md_out, markdown(result))

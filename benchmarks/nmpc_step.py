@@ -1,23 +1,20 @@
-"""NMPC step timing: the compiled step at M = 25 .. 150, its parts, and the finite-difference variant beside
-it.
+"""NMPC step timing: the compiled step at M = 25 .. 150, its parts, and the finite-difference variant.
 
 Run from the repository root::
 
-    python -m benchmarks.nmpc_step            # full: M = 25, 50, 75, 100, 150 over two strokes each
+    python -m benchmarks.nmpc_step            # full: M = 25, 50, 75, 100, 150, one stroke each way
     python -m benchmarks.nmpc_step --quick    # tiny configuration (keeps the script from rotting)
 
 For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the
-wall
-time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky of S,
-Armijo line search, shift), as :attr:`control.controller.StepInfo.nmpc_time_s` measures it. The same run is
-repeated
-with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is measured in
-the
-same process. The share of the parts is measured at M = 75 by re-running each compiled part on states recorded
-along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation (S = J J^T,
-Cholesky, solve) and line search (its candidate rollouts); "other" is the rest of the median step (end
-point by the flatness inverse, shift, bookkeeping, the call from Python). The whole controller sample
-(velocity estimate, observer, NMPC, valve inverse, Python glue) is reported beside it.
+wall time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky
+of S, Armijo line search, shift), as :attr:`control.controller.StepInfo.nmpc_time_s` measures it. The same run
+is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is
+measured in the same process. The share of the parts is measured at M = 75 by re-running each compiled part on
+states recorded along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation
+(S = J J^T, Cholesky, solve) and line search (its candidate rollouts), each timed as a separate call from
+Python, beside the median of the whole step in the loop (which also holds the end point by the flatness
+inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve inverse,
+Python glue) is reported beside it.
 """
 
 from __future__ import annotations
@@ -167,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     rows, results = [], []
     parts: dict[str, float] = {}
+    step_median_m75 = float("nan")
     for m in horizons:
         exact, whole, stats, snaps, ctrl = run_loop(
             m, "exact", ref, duration, record_every=25 if m == 75 else 0
@@ -176,8 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         ratio = tf["median_s"] / te["median_s"]
         if m == 75:
             parts = time_parts(ctrl, snaps, max(1, args.repeats))
-            # end point (flatness inverse), shift, bookkeeping and the call from Python
-            parts["other"] = max(te["median_s"] - sum(parts.values()), 0.0)
+            step_median_m75 = te["median_s"]
         results.append(
             {
                 "horizon": m,
@@ -216,10 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     ]
     total = sum(parts.values())
     share_rows = [[name, fmt(t * 1e6, ".2f"), fmt(100.0 * t / total, ".0f")] for name, t in parts.items()]
+    share_rows.append(["whole NMPC step (median, in the loop)", fmt(step_median_m75 * 1e6, ".2f"), "-"])
     print(f"NMPC step on the twin, nominal trajectory, {duration:.2f} s per run ({machine_line(info)})")
     print(text_table(headers, rows))
     print(
-        "\nParts at M = 75 (median per call over recorded states; other = end point, shift, call overhead):"
+        "\nParts at M = 75 (median per separate call over recorded states, Python call overhead included):"
     )
     print(text_table(["part", "us", "% of parts"], share_rows))
     payload = {
@@ -227,6 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         "duration_s": duration,
         "results": results,
         "parts_m75_s": parts,
+        "step_median_m75_s": step_median_m75,
         "targets_m75": {"median_s": 1.0e-4, "p99_s": 5.0e-4},
     }
     write_json(args.json_out, payload)

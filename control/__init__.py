@@ -1,1 +1,4 @@
-"""The controller of the paper: control model, trajectory planning, flatness inverse, NMPC, observer, valve inverse."""
+"""The controller of the paper.
+
+Control model, trajectory planning, flatness inverse, NMPC, disturbance observer and valve inverse.
+"""

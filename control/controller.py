@@ -1,13 +1,10 @@
 """The paper's controller for one 2 ms sample: estimate -> observer -> NMPC -> valve inverse -> voltages.
 
 The controller sees only :class:`twin.readings.SensorReading` values (encoder position, two measured
-pressures)
-and its own :class:`control.model.NominalModel`. The reference is sampled once, at construction, on the sample
-grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled NMPC kernel computes the
-end
-point x_d(t_k + T_P) and u_d with the current disturbance estimate. The controller's clock is the reading's
-time
-stamp: sample k uses the reference at t = k t_s, k = round(reading.t / t_s).
+pressures) and its own :class:`control.model.NominalModel`. The reference is sampled once, at construction, on
+the sample grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled NMPC kernel
+computes the end point x_d(t_k + T_P) and u_d with the current disturbance estimate. The controller's clock is
+the reading's time stamp: sample k uses the reference at t = k t_s, k = round(reading.t / t_s).
 """
 
 from __future__ import annotations
@@ -59,24 +56,22 @@ class ControllerConfig:
     iterations : Newton iterations per sample (the paper: 1).
     observer : disturbance observer and its compensation on/off.
     observer_gain : h_1, N m s (negative; parameters.md advises -300..-1000). Default -800 (error time
-    constant
-        J / 800 = 14 ms at the centre): on the twin it settled faster than -500 at 43 kg (steady 0.15 vs 0.32
-        mm
-        with the predicted rate) and halved the steady error at 18 kg.
+        constant J / 800 = 14 ms at the centre): on the twin's paper trajectory it gave steady errors of
+        0.12 mm (18 kg) and 0.15 mm (43 kg) against 0.17 mm and 0.24 mm with -500.
     max_halvings : Armijo halvings of eta from 1.
     armijo_sigma : sufficient-decrease constant of the Armijo test.
     cond_max : bound on the Cholesky condition estimate of S beyond which the damped fallback is used.
     input_scale : u scaling inside the NMPC, Pa m^3/s (inputs of order one).
-    error_scales : per-state scales of e_M (rad, rad/s, Pa, Pa); the weights are their inverses.
+    error_scales : per-state scales of e_M (rad, rad/s, Pa, Pa); the weights are their inverses (default
+        1 mrad, 10 mrad/s, 0.1 bar, 0.1 bar).
     project_inputs : project inputs onto what the nominal valve can deliver (input constraints).
     velocity_filter : weight alpha of the new sample in the rate low-pass. Default 0.5: with the
-    model-predicted
-        rate the filter does not need to be slower to reject the encoder quantisation.
+        model-predicted rate the filter does not need to be slower to reject the encoder quantisation.
     velocity_prediction : weight (0..1) of the model's acceleration (drive torque from the measured pressures,
         observer's tau_U) used to predict the rate inside the low-pass (:mod:`control.estimator`); 0: plain
         low-pass.
     jacobian : ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical
-    variant).
+        variant).
     """
 
     sample_time: float = 0.002
@@ -140,13 +135,17 @@ class StepInfo:
 
     Attributes
     ----------
-    t : sample time, s.   k : reference grid index.
-    phi, phi_dot : estimated rocker angle and rate.
+    t : sample time, s.
+    k : reference grid index.
+    phi, phi_dot : estimated rocker angle and rate, rad, rad/s.
     tau_u_hat : observer's disturbance torque, N m.
-    u_left, u_right : applied inputs R_L T_0 mdot, Pa m^3/s.   v_left, v_right : voltages, V.
+    u_left, u_right : applied inputs R_L T_0 mdot, Pa m^3/s.
+    v_left, v_right : valve voltages, V.
     cost_before, cost_after : weighted end-point cost 0.5 |W e_M|^2 before / after the Newton step.
-    eta : accepted Armijo step width.   halvings : halvings of the last line search.
-    fallbacks : damped solves in this sample.   active : inputs held at a bound.
+    eta : accepted Armijo step width (0: no candidate decreased the cost, inputs kept).
+    halvings : halvings of the last line search.
+    fallbacks : damped (fallback) solves of S in this sample.
+    active : inputs held at a valve bound and removed from the step.
     nmpc_time_s : wall time of the NMPC kernel (end point, rollout, Jacobian, Cholesky, Armijo, shift).
     step_time_s : wall time of the whole sample.
     """

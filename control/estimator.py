@@ -1,8 +1,7 @@
 """Rocker angle and rate from the quantised carriage encoder.
 
 phi = atan(z / l) (eq. 1's z_C = l tan(phi) inverted). The rate is the backward difference of phi over one
-sample
-followed by a first-order low-pass,
+sample followed by a first-order low-pass,
 
     w_k = w_pred + alpha (dphi_k / t_s + a t_s / 2 - w_pred),   w_pred = w_{k-1} + t_s a,
 
@@ -11,12 +10,9 @@ low-pass w_k = w_{k-1} + alpha (dphi_k / t_s - w_{k-1}). A 10 um encoder step ov
 alpha = 0.3 (0.3 of the new sample at 2 ms, a time constant of t_s (1 - alpha) / alpha = 4.7 ms) brings the
 quantisation noise down to about 1 mm/s, but the plain low-pass then lags the rate by about that time constant
 while the carriage accelerates (about 14 mm/s at 3 m/s^2). Given the acceleration the model predicts (drive
-torque
-from the measured pressures and the observer's tau_U in eq. 1), the prediction w_pred removes that lag, and
-the
-a t_s / 2 term the half sample by which the backward difference (the mean rate over the sample) trails the
-rate
-at its end. The controller uses the prediction with alpha = 0.5 by default
+torque from the measured pressures and the observer's tau_U in eq. 1), the prediction w_pred removes that lag,
+and the a t_s / 2 term the half sample by which the backward difference (the mean rate over the sample) trails
+the rate at its end. The controller uses the prediction with alpha = 0.5 by default
 (:class:`control.controller.ControllerConfig`): on the twin the maximum position error while moving fell from
 1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
 """

@@ -1,20 +1,17 @@
 """Flatness-based inverse of the control model, eq. (24)-(29).
 
 The flat outputs are y1 = phi and y2 = p_M = (p_l + p_r) / 2. From y1 and its derivatives up to the third and
-from
-y2 and its rate, the torque balance of eq. (1) with the observer's disturbance estimate,
+from y2 and its rate, the torque balance of eq. (1) with the observer's disturbance estimate,
 
     J(phi) phi_dd + k(phi, phi_dot) + tau_U = tau(phi, p_l, p_r) = c_l(phi) p_l + c_r(phi) p_r + tau_0(phi),
 
 (the force map eq. 7 is affine in pressure, so tau is affine in p_l, p_r) together with p_l + p_r = 2 p_M
-gives
-the desired pressures p_ld, p_rd; its time derivative (tau_U held constant) with p_l_dot + p_r_dot = 2
-p_M_dot gives
-the desired pressure rates; eq. (6), affine in u, then gives the desired inputs u_d = [u_ld, u_rd].
+gives the desired pressures p_ld, p_rd; its time derivative (tau_U held constant) with p_l_dot + p_r_dot = 2
+p_M_dot gives the desired pressure rates; eq. (6), affine in u, then gives the desired inputs u_d = [u_ld,
+u_rd].
 
 :func:`flat_point` is the compiled kernel for one instant (the NMPC calls it once per sample for the end of
-the
-horizon); :func:`flat_inverse` is the vectorised Python-facing version over a sampled reference.
+the horizon); :func:`flat_inverse` is the vectorised Python-facing version over a sampled reference.
 """
 
 from __future__ import annotations

@@ -1,10 +1,8 @@
 """The controller's own control model: eq. (1)-(7) with x = [phi, phi_dot, p_l, p_r], u = [u_l, u_r].
 
 The model is built ONCE from the nominal parameter set (:class:`twin.params.PlantParameters` defaults: force
-fit A,
-18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the controller
-knows
-the valve only approximately. It never reads a twin.
+fit A, 18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the
+controller knows the valve only approximately. It never reads a twin.
 
 States and inputs (SI):
 
@@ -13,12 +11,10 @@ States and inputs (SI):
 - ``u_l``, ``u_r`` = R_L T_0 mdot, Pa m^3/s (eq. 6).
 
 The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`;
-the
-compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
+the compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
 :mod:`twin.kinematics`, :mod:`twin.muscle` and :mod:`twin.valve` (one source for plant and controller); this
-module
-only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians
-A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
+module only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact
+Jacobians A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
 """
 
 from __future__ import annotations

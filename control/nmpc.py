@@ -1,19 +1,14 @@
-"""The NMPC of section III: minimise the predicted error at the end of the horizon by one Newton step per
-sample.
+"""The NMPC of section III: minimise the predicted error at the horizon's end by one Newton step per sample.
 
 Per sample k (eq. 10-19, 23):
 
 1. roll the Euler control model out over the horizon from the measured state x_k with the input sequence
-u_{k,M}
-   (the observer's disturbance torque tau_U held constant over the horizon), projecting every input onto what
-   the
-   nominal valve can deliver at the predicted pressure (see *Constraints*);
+   u_{k,M} (the observer's disturbance torque tau_U held constant over the horizon), projecting every input
+   onto what the nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
 3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
-the
-   Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences of
-   the
-   Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
+   the Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences
+   of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
    lower bound of the condition number of S) - the step is solved with Levenberg damping S + lambda I,
@@ -22,21 +17,17 @@ the
    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2 (Gauss-Newton descent rate);
 6. apply the first element (eq. 19), shift by one sample and append u_d at the end (eq. 18).
 
-Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled inputs
-u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution and
-keeps S
-well conditioned. The end-point error is weighted per state by ``weights`` = 1 / (1 mrad, 10 mrad/s, 0.1 bar,
-0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so it only shapes the
-Armijo
-test and the conditioning of S.
+Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled
+inputs u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution
+and keeps S well conditioned. The end-point error is weighted per state by ``weights`` = 1 / (1 mrad,
+10 mrad/s, 0.1 bar, 0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so
+it only shapes the Armijo test and the conditioning of S.
 
 Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every rollout (initial and each
 line-search candidate) u_i is clipped to [u_min(p_i), u_max(p_i)], the mass flow of the fully venting / fully
 filling nominal valve at the predicted pressure. Inputs held at a bound that the Newton step would push
-further out
-are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so the
-remaining
-inputs take over the correction.
+further out are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so
+the remaining inputs take over the correction.
 """
 
 from __future__ import annotations
@@ -334,11 +325,10 @@ def nmpc_iterate(
     work: np.ndarray,
     info: np.ndarray,
 ) -> None:
-    """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; ``info`` receives the
-    statistics.
+    """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; statistics into ``info``.
 
-    ``work`` is a float64 scratch array of at least 8 (M + 1) * 4 + 16 M + ... elements (see
-    :func:`work_size`).
+    ``work`` is a float64 scratch array of :func:`work_size` (M) elements (no allocation per sample beyond
+    the small kernels' locals).
     """
     m = u.shape[0]
     # Carve the scratch buffer (no allocation per step beyond the small kernels' locals).
@@ -440,11 +430,11 @@ def nmpc_track_step(
     info: np.ndarray,
     u_applied: np.ndarray,
 ) -> None:
-    """One NMPC sample at grid index k: end point x_d(t_k + T_P) and u_d by
-    :func:`control.flatness.flat_point`
-    (with tau_U), Newton iteration(s), apply the first element (eq. 19) into ``u_applied``, shift and append
-    u_d
-    (eq. 18) in ``u``."""
+    """One NMPC sample at grid index k.
+
+    End point x_d(t_k + T_P) and u_d by :func:`control.flatness.flat_point` (with tau_U), Newton iteration(s),
+    the first element applied (eq. 19) into ``u_applied``, ``u`` shifted and u_d appended (eq. 18).
+    """
     m = u.shape[0]
     n = grid.shape[0]
     j = min(k + m, n - 1)

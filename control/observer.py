@@ -1,30 +1,23 @@
 """Reduced-order nonlinear disturbance observer, eq. (30)-(35).
 
-The measurable part of the state is y = [phi, phi_dot]; the disturbance torque tau_U of eq. (1) is modelled
-as a
-constant (tau_U_dot = 0, eq. 30). The estimate is
+The measurable part of the state is y = [phi, phi_dot]; the disturbance torque tau_U of eq. (1) is modelled as
+a constant (tau_U_dot = 0, eq. 30). The estimate is
 
     tau_U_hat = h^T y + z,   z_dot = Phi(y, tau_U_hat, u) = -h^T f(y, tau_U_hat, u),      (31), (32), (34)
 
 with f = [phi_dot, (tau(phi, p_l, p_r) - tau_U_hat - k(phi, phi_dot)) / J(phi)] and the drive torque from the
 MEASURED pressures. For e = tau_U - tau_U_hat this gives e_dot = (h_1 / J(phi)) e (eq. 33-35): the error pole
-is
-h_1 / J(phi), stable for h_1 < 0 (with the paper's tau - tau_U sign convention). With h_1 = -500 N m s the
-time
-constant is J / 500 = 22 ms at the centre and 30 ms at the ends of the stroke; the controller's default
+is h_1 / J(phi), stable for h_1 < 0 (with the paper's tau - tau_U sign convention). With h_1 = -500 N m s the
+time constant is J / 500 = 22 ms at the centre and 30 ms at the ends of the stroke; the controller's default
 (:class:`control.controller.ControllerConfig`) is -800 N m s, 14 ms / 19 ms.
 
-Choice of the phi entry of h. It cancels from the error dynamics (h_0 phi_dot enters tau_U_hat_dot through
-h^T y
-and leaves it through -h^T f), so it does not change the observer in exact arithmetic. We set h_0 = 0: any
-other
-value would only add h_0 (phi - integral of the rate estimate) to the estimate, i.e. a drift between the
-encoder
-angle and the integrated (filtered) velocity estimate.
+Choice of the phi entry of h. It cancels from the error dynamics (h_0 phi_dot enters tau_U_hat_dot through h^T
+y and leaves it through -h^T f), so it does not change the observer in exact arithmetic. We set h_0 = 0: any
+other value would only add h_0 (phi - integral of the rate estimate) to the estimate, i.e. a drift between the
+encoder angle and the integrated (filtered) velocity estimate.
 
 Discretisation: explicit Euler at the sample time, z_{k+1} = z_k + t_s Phi(y_k, tau_U_hat_k, p_k); the
-discrete error
-obeys e_{k+1} = (1 + t_s h_1 / J) e_k (0.908 at the centre for h_1 = -500, 0.853 for -800).
+discrete error obeys e_{k+1} = (1 + t_s h_1 / J) e_k (0.908 at the centre for h_1 = -500, 0.853 for -800).
 """
 
 from __future__ import annotations

@@ -9,9 +9,8 @@ Per sample k at sim time t_k:
 5. ``twin.step(v)`` advances one control period with v held.
 
 The controller is reset on the first reading. A :class:`twin.plant.TwinError` ends the run with
-``LoopResult(diverged=True, error=...)`` and the rows recorded so far; the loop has a fixed number of
-samples, so
-it cannot hang.
+``LoopResult(diverged=True, error=...)`` and the rows recorded so far; the loop has a fixed number of samples,
+so it cannot hang.
 """
 
 from __future__ import annotations

@@ -78,7 +78,6 @@ class SweepResult:
     executed: int
     wall_time_s: float
     out_dir: Path
-    workers: int | None
 
 
 def columns_for(spec: SweepSpec) -> dict[str, str]:
@@ -212,12 +211,15 @@ def run_sweep(
     tasks = build_tasks(spec) if tasks is None else tasks
     columns = columns_for(spec)
     data = spec.to_data()
-    store = (
-        ResultsStore.open(out_dir, columns, data) if resume else ResultsStore.create(out_dir, columns, data)
-    )
-    todo = [t for t in tasks if t.sample.index not in store.rows]
+    store: ResultsStore | None = None
+    if resume:
+        store = ResultsStore.open(out_dir, columns, data)
+        todo = [t for t in tasks if t.sample.index not in store.rows]
+    else:
+        ResultsStore.check_new(out_dir)
+        todo = list(tasks)
     bar = ProgressBar(total=len(tasks), label=f"sweep {spec.name}", unit="samples", enabled=progress)
-    bar.update(len(store.rows))
+    bar.update(len(tasks) - len(todo))
     start = time.perf_counter()
     executed = 0
     try:
@@ -225,6 +227,8 @@ def run_sweep(
             with open_executor(
                 engine, workers=workers, scheduler=scheduler, initializer=initializer, preload=(__name__,)
             ) as ex:
+                if store is None:  # created once the engine runs: a failing engine leaves nothing behind
+                    store = ResultsStore.create(out_dir, columns, data)
                 pending: dict[Future, SampleTask] = {ex.submit(run_fn, t): t for t in todo}
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -238,16 +242,18 @@ def run_sweep(
                                 _resume_hint(store, len(tasks), f"stopped after {executed} rows")
                             )
     finally:
-        store.close()
+        if store is not None:
+            store.close()
         bar.close()
     wall = time.perf_counter() - start
+    assert store is not None
     store.finalise()
     rows = store.sorted_rows()
     if summary:
         from scenarios.sweep_summary import write_summary
 
         write_summary(out_dir, spec, rows)
-    return SweepResult(rows=rows, executed=executed, wall_time_s=wall, out_dir=out_dir, workers=workers)
+    return SweepResult(rows=rows, executed=executed, wall_time_s=wall, out_dir=out_dir)
 
 
 def _collect(fut: Future, task: SampleTask, store: ResultsStore, total: int) -> dict[str, Any]:

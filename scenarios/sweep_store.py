@@ -91,14 +91,20 @@ class ResultsStore:
 
     # -- opening -------------------------------------------------------------------------------------------
 
-    @classmethod
-    def create(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
-        """A new results folder; :class:`StoreError` if ``out_dir`` already holds results."""
+    @staticmethod
+    def check_new(out_dir: Path) -> None:
+        """:class:`StoreError` if ``out_dir`` already holds sweep results (nothing is written)."""
         out_dir = Path(out_dir)
         if (out_dir / SPEC_FILE).exists() or (out_dir / CSV_FILE).exists():
             raise StoreError(
                 f"{out_dir} already holds sweep results: use --resume to complete them, or another --out"
             )
+
+    @classmethod
+    def create(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
+        """A new results folder; :class:`StoreError` if ``out_dir`` already holds results."""
+        out_dir = Path(out_dir)
+        cls.check_new(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         store = cls(out_dir, columns)
         write_atomic(out_dir / SPEC_FILE, store._spec_bytes(spec))

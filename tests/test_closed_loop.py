@@ -1,9 +1,10 @@
 """The closed loop on the twin: the plain loop's contract (fast) and the paper's closed-loop numbers (slow).
 
-The slow tests run the default plant (force fit A, hysteresis, friction, spool lag, encoder quantisation, pressure
-noise) on the paper's trajectory, -0.33 m <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar mean pressure, 1.5 s
-dwell, two full strokes each way, and hold the errors against the paper's section V (parameters.md section 7).
-One closed-loop run per case; the runs are shared between the tests through a module-level cache.
+The slow tests run the default plant (force fit A, hysteresis, friction, spool lag, encoder quantisation,
+pressure noise) on the paper's trajectory, -0.33 m <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar mean
+pressure, 1.5 s dwell, two full strokes each way, and hold the errors against the paper's section V
+(parameters.md section 7). One closed-loop run per case; the runs are shared between the tests through a
+module-level cache.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def run(
     return result, ctrl
 
 
-# ------------------------------------------------------------------------------------------------ fast: contract
+# ------------------------------------------------------------------------------------------------ fast:
+# contract
 def test_series_has_exactly_the_contract_columns():
     ref = paper_reference(waypoints=[0.33])
     result, ctrl = run(ref=ref, duration=0.3)
@@ -88,7 +90,9 @@ class _Recorder(LoopHooks):
 def test_hooks_and_progress():
     fractions = []
     hooks = _Recorder()
-    result, _ = run(ref=paper_reference(waypoints=[0.33]), duration=0.2, hooks=hooks, progress=fractions.append)
+    result, _ = run(
+        ref=paper_reference(waypoints=[0.33]), duration=0.2, hooks=hooks, progress=fractions.append
+    )
     assert hooks.times == pytest.approx(list(result.series["t_s"]))
     assert fractions[-1] == 1.0 and fractions == sorted(fractions) and len(fractions) >= 10
     # a reading fault reaches the controller: a 5 mm encoder offset moves the carriage by -5 mm
@@ -98,7 +102,9 @@ def test_hooks_and_progress():
 
 def test_twin_error_ends_the_run_as_diverged():
     """A valve fault that fills one muscle and vents the other drives the carriage into the end stop."""
-    result, _ = run(ref=paper_reference(waypoints=[0.33]), duration=3.0, hooks=_Recorder(voltages=(10.0, 0.0)))
+    result, _ = run(
+        ref=paper_reference(waypoints=[0.33]), duration=3.0, hooks=_Recorder(voltages=(10.0, 0.0))
+    )
     assert result.diverged
     assert "t = " in result.error and "end stop" in result.error
     n = result.series["t_s"].size
@@ -111,7 +117,8 @@ def test_bad_duration():
         run(duration=-1.0)
 
 
-# ------------------------------------------------------------------------------------ slow: the paper's numbers
+# ------------------------------------------------------------------------------------ slow: the paper's
+# numbers
 _RUNS: dict[str, tuple[dict, LoopResult, dict]] = {}
 
 
@@ -128,12 +135,12 @@ def _case(name: str) -> tuple[dict, LoopResult, dict]:
         result, ctrl = run(**kwargs)
         metrics = compute_metrics(result.series)
         _RUNS[name] = (metrics, result, ctrl.stats)
-        m = metrics
+        mm = {k: metrics[f"max_position_error_{k}_m"] * 1e3 for k in ("moving", "steady")}
+        bar = {k: metrics[f"max_mean_pressure_error_{k}_bar"] for k in ("moving", "steady")}
         print(
-            f"\n{name}: moving {m['max_position_error_moving_m'] * 1e3:.3f} mm, steady "
-            f"{m['max_position_error_steady_m'] * 1e3:.3f} mm, p_M moving {m['max_mean_pressure_error_moving_bar']:.3f}"
-            f" bar, steady {m['max_mean_pressure_error_steady_bar']:.3f} bar, NMPC median "
-            f"{m['nmpc_step_time_median_s'] * 1e6:.1f} us, fallbacks {ctrl.stats['cholesky_fallbacks']}"
+            f"\n{name}: moving {mm['moving']:.3f} mm, steady {mm['steady']:.3f} mm, p_M moving "
+            f"{bar['moving']:.3f} bar, steady {bar['steady']:.3f} bar, NMPC median "
+            f"{metrics['nmpc_step_time_median_s'] * 1e6:.1f} us, fallbacks {ctrl.stats['cholesky_fallbacks']}"
         )
     return _RUNS[name]
 
@@ -169,14 +176,12 @@ def test_observer_earns_its_place():
     off, result, _ = _case("observer_off")
     on43, _, _ = _case("mass_43kg")
     off43, _, _ = _case("observer_off_43kg")
-    print(
-        "\n| case | moving on / off (mm) | steady on / off (mm) |\n"
-        f"| 18 kg | {on['max_position_error_moving_m'] * 1e3:.3f} / {off['max_position_error_moving_m'] * 1e3:.3f} "
-        f"| {on['max_position_error_steady_m'] * 1e3:.3f} / {off['max_position_error_steady_m'] * 1e3:.3f} |\n"
-        f"| 43 kg | {on43['max_position_error_moving_m'] * 1e3:.3f} / "
-        f"{off43['max_position_error_moving_m'] * 1e3:.3f} | {on43['max_position_error_steady_m'] * 1e3:.3f} / "
-        f"{off43['max_position_error_steady_m'] * 1e3:.3f} |"
-    )
+    rows = ["| case | moving on / off (mm) | steady on / off (mm) |"]
+    for label, a, b in (("18 kg", on, off), ("43 kg", on43, off43)):
+        mov = [x["max_position_error_moving_m"] * 1e3 for x in (a, b)]
+        std = [x["max_position_error_steady_m"] * 1e3 for x in (a, b)]
+        rows.append(f"| {label} | {mov[0]:.3f} / {mov[1]:.3f} | {std[0]:.3f} / {std[1]:.3f} |")
+    print("\n" + "\n".join(rows))
     assert not result.diverged
     assert off["max_position_error_steady_m"] > 2.0 * on["max_position_error_steady_m"]
     assert off["max_position_error_moving_m"] > 2.0 * on["max_position_error_moving_m"]

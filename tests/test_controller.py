@@ -187,9 +187,8 @@ def test_the_run_is_deterministic():
 
 def test_saturation_does_not_destabilise_the_loop():
     """43 kg and the most aggressive reference the jerk limit allows (about 4.9 m/s^2): beyond the valves'
-    capacity
-    mid-stroke. The projected NMPC saturates the valves, the error stays bounded and the carriage settles at
-    rest."""
+    capacity mid-stroke. The projected NMPC saturates the valves, the error stays bounded and the carriage
+    settles at rest."""
     ref = _stroke(acc=6.0)
     ctrl = Controller(ControllerConfig(), ref)
     plant = ModelPlant(PlantParameters().with_carriage_mass(43.0), -0.33)

@@ -93,8 +93,7 @@ def _replay_rk4(model, ud_half, tau_plant, x0, h):
 
 
 def test_replay_on_the_continuous_model_converges_to_the_reference(model, stroke):
-    """The continuous model driven by u_d (RK4, u_d at the stage times) converges onto the reference as h ->
-    0.
+    """The continuous model driven by u_d (RK4, u_d at the stage times) converges onto the reference.
 
     u_d contains phi_dddot, which jumps at the jerk switches of the profile, so the integration is first order
     there; away from that the inverse is exact (the tests above).

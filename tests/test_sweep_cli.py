@@ -118,3 +118,18 @@ def test_small_sweep_end_to_end_and_resume(folder: Path, capsys: pytest.CaptureF
     # a different duration is a different sweep
     assert main(["sweep", str(spec), "--out", str(out), "--resume", "--duration-s", "0.5"]) == 2
     assert "different sweep spec" in capsys.readouterr().err
+
+
+def test_unreachable_scheduler_exits_2_and_writes_nothing(
+    folder: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from scenarios import engine_dask
+
+    monkeypatch.setattr(engine_dask, "CONNECT_TIMEOUT_S", 1.0)
+    spec = write_spec(folder, GOOD)
+    out = folder / "out"
+    argv = ["sweep", str(spec), "--out", str(out), "--engine", "dask", "--scheduler", "tcp://127.0.0.1:1"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "cannot start the dask engine on tcp://127.0.0.1:1" in err and err.count("\n") == 1
+    assert not out.exists()

@@ -103,11 +103,11 @@ def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(
     )
     result = run_sweep(spec, tmp_path / "out", workers=2, progress=False)
     bad, good = result.rows
-    assert bad["error"].startswith("ValueError") and "holding" in bad["error"]
+    assert "Error: " in bad["error"] and "holding z = -0.33 m" in bad["error"]  # the run's own message
     assert math.isnan(bad["max_position_error_moving_m"])
     assert good["error"] is None and good["max_position_error_moving_m"] < 0.01
     summary = (tmp_path / "out" / SUMMARY_FILE).read_text()
-    assert "1 failed" in summary and "error: ValueError" in summary
+    assert "1 failed" in summary and "| error: " in summary
     assert "**1 / 2 (50.0 %)**" in summary
 
 
