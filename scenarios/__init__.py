@@ -1,1 +1,1 @@
-"""Scenarios: scenario files, the closed-loop runner, metrics, result files, Rerun logging, sweeps and the CLI."""
+"""Scenarios: scenario files, closed-loop runner, metrics, result files, Rerun logging, sweeps and the CLI."""

@@ -1,4 +1,4 @@
-"""Where the MJCF files are: ``mjcf/`` beside the packages in a checkout, ``twin/mjcf/`` in an installed wheel."""
+"""Where the MJCF files are: ``mjcf/`` beside the packages in a checkout, ``twin/mjcf/`` in a wheel."""
 
 from __future__ import annotations
 

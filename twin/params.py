@@ -75,9 +75,9 @@ class _Validated:
         """Cross-field checks; overridden where a concept has them."""
 
 
-# --------------------------------------------------------------------------------------------------------------
+# ----------------------------------------------------------------------------------------------------
 # Force maps of the DMSP-20, eq. (7), in relative contraction kappa and gauge pressure in bar.
-# --------------------------------------------------------------------------------------------------------------
+# ----------------------------------------------------------------------------------------------------
 
 #: Fit A: FESTO datasheet curves, 39 points, rms 7 N. The identified model (the controller's).
 FORCE_MAP_DATASHEET = {
@@ -102,13 +102,21 @@ class Mechanics(_Validated):
     )
     rocker_mass: float = param(3.0, "kg", "EST: aluminium profile + head bearing", 0.0, 100.0, lo_open=True)
     rocker_inertia: float = param(
-        0.75, "kg m^2", "EST: about m_R l^2 / 3 + head bearing", 0.0, 100.0, lo_open=True, doc="J_R about pivot"
+        0.75,
+        "kg m^2",
+        "EST: about m_R l^2 / 3 + head bearing",
+        0.0,
+        100.0,
+        lo_open=True,
+        doc="J_R about pivot",
     )
     rod_mass: float = param(1.0, "kg", "EST", 0.0, 100.0, doc="m_A, lateral connecting rods lumped at l_A")
     mount_height: float = param(
         0.14, "m", "EST: transmission l / l_A = 5.4", 0.01, 2.0, doc="l_A, muscle mounts on the rocker"
     )
-    rocker_mount_offset: float = param(0.06, "m", "EST", 0.0, 1.0, doc="b, lateral offset of the rocker mounts")
+    rocker_mount_offset: float = param(
+        0.06, "m", "EST", 0.0, 1.0, doc="b, lateral offset of the rocker mounts"
+    )
     rest_contraction: float = param(
         0.10, "1", "EST: muscles horizontal at phi = 0", 0.0, 0.25, doc="kappa_0, contraction at phi = 0"
     )
@@ -140,7 +148,9 @@ class Muscle(_Validated):
 
     length: float = param(0.80, "m", "EST: DMSP-20-800N", 0.05, 5.0, doc="l_M, uncontracted length")
     max_contraction: float = param(0.25, "1", "paper, FESTO", 0.0, 0.25, lo_open=True)
-    max_force: float = param(1500.0, "N", "FESTO datasheet: 6 bar gauge, 0 % contraction", 0.0, 1e5, lo_open=True)
+    max_force: float = param(
+        1500.0, "N", "FESTO datasheet: 6 bar gauge, 0 % contraction", 0.0, 1e5, lo_open=True
+    )
     force_alpha: tuple[float, ...] = param(
         FORCE_MAP_DATASHEET["alpha"], "N/bar", "fit A, FESTO datasheet", doc="alpha_m in kappa, p gauge [bar]"
     )
@@ -188,7 +198,9 @@ class Supply(_Validated):
     supply_pressure: float = param(7.0e5, "Pa", "paper: 7 bar absolute, held by accumulators", 1e5, 7e5)
     exhaust_pressure: float = param(1.0e5, "Pa", "paper: atmosphere", 1e5, 7e5)
     gas_constant: float = param(287.0, "J/(kg K)", "standard (R_L)", 0.0, 1e4, lo_open=True)
-    temperature: float = param(293.15, "K", "paper: muscle at ambient temperature T_0", 0.0, 500.0, lo_open=True)
+    temperature: float = param(
+        293.15, "K", "paper: muscle at ambient temperature T_0", 0.0, 500.0, lo_open=True
+    )
 
     def _check(self) -> None:
         if self.supply_pressure <= self.exhaust_pressure:
@@ -232,9 +244,7 @@ class Friction(_Validated):
     carriage_viscous: float = param(20.0, "N s/m", "EST", 0.0, 1e5)
     carriage_smoothing: float = param(0.005, "m/s", "EST: tanh smoothing speed", 0.0, 1.0, lo_open=True)
     pivot_coulomb: float = param(0.1, "N m", "EST", 0.0, 1e3)
-    pivot_smoothing: float = param(
-        0.005, "rad/s", "EST: tanh smoothing rate", 0.0, 1.0, lo_open=True
-    )
+    pivot_smoothing: float = param(0.005, "rad/s", "EST: tanh smoothing rate", 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ def flow_function(r: float, b: float) -> float:
 def iso6358_flow(
     conductance: float, b: float, rho0: float, t_ref: float, p1: float, p2: float, temperature: float
 ) -> float:
-    """Signed mass flow from port 1 to port 2, kg/s: mdot = C rho_0 p_up sqrt(T_0 / T_up) Psi(p_down / p_up)."""
+    """Signed mass flow from port 1 to 2, kg/s: mdot = C rho_0 p_up sqrt(T_0 / T_up) Psi(p_down / p_up)."""
     if p1 >= p2:
         return conductance * rho0 * p1 * math.sqrt(t_ref / temperature) * flow_function(p2 / p1, b)
     return -conductance * rho0 * p2 * math.sqrt(t_ref / temperature) * flow_function(p1 / p2, b)
@@ -67,7 +67,7 @@ def muscle_mass_flow(
     exhaust: float,
     temperature: float,
 ) -> float:
-    """Net mass flow into the muscle at pressure p, kg/s: from the supply port minus out of the exhaust port."""
+    """Net mass flow into the muscle at pressure p, kg/s: in from the supply port minus out to the exhaust."""
     into = iso6358_flow(c_fill, b, rho0, t_ref, supply, p, temperature)
     out = iso6358_flow(c_vent, b, rho0, t_ref, p, exhaust, temperature)
     return into - out
