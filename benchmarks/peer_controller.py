@@ -10,13 +10,14 @@ as the project's: from the estimated state to the first input (x_d, u_d over the
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
 import numpy as np
 
 from benchmarks.peer_nmpc import IpoptNmpc, PeerConfig
-from control.controller import Controller, ControllerConfig, ReferenceLike, StepInfo
+from control.controller import Controller, ControllerConfig, ReferenceLike
 from control.flatness import flat_grid
 from control.model import NominalModel
 from control.valve_inverse import valve_voltage
@@ -73,42 +74,42 @@ class PeerController(Controller):
         self.nmpc.reset()
 
     def step(self, reading: SensorReading) -> tuple[float, float]:
-        """One sample: estimate -> observer -> IPOPT NMPC -> valve inverse; returns (v_left, v_right), V."""
+        """One sample: estimate -> observer -> IPOPT NMPC -> valve inverse; returns (v_left, v_right), V.
+
+        The project's :meth:`Controller.step` runs first, so that the velocity estimate (with its prediction),
+        the observer and every other part of the sample stay exactly the project's as that code evolves; its
+        NMPC result is discarded and its kernel time left out of ``step_time_s``. The peer then solves from
+        the same estimated state and disturbance estimate.
+        """
         t_start = time.perf_counter()
-        if not self._is_reset:
-            raise RuntimeError("PeerController.step called before PeerController.reset(reading)")
+        super().step(reading)
+        project = self.last
         th = self.model.theta
         m = self.config.horizon
-        phi, w = self.estimator.update(reading.z)
-        tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
-        x0 = np.array([phi, w, reading.p_left, reading.p_right])
+        x0 = np.array([project.phi, project.phi_dot, reading.p_left, reading.p_right])
         grid = self.grid
-        k = self._index(reading.t)
         t_nmpc = time.perf_counter()
-        rows = np.minimum(np.arange(k, k + m + 1), grid.shape[0] - 1)
-        flat_grid(th, np.ascontiguousarray(grid[rows]), tau_hat, self._xd_h, self._ud_h)
-        u = self.nmpc.solve(x0, self._xd_h[1:], self._ud_h[:-1], tau_hat)
+        rows = np.minimum(np.arange(project.k, project.k + m + 1), grid.shape[0] - 1)
+        flat_grid(th, np.ascontiguousarray(grid[rows]), project.tau_u_hat, self._xd_h, self._ud_h)
+        u = self.nmpc.solve(x0, self._xd_h[1:], self._ud_h[:-1], project.tau_u_hat)
         nmpc_time = time.perf_counter() - t_nmpc
         ul, ur = float(u[0]), float(u[1])
         vl = valve_voltage(th, ul, reading.p_left)
         vr = valve_voltage(th, ur, reading.p_right)
-        self.last = StepInfo(
-            t=reading.t,
-            k=k,
-            phi=phi,
-            phi_dot=w,
-            tau_u_hat=tau_hat,
+        nan = float("nan")
+        self.last = dataclasses.replace(
+            project,
             u_left=ul,
             u_right=ur,
             v_left=vl,
             v_right=vr,
-            cost_before=float("nan"),
-            cost_after=float("nan"),
-            eta=1.0,
+            cost_before=nan,
+            cost_after=nan,
+            eta=nan,
             halvings=0,
             fallbacks=0,
             active=0,
             nmpc_time_s=nmpc_time,
-            step_time_s=time.perf_counter() - t_start,
+            step_time_s=time.perf_counter() - t_start - project.nmpc_time_s,
         )
         return vl, vr

@@ -3,13 +3,13 @@
 This is the formulation a control engineer would set up with the usual tool chain (do-mpc builds the same
 kind of problem for a discrete-time model and hands it to IPOPT through ``casadi.nlpsol``):
 
-    min_{X, U}  sum_{k=1..M} |W_x (X_k - x_d(t_k))|^2  +  r sum_{k=0..M-1} |W_u (U_k - u_d(t_k))|^2
+    min_{X, U}  sum_{k=1..M} |W_x (X_k - x_d(t_k))|^2
+                + sum_{k=0..M-1} ( r |W_u (U_k - u_d(t_k))|^2 + r_d |W_u (U_k - U_{k-1})|^2 )
     s.t.        X_0 = x_hat,   X_{k+1} = X_k + t_s f(X_k, U_k, tau_U_hat)      (explicit Euler, eq. 8)
                 u_min(p_k) <= U_k <= u_max(p_k)                                (valve capacity)
 
-with t_k = t + k t_s,
-
-the project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`control.model`), the same
+with t_k = t + k t_s, U_{-1} the input applied at the previous sample, W_u = 1 / :data:`INPUT_SCALE`, the
+project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`control.model`), the same
 horizon M and sample time t_s, the desired state x_d and input u_d of the flatness inverse, and the estimate
 tau_U_hat of the project's disturbance observer held over the horizon. The input bounds are the ones the
 project's NMPC projects onto: the mass flow the nominal valve delivers fully venting / fully filling at the

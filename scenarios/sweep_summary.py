@@ -14,6 +14,7 @@ fails no bar.
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -177,12 +178,8 @@ def render_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], worst: in
 
 def render_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     """Max moving error vs carriage mass, and the distributions of the moving and steady errors (PNG)."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     ok = [r for r in rows if not failed(r)]
     bad = [r for r in rows if failed(r)]
@@ -191,7 +188,9 @@ def render_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     steady = [
         1e3 * r["max_position_error_steady_m"] for r in ok if math.isfinite(r["max_position_error_steady_m"])
     ]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    fig = Figure(figsize=(13, 4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
     ax = axes[0]
     ax.plot(mass, moving, "o", ms=4, label="finished runs")
     if bad:
@@ -213,7 +212,6 @@ def render_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     axes[2].set(xlabel="max position error, steady [mm]", ylabel="samples", title="steady error distribution")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     write_atomic(path, buf.getvalue())
 
 

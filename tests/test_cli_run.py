@@ -177,7 +177,7 @@ def test_ctrl_c_while_writing_leaves_nothing(with_rrd, workdir, monkeypatch):
     """Interrupted after the CSV and the scenario are written, while the figure is drawn."""
     seen = {}
 
-    def interrupted_figure(series, path, title=None):
+    def interrupted_figure(series, path, title=None, events=()):
         seen["partial"] = sorted(os.listdir(Path(path).parent))
         raise Interrupt
 
