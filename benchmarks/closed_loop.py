@@ -11,9 +11,9 @@ Wall time is from the start of the closed loop to the committed file (the scenar
 Real-time factor = simulated time / wall time. Reported: the median per case, the ratio of the medians and the
 median of the per-repeat ratios (rerun / headless).
 
-Peak memory is the peak resident set size (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) of a FRESH child
-process per case that imports everything, runs the case once and exits: the whole process (Python, numpy,
-MuJoCo, numba, Rerun), and its growth over the same child's peak after the imports.
+Peak memory is the peak resident set size (``VmHWM``, see :func:`peak_rss_bytes`) of a FRESH child process per
+case that imports everything, runs the case twice and exits: the whole process (Python, numpy, MuJoCo, numba,
+Rerun), and how much that peak grew during the first and during the second run.
 
 Run from the repository root::
 
@@ -102,25 +102,44 @@ def run_case(prepared: Prepared, case: str, rrd_dir: Path) -> dict[str, Any]:
     }
 
 
-def _maxrss_bytes() -> int:
-    """Peak resident set size of this process, bytes (Linux reports KiB, macOS bytes)."""
+def peak_rss_bytes() -> int:
+    """Peak resident set size of this process, bytes: ``VmHWM`` of ``/proc/self/status``.
+
+    Not ``getrusage(RUSAGE_SELF).ru_maxrss``: on Linux that value survives fork + exec, so a child started by
+    a large parent reports at least the parent's peak. ``VmHWM`` belongs to the process's own address space.
+    Where ``/proc`` does not exist, ``ru_maxrss`` is the fallback (KiB on Linux, bytes on macOS).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return int(rss if sys.platform == "darwin" else rss * 1024)
 
 
 def memory_child(scenario_source: str, duration_s: float | None, case: str) -> dict[str, Any]:
-    """Inside a fresh child: imports done, run ``case`` once; peak RSS after the imports and after the run."""
+    """Inside a fresh child: imports done, run ``case`` twice; peak RSS after the imports and after each run.
+
+    The first run's growth includes one-time costs (MuJoCo model compile, loading the compiled kernels); the
+    second run's growth is what each further run costs (zero when nothing accumulates).
+    """
     prepared = _prepare(scenario_source, duration_s)
-    after_imports = _maxrss_bytes()
+    after_imports = peak_rss_bytes()
     with tempfile.TemporaryDirectory(prefix="pam-axis-bench-") as tmp:
-        run = run_case(prepared, case, Path(tmp))
-    peak = _maxrss_bytes()
+        first = run_case(prepared, case, Path(tmp))
+        after_first = peak_rss_bytes()
+        second = run_case(prepared, case, Path(tmp))
+        after_second = peak_rss_bytes()
     return {
         "case": case,
-        "peak_rss_bytes": peak,
+        "peak_rss_bytes": after_second,
         "peak_rss_after_imports_bytes": after_imports,
-        "run_growth_bytes": peak - after_imports,
-        "diverged": run["diverged"],
+        "first_run_growth_bytes": after_first - after_imports,
+        "second_run_growth_bytes": after_second - after_first,
+        "diverged": first["diverged"] or second["diverged"],
     }
 
 
@@ -201,7 +220,8 @@ def table_rows(summary: dict[str, Any], memory: dict[str, dict[str, Any]]) -> li
                 fmt(s["real_time_factor_median"], ".2f"),
                 fmt(ratio, ".3f"),
                 _mib(m["peak_rss_bytes"]) if m else "-",
-                _mib(m["run_growth_bytes"]) if m else "-",
+                _mib(m["first_run_growth_bytes"]) if m else "-",
+                _mib(m["second_run_growth_bytes"]) if m else "-",
             ]
         )
     return rows
@@ -213,7 +233,8 @@ HEADERS = [
     "real-time factor",
     "wall / headless",
     "peak RSS [MiB]",
-    "RSS growth of the run [MiB]",
+    "RSS growth 1st run [MiB]",
+    "RSS growth 2nd run [MiB]",
 ]
 
 
@@ -235,8 +256,9 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
 
 
 MEMORY_NOTE = (
-    "- Peak RSS: `ru_maxrss` of a fresh child process per case (the whole Python process); growth: over that "
-    "child's peak after its imports."
+    "- Peak RSS: `VmHWM` of a fresh child process per case that runs the case twice (the whole Python "
+    "process); growth: of that peak over the first and the second run (the first includes the model compile "
+    "and loading the compiled kernels)."
 )
 
 
@@ -343,8 +365,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "runs": runs,
         "summary": summary,
         "memory": memory,
-        "memory_method": "ru_maxrss of a fresh child process per case (whole process, bytes); growth over "
-        "the child's peak after its imports",
+        "memory_method": "peak RSS (VmHWM) of a fresh child process per case that runs it twice (whole "
+        "process, bytes); growth of that peak during the first and the second run",
         "table": table_rows(summary, memory),
         "verdict": verdicts(summary),
         "time_split": split,

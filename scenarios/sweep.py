@@ -232,7 +232,7 @@ def run_sweep(
                 pending: dict[Future, SampleTask] = {ex.submit(run_fn, t): t for t in todo}
                 while pending:
                     done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in done:
+                    for fut in sorted(done, key=_failed_last):  # keep every finished row
                         task = pending.pop(fut)
                         store.append(_collect(fut, task, store, len(tasks)))
                         executed += 1
@@ -270,3 +270,7 @@ def _resume_hint(store: ResultsStore, total: int, why: str) -> str:
         f"sweep interrupted: {why}; {len(store.rows)} of {total} samples are in {store.out_dir}: "
         "run again with --resume to complete it"
     )
+
+
+def _failed_last(fut: Future) -> bool:
+    return fut.exception() is not None

@@ -169,11 +169,32 @@ def render_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], worst: in
     lines += [f"## Worst {min(worst, len(rows))} cases", "", "By failure, then by max moving position error "
               "relative to its bar.", "", header, rule]  # fmt: skip
     lines += [table_row(r) for r in sorted(rows, key=severity, reverse=True)[:worst]]
+    if "carriage_mass_kg" not in spec.grid:  # a mass grid has its own table below
+        lines += mass_bands(rows)
     if spec.grid and not spec.mc_samples:
         lines += ["", f"## By {', '.join(spec.grid)}", "", header, rule]
         lines += [table_row(r) for r in rows]
     lines += ["", f"![errors]({FIGURE_FILE})", ""]
     return "\n".join(lines)
+
+
+def mass_bands(rows: Sequence[Mapping[str, Any]], width_kg: float = 5.0) -> list[str]:
+    """Markdown lines: pass rate and worst moving error per carriage-mass band (if the mass takes more than
+    five values)."""
+    masses = sorted({r["carriage_mass_kg"] for r in rows})
+    if len(masses) <= 5:
+        return []
+    header = "| carriage mass [kg] | samples | passed | worst max moving [mm] |"
+    lines = ["", "## By carriage mass", "", header, "|---|---|---|---|"]
+    lo = math.floor(masses[0] / width_kg) * width_kg
+    while lo <= masses[-1]:
+        band = [r for r in rows if lo <= r["carriage_mass_kg"] < lo + width_kg]
+        if band:
+            worst = [r["max_position_error_moving_m"] for r in band if not failed(r)]
+            lines.append(f"| {lo:g} .. {lo + width_kg:g} | {len(band)} | {sum(passed(r) for r in band)} | "
+                         f"{_mm(max(worst)) if worst else 'n/a'} |")  # fmt: skip
+        lo += width_kg
+    return lines
 
 
 def render_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:

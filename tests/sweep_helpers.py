@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
 
-from scenarios.sweep import SampleTask, run_sample
+from scenarios.sweep import TIMING_COLUMNS, SampleTask, run_sample
 
 
 def square_in_worker(x: int) -> dict[str, Any]:
@@ -40,3 +41,15 @@ def executions(log_path: str | Path) -> list[int]:
     """Sample indices logged by :func:`counting_run` / :func:`dying_run`, in order."""
     path = Path(log_path)
     return [int(x) for x in path.read_text().split()] if path.exists() else []
+
+
+def deterministic(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
+    return [
+        {
+            k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+            for k, v in r.items()
+            if k not in TIMING_COLUMNS
+        }
+        for r in rows
+    ]

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -133,3 +138,29 @@ def test_unreachable_scheduler_exits_2_and_writes_nothing(
     err = capsys.readouterr().err
     assert "cannot start the dask engine on tcp://127.0.0.1:1" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
+    folder: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = write_spec(
+        folder, GOOD.replace("[18.0, 43.0]", "[18.0, 20.0, 22.0, 25.0, 30.0, 35.0, 40.0, 43.0]")
+    )
+    out = folder / "out"
+    cmd = [sys.executable, "-m", "scenarios.cli", "sweep", str(spec), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / CSV_FILE).exists() and len((out / CSV_FILE).read_text().splitlines()) >= 3:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the sweep ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its pool and the forkserver
+        proc.wait()
+    kept = {int(line.split(",")[0]) for line in (out / CSV_FILE).read_text().splitlines()[1:] if line}
+    assert 2 <= len(kept) < 8 and not (out / SUMMARY_FILE).exists()
+    assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0
+    assert f"sweep cli_grid: 8 samples ({8 - len(kept)} run now" in capsys.readouterr().out
+    assert [r["sample"] for r in read_rows(out / PARQUET_FILE)] == list(range(8))

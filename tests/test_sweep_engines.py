@@ -46,3 +46,24 @@ def test_dask_engine_without_the_cluster_extra_gives_a_clear_error(monkeypatch: 
     monkeypatch.delitem(sys.modules, "scenarios.engine_dask", raising=False)
     with pytest.raises(EngineError, match=r"pam-axis\[cluster\]"):
         open_executor("dask", workers=1)
+
+
+def test_dask_plugin_installs_the_callbacks_on_a_worker_that_joins_later() -> None:
+    from distributed import Client, LocalCluster
+
+    from scenarios.engine_dask import InitializerPlugin
+    from scenarios.engines import install_callbacks
+
+    cluster = LocalCluster(
+        n_workers=1, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+    )
+    with cluster, Client(cluster) as client:
+        client.register_plugin(InitializerPlugin(install_callbacks))
+        first = set(client.scheduler_info()["workers"])
+        cluster.scale(2)
+        client.wait_for_workers(2, timeout=120)
+        joined = sorted(set(client.scheduler_info()["workers"]) - first)
+        assert joined
+        future = client.submit(sweep_helpers.square_in_worker, 5, workers=joined, pure=False)
+        result = future.result(timeout=120)
+    assert result == {"square": 25, "pid": result["pid"], "callbacks": True}

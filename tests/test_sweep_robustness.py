@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from pathlib import Path
 
 import pytest
+import sweep_helpers
 
-from scenarios.sweep import TIMING_COLUMNS, build_tasks, run_sweep
+from scenarios.sweep import build_tasks, run_sweep
 from scenarios.sweep_spec import load_spec
 from scenarios.sweep_summary import SUMMARY_FILE, failed, moving_bar_m
 
@@ -20,17 +20,6 @@ SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
 MC_DURATION_S = 2.6
 
 
-def deterministic(rows: list[dict]) -> list[dict]:
-    return [
-        {
-            k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
-            for k, v in r.items()
-            if k not in TIMING_COLUMNS
-        }
-        for r in rows
-    ]
-
-
 @pytest.mark.slow
 def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -> None:
     spec = dataclasses.replace(load_spec(SWEEPS / "monte_carlo.toml"), duration_s=MC_DURATION_S)
@@ -39,7 +28,7 @@ def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -
     local = run_sweep(spec, tmp_path / "local", tasks=tasks, engine="local", workers=2, progress=False)
     dask = run_sweep(spec, tmp_path / "dask", tasks=tasks, engine="dask", workers=2, progress=False)
     assert len(local.rows) == len(dask.rows) == 64
-    assert deterministic(local.rows) == deterministic(dask.rows)
+    assert sweep_helpers.deterministic(local.rows) == sweep_helpers.deterministic(dask.rows)
     assert not [r["sample"] for r in local.rows if failed(r)], "every sample must finish"
     assert all(r["sim_time_s"] == pytest.approx(MC_DURATION_S, abs=0.002) for r in local.rows)
     for name in ("local", "dask"):

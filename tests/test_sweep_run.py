@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import sweep_helpers
 
-from scenarios.sweep import TIMING_COLUMNS, SweepInterrupted, build_tasks, run_sample, run_sweep
+from scenarios.sweep import SweepInterrupted, build_tasks, run_sample, run_sweep
 from scenarios.sweep_spec import parse_spec
 from scenarios.sweep_store import CSV_FILE, PARQUET_FILE, SPEC_FILE, StoreError, read_rows
 from scenarios.sweep_summary import FIGURE_FILE, SUMMARY_FILE
@@ -48,18 +48,6 @@ def mc_spec(scenario_file: Path, samples: int = 6):
     )
 
 
-def deterministic(rows: list[dict]) -> list[dict]:
-    """The rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
-    return [
-        {
-            k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
-            for k, v in r.items()
-            if k not in TIMING_COLUMNS
-        }
-        for r in rows
-    ]
-
-
 def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_file: Path) -> None:
     spec = mc_spec(scenario_file)
     out = tmp_path / "out"
@@ -84,14 +72,14 @@ def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_
     assert (out / FIGURE_FILE).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # a worker row is exactly what the same sample gives in this process
     local = run_sample(build_tasks(spec)[2])
-    assert deterministic([local]) == deterministic([rows[2]])
+    assert sweep_helpers.deterministic([local]) == sweep_helpers.deterministic([rows[2]])
 
 
 def test_local_and_dask_give_identical_rows_for_identical_seeds(tmp_path: Path, scenario_file: Path) -> None:
     spec = mc_spec(scenario_file, samples=4)
     local = run_sweep(spec, tmp_path / "local", engine="local", workers=2, progress=False, summary=False)
     dask = run_sweep(spec, tmp_path / "dask", engine="dask", workers=2, progress=False, summary=False)
-    assert deterministic(local.rows) == deterministic(dask.rows)
+    assert sweep_helpers.deterministic(local.rows) == sweep_helpers.deterministic(dask.rows)
     assert len({r["max_position_error_moving_m"] for r in local.rows}) == 4  # the samples differ
 
 
@@ -121,7 +109,7 @@ def test_a_killed_worker_keeps_the_finished_rows_and_resume_runs_only_the_missin
     first = sweep_helpers.executions(log)
     assert first[:4] == [0, 1, 2, 3]  # one worker: in order, until the worker dies on sample 3
     kept = [int(line.split(",")[0]) for line in (out / CSV_FILE).read_text().splitlines()[1:]]
-    assert set(kept) <= {0, 1, 2} and kept
+    assert kept == [0, 1, 2]  # every row finished before the worker died is kept
     assert not (out / PARQUET_FILE).exists() and not (out / SUMMARY_FILE).exists()
     # a kill while writing leaves half a line: it is dropped on resume
     with (out / CSV_FILE).open("a") as fh:
@@ -153,7 +141,7 @@ def test_stop_after_n_rows_then_resume_completes_without_redoing(tmp_path: Path,
     # resuming a complete sweep runs nothing
     done = run_sweep(spec, out, workers=2, run_fn=run, resume=True)
     assert done.executed == 0 and len(sweep_helpers.executions(log)) == before + 4
-    assert deterministic(done.rows) == deterministic(result.rows)
+    assert sweep_helpers.deterministic(done.rows) == sweep_helpers.deterministic(result.rows)
 
 
 def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> None:
@@ -168,3 +156,19 @@ def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> Non
     with pytest.raises(StoreError, match="no sweep to resume"):
         run_sweep(spec, tmp_path / "empty", workers=1, resume=True)
     assert (out / SPEC_FILE).exists() and not (tmp_path / "empty" / SPEC_FILE).exists()
+
+
+def test_dask_sample_that_keeps_killing_its_worker_becomes_an_error_row(
+    tmp_path: Path, scenario_file: Path
+) -> None:
+    """Dask reschedules a task whose worker died; when it has killed workers too often the sample is a row
+    with the scheduler's verdict, and every other sample still has its result."""
+    spec = mc_spec(scenario_file, samples=3)
+    log = tmp_path / "executions.log"
+    run = functools.partial(sweep_helpers.dying_run, str(log), 1)
+    result = run_sweep(spec, tmp_path / "out", engine="dask", workers=2, run_fn=run, progress=False)
+    rows = {r["sample"]: r for r in result.rows}
+    assert sorted(rows) == [0, 1, 2]
+    assert "KilledWorker" in rows[1]["error"]
+    assert rows[0]["error"] is None and rows[2]["error"] is None
+    assert sweep_helpers.executions(log).count(1) > 1  # it was retried before the verdict

@@ -88,3 +88,18 @@ def test_summary_lists_pass_rates_worst_cases_and_the_grid(tmp_path: Path) -> No
     write_summary(tmp_path, spec, rows)
     assert (tmp_path / SUMMARY_FILE).read_text() == text
     assert (tmp_path / FIGURE_FILE).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_drawn_masses_get_a_pass_rate_per_mass_band() -> None:
+    spec = parse_spec(
+        {"name": "mc", "monte_carlo": {"samples": 6, "carriage_mass_kg": {"uniform": [18.0, 43.0]}}}
+    )
+    rows = [row(i, m, e) for i, (m, e) in enumerate([(18.5, 1.0), (19.0, 2.5), (21.0, 1.5), (33.0, 3.0),
+                                                     (34.0, 1.9), (43.5, 5.0)])]  # fmt: skip
+    text = render_summary(spec, rows)
+    band = text.split("## By carriage mass", 1)[1]
+    assert "| 15 .. 20 | 2 | 1 | 2.50 |" in band
+    assert "| 20 .. 25 | 1 | 1 | 1.50 |" in band
+    assert "| 30 .. 35 | 2 | 1 | 3.00 |" in band
+    assert "| 40 .. 45 | 1 | 1 | 5.00 |" in band
+    assert "| 25 .. 30 |" not in band  # empty bands are left out
