@@ -141,6 +141,11 @@ def simulate(
                 progress((k + 1) / n)
     except TwinError as exc:
         diverged, error = True, str(exc)
+    except ValueError as exc:
+        # A non-finite reading reaching the controller, or non-finite voltages reaching the valves: the run
+        # fails with its sim time instead of an unexplained traceback.
+        text = str(exc)
+        diverged, error = True, text if text.startswith("t = ") else f"t = {twin.time:.4f} s: {text}"
     series = {c: a[:rows].copy() for c, a in cols.items()}
     if progress is not None and not diverged:
         progress(1.0)

@@ -112,6 +112,29 @@ def test_twin_error_ends_the_run_as_diverged():
     assert all(v.size == n for v in result.series.values())
 
 
+class _NanAfter(LoopHooks):
+    def __init__(self, t_fault: float, voltages: bool = False):
+        self.t_fault, self.on_voltages = t_fault, voltages
+
+    def reading(self, t, reading):
+        if t >= self.t_fault and not self.on_voltages:
+            return type(reading)(reading.t, reading.z, float("nan"), reading.p_right)
+        return reading
+
+    def voltages(self, t, voltages):
+        return (float("nan"), voltages[1]) if t >= self.t_fault and self.on_voltages else voltages
+
+
+@pytest.mark.parametrize("on_voltages", [False, True], ids=["nan-reading", "nan-voltage"])
+def test_non_finite_signal_ends_the_run_with_its_sim_time(on_voltages):
+    result, _ = run(ref=paper_reference(waypoints=[0.33]), duration=0.5, hooks=_NanAfter(0.1, on_voltages))
+    assert result.diverged
+    assert result.error.startswith("t = 0.1000 s")
+    assert "finite" in result.error
+    assert result.series["t_s"].size == round(0.1 / 0.002) + (1 if on_voltages else 0)
+    assert all(np.all(np.isfinite(v)) for k, v in result.series.items() if k != "valve_left_v")
+
+
 def test_bad_duration():
     with pytest.raises(ValueError, match="duration_s"):
         run(duration=-1.0)
