@@ -1,0 +1,30 @@
+"""The twin-cost and sweep-throughput benchmarks run in their tiny configurations with consistent figures."""
+
+from __future__ import annotations
+
+import json
+
+from benchmarks import twin_step
+
+
+def test_twin_step_quick(tmp_path):
+    out_json, out_md = tmp_path / "twin_step.json", tmp_path / "twin_step.md"
+    assert twin_step.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
+    res = json.loads(out_json.read_text())["results"]
+    assert res["substeps_per_period"] * res["plant_timestep_s"] == 2e-3
+    # A period is several callback steps plus the twin's own work: it cannot be cheaper than its plant steps.
+    assert res["period_median_s"] > res["substeps_per_period"] * res["mj_step_bare_median_s"]
+    assert res["mj_step_callbacks_median_s"] > 0.0
+    assert "Twin.step" in out_md.read_text()
+
+
+def test_sweep_throughput_quick(tmp_path):
+    from benchmarks import sweep_throughput
+
+    out_json, out_md = tmp_path / "sweep.json", tmp_path / "sweep.md"
+    assert sweep_throughput.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
+    res = json.loads(out_json.read_text())["results"]
+    assert [(r["engine"], r["workers"]) for r in res["runs"]] == list(sweep_throughput.ORDER)
+    assert all(r["samples"] == 4 and r["failed_samples"] == 0 for r in res["runs"])
+    assert set(res["median_samples_per_min"]) == {"local_x1", "local_x2", "dask_x2"}
+    assert "Speed-up" in out_md.read_text()
