@@ -17,7 +17,7 @@ Rerun), and how much that peak grew during the first and during the second run.
 
 Run from the repository root::
 
-    python -m benchmarks.closed_loop                 # nominal scenario, 5 repeats per case
+    python -m benchmarks.closed_loop                 # nominal scenario, 7 repeats per case
     python -m benchmarks.closed_loop --profile       # plus a cProfile of one headless run
     python -m benchmarks.closed_loop --quick         # tiny configuration (what the tests run)
 """
@@ -288,7 +288,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--duration-s", type=float, default=None, help="shorten the scenario to this simulated time, s"
     )
-    p.add_argument("--repeats", type=int, default=5, help="timed runs per case (default 5)")
+    p.add_argument("--repeats", type=int, default=7, help="timed runs per case (default 7)")
     p.add_argument("--profile", action="store_true", help="also cProfile one headless run and print the top")
     p.add_argument(
         "--no-memory", action="store_true", help="skip the child processes that measure peak memory"

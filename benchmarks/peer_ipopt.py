@@ -182,8 +182,8 @@ def _rows(project: dict[str, Any], peer: dict[str, Any], cmp: dict[str, Any]) ->
     rows: list[list[str]] = []
     for label, key in (
         ("max position error [mm]", "max_position_error_m"),
-        ("  while moving [mm]", "max_position_error_moving_m"),
-        ("  steady state [mm]", "max_position_error_steady_m"),
+        ("max position error while moving [mm]", "max_position_error_moving_m"),
+        ("max position error steady state [mm]", "max_position_error_steady_m"),
         ("rms position error [mm]", "rms_position_error_m"),
     ):
         rows.append([label, fmt(mm(mp, key), ".3f"), fmt(mm(mq, key), ".3f"), ratio(mp[key], mq[key])])
@@ -237,7 +237,7 @@ def _rows(project: dict[str, Any], peer: dict[str, Any], cmp: dict[str, Any]) ->
     return rows
 
 
-HEADERS = ["quantity", "project NMPC", "CasADi + IPOPT peer", "project / peer"]
+HEADERS = ["quantity", "project NMPC", "CasADi + IPOPT peer", "project / peer (times: speedup)"]
 #: Samples each controller runs before the measurement (JIT-compiled kernels loaded, caches warm).
 WARM_UP_S = 0.05
 
