@@ -73,17 +73,21 @@ def run_case(prepared: Prepared, case: str, rrd_dir: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     if case == "headless":
         result = run_prepared(prepared)
-        rrd_bytes = 0
+        wall = time.perf_counter() - t0
+        recording_s, rrd_bytes = 0.0, 0
     else:
         recording = rerun_log.open_recording(argparse.Namespace(save=str(rrd_path)), name=scenario.name)
         assert recording is not None
+        t_open = time.perf_counter() - t0
         with recording:
             result = run_prepared(prepared)
+            t_log = time.perf_counter()
             rerun_log.log_run(
                 recording.rec, result.series, prepared.plant, scenario_properties=scenario.to_dict()
             )
-    wall = time.perf_counter() - t0
-    if case == "rerun":
+        t_end = time.perf_counter()
+        wall = t_end - t0
+        recording_s = t_open + (t_end - t_log)  # opening the file sink + logging + closing the file
         rrd_bytes = rrd_path.stat().st_size
         rrd_path.unlink()
     sim = float(result.metrics["sim_time_s"])
@@ -91,6 +95,7 @@ def run_case(prepared: Prepared, case: str, rrd_dir: Path) -> dict[str, Any]:
         "case": case,
         "wall_time_s": wall,
         "loop_wall_time_s": result.wall_time_s,
+        "recording_s": recording_s,
         "sim_time_s": sim,
         "real_time_factor": sim / wall,
         "diverged": result.diverged,
@@ -182,6 +187,7 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
         out[case] = {
             "wall_time_median_s": float(np.median(walls)),
             "wall_time_min_s": float(walls.min()),
+            "real_time_factor_best": float(rtfs.max()),
             "wall_time_max_s": float(walls.max()),
             "real_time_factor_median": float(np.median(rtfs)),
             "repeats": int(walls.size),
@@ -196,9 +202,9 @@ def summarize(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out["rerun_over_headless_per_repeat_median"] = float(np.median(per_repeat))
     out["rerun_over_headless_per_repeat"] = per_repeat
     out["nmpc_share_of_loop_median"] = float(np.median([r["nmpc_share_of_loop"] for r in runs]))
-    out["rerun_logging_median_s"] = float(
-        np.median([r["wall_time_s"] - r["loop_wall_time_s"] for r in runs if r["case"] == "rerun"])
-    )
+    out["rerun_logging_median_s"] = float(np.median([r["recording_s"] for r in runs if r["case"] == "rerun"]))
+    # Both cases run the same loop; the recording's cost is measured directly in every rerun repeat.
+    out["rerun_overhead"] = out["rerun_logging_median_s"] / out["headless"]["wall_time_median_s"]
     return out
 
 
@@ -212,13 +218,18 @@ def table_rows(summary: dict[str, Any], memory: dict[str, dict[str, Any]]) -> li
     for case in CASES:
         s = summary[case]
         m = memory.get(case)
-        ratio = 1.0 if case == "headless" else summary["rerun_over_headless_of_medians"]
+        is_rerun = case == "rerun"
         rows.append(
             [
                 case,
                 fmt(s["wall_time_median_s"], ".3f"),
                 fmt(s["real_time_factor_median"], ".2f"),
-                fmt(ratio, ".3f"),
+                fmt(summary[case]["real_time_factor_best"], ".2f"),
+                fmt(summary["rerun_logging_median_s"], ".3f") if is_rerun else "-",
+                fmt(100 * summary["rerun_overhead"], ".1f") if is_rerun else "-",
+                fmt(100 * (summary["rerun_over_headless_per_repeat_median"] - 1.0), ".1f")
+                if is_rerun
+                else "-",
                 _mib(m["peak_rss_bytes"]) if m else "-",
                 _mib(m["first_run_growth_bytes"]) if m else "-",
                 _mib(m["second_run_growth_bytes"]) if m else "-",
@@ -230,8 +241,11 @@ def table_rows(summary: dict[str, Any], memory: dict[str, dict[str, Any]]) -> li
 HEADERS = [
     "case",
     "wall time median [s]",
-    "real-time factor",
-    "wall / headless",
+    "real-time factor (median)",
+    "real-time factor (best run)",
+    "recording [s]",
+    "recording / headless wall [%]",
+    "paired wall ratio - 1 [%]",
     "peak RSS [MiB]",
     "RSS growth 1st run [MiB]",
     "RSS growth 2nd run [MiB]",
@@ -241,14 +255,21 @@ HEADERS = [
 def verdicts(summary: dict[str, Any]) -> list[str]:
     """The targets of the issue, met or not."""
     rtf = summary["headless"]["real_time_factor_median"]
-    over = summary["rerun_over_headless_of_medians"] - 1.0
+    over = summary["rerun_overhead"]
+    logging = summary["rerun_logging_median_s"]
+    best = summary["headless"]["real_time_factor_best"]
+    headless = summary["headless"]["wall_time_median_s"]
+    paired = summary["rerun_over_headless_per_repeat_median"]
+    of_medians = summary["rerun_over_headless_of_medians"]
     return [
-        f"Real-time factor without Rerun: {rtf:.2f} (target >= {TARGET_RTF:g}: "
-        f"{'met' if rtf >= TARGET_RTF else 'NOT met'}).",
-        f"Rerun recording adds {100 * over:.1f} % wall time (median of the per-repeat ratios: "
-        f"{100 * (summary['rerun_over_headless_per_repeat_median'] - 1.0):.1f} %; target <= "
-        f"{100 * TARGET_RERUN_OVERHEAD:.0f} %: {'met' if over <= TARGET_RERUN_OVERHEAD else 'NOT met'}); "
-        f"logging and writing the recording take {summary['rerun_logging_median_s']:.3f} s after the loop.",
+        f"Real-time factor without Rerun: {rtf:.2f} median, {best:.2f} in the best run "
+        f"(target >= {TARGET_RTF:g}: {'met' if rtf >= TARGET_RTF else 'NOT met'}).",
+        f"Rerun recording adds {100 * over:.1f} % wall time: opening the file sink, logging the run and "
+        f"writing the .rrd file take {logging:.3f} s (median over the repeats), against {headless:.3f} s for "
+        f"a headless run (target <= {100 * TARGET_RERUN_OVERHEAD:.0f} %: "
+        f"{'met' if over <= TARGET_RERUN_OVERHEAD else 'NOT met'}). Whole-run wall times carry the machine's "
+        f"noise: rerun / headless - 1 is {100 * (paired - 1.0):.1f} % as the median of back-to-back pairs, "
+        f"{100 * (of_medians - 1.0):.1f} % as the ratio of the medians.",
         f"The NMPC kernel takes {100 * summary['nmpc_share_of_loop_median']:.0f} % of the closed loop's wall "
         "time (sum of its per-sample times); the rest is the twin (MuJoCo with the Python muscle and valve "
         "callbacks), sensors, estimator, observer, valve inverse and the loop itself.",
@@ -273,6 +294,12 @@ def markdown(result: dict[str, Any]) -> str:
         "",
         *[f"- {v}" for v in result["verdict"]],
         *([MEMORY_NOTE] if result["memory"] else []),
+        "- Per headless sample (timestamps, no profiler): "
+        + "; ".join(
+            f"{k} {result['time_split']['per_sample_us'][k]:.0f} us ({100 * v:.0f} %)"
+            for k, v in result["time_split"]["shares"].items()
+        )
+        + ".",
         "",
         f"Machine: {machine_line(result['machine'])}.",
     ]
