@@ -5,13 +5,12 @@ of :class:`benchmarks.peer_nmpc.IpoptNmpc`. Everything else is the project's, un
 comparison: the sampled reference, the velocity estimate from the encoder, the disturbance observer (its
 tau_U_hat enters the peer's prediction and its x_d / u_d like in the project's NMPC), the flatness inverse
 that gives x_d and u_d, and the inverse valve characteristic. ``StepInfo.nmpc_time_s`` covers the same work
-as the project's: from the estimated state to the first input (x_d, u_d over the horizon and the IPOPT solve).
+as the project's: from the estimated state to the first input (x_d, u_d over the horizon and the IPOPT solve),
+because the peer replaces only :meth:`Controller._nmpc_step`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import time
 from typing import Any
 
 import numpy as np
@@ -20,7 +19,7 @@ from benchmarks.peer_nmpc import IpoptNmpc, PeerConfig
 from control.controller import Controller, ControllerConfig, ReferenceLike
 from control.flatness import flat_grid
 from control.model import NominalModel
-from control.valve_inverse import valve_voltage
+from control.nmpc import INFO_COST0, INFO_COST1, INFO_ETA
 from twin.readings import SensorReading
 
 
@@ -73,43 +72,17 @@ class PeerController(Controller):
         super().reset(reading)
         self.nmpc.reset()
 
-    def step(self, reading: SensorReading) -> tuple[float, float]:
-        """One sample: estimate -> observer -> IPOPT NMPC -> valve inverse; returns (v_left, v_right), V.
+    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+        """The peer's NMPC part of a sample: x_d, u_d over the horizon, then one warm-started IPOPT solve.
 
-        The project's :meth:`Controller.step` runs first, so that the velocity estimate (with its prediction),
-        the observer and every other part of the sample stay exactly the project's as that code evolves; its
-        NMPC result is discarded and its kernel time left out of ``step_time_s``. The peer then solves from
-        the same estimated state and disturbance estimate.
+        Everything around it (velocity estimate with its prediction, observer, valve inverse, the restart on a
+        non-finite input, the timing in :class:`control.controller.StepInfo`) is the project's
+        :meth:`Controller.step`. The project's NMPC statistics do not apply: costs and step width are NaN.
         """
-        t_start = time.perf_counter()
-        super().step(reading)
-        project = self.last
-        th = self.model.theta
         m = self.config.horizon
-        x0 = np.array([project.phi, project.phi_dot, reading.p_left, reading.p_right])
-        grid = self.grid
-        t_nmpc = time.perf_counter()
-        rows = np.minimum(np.arange(project.k, project.k + m + 1), grid.shape[0] - 1)
-        flat_grid(th, np.ascontiguousarray(grid[rows]), project.tau_u_hat, self._xd_h, self._ud_h)
-        u = self.nmpc.solve(x0, self._xd_h[1:], self._ud_h[:-1], project.tau_u_hat)
-        nmpc_time = time.perf_counter() - t_nmpc
-        ul, ur = float(u[0]), float(u[1])
-        vl = valve_voltage(th, ul, reading.p_left)
-        vr = valve_voltage(th, ur, reading.p_right)
-        nan = float("nan")
-        self.last = dataclasses.replace(
-            project,
-            u_left=ul,
-            u_right=ur,
-            v_left=vl,
-            v_right=vr,
-            cost_before=nan,
-            cost_after=nan,
-            eta=nan,
-            halvings=0,
-            fallbacks=0,
-            active=0,
-            nmpc_time_s=nmpc_time,
-            step_time_s=time.perf_counter() - t_start - project.nmpc_time_s,
-        )
-        return vl, vr
+        rows = np.minimum(np.arange(k, k + m + 1), self.grid.shape[0] - 1)
+        flat_grid(self.model.theta, np.ascontiguousarray(self.grid[rows]), tau_hat, self._xd_h, self._ud_h)
+        u = self.nmpc.solve(x0, self._xd_h[1:], self._ud_h[:-1], tau_hat)
+        self._info[:] = 0.0
+        self._info[[INFO_COST0, INFO_COST1, INFO_ETA]] = np.nan
+        return float(u[0]), float(u[1])

@@ -303,21 +303,14 @@ class Controller:
         self._acc = 0.0
         self._is_reset = True
 
-    def step(self, reading: SensorReading) -> tuple[float, float]:
-        """One sample: returns the valve voltages (v_left, v_right), 0..10 V."""
-        t_start = time.perf_counter()
-        if not self._is_reset:
-            raise RuntimeError("Controller.step called before Controller.reset(reading)")
-        if not all(math.isfinite(v) for v in (reading.z, reading.p_left, reading.p_right)):
-            raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
+    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+        """The NMPC part of a sample: from the estimated state x0 and tau_U_hat at sample k to the input.
+
+        Fills ``self._info`` (the ``INFO_*`` statistics) and returns (u_left, u_right), Pa m^3/s. A subclass
+        may replace it to close the same estimator, observer and valve inverse around another NMPC.
+        """
         cfg = self.config
         th = self.model.theta
-        phi, w = self.estimator.update(reading.z, self._acc)
-        tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
-        x0 = self._x0
-        x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
-        k = self._index(reading.t)
-        t_nmpc = time.perf_counter()
         nmpc_track_step(
             th,
             cfg.sample_time,
@@ -338,8 +331,25 @@ class Controller:
             self._info,
             self._u_applied,
         )
+        return float(self._u_applied[0]), float(self._u_applied[1])
+
+    def step(self, reading: SensorReading) -> tuple[float, float]:
+        """One sample: returns the valve voltages (v_left, v_right), 0..10 V."""
+        t_start = time.perf_counter()
+        if not self._is_reset:
+            raise RuntimeError("Controller.step called before Controller.reset(reading)")
+        if not all(math.isfinite(v) for v in (reading.z, reading.p_left, reading.p_right)):
+            raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
+        cfg = self.config
+        th = self.model.theta
+        phi, w = self.estimator.update(reading.z, self._acc)
+        tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
+        x0 = self._x0
+        x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
+        k = self._index(reading.t)
+        t_nmpc = time.perf_counter()
+        ul, ur = self._nmpc_step(x0, tau_hat, k)
         nmpc_time = time.perf_counter() - t_nmpc
-        ul, ur = float(self._u_applied[0]), float(self._u_applied[1])
         if not (math.isfinite(ul) and math.isfinite(ur)):
             # numerical breakdown of the step: restart the sequence from the flatness inverse, hold u_d now
             self._restart_sequence(k, tau_hat)
