@@ -28,3 +28,19 @@ def test_sweep_throughput_quick(tmp_path):
     assert all(r["samples"] == 4 and r["failed_samples"] == 0 for r in res["runs"])
     assert set(res["median_samples_per_min"]) == {"local_x1", "local_x2", "dask_x2"}
     assert "Speed-up" in out_md.read_text()
+
+
+def test_readme_table_replaces_only_the_marked_block(tmp_path):
+    from benchmarks import readme_table
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# title\n\nbefore\n{readme_table.START}\nold\n{readme_table.END}\nafter\n")
+    assert readme_table.main(["--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith("# title\n\nbefore\n") and text.endswith(f"{readme_table.END}\nafter\n")
+    assert "old" not in text
+    table_rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert len(table_rows) == 1 + len(readme_table.rows()[0])  # header + one row per figure found
+    readme.write_text("no markers\n")
+    assert readme_table.main(["--readme", str(readme)]) == 2
+    assert readme.read_text() == "no markers\n"

@@ -1,0 +1,122 @@
+"""Write the README's benchmark table from the benchmark scripts' JSON results.
+
+Run from the repository root after the benchmark scripts::
+
+    python -m benchmarks.readme_table            # rewrites the block between the markers in README.md
+    python -m benchmarks.readme_table --print    # only print the block
+
+The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in README.md is replaced by a
+small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,peer_ipopt,
+sweep_throughput}.json`` and the machine each was measured on. A result file that is missing is named as such.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import RESULTS_DIR, machine_line, markdown_table, write_text
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+START, END = "<!-- BENCHMARKS:START -->", "<!-- BENCHMARKS:END -->"
+
+
+def _load(name: str) -> dict[str, Any] | None:
+    path = RESULTS_DIR / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.3f} ms"
+
+
+def _errors_mm(metrics: dict[str, Any]) -> str:
+    moving, steady = metrics["max_position_error_moving_m"], metrics["max_position_error_steady_m"]
+    return f"{moving * 1e3:.3f} / {steady * 1e3:.3f} mm"
+
+
+def rows() -> tuple[list[list[str]], list[str]]:
+    """Table rows (what, figure, script) and the machine lines of the results found."""
+    out: list[list[str]] = []
+    machines: list[str] = []
+    nmpc = _load("nmpc_step")
+    if nmpc is not None:
+        m75 = next(r for r in nmpc["results"] if r["horizon"] == 75)
+        ex = m75["exact"]
+        timing = f"{_ms(ex['median_s'])} / {_ms(ex['p99_s'])} / {_ms(ex['max_s'])}"
+        out.append(["NMPC step, M = 75: median / p99 / max", timing, "nmpc_step"])
+        fd = f"{m75['fd_over_exact_median']:.2f}x"
+        out.append(["finite-difference A_i, B_i (the paper's variant) / exact", fd, "nmpc_step"])
+        machines.append(machine_line(nmpc["machine"]))
+    twin = _load("twin_step")
+    if twin is not None:
+        r = twin["results"]
+        what = f"twin: mj_step without / with the callbacks; 2 ms period ({r['substeps_per_period']} steps)"
+        bare, cb = r["mj_step_bare_median_s"] * 1e6, r["mj_step_callbacks_median_s"] * 1e6
+        out.append([what, f"{bare:.1f} / {cb:.1f} us; {r['period_median_s'] * 1e6:.0f} us", "twin_step"])
+        machines.append(machine_line(twin["machine"]))
+    loop = _load("closed_loop")
+    if loop is not None:
+        s = loop["summary"]
+        rtf = s["headless"]["real_time_factor_median"], s["rerun"]["real_time_factor_median"]
+        figure = f"{rtf[0]:.1f} / {rtf[1]:.1f} (recording adds {100 * s['rerun_overhead']:.1f} %)"
+        what = "nominal scenario closed loop: real-time factor headless / with Rerun recording"
+        out.append([what, figure, "closed_loop"])
+        machines.append(machine_line(loop["machine"]))
+    peer = _load("peer_ipopt")
+    if peer is not None:
+        ours, theirs = peer["project"]["nmpc_time"]["median_s"], peer["peer"]["nmpc_time"]["median_s"]
+        figure = f"{_ms(ours)} / {_ms(theirs)} ({theirs / ours:.0f}x faster)"
+        out.append(["NMPC step median: this project / CasADi + IPOPT peer", figure, "peer_ipopt"])
+        figure = f"{_errors_mm(peer['project']['metrics'])} vs {_errors_mm(peer['peer']['metrics'])}"
+        out.append(["max position error moving / steady: this project vs peer", figure, "peer_ipopt"])
+        machines.append(machine_line(peer["machine"]))
+    sweep = _load("sweep_throughput")
+    if sweep is not None:
+        r = sweep["results"]["median_samples_per_min"]
+        speedup = sweep["results"]["speedup_local_2_over_1"]
+        figure = f"{r['local_x1']:.0f} / {r['local_x2']:.0f} / {r['dask_x2']:.0f} per minute ({speedup:.2f}x)"
+        what = "sweep throughput, full nominal runs: 1 / 2 local workers / 2 Dask workers"
+        out.append([what, figure, "sweep_throughput"])
+        machines.append(machine_line(sweep["machine"]))
+    return out, machines
+
+
+def block() -> str:
+    """The markdown block that goes between the markers."""
+    table, machines = rows()
+    if not table:
+        return "No benchmark results yet: run the scripts in `benchmarks/`."
+    text = markdown_table(["what", "measured", "script (`python -m benchmarks.<name>`)"], table)
+    distinct = sorted({line.split("; measured")[0] for line in machines})
+    text += "\n\nMachine: " + "; ".join(distinct) + "."
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the block, or write it into README.md between the markers."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--print", action="store_true", help="print the block instead of editing README.md")
+    parser.add_argument(
+        "--readme", type=Path, default=README, help="the README to edit (default: the repo's)"
+    )
+    args = parser.parse_args(argv)
+    text = block()
+    if args.print:
+        print(text)
+        return 0
+    readme = args.readme.read_text()
+    if START not in readme or END not in readme:
+        print(f"{args.readme}: markers {START} / {END} not found", file=sys.stderr)
+        return 2
+    head, rest = readme.split(START, 1)
+    _, tail = rest.split(END, 1)
+    write_text(args.readme, f"{head}{START}\n{text}\n{END}{tail}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
