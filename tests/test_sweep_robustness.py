@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from pathlib import Path
 
@@ -15,14 +14,10 @@ from scenarios.sweep_summary import SUMMARY_FILE, failed, moving_bar_m
 
 SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
 
-#: The Monte Carlo runs are shortened to the first full stroke (-0.33 -> +0.33 m, 1.2 s) and 1.4 s of the
-#: dwell after it (steady from 0.5 s after the stop), to keep two 64-run sweeps within the CI budget.
-MC_DURATION_S = 2.6
-
-
 @pytest.mark.slow
 def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -> None:
-    spec = dataclasses.replace(load_spec(SWEEPS / "monte_carlo.toml"), duration_s=MC_DURATION_S)
+    """The shipped 64-sample Monte Carlo at full length (nominal scenario; about a minute per engine here)."""
+    spec = load_spec(SWEEPS / "monte_carlo.toml")
     tasks = build_tasks(spec)
     assert len(tasks) == 64
     local = run_sweep(spec, tmp_path / "local", tasks=tasks, engine="local", workers=2, progress=False)
@@ -30,7 +25,7 @@ def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -
     assert len(local.rows) == len(dask.rows) == 64
     assert sweep_helpers.deterministic(local.rows) == sweep_helpers.deterministic(dask.rows)
     assert not [r["sample"] for r in local.rows if failed(r)], "every sample must finish"
-    assert all(r["sim_time_s"] == pytest.approx(MC_DURATION_S, abs=0.002) for r in local.rows)
+    assert all(r["sim_time_s"] == pytest.approx(10.768, abs=0.002) for r in local.rows)
     for name in ("local", "dask"):
         summary = (tmp_path / name / SUMMARY_FILE).read_text()
         assert re.search(r"\| \*\*all bars\*\* \| .* \| \*\*\d+ / 64 \(\d+\.\d %\)\*\* \|", summary), summary
