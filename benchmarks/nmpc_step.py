@@ -216,9 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     share_rows.append(["whole NMPC step (median, in the loop)", fmt(step_median_m75 * 1e6, ".2f"), "-"])
     print(f"NMPC step on the twin, nominal trajectory, {duration:.2f} s per run ({machine_line(info)})")
     print(text_table(headers, rows))
-    print(
-        "\nParts at M = 75 (median per separate call over recorded states, Python call overhead included):"
-    )
+    print("\nParts at M = 75 (median per separate call over recorded states, Python call overhead included):")
     print(text_table(["part", "us", "% of parts"], share_rows))
     payload = {
         "machine": info,

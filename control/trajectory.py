@@ -44,7 +44,16 @@ DEFAULT_PRESSURE_RATE_LIMITS = (2.0 * BAR, 20.0 * BAR, 200.0 * BAR)
 
 #: Names of the reference quantities, in the order of :class:`RefPoint`.
 FIELDS = (
-    "z", "z_dot", "z_ddot", "z_dddot", "p_mean", "p_mean_dot", "phi", "phi_dot", "phi_ddot", "phi_dddot"
+    "z",
+    "z_dot",
+    "z_ddot",
+    "z_dddot",
+    "p_mean",
+    "p_mean_dot",
+    "phi",
+    "phi_dot",
+    "phi_ddot",
+    "phi_dddot",
 )
 
 
@@ -84,8 +93,14 @@ class _Piecewise:
     held at rest.
     """
 
-    def __init__(self, knots: Sequence[float], pos: Sequence[float], vel: Sequence[float],
-                 acc: Sequence[float], jerk: Sequence[float]) -> None:
+    def __init__(
+        self,
+        knots: Sequence[float],
+        pos: Sequence[float],
+        vel: Sequence[float],
+        acc: Sequence[float],
+        jerk: Sequence[float],
+    ) -> None:
         self.knots = np.asarray(knots, dtype=float)
         self.pos = np.asarray(pos, dtype=float)
         self.vel = np.asarray(vel, dtype=float)
@@ -127,8 +142,9 @@ class _Sinusoid:
     # smoothstep of order 7: S(0) = 0, S(1) = 1, S', S'', S''' vanish at both ends
     _S = np.polynomial.Polynomial([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
 
-    def __init__(self, center: float, amplitude: float, period: float, t0: float, length: float,
-                 ramp: float) -> None:
+    def __init__(
+        self, center: float, amplitude: float, period: float, t0: float, length: float, ramp: float
+    ) -> None:
         self.center, self.amplitude, self.t0, self.length, self.ramp = center, amplitude, t0, length, ramp
         self.omega = 2.0 * math.pi / period
         self._dS = [self._S.deriv(k) if k else self._S for k in range(4)]
@@ -268,8 +284,15 @@ class Reference:
         either degree of freedom. Inside two consecutive breakpoints every quantity is smooth.
     """
 
-    def __init__(self, z_curve: _Piecewise | _Sinusoid, p_curve: _Piecewise, duration: float,
-                 segments: Sequence[Segment], lever_length: float, workspace: float) -> None:
+    def __init__(
+        self,
+        z_curve: _Piecewise | _Sinusoid,
+        p_curve: _Piecewise,
+        duration: float,
+        segments: Sequence[Segment],
+        lever_length: float,
+        workspace: float,
+    ) -> None:
         self._z = z_curve
         self._p = p_curve
         self.duration = float(duration)
@@ -397,8 +420,10 @@ class Reference:
                 f"got {pressure_rate_limits!r}"
             )
         units = ("Pa/s", "Pa/s^2", "Pa/s^3")
-        plim = [_positive(f"pressure_rate_limits[{i}]", x, u) for i, (x, u) in
-                enumerate(zip(pressure_rate_limits, units, strict=True))]
+        plim = [
+            _positive(f"pressure_rate_limits[{i}]", x, u)
+            for i, (x, u) in enumerate(zip(pressure_rate_limits, units, strict=True))
+        ]
 
         # ruckig plans p_M in bar so that both degrees of freedom are of order one for its tolerances
         z_rows: list[tuple[float, float, float, float, float]] = [(0.0, z0, 0.0, 0.0, 0.0)]
@@ -430,8 +455,15 @@ class Reference:
                 start = cursor
                 for k, dur in enumerate(profile.t):
                     if dur > 0.0 and start < end:
-                        rows.append((start, profile.p[k] * scale, profile.v[k] * scale,
-                                     profile.a[k] * scale, profile.j[k] * scale))
+                        rows.append(
+                            (
+                                start,
+                                profile.p[k] * scale,
+                                profile.v[k] * scale,
+                                profile.a[k] * scale,
+                                profile.j[k] * scale,
+                            )
+                        )
                     start += dur
                 if start < end:  # a profile shorter than the move rests at its end (never extrapolated)
                     rows.append((start, profile.p[7] * scale, 0.0, 0.0, 0.0))
@@ -513,8 +545,11 @@ class Reference:
         segment = Segment(lead_in, lead_in + length, center, center, p0, p0)
         ref = cls(z_curve, p_curve, lead_in + length + dwell, [segment], lever_length, workspace)
 
-        limits = (("max_velocity", max_velocity, "z_dot", "m/s"), ("max_acceleration", max_acceleration,
-                  "z_ddot", "m/s^2"), ("max_jerk", max_jerk, "z_dddot", "m/s^3"))
+        limits = (
+            ("max_velocity", max_velocity, "z_dot", "m/s"),
+            ("max_acceleration", max_acceleration, "z_ddot", "m/s^2"),
+            ("max_jerk", max_jerk, "z_dddot", "m/s^3"),
+        )
         if any(limit is not None for _, limit, _, _ in limits):
             grid = ref.sample(np.linspace(lead_in, lead_in + length, int(400 * n_cycles) + 1))
             for name, limit, key, unit in limits:

@@ -19,8 +19,8 @@ from scenarios.metrics import (
 )
 
 DT = 0.002
-N = 1000            # 2 s
-RAMP = (301, 400)   # z_ref changes into samples 301..400 (it ramps from 0 at sample 300 to 0.1 m at 400)
+N = 1000  # 2 s
+RAMP = (301, 400)  # z_ref changes into samples 301..400 (it ramps from 0 at sample 300 to 0.1 m at 400)
 
 
 def constructed_series() -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -35,25 +35,30 @@ def constructed_series() -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     p_ref = np.full(N, 4e5)
     e_z = np.zeros(N)
     e_p = np.zeros(N)
-    e_z[350], e_z[380] = 2.0e-3, -1.5e-3        # moving
-    e_z[500] = -5.0e-3                           # settling after the move: in the overall max only
-    e_z[100] = 4.0e-3                            # settling at the start (0.2 s)
-    e_z[700], e_z[290] = 2.0e-4, -2.5e-4        # steady
-    e_p[360] = -0.8e5                            # moving
-    e_p[600] = 1.5e5                             # settling
-    e_p[900], e_p[260] = 0.05e5, -0.07e5        # steady
+    e_z[350], e_z[380] = 2.0e-3, -1.5e-3  # moving
+    e_z[500] = -5.0e-3  # settling after the move: in the overall max only
+    e_z[100] = 4.0e-3  # settling at the start (0.2 s)
+    e_z[700], e_z[290] = 2.0e-4, -2.5e-4  # steady
+    e_p[360] = -0.8e5  # moving
+    e_p[600] = 1.5e5  # settling
+    e_p[900], e_p[260] = 0.05e5, -0.07e5  # steady
     nmpc = np.full(N, 1.0e-4)
-    nmpc[::50] = 1.0e-3                          # 20 samples of 1 ms
+    nmpc[::50] = 1.0e-3  # 20 samples of 1 ms
     nmpc[500] = 5.0e-3
     series = {
-        "t_s": t, "z_m": z_ref + e_z, "z_ref_m": z_ref, "p_mean_pa": p_ref + e_p, "p_mean_ref_pa": p_ref,
-        "nmpc_time_s": nmpc, "phi_rad": np.zeros(N),
+        "t_s": t,
+        "z_m": z_ref + e_z,
+        "z_ref_m": z_ref,
+        "p_mean_pa": p_ref + e_p,
+        "p_mean_ref_pa": p_ref,
+        "nmpc_time_s": nmpc,
+        "phi_rad": np.zeros(N),
     }
     steady = np.zeros(N, dtype=bool)
     steady[250:301] = True
     steady[650:] = True
     moving = np.zeros(N, dtype=bool)
-    moving[RAMP[0]:RAMP[1] + 1] = True
+    moving[RAMP[0] : RAMP[1] + 1] = True
     return series, {"steady": steady, "moving": moving, "e_z": e_z}
 
 
@@ -79,7 +84,7 @@ def test_metrics_of_the_constructed_run():
     assert m["max_mean_pressure_error_moving_bar"] == pytest.approx(0.8)
     assert m["max_mean_pressure_error_steady_bar"] == pytest.approx(0.07)
     assert m["nmpc_step_time_median_s"] == pytest.approx(1.0e-4)
-    assert m["nmpc_step_time_p99_s"] == pytest.approx(1.0e-3)   # the top 2 % of the samples are >= 1 ms
+    assert m["nmpc_step_time_p99_s"] == pytest.approx(1.0e-3)  # the top 2 % of the samples are >= 1 ms
     assert m["nmpc_step_time_max_s"] == pytest.approx(5.0e-3)
     assert m["samples_moving"] == 100 and m["samples_steady"] == 51 + 350
     assert m["has_steady_samples"] is True
@@ -87,7 +92,7 @@ def test_metrics_of_the_constructed_run():
 
 def test_rest_time_is_a_parameter():
     series, _ = constructed_series()
-    m = compute_metrics(series, rest_time_s=1.0)   # only samples 900..999 are 1 s after the move
+    m = compute_metrics(series, rest_time_s=1.0)  # only samples 900..999 are 1 s after the move
     assert m["samples_steady"] == 100
     assert m["max_position_error_steady_m"] == 0.0
     assert m["max_mean_pressure_error_steady_bar"] == pytest.approx(0.05)
@@ -97,20 +102,27 @@ def test_rest_time_is_a_parameter():
 def test_a_pressure_move_at_constant_position_is_moving():
     series, _ = constructed_series()
     p_ref = series["p_mean_ref_pa"].copy()
-    p_ref[700:750] = 4e5 + 1e3 * np.arange(1, 51)     # changes into samples 700..749
+    p_ref[700:750] = 4e5 + 1e3 * np.arange(1, 51)  # changes into samples 700..749
     p_ref[750:] = p_ref[749]
     series["p_mean_ref_pa"] = p_ref
     classes = classify_samples(series["t_s"], series["z_ref_m"], p_ref)
     assert np.all(classes[700:750] == SampleClass.MOVING)
     assert np.all(classes[750:999] == SampleClass.SETTLING)
-    assert classes[999] == SampleClass.STEADY                       # exactly 0.5 s after sample 749
+    assert classes[999] == SampleClass.STEADY  # exactly 0.5 s after sample 749
     m = compute_metrics(series)
-    assert m["samples_moving"] == 150 and m["samples_steady"] == 51 + 50 + 1    # 650..699 before the move
+    assert m["samples_moving"] == 150 and m["samples_steady"] == 51 + 50 + 1  # 650..699 before the move
 
 
 def test_jerk_limited_reference_classes_follow_its_segments():
-    ref = Reference.plan(start_m=-0.33, waypoints_m=[0.33, -0.1], dwell_s=1.0, max_velocity=0.8,
-                         max_acceleration=3.0, max_jerk=30.0, lead_in_s=0.6)
+    ref = Reference.plan(
+        start_m=-0.33,
+        waypoints_m=[0.33, -0.1],
+        dwell_s=1.0,
+        max_velocity=0.8,
+        max_acceleration=3.0,
+        max_jerk=30.0,
+        lead_in_s=0.6,
+    )
     t = np.arange(0.0, ref.duration, DT)
     s = ref.sample(t)
     classes = classify_samples(t, s["z"], s["p_mean"])
@@ -134,8 +146,14 @@ def test_csv_round_trip_gives_the_same_metrics():
     series, _ = constructed_series()
     names = list(REQUIRED_COLUMNS)
     buf = io.StringIO()
-    np.savetxt(buf, np.column_stack([series[n] for n in names]), delimiter=",", header=",".join(names),
-               comments="", fmt="%.17g")
+    np.savetxt(
+        buf,
+        np.column_stack([series[n] for n in names]),
+        delimiter=",",
+        header=",".join(names),
+        comments="",
+        fmt="%.17g",
+    )
     buf.seek(0)
     table = np.genfromtxt(buf, delimiter=",", names=True)
     again = compute_metrics({n: table[n] for n in names})
@@ -194,8 +212,13 @@ def test_class_intervals():
     series, _ = constructed_series()
     classes = classify_samples(series["t_s"], series["z_ref_m"])
     runs = class_intervals(series["t_s"], classes)
-    assert [c for _, _, c in runs] == [SampleClass.SETTLING, SampleClass.STEADY, SampleClass.MOVING,
-                                       SampleClass.SETTLING, SampleClass.STEADY]
+    assert [c for _, _, c in runs] == [
+        SampleClass.SETTLING,
+        SampleClass.STEADY,
+        SampleClass.MOVING,
+        SampleClass.SETTLING,
+        SampleClass.STEADY,
+    ]
     assert runs[2][:2] == pytest.approx((301 * DT, 400 * DT))
     assert runs[-1][:2] == pytest.approx((650 * DT, 999 * DT))
     assert class_intervals(np.zeros(0), np.zeros(0)) == []

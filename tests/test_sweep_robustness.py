@@ -14,6 +14,7 @@ from scenarios.sweep_summary import SUMMARY_FILE, failed, moving_bar_m
 
 SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
 
+
 @pytest.mark.slow
 def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -> None:
     """The shipped 64-sample Monte Carlo at full length (nominal scenario; about a minute per engine here)."""

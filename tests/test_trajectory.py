@@ -73,7 +73,11 @@ def test_short_move_duration_is_time_optimal_without_cruise():
 
 def test_pressure_move_duration_uses_pressure_limits():
     ref = Reference.plan(
-        start_m=0.1, waypoints_m=[0.1], mean_pressure=3 * BAR, mean_pressure_waypoints=[5 * BAR], dwell_s=0.0,
+        start_m=0.1,
+        waypoints_m=[0.1],
+        mean_pressure=3 * BAR,
+        mean_pressure_waypoints=[5 * BAR],
+        dwell_s=0.0,
         **PAPER,
     )
     v, a, j = DEFAULT_PRESSURE_RATE_LIMITS
@@ -128,8 +132,11 @@ def test_respects_velocity_acceleration_and_jerk_limits(make):
     inner = inside_phases(ref, t[::20], 2 * h)
     p_ddot = central_difference(ref, inner, "p_mean_dot", h)
     assert np.max(np.abs(p_ddot)) <= a * (1 + 1e-6)
-    p_dddot = (ref.sample(inner + h)["p_mean_dot"] - 2 * ref.sample(inner)["p_mean_dot"]
-               + ref.sample(inner - h)["p_mean_dot"]) / h**2
+    p_dddot = (
+        ref.sample(inner + h)["p_mean_dot"]
+        - 2 * ref.sample(inner)["p_mean_dot"]
+        + ref.sample(inner - h)["p_mean_dot"]
+    ) / h**2
     assert np.max(np.abs(p_dddot)) <= j * (1 + 1e-3)
 
 
@@ -152,13 +159,13 @@ def test_both_degrees_of_freedom_start_and_end_together():
                 continue
             inner = ref.sample(np.array([seg.t_start + eps, seg.t_end - eps]))
             outer = ref.sample(np.array([seg.t_start - eps, seg.t_end + eps]))
-            assert np.all(inner[rate] != 0.0), (key, seg)       # still moving just inside the segment
-            assert np.all(outer[rate] == 0.0), (key, seg)       # at rest just outside
-            assert inner[key][1] != b and outer[key][1] == b     # reaches the target exactly at t_end
+            assert np.all(inner[rate] != 0.0), (key, seg)  # still moving just inside the segment
+            assert np.all(outer[rate] == 0.0), (key, seg)  # at rest just outside
+            assert inner[key][1] != b and outer[key][1] == b  # reaches the target exactly at t_end
             near = ref.sample(np.array([seg.t_end - 1e-7]))
             assert 0.0 < abs(near[rate][0]) < 1e-6 * abs(b - a), (key, seg)  # arrives continuously at rest
     # a move where the pressure sets the duration still stretches the carriage move to the same end
-    seg = ref.segments[1]    # 0.33 -> 0.30 m (0.32 s alone) with 4.5 -> 6.5 bar (1.2 s)
+    seg = ref.segments[1]  # 0.33 -> 0.30 m (0.32 s alone) with 4.5 -> 6.5 bar (1.2 s)
     assert seg.t_end - seg.t_start == pytest.approx(2 * BAR / 2e5 + 0.1 + 0.1, rel=1e-9)
 
 
@@ -167,8 +174,16 @@ def test_position_velocity_acceleration_are_continuous_at_every_breakpoint(make)
     ref = make()
     assert ref.breakpoints.size >= 2
     lo, hi = ref.sample(ref.breakpoints - 1e-9), ref.sample(ref.breakpoints + 1e-9)
-    for name, scale in (("z", 1.0), ("z_dot", 1.0), ("z_ddot", 3.0), ("p_mean", 4e5), ("p_mean_dot", 2e5),
-                        ("phi", 1.0), ("phi_dot", 1.0), ("phi_ddot", 5.0)):
+    for name, scale in (
+        ("z", 1.0),
+        ("z_dot", 1.0),
+        ("z_ddot", 3.0),
+        ("p_mean", 4e5),
+        ("p_mean_dot", 2e5),
+        ("phi", 1.0),
+        ("phi_dot", 1.0),
+        ("phi_ddot", 5.0),
+    ):
         np.testing.assert_allclose(hi[name], lo[name], rtol=0, atol=1e-7 * scale, err_msg=name)
 
 
@@ -232,8 +247,15 @@ def test_derivatives_match_finite_differences_inside_phases(make):
     t = inside_phases(ref, np.linspace(0.0, ref.duration, 4001), 2 * h)
     assert t.size > 2000
     s = ref.sample(t)
-    pairs = [("z", "z_dot"), ("z_dot", "z_ddot"), ("z_ddot", "z_dddot"), ("p_mean", "p_mean_dot"),
-             ("phi", "phi_dot"), ("phi_dot", "phi_ddot"), ("phi_ddot", "phi_dddot")]
+    pairs = [
+        ("z", "z_dot"),
+        ("z_dot", "z_ddot"),
+        ("z_ddot", "z_dddot"),
+        ("p_mean", "p_mean_dot"),
+        ("phi", "phi_dot"),
+        ("phi_dot", "phi_ddot"),
+        ("phi_ddot", "phi_dddot"),
+    ]
     for name, rate in pairs:
         fd = central_difference(ref, t, name, h)
         scale = max(1.0, float(np.max(np.abs(s[rate]))))
@@ -310,7 +332,7 @@ def test_sine_starts_and_ends_at_rest_and_is_smooth():
 def test_sine_amplitude_and_peak_velocity():
     ref = sine_reference()
     s = ref.sample(np.linspace(0.0, ref.duration, 40001))
-    assert np.max(s["z"]) == pytest.approx(0.30, abs=1e-7)       # full amplitude in the middle cycle
+    assert np.max(s["z"]) == pytest.approx(0.30, abs=1e-7)  # full amplitude in the middle cycle
     assert np.min(s["z"]) == pytest.approx(-0.20, abs=1e-7)
     assert ref.at(0.2 + 3.5).z == pytest.approx(-0.20, abs=1e-15)  # the trough of the middle cycle
     peak = 0.25 * 2 * math.pi / 2.0
@@ -324,8 +346,14 @@ def test_sine_derivatives_match_finite_differences():
     h = 1e-5
     t = np.linspace(0.0, ref.duration, 3001)
     s = ref.sample(t)
-    for name, rate in [("z", "z_dot"), ("z_dot", "z_ddot"), ("z_ddot", "z_dddot"),
-                       ("phi", "phi_dot"), ("phi_dot", "phi_ddot"), ("phi_ddot", "phi_dddot")]:
+    for name, rate in [
+        ("z", "z_dot"),
+        ("z_dot", "z_ddot"),
+        ("z_ddot", "z_dddot"),
+        ("phi", "phi_dot"),
+        ("phi_dot", "phi_ddot"),
+        ("phi_ddot", "phi_dddot"),
+    ]:
         fd = central_difference(ref, t, name, h)
         scale = max(1.0, float(np.max(np.abs(s[rate]))))
         np.testing.assert_allclose(fd, s[rate], rtol=0, atol=1e-6 * scale, err_msg=f"d/dt {name} vs {rate}")
