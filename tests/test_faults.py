@@ -168,10 +168,10 @@ def test_a_nan_reading_never_turns_into_a_silent_nan_run() -> None:
     with twin:
         p_left, p_right = twin.equilibrium_pressures(start.z, start.p_mean)
         twin.reset(z=start.z, p_left=p_left, p_right=p_right)
-        try:
-            loop = simulate(twin, controller, 2.0, hooks=_BrokenSensor())
-        except ValueError as exc:  # refused with a message
-            assert "finite" in str(exc)
-            return
-    assert loop.diverged and loop.error
+        loop = simulate(twin, controller, 2.0, hooks=_BrokenSensor())
+    # the run ends at the broken sample with a diagnosis that names the sim time; no NaN reaches the record
+    assert loop.diverged
+    t_fault = loop.series["t_s"][-1] + 0.002  # the first sample the broken sensor gave
+    assert t_fault == pytest.approx(1.0, abs=0.0021)
+    assert loop.error.startswith(f"t = {t_fault:.4f} s") and "non-finite sensor reading" in loop.error
     assert all(np.all(np.isfinite(col)) for col in loop.series.values())
