@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +86,8 @@ def simulate(
     duration_s: float,
     hooks: LoopHooks | None = None,
     progress: Callable[[float], None] | None = None,
+    on_rows: Callable[[Mapping[str, np.ndarray], int], None] | None = None,
+    rows_every: int = 250,
 ) -> LoopResult:
     """Run the closed loop for ``duration_s`` from the twin's current state.
 
@@ -97,9 +99,15 @@ def simulate(
     duration_s : simulated time, s (> 0); rounded to whole control periods.
     hooks : plant events and faults (:class:`LoopHooks`).
     progress : called with the completed fraction 0..1 now and then (about 100 times a run).
+    on_rows : called as ``on_rows(columns, rows)`` every ``rows_every`` samples and once at the end, with the
+        columns being filled (full length; only the first ``rows`` entries are valid): to stream a run
+        while it is computed (a live Rerun viewer).
+    rows_every : samples between ``on_rows`` calls (>= 1).
     """
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ValueError(f"duration_s = {duration_s!r} s must be finite and > 0")
+    if rows_every < 1:
+        raise ValueError(f"rows_every = {rows_every!r} must be >= 1")
     hooks = hooks if hooks is not None else LoopHooks()
     period = twin.params.simulation.control_period
     n = round(duration_s / period)
@@ -139,6 +147,8 @@ def simulate(
             twin.step(v)
             if progress is not None and (k + 1) % every == 0:
                 progress((k + 1) / n)
+            if on_rows is not None and rows % rows_every == 0:
+                on_rows(cols, rows)
     except TwinError as exc:
         diverged, error = True, str(exc)
     except ValueError as exc:
@@ -146,6 +156,8 @@ def simulate(
         # fails with its sim time instead of an unexplained traceback.
         text = str(exc)
         diverged, error = True, text if text.startswith("t = ") else f"t = {twin.time:.4f} s: {text}"
+    if on_rows is not None:
+        on_rows(cols, rows)
     series = {c: a[:rows].copy() for c, a in cols.items()}
     if progress is not None and not diverged:
         progress(1.0)

@@ -154,12 +154,24 @@ def run(args: argparse.Namespace) -> int:
 
     def run_and_write() -> tuple[Any, Path]:
         assert scenario.duration_s is not None
+        # A live viewer (--spawn, --serve, --connect, --stdout) gets the run in chunks while it is computed;
+        # a --save file gets it whole at the end (send_columns, one chunk per entity).
+        live = None
+        if recording is not None and recording.save_path is None:
+            live = rerun_log.LiveLogger(recording.rec, prepared.plant, scenario.to_dict(), chunk_samples=250)
         with ProgressBar(scenario.duration_s, label=scenario.name) as bar:
             try:
-                result = run_prepared(prepared, progress=lambda frac: bar(frac * scenario.duration_s))
+                result = run_prepared(
+                    prepared,
+                    progress=lambda frac: bar(frac * scenario.duration_s),
+                    on_rows=live.send_new if live is not None else None,
+                )
             except ScenarioError as exc:
                 raise BadInput(f"{scenario.name}: {exc}") from None
-        if recording is not None:
+        if live is not None:
+            live.close()
+            rerun_log.log_events(recording.rec, result.events)
+        elif recording is not None:
             rerun_log.log_run(
                 recording.rec,
                 result.series,

@@ -176,8 +176,16 @@ class RunResult:
     plant: PlantParameters | None = None
 
 
-def run_prepared(prepared: Prepared, *, progress: Callable[[float], None] | None = None) -> RunResult:
+def run_prepared(
+    prepared: Prepared,
+    *,
+    progress: Callable[[float], None] | None = None,
+    on_rows: Callable[[Mapping[str, np.ndarray], int], None] | None = None,
+) -> RunResult:
     """Run a :class:`Prepared` scenario; ``progress`` gets the completed fraction 0..1.
+
+    ``on_rows(columns, rows)`` is called now and then with the growing series (see
+    :func:`scenarios.closed_loop.simulate`), e.g. to stream the run to a live viewer.
 
     Raises
     ------
@@ -197,7 +205,9 @@ def run_prepared(prepared: Prepared, *, progress: Callable[[float], None] | None
         except ValueError as exc:
             raise ScenarioError(f"trajectory: the plant cannot rest at the start: {exc}") from None
         twin.reset(z=start.z, p_left=p_left, p_right=p_right)
-        loop = simulate(twin, controller, scenario.duration_s, hooks=schedule, progress=progress)
+        loop = simulate(
+            twin, controller, scenario.duration_s, hooks=schedule, progress=progress, on_rows=on_rows
+        )
     series = loop.series
     n = len(series["t_s"])
     sim_time = n * prepared.plant.simulation.control_period
