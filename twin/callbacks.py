@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 
-from twin.muscle import force_coefficients, poly, pressure_rate
+from twin.muscle import force_coefficients, muscle_force, poly, pressure_rate
 from twin.params import PlantParameters
 from twin.valve import conductances, muscle_mass_flow
 
@@ -151,7 +151,7 @@ class MusclePhysics:
 
     def tension(self, dl: float, dl_rate: float, p: float, max_force: float) -> float:
         """Muscle tension the plant applies, N (>= 0, <= ``max_force``): what the actuator force clamps to."""
-        f = (poly(self.force_a, dl)[0] * p - poly(self.force_b, dl)[0]) * self._hyst(dl_rate)
+        f = muscle_force(self.force_a, self.force_b, dl, p)[0] * self._hyst(dl_rate)
         return min(max(f, 0.0), max_force)
 
 

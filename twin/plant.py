@@ -29,7 +29,7 @@ from twin import callbacks, kinematics
 from twin.builder import build_model, split_carriage_mass
 from twin.callbacks import MusclePhysics
 from twin.friction import FrictionModel
-from twin.muscle import force_coefficients, poly
+from twin.muscle import force_coefficients, muscle_force, poly
 from twin.params import PlantParameters
 from twin.readings import SensorReading, TrueState
 from twin.sensors import SensorModel
@@ -185,7 +185,7 @@ class Twin:
                     f"holding z = {z} m at a mean pressure of {p_mean} Pa needs p_{name} = {p:.6g} Pa, "
                     f"outside {sup.exhaust_pressure:.6g}..{self.physics.supply:.6g} Pa"
                 )
-            if poly(fa, dl)[0] * p - poly(fb, dl)[0] <= 0.0:
+            if muscle_force(fa, fb, dl, p)[0] <= 0.0:
                 raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
         return p_l, p_r
 
