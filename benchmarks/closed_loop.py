@@ -2,10 +2,10 @@
 
 Two cases, measured in one process with interleaved repeats (AB, BA, AB, ...) after a warm-up run of each:
 
-- ``headless``: :func:`scenarios.runner.run_prepared` (twin + controller + metrics), no recording;
+- ``headless``: :func:`pam_axis.scenarios.closed_loop.runner.run_prepared` (twin + controller + metrics), no recording;
 - ``rerun``: the same run, then the whole run logged into a Rerun recording saved to a temporary ``.rrd`` file
-  exactly as ``pam-axis run --save`` does it (:func:`scenarios.rerun_log.open_recording` with a file sink,
-  :func:`scenarios.rerun_log.log_run`, the file committed on close).
+  exactly as ``pam-axis run --save`` does it (:func:`pam_axis.scenarios.rerun.log.open_recording` with a file sink,
+  :func:`pam_axis.scenarios.rerun.log.log_run`, the file committed on close).
 
 Wall time is from the start of the closed loop to the committed file (the scenario is planned once, before).
 Real-time factor = simulated time / wall time. Reported: the median per case, the ratio of the medians and the
@@ -50,9 +50,9 @@ from benchmarks.common import (
     write_text,
 )
 from benchmarks.loop_profile import profile_run, time_split
-from scenarios import rerun_log
-from scenarios.runner import Prepared, prepare, run_prepared
-from scenarios.spec import ScenarioError, resolve_source
+from pam_axis.scenarios.closed_loop.runner import Prepared, prepare, run_prepared
+from pam_axis.scenarios.rerun import log as rerun_log
+from pam_axis.scenarios.schema.scenario import ScenarioError, resolve_source
 
 CASES = ("headless", "rerun")
 #: Targets of the issue: real-time factor without Rerun, and the extra wall time a recording may add.

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from control.controller import Controller
-from scenarios.closed_loop import LoopHooks, simulate
-from scenarios.runner import Prepared, run_prepared
-from twin.plant import Twin
+from pam_axis.control.controller import Controller
+from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
+from pam_axis.scenarios.closed_loop.runner import Prepared, run_prepared
+from pam_axis.twin.plant import Twin
 
 #: Areas the profile's own time is summed over: (label, test on the function's file and name).
 PROFILE_AREAS = (
@@ -95,7 +95,7 @@ def profile_run(prepared: Prepared, top: int = 20) -> dict[str, Any]:
 
 
 class _SplitTimer(LoopHooks):
-    """Timestamps around the parts of each sample of :func:`scenarios.closed_loop.simulate`.
+    """Timestamps around the parts of each sample of :func:`pam_axis.scenarios.closed_loop.loop.simulate`.
 
     ``before_step`` marks the start of sample k (and the end of the twin step of sample k - 1);
     ``voltages`` is called right after the controller step; the controller reports its step and NMPC times.

@@ -7,7 +7,7 @@ Run from the repository root::
 
 For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the
 wall time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky
-of S, Armijo line search, shift), as :attr:`control.controller.StepInfo.nmpc_time_s` measures it. The same run
+of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s` measures it. The same run
 is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is
 measured in the same process. The share of the parts is measured at M = 75 by re-running each compiled part on
 states recorded along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation
@@ -36,12 +36,12 @@ from benchmarks.common import (
     write_json,
     write_text,
 )
-from control.controller import Controller, ControllerConfig
-from control.flatness import flat_point
-from control.nmpc import end_cost, horizon_jacobian, line_search, min_norm_step, rollout
-from control.trajectory import Reference
-from twin.params import PlantParameters
-from twin.plant import Twin
+from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.flatness import flat_point
+from pam_axis.control.nmpc import end_cost, horizon_jacobian, line_search, min_norm_step, rollout
+from pam_axis.control.trajectory import Reference
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.plant import Twin
 
 HORIZONS = (25, 50, 75, 100, 150)
 

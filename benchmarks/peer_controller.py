@@ -1,6 +1,6 @@
 """The IPOPT peer closed around the twin exactly like the project's controller, only the NMPC swapped.
 
-:class:`PeerController` is a :class:`control.controller.Controller` whose NMPC step is replaced by one solve
+:class:`PeerController` is a :class:`pam_axis.control.controller.Controller` whose NMPC step is replaced by one solve
 of :class:`benchmarks.peer_nmpc.IpoptNmpc`. Everything else is the project's, unchanged, for a fair
 comparison: the sampled reference, the velocity estimate from the encoder, the disturbance observer (its
 tau_U_hat enters the peer's prediction and its x_d / u_d like in the project's NMPC), the flatness inverse
@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from benchmarks.peer_nmpc import IpoptNmpc, PeerConfig
-from control.controller import Controller, ControllerConfig, ReferenceLike
-from control.flatness import flat_grid
-from control.model import NominalModel
-from control.nmpc import INFO_COST0, INFO_COST1, INFO_ETA
-from twin.readings import SensorReading
+from pam_axis.control.controller import Controller, ControllerConfig, ReferenceLike
+from pam_axis.control.flatness import flat_grid
+from pam_axis.control.model import NominalModel
+from pam_axis.control.nmpc import INFO_COST0, INFO_COST1, INFO_ETA
+from pam_axis.twin.readings import SensorReading
 
 
 class PeerController(Controller):
@@ -76,7 +76,7 @@ class PeerController(Controller):
         """The peer's NMPC part of a sample: x_d, u_d over the horizon, then one warm-started IPOPT solve.
 
         Everything around it (velocity estimate with its prediction, observer, valve inverse, the restart on a
-        non-finite input, the timing in :class:`control.controller.StepInfo`) is the project's
+        non-finite input, the timing in :class:`pam_axis.control.controller.StepInfo`) is the project's
         :meth:`Controller.step`. The project's NMPC statistics do not apply: costs and step width are NaN.
         """
         m = self.config.horizon

@@ -6,7 +6,7 @@ inverse: only the NMPC differs (:mod:`benchmarks.peer_controller`). The project'
 after the peer, so that a change of machine load during the run shows up as a difference between its two runs.
 
 Reported side by side: position errors (max, while moving, steady state), mean-pressure errors (moving / at
-rest) from :func:`scenarios.metrics.compute_metrics`, the NMPC time per sample (median, p99, max) and the
+rest) from :func:`pam_axis.scenarios.outputs.metrics.compute_metrics`, the NMPC time per sample (median, p99, max) and the
 time of the whole controller sample, and the ratios.
 
 Run from the repository root::
@@ -40,12 +40,12 @@ from benchmarks.common import (
 )
 from benchmarks.peer_controller import PeerController
 from benchmarks.peer_nmpc import PeerConfig
-from control.controller import Controller
-from scenarios.closed_loop import LoopHooks, simulate
-from scenarios.metrics import compute_metrics
-from scenarios.runner import Prepared, prepare
-from scenarios.spec import ScenarioError, resolve_source
-from twin.plant import Twin
+from pam_axis.control.controller import Controller
+from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
+from pam_axis.scenarios.closed_loop.runner import Prepared, prepare
+from pam_axis.scenarios.outputs.metrics import compute_metrics
+from pam_axis.scenarios.schema.scenario import ScenarioError, resolve_source
+from pam_axis.twin.plant import Twin
 
 #: What the issue expects: the project's NMPC step at least this many times faster ...
 EXPECTED_SPEEDUP = 50.0

@@ -1,9 +1,9 @@
 """The project's control model, eq. (1)-(7), written as CasADi expressions for the IPOPT peer controller.
 
-The compiled kernels of :mod:`control.model` use ``math``/``numpy`` and cannot be traced by CasADi, so the
+The compiled kernels of :mod:`pam_axis.control.model` use ``math``/``numpy`` and cannot be traced by CasADi, so the
 same equations are written here symbolically, reading every number from the SAME packed parameter vector
-``NominalModel.theta`` (layout :data:`control.model.LAYOUT`). ``tests/test_benchmarks.py`` checks that these
-expressions equal :func:`control.model.rhs` at random states to 1e-9 relative, so the peer and the project's
+``NominalModel.theta`` (layout :data:`pam_axis.control.model.LAYOUT`). ``tests/test_benchmarks.py`` checks that these
+expressions equal :func:`pam_axis.control.model.rhs` at random states to 1e-9 relative, so the peer and the project's
 controller predict with one model.
 
 States x = [phi, phi_dot, p_l, p_r] (rad, rad/s, Pa absolute), inputs u = [u_l, u_r] = R_L T_0 mdot (Pa
@@ -18,8 +18,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from control.model import N_INPUT, N_STATE, OFFSET, NominalModel
-from twin.kinematics import LEFT, RIGHT
+from pam_axis.control.model import N_INPUT, N_STATE, OFFSET, NominalModel
+from pam_axis.twin.physics.kinematics import LEFT, RIGHT
 
 
 def _theta_slice(theta: np.ndarray, name: str, size: int = 1) -> Any:
@@ -119,13 +119,13 @@ def euler_function(model: NominalModel, ts: float) -> ca.Function:
 
 
 def _flow_function(r: Any, b: float) -> Any:
-    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as ``twin.valve``)."""
+    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as ``pam_axis.twin.physics.valve``)."""
     x = ca.fmin(ca.fmax((r - b) / (1.0 - b), 0.0), 1.0)
     return ca.if_else(r <= b, 1.0, ca.sqrt(1.0 - x * x))
 
 
 def _iso6358_flow(c: float, b: float, rho0: float, t_ref: float, p1: Any, p2: Any, temp: float) -> Any:
-    """Signed mass flow from port 1 to port 2, kg/s (as :func:`twin.valve.iso6358_flow`)."""
+    """Signed mass flow from port 1 to port 2, kg/s (as :func:`pam_axis.twin.physics.valve.iso6358_flow`)."""
     k = c * rho0 * float(np.sqrt(t_ref / temp))
     forward = k * p1 * _flow_function(p2 / p1, b)
     backward = -k * p2 * _flow_function(p1 / p2, b)
@@ -135,7 +135,7 @@ def _iso6358_flow(c: float, b: float, rho0: float, t_ref: float, p1: Any, p2: An
 def input_bounds_expr(model: NominalModel, p: Any) -> tuple[Any, Any]:
     """(u_min, u_max) the nominal valve delivers at muscle pressure p, as CasADi expressions.
 
-    The same bound as :func:`control.model.input_bounds`, which the project's NMPC projects onto: fully
+    The same bound as :func:`pam_axis.control.model.input_bounds`, which the project's NMPC projects onto: fully
     venting (fill port leaking) and fully filling (vent port leaking), u = R_L T_0 mdot in Pa m^3/s.
     """
     th = model.theta

@@ -9,7 +9,7 @@ kind of problem for a discrete-time model and hands it to IPOPT through ``casadi
                 u_min(p_k) <= U_k <= u_max(p_k)                                (valve capacity)
 
 with t_k = t + k t_s, U_{-1} the input applied at the previous sample, W_u = 1 / :data:`INPUT_SCALE`, the
-project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`control.model`), the same
+project's control model f (:mod:`benchmarks.peer_model`, equal to :mod:`pam_axis.control.model`), the same
 horizon M and sample time t_s, the desired state x_d and input u_d of the flatness inverse, and the estimate
 tau_U_hat of the project's disturbance observer held over the horizon. The input bounds are the ones the
 project's NMPC projects onto: the mass flow the nominal valve delivers fully venting / fully filling at the
@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from benchmarks.peer_model import euler_function, input_bounds_function
-from control.model import N_INPUT, N_STATE, NominalModel
+from pam_axis.control.model import N_INPUT, N_STATE, NominalModel
 
 #: Scale of the decision variables: phi [rad], phi_dot [rad/s], p_l, p_r [Pa].
 STATE_SCALE = np.array([0.1, 1.0, 1.0e5, 1.0e5])

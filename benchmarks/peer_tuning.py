@@ -32,9 +32,9 @@ from benchmarks.common import (
 from benchmarks.peer_controller import PeerController
 from benchmarks.peer_ipopt import run_case
 from benchmarks.peer_nmpc import PeerConfig
-from control.controller import Controller
-from scenarios.runner import prepare
-from scenarios.spec import ScenarioError, resolve_source
+from pam_axis.control.controller import Controller
+from pam_axis.scenarios.closed_loop.runner import prepare
+from pam_axis.scenarios.schema.scenario import ScenarioError, resolve_source
 
 #: Simulated time of the tuning task, s: the first stroke (about 1.2 s) and part of its dwell.
 TASK_S = 2.2

@@ -5,8 +5,8 @@ Run from the repository root::
     python -m benchmarks.sweep_throughput          # 16 Monte Carlo samples of the built-in spec, full length
     python -m benchmarks.sweep_throughput --quick  # 4 samples of 0.5 s (keeps the script from rotting)
 
-The same samples (``scenarios/sweeps/monte_carlo.toml``, shortened to ``--samples``) run through
-``scenarios.sweep.run_sweep`` in the order local x1, local x2, dask x2, local x2, local x1, so that slow drift
+The same samples (``scenarios/builtin/sweeps/monte_carlo.toml``, shortened to ``--samples``) run through
+``pam_axis.scenarios.sweeps.run.run_sweep`` in the order local x1, local x2, dask x2, local x2, local x1, so that slow drift
 of the shared machine's load hits both worker counts alike; each case's figure is the median of its runs. Wall
 time includes starting the pool (and the Dask LocalCluster). The speed-up is local x2 over local x1.
 """
@@ -33,10 +33,10 @@ from benchmarks.common import (
     write_json,
     write_text,
 )
-from scenarios.sweep import build_tasks, run_sweep
-from scenarios.sweep_spec import load_spec
+from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
+from pam_axis.scenarios.sweeps.spec import load_spec
 
-SPEC = Path(__file__).resolve().parent.parent / "scenarios" / "sweeps" / "monte_carlo.toml"
+SPEC = Path(__file__).resolve().parent.parent / "scenarios" / "builtin" / "sweeps" / "monte_carlo.toml"
 ORDER = (("local", 1), ("local", 2), ("dask", 2), ("local", 2), ("local", 1))
 
 

@@ -36,9 +36,9 @@ from benchmarks.common import (
     write_json,
     write_text,
 )
-from twin.builder import build_model
-from twin.params import PlantParameters
-from twin.plant import Twin
+from pam_axis.twin.model.builder import build_model
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.plant import Twin
 
 
 def _voltages(k: int) -> tuple[float, float]:

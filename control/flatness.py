@@ -21,7 +21,7 @@ from collections.abc import Mapping
 import numba
 import numpy as np
 
-from control.model import LEFT, RIGHT, drive_torque, mechanics_terms, muscle_geometry, pressure_terms
+from pam_axis.control.model import LEFT, RIGHT, drive_torque, mechanics_terms, muscle_geometry, pressure_terms
 
 #: Column order of a reference grid as used by the controller: y1 and its derivatives, y2 and its rate.
 REF_COLUMNS = ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")
@@ -81,7 +81,7 @@ def flat_inverse(
 
     Parameters
     ----------
-    theta : packed model parameters (:attr:`control.model.NominalModel.theta`).
+    theta : packed model parameters (:attr:`pam_axis.control.model.NominalModel.theta`).
     samples : arrays ``phi, phi_dot, phi_ddot, phi_dddot, p_mean, p_mean_dot`` of equal length.
     tau_u : disturbance torque included in the torque balance, N m.
     """

@@ -1,6 +1,6 @@
 """The controller's own control model: eq. (1)-(7) with x = [phi, phi_dot, p_l, p_r], u = [u_l, u_r].
 
-The model is built ONCE from the nominal parameter set (:class:`twin.params.PlantParameters` defaults: force
+The model is built ONCE from the nominal parameter set (:class:`pam_axis.twin.params.PlantParameters` defaults: force
 fit A, 18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the
 controller knows the valve only approximately. It never reads a twin.
 
@@ -12,7 +12,7 @@ States and inputs (SI):
 
 The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`;
 the compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
-:mod:`twin.kinematics`, :mod:`twin.muscle` and :mod:`twin.valve` (one source for plant and controller); this
+:mod:`pam_axis.twin.physics.kinematics`, :mod:`pam_axis.twin.physics.muscle` and :mod:`pam_axis.twin.physics.valve` (one source for plant and controller); this
 module only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact
 Jacobians A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
 """
@@ -27,17 +27,21 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-import twin.kinematics
-import twin.muscle
-import twin.valve
-from twin.kinematics import LEFT, RIGHT, contraction
-from twin.muscle import force_coefficients, muscle_force, pressure_rate, volume
-from twin.params import PlantParameters, Valve
-from twin.valve import muscle_mass_flow
+import pam_axis.twin.physics.kinematics
+import pam_axis.twin.physics.muscle
+import pam_axis.twin.physics.valve
+from pam_axis.twin.params import PlantParameters, Valve
+from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
+from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
+from pam_axis.twin.physics.valve import muscle_mass_flow
 
 #: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call.
 _KERNEL_SOURCES = ("model.py", "flatness.py", "nmpc.py", "observer.py", "valve_inverse.py")
-_PHYSICS_MODULES = (twin.kinematics, twin.muscle, twin.valve)
+_PHYSICS_MODULES = (
+    pam_axis.twin.physics.kinematics,
+    pam_axis.twin.physics.muscle,
+    pam_axis.twin.physics.valve,
+)
 
 
 def _refresh_kernel_cache() -> None:

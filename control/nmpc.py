@@ -7,7 +7,7 @@ Per sample k (eq. 10-19, 23):
    onto what the nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
 3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
-   the Euler map (:func:`control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences
+   the Euler map (:func:`pam_axis.control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences
    of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
@@ -35,8 +35,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from control.flatness import flat_point
-from control.model import euler_step_jac, input_bounds, rhs_terms
+from pam_axis.control.flatness import flat_point
+from pam_axis.control.model import euler_step_jac, input_bounds, rhs_terms
 
 JAC_EXACT = 0
 JAC_FD = 1
@@ -432,7 +432,7 @@ def nmpc_track_step(
 ) -> None:
     """One NMPC sample at grid index k.
 
-    End point x_d(t_k + T_P) and u_d by :func:`control.flatness.flat_point` (with tau_U), Newton iteration(s),
+    End point x_d(t_k + T_P) and u_d by :func:`pam_axis.control.flatness.flat_point` (with tau_U), Newton iteration(s),
     the first element applied (eq. 19) into ``u_applied``, ``u`` shifted and u_d appended (eq. 18).
     """
     m = u.shape[0]

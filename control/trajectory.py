@@ -10,7 +10,7 @@ Both are stored as exact piecewise functions, so the reference and its derivativ
 without numerical differentiation: a ruckig profile has piecewise-constant jerk, and each of its phases is
 kept as the cubic ``p0 + v0 dt + a0 dt^2 / 2 + j dt^3 / 6``. The jerk is right-continuous at phase
 boundaries (the value of the phase that starts there). The flat output of the control model,
-y1 = phi = atan(z / l) (:func:`twin.kinematics.rocker_angle`), and its derivatives up to the third follow by
+y1 = phi = atan(z / l) (:func:`pam_axis.twin.physics.kinematics.rocker_angle`), and its derivatives up to the third follow by
 the chain rule (:func:`rocker_angle_derivatives`).
 
 Before t = 0 and after :attr:`Reference.duration` the reference holds its end points at rest.
@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import ruckig
 
-from twin.kinematics import rocker_angle
-from twin.params import BAR, Mechanics, Supply
+from pam_axis.twin.params import BAR, Mechanics, Supply
+from pam_axis.twin.physics.kinematics import rocker_angle
 
 _MECHANICS = Mechanics()
 _SUPPLY = Supply()

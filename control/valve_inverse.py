@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from control.model import CMAX, LEAK, OVERLAP, VCLOSED, VMAX, valve_flow
+from pam_axis.control.model import CMAX, LEAK, OVERLAP, VCLOSED, VMAX, valve_flow
 
 
 @numba.njit(cache=True)

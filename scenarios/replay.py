@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.plant import Twin, TwinError
+from pam_axis.twin.plant import Twin, TwinError
 
 #: Columns the input must have.
 INPUT_COLUMNS = ("t_s", "valve_left_v", "valve_right_v")

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from twin.params import Friction, PlantParameters
+from pam_axis.twin.params import Friction, PlantParameters
 
 
 def _frictionless(params: PlantParameters | None = None) -> PlantParameters:

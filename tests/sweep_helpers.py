@@ -7,12 +7,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from scenarios.sweep import TIMING_COLUMNS, SampleTask, run_sample
+from pam_axis.scenarios.sweeps.run import TIMING_COLUMNS, SampleTask, run_sample
 
 
 def square_in_worker(x: int) -> dict[str, Any]:
     """x squared, with the worker's pid and whether the twin's MuJoCo callbacks are installed there."""
-    from twin import callbacks
+    from pam_axis.twin.model import callbacks
 
     return {"square": x * x, "pid": os.getpid(), "callbacks": callbacks.is_installed()}
 

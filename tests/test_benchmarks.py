@@ -38,7 +38,7 @@ def _bench_module(name: str):
 
 @pytest.fixture(scope="module")
 def model():
-    from control.model import NominalModel
+    from pam_axis.control.model import NominalModel
 
     return NominalModel.nominal()
 
@@ -59,7 +59,7 @@ def _random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.nda
 
 
 def test_peer_dynamics_equal_the_control_model(model):
-    """The CasADi expressions of eq. (1) + (6) equal control.model.rhs to 1e-9 relative at random states."""
+    """The CasADi expressions of eq. (1) + (6) equal pam_axis.control.model.rhs to 1e-9 relative at random states."""
     peer_model = _bench_module("peer_model")
     f = peer_model.rhs_function(model)
     rng = np.random.default_rng(20260614)
@@ -98,7 +98,7 @@ def test_peer_input_bounds_equal_the_project_bounds(model):
 def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
     """On the control model itself the IPOPT peer (M = 75) settles phi at a set point within the bounds."""
     peer_nmpc = _bench_module("peer_nmpc")
-    from control.flatness import flat_point
+    from pam_axis.control.flatness import flat_point
 
     cfg = peer_nmpc.PeerConfig()
     ctrl = peer_nmpc.IpoptNmpc(model, cfg)
@@ -164,8 +164,8 @@ def test_peer_controller_rejects_a_different_horizon():
     """The peer must predict over the controller's horizon and sample time, or the comparison is void."""
     peer_controller = _bench_module("peer_controller")
     peer_nmpc = _bench_module("peer_nmpc")
-    from control.controller import ControllerConfig
-    from control.trajectory import Reference
+    from pam_axis.control.controller import ControllerConfig
+    from pam_axis.control.trajectory import Reference
 
     ref = Reference.plan(
         start_m=-0.1, waypoints_m=[0.1], dwell_s=0.1, max_velocity=0.8, max_acceleration=3.0, max_jerk=30.0

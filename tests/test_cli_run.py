@@ -11,11 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios import cli, cmd_run, progress
-from scenarios.closed_loop import COLUMNS
-from scenarios.metrics import compute_metrics
-from scenarios.results import RUN_FILES, read_timeseries_csv
-from scenarios.spec import builtin_names, load_scenario_file
+from pam_axis.scenarios.cli import main as cli
+from pam_axis.scenarios.cli import progress
+from pam_axis.scenarios.cli import run as cmd_run
+from pam_axis.scenarios.closed_loop.loop import COLUMNS
+from pam_axis.scenarios.outputs.metrics import compute_metrics
+from pam_axis.scenarios.outputs.results import RUN_FILES, read_timeseries_csv
+from pam_axis.scenarios.schema.scenario import builtin_names, load_scenario_file
 
 SHORT = ["--duration-s", "0.6"]
 
@@ -224,7 +226,7 @@ def test_list_names_every_builtin(capsys):
 
 def test_console_script_smoke(tmp_path):
     exe = Path(sys.executable).with_name("pam-axis")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "scenarios.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "pam_axis.scenarios.cli.main"]
     proc = subprocess.run([*cmd, "run", "nominal", "--duration-s", "0.5", "--out", str(tmp_path / "o")],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -234,7 +236,7 @@ def test_console_script_smoke(tmp_path):
 
 
 def test_write_run_is_all_or_nothing(tmp_path):
-    from scenarios.results import OutputError, check_out_dir, write_run
+    from pam_axis.scenarios.outputs.results import OutputError, check_out_dir, write_run
 
     series = {"t_s": np.array([0.0, 0.002]), "z_m": np.array([0.1, 0.2])}
 
@@ -261,7 +263,7 @@ def test_write_run_is_all_or_nothing(tmp_path):
 def test_default_out_dir_never_reuses_a_directory(tmp_path):
     import datetime as dt
 
-    from scenarios.results import default_out_dir
+    from pam_axis.scenarios.outputs.results import default_out_dir
 
     now = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
     first = default_out_dir("nominal", root=tmp_path, now=now)

@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.controller import Controller, ControllerConfig
-from control.trajectory import Reference
-from scenarios.closed_loop import COLUMNS, LoopHooks, LoopResult, simulate
-from scenarios.metrics import compute_metrics
-from twin.params import PlantParameters
-from twin.plant import Twin
+from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.trajectory import Reference
+from pam_axis.scenarios.closed_loop.loop import COLUMNS, LoopHooks, LoopResult, simulate
+from pam_axis.scenarios.outputs.metrics import compute_metrics
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.plant import Twin
 
 WAYPOINTS = [0.33, -0.33, 0.33, -0.33]
 

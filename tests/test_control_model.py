@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from control.model import (
+from pam_axis.control.model import (
     LAYOUT,
     N_INPUT,
     N_STATE,
@@ -17,8 +17,8 @@ from control.model import (
     drive_torque,
     mechanics_terms,
 )
-from twin.muscle import force_coefficients, muscle_force
-from twin.params import PlantParameters
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
 
 TS = 0.002
 

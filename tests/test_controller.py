@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from control.controller import Controller, ControllerConfig, StepInfo
-from control.estimator import VelocityEstimator
-from control.model import NominalModel
-from control.trajectory import Reference
-from twin.params import PlantParameters
-from twin.readings import SensorReading
-from twin.valve import conductances, muscle_mass_flow
+from pam_axis.control.controller import Controller, ControllerConfig, StepInfo
+from pam_axis.control.estimator import VelocityEstimator
+from pam_axis.control.model import NominalModel
+from pam_axis.control.trajectory import Reference
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
+from pam_axis.twin.readings import SensorReading
 
 TS = 0.002
 
@@ -24,7 +24,7 @@ class ModelPlant:
     def __init__(self, params: PlantParameters, z0: float, resolution: float = 1e-5, tau_u: float = 0.0):
         self.model = NominalModel.from_parameters(params, 1.0)
         self.params = params
-        from control.flatness import flat_point
+        from pam_axis.control.flatness import flat_point
 
         phi0 = math.atan(z0 / params.mechanics.lever_length)
         self.x = np.array(flat_point(self.model.theta, phi0, 0.0, 0.0, 0.0, 4.0e5, 0.0, tau_u)[:4])

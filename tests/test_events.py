@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenarios.events import EventSchedule
-from scenarios.runner import run_scenario
-from scenarios.spec import Event, loads_scenario
-from twin.params import BAR, PlantParameters
-from twin.readings import SensorReading
+from pam_axis.scenarios.closed_loop.events import EventSchedule
+from pam_axis.scenarios.closed_loop.runner import run_scenario
+from pam_axis.scenarios.schema.scenario import Event, loads_scenario
+from pam_axis.twin.params import BAR, PlantParameters
+from pam_axis.twin.readings import SensorReading
 
 TS = 0.002
 

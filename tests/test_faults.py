@@ -16,18 +16,18 @@ import re
 import numpy as np
 import pytest
 
-from scenarios.closed_loop import LoopHooks, simulate
-from scenarios.metrics import SampleClass, classify_samples
-from scenarios.runner import RunResult, prepare, run_scenario
-from scenarios.spec import Event, Scenario, load_builtin
-from scenarios.sweep_summary import (
+from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
+from pam_axis.scenarios.closed_loop.runner import RunResult, prepare, run_scenario
+from pam_axis.scenarios.outputs.metrics import SampleClass, classify_samples
+from pam_axis.scenarios.schema.scenario import Event, Scenario, load_builtin
+from pam_axis.scenarios.sweeps.summary import (
     MOVING_BAR_M,
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,
 )
-from twin.params import BAR
-from twin.readings import SensorReading
+from pam_axis.twin.params import BAR
+from pam_axis.twin.readings import SensorReading
 
 pytestmark = pytest.mark.slow
 
@@ -158,8 +158,8 @@ class _BrokenSensor(LoopHooks):
 
 
 def test_a_nan_reading_never_turns_into_a_silent_nan_run() -> None:
-    from control.controller import Controller
-    from twin.plant import Twin
+    from pam_axis.control.controller import Controller
+    from pam_axis.twin.plant import Twin
 
     prepared = prepare(load_builtin("nominal").with_overrides(duration_s=2.0))
     twin = Twin(prepared.plant, seed=0)

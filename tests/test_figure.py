@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.figure import build_figure, plot_run
+from pam_axis.scenarios.outputs.figure import build_figure, plot_run
 
 
 def series(n: int = 400) -> dict[str, np.ndarray]:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.flatness import REF_COLUMNS, flat_inverse, flat_point
-from control.model import NominalModel
-from control.trajectory import Reference
+from pam_axis.control.flatness import REF_COLUMNS, flat_inverse, flat_point
+from pam_axis.control.model import NominalModel
+from pam_axis.control.trajectory import Reference
 
 TS = 0.002
 

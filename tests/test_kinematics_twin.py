@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import kinematics
-from twin.params import PlantParameters
-from twin.plant import Twin
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics import kinematics
+from pam_axis.twin.plant import Twin
 
 PHIS = np.linspace(-0.48, 0.48, 13)  # beyond the end stops (+-0.40 m is +-0.49 rad)
 

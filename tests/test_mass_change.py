@@ -12,9 +12,9 @@ import dataclasses
 
 import pytest
 
-from scenarios.runner import RunResult, run_scenario
-from scenarios.spec import load_builtin
-from scenarios.sweep_summary import (
+from pam_axis.scenarios.closed_loop.runner import RunResult, run_scenario
+from pam_axis.scenarios.schema.scenario import load_builtin
+from pam_axis.scenarios.sweeps.summary import (
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,

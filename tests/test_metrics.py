@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from control.trajectory import Reference
-from scenarios.metrics import (
+from pam_axis.control.trajectory import Reference
+from pam_axis.scenarios.outputs.metrics import (
     REQUIRED_COLUMNS,
     SampleClass,
     class_intervals,

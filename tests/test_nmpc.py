@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.flatness import flat_inverse, flat_point
-from control.model import NominalModel
-from control.nmpc import (
+from pam_axis.control.flatness import flat_inverse, flat_point
+from pam_axis.control.model import NominalModel
+from pam_axis.control.nmpc import (
     INFO_ACTIVE,
     INFO_COST0,
     INFO_COST1,
@@ -25,7 +25,7 @@ from control.nmpc import (
     rollout,
     work_size,
 )
-from control.trajectory import Reference
+from pam_axis.control.trajectory import Reference
 
 TS = 0.002
 M = 30

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.model import NominalModel, mechanics_terms
-from control.observer import DisturbanceObserver, pole, static_disturbance
+from pam_axis.control.model import NominalModel, mechanics_terms
+from pam_axis.control.observer import DisturbanceObserver, pole, static_disturbance
 
 TS = 0.002
 SUB = 20  # the "plant": the control model integrated at TS / SUB
@@ -19,7 +19,7 @@ def model() -> NominalModel:
 
 def _run(model, gain, tau_step, t_step=0.05, duration=0.3, phi0=0.0):
     """Control model with a torque step, valves closed (u = 0); observer fed the exact phi, phi_dot, p."""
-    from control.flatness import flat_point
+    from pam_axis.control.flatness import flat_point
 
     r = flat_point(model.theta, phi0, 0.0, 0.0, 0.0, 4.0e5, 0.0, 0.0)
     x = np.array(r[:4])

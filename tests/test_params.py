@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from twin.params import (
+from pam_axis.twin.params import (
     FORCE_MAP_MEASURED,
     Friction,
     Mechanics,

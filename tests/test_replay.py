@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.cli import main
-from scenarios.replay import OUTPUT_COLUMNS, read_input
-from scenarios.results import read_timeseries_csv
-from twin.plant import Twin
+from pam_axis.scenarios.cli.main import main
+from pam_axis.scenarios.outputs.results import read_timeseries_csv
+from pam_axis.scenarios.replay import OUTPUT_COLUMNS, read_input
+from pam_axis.twin.plant import Twin
 
 REQUIRED_OUT = (
     "t_s,z_m,phi_rad,phi_dot_rad_s,p_left_pa,p_right_pa,force_left_n,force_right_n,valve_left_v,valve_right_v"

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 from rerun.chunk import RrdReader
 
-from scenarios import blueprint as bp
+from pam_axis.scenarios.rerun import blueprint as bp
 
 REPO = Path(__file__).resolve().parents[1]
-CLI = (sys.executable, "-m", "scenarios.cli")
+CLI = (sys.executable, "-m", "pam_axis.scenarios.cli.main")
 
 
 def test_stdout_sink_streams_the_run_in_chunks(tmp_path: Path) -> None:

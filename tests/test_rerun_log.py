@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from scenarios import blueprint as bp
-from scenarios import rerun_log as rl
-from scenarios import rerun_scene as scene
-from twin.builder import build_model
-from twin.kinematics import LEFT, RIGHT, carriage_position, muscle_length
-from twin.params import BAR, PlantParameters
+from pam_axis.scenarios.rerun import blueprint as bp
+from pam_axis.scenarios.rerun import log as rl
+from pam_axis.scenarios.rerun import scene
+from pam_axis.twin.model.builder import build_model
+from pam_axis.twin.params import BAR, PlantParameters
+from pam_axis.twin.physics.kinematics import LEFT, RIGHT, carriage_position, muscle_length
 
 SERIES_COLUMNS = (
     "t_s", "z_m", "z_ref_m", "phi_rad", "phi_dot_rad_s", "p_left_pa", "p_right_pa", "p_mean_pa",
@@ -215,7 +215,7 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
 
 def test_open_loop_twin_run_matches_the_twin_bodies(tmp_path: Path) -> None:
     """The recorded frames, composed as the viewer does, put carriage and rocker where MuJoCo has them."""
-    from twin.plant import Twin
+    from pam_axis.twin.plant import Twin
 
     twin = Twin(PARAMS, seed=0)
     probe = mujoco.MjData(
@@ -343,8 +343,8 @@ def test_synthetic_series_is_kinematically_consistent() -> None:
 
 def test_cli_run_saves_a_recording_that_matches_its_timeseries(tmp_path: Path) -> None:
     """``pam-axis run nominal --save``: the .rrd holds every closed-loop sample of ``timeseries.csv``."""
-    from scenarios.cli import main
-    from scenarios.results import read_timeseries_csv
+    from pam_axis.scenarios.cli.main import main
+    from pam_axis.scenarios.outputs.results import read_timeseries_csv
 
     out, path = tmp_path / "out", tmp_path / "run.rrd"
     code = main(["run", "nominal", "--duration-s", "0.4", "--out", str(out), "--save", str(path)])

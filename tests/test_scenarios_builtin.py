@@ -14,11 +14,11 @@ import os
 import numpy as np
 import pytest
 
-from scenarios import cli
-from scenarios.metrics import compute_metrics
-from scenarios.results import RUN_FILES, read_timeseries_csv
-from scenarios.runner import run_scenario
-from scenarios.spec import builtin_names, load_builtin, load_scenario_file
+from pam_axis.scenarios.cli import main as cli
+from pam_axis.scenarios.closed_loop.runner import run_scenario
+from pam_axis.scenarios.outputs.metrics import compute_metrics
+from pam_axis.scenarios.outputs.results import RUN_FILES, read_timeseries_csv
+from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin, load_scenario_file
 
 #: Bars of the paper (parameters.md section 7 and the controller issue): max error moving, steady error (m),
 #: mean-pressure error moving / at rest (bar); None where no bar applies.

@@ -7,10 +7,10 @@ import tomllib
 
 import pytest
 
-from control.controller import ControllerConfig
-from control.trajectory import Reference
-from scenarios.event_spec import ACTIONS
-from scenarios.spec import (
+from pam_axis.control.controller import ControllerConfig
+from pam_axis.control.trajectory import Reference
+from pam_axis.scenarios.schema.events import ACTIONS
+from pam_axis.scenarios.schema.scenario import (
     ControllerSpec,
     Event,
     PlantSpec,
@@ -23,7 +23,7 @@ from scenarios.spec import (
     loads_scenario,
     resolve_source,
 )
-from twin.params import BAR, FORCE_MAP_MEASURED, Mechanics, Simulation, Supply
+from pam_axis.twin.params import BAR, FORCE_MAP_MEASURED, Mechanics, Simulation, Supply
 
 REQUIRED_BUILTINS = (
     "nominal", "mass_change", "mass_25kg", "payload_step", "measured_force_map", "sine", "pressure_move",
@@ -297,7 +297,7 @@ def test_resolve_source(tmp_path):
 
 def test_trajectory_keys_reach_the_planner():
     """The scenario's trajectory keys map onto the reference planner (measured force map: fit B plant)."""
-    from scenarios.runner import build_reference, plant_parameters
+    from pam_axis.scenarios.closed_loop.runner import build_reference, plant_parameters
 
     sc = load_builtin("pressure_move")
     ref = build_reference(sc)

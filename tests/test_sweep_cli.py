@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.cli import main
-from scenarios.sweep_store import CSV_FILE, PARQUET_FILE, read_rows
-from scenarios.sweep_summary import FIGURE_FILE, SUMMARY_FILE
+from pam_axis.scenarios.cli.main import main
+from pam_axis.scenarios.sweeps.store import CSV_FILE, PARQUET_FILE, read_rows
+from pam_axis.scenarios.sweeps.summary import FIGURE_FILE, SUMMARY_FILE
 
 SHORT_SCENARIO = """
 name = "short_move"
@@ -128,7 +128,7 @@ def test_small_sweep_end_to_end_and_resume(folder: Path, capsys: pytest.CaptureF
 def test_unreachable_scheduler_exits_2_and_writes_nothing(
     folder: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from scenarios import engine_dask
+    from pam_axis.scenarios.sweeps import engine_dask
 
     monkeypatch.setattr(engine_dask, "CONNECT_TIMEOUT_S", 1.0)
     spec = write_spec(folder, GOOD)
@@ -147,7 +147,17 @@ def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
         folder, GOOD.replace("[18.0, 43.0]", "[18.0, 20.0, 22.0, 25.0, 30.0, 35.0, 40.0, 43.0]")
     )
     out = folder / "out"
-    cmd = [sys.executable, "-m", "scenarios.cli", "sweep", str(spec), "--out", str(out), "--workers", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pam_axis.scenarios.cli.main",
+        "sweep",
+        str(spec),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120.0

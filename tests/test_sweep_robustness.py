@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 import sweep_helpers
 
-from scenarios.sweep import build_tasks, run_sweep
-from scenarios.sweep_spec import load_spec
-from scenarios.sweep_summary import SUMMARY_FILE, failed, moving_bar_m
+from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
+from pam_axis.scenarios.sweeps.spec import load_spec
+from pam_axis.scenarios.sweeps.summary import SUMMARY_FILE, failed, moving_bar_m
 
-SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "builtin" / "sweeps"
 
 
 @pytest.mark.slow

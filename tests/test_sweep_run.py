@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 import sweep_helpers
 
-from scenarios.sweep import SweepInterrupted, build_tasks, run_sample, run_sweep
-from scenarios.sweep_spec import parse_spec
-from scenarios.sweep_store import CSV_FILE, PARQUET_FILE, SPEC_FILE, StoreError, read_rows
-from scenarios.sweep_summary import FIGURE_FILE, SUMMARY_FILE
+from pam_axis.scenarios.sweeps.run import SweepInterrupted, build_tasks, run_sample, run_sweep
+from pam_axis.scenarios.sweeps.spec import parse_spec
+from pam_axis.scenarios.sweeps.store import CSV_FILE, PARQUET_FILE, SPEC_FILE, StoreError, read_rows
+from pam_axis.scenarios.sweeps.summary import FIGURE_FILE, SUMMARY_FILE
 
 #: One short move (-0.33 -> -0.1 m) with a 0.6 s dwell each side: moving and steady phases in about 1.3 s.
 SHORT_SCENARIO = """

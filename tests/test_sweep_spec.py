@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.sweep_spec import SpecError, load_spec, parse_spec
-from scenarios.variations import VARIATIONS, apply_variations
-from twin.params import FORCE_MAP_MEASURED, PlantParameters
+from pam_axis.scenarios.sweeps.spec import SpecError, load_spec, parse_spec
+from pam_axis.scenarios.sweeps.variations import VARIATIONS, apply_variations
+from pam_axis.twin.params import FORCE_MAP_MEASURED, PlantParameters
 
-SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "builtin" / "sweeps"
 
 MC = {
     "name": "mc",

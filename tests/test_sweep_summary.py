@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from scenarios.sweep_spec import parse_spec
-from scenarios.sweep_summary import (
+from pam_axis.scenarios.sweeps.spec import parse_spec
+from pam_axis.scenarios.sweeps.summary import (
     BARS,
     FIGURE_FILE,
     SUMMARY_FILE,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import ruckig
 
-from control.trajectory import (
+from pam_axis.control.trajectory import (
     DEFAULT_PRESSURE_RATE_LIMITS,
     FIELDS,
     Reference,

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin.friction import coulomb
-from twin.params import PlantParameters
-from twin.plant import Twin
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics.friction import coulomb
+from pam_axis.twin.plant import Twin
 
 CLOSED = (5.0, 5.0)
 

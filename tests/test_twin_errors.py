@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.plant import Twin, TwinError
+from pam_axis.twin.plant import Twin, TwinError
 
 
 def test_end_stop_raises_with_time() -> None:

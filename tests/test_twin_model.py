@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin import callbacks
-from twin.builder import HEAD_SLIDER_MASS, build_model
-from twin.mjcf_files import mjcf_path
-from twin.params import Mechanics, PlantParameters
-from twin.plant import Twin
+from pam_axis.twin.model import callbacks
+from pam_axis.twin.model.builder import HEAD_SLIDER_MASS, build_model
+from pam_axis.twin.model.mjcf_files import mjcf_path
+from pam_axis.twin.params import Mechanics, PlantParameters
+from pam_axis.twin.plant import Twin
 
 SCENES = ("linear_axis.xml", "scene.xml")
 BODIES = ("base", "guideway_front", "guideway_back", "carriage", "rocker", "head_slider", "connecting_rods")

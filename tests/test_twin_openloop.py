@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin import kinematics
-from twin.muscle import force_coefficients, muscle_force, pressure_rate
-from twin.params import PlantParameters
-from twin.plant import Twin
-from twin.valve import conductances, muscle_mass_flow
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics import kinematics
+from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate
+from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
+from pam_axis.twin.plant import Twin
 
 PERIOD = 2.0e-3
 

@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twin.params import PlantParameters, Sensors
-from twin.plant import Twin
-from twin.readings import SensorReading
-from twin.sensors import SensorModel, quantise
+from pam_axis.twin.params import PlantParameters, Sensors
+from pam_axis.twin.plant import Twin
+from pam_axis.twin.readings import SensorReading
+from pam_axis.twin.sensors import SensorModel, quantise
 
 
 def test_quantise_rounds_to_the_nearest_count() -> None:

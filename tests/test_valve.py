@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from twin.muscle import pressure_rate
-from twin.params import PlantParameters, Valve
-from twin.plant import Twin
-from twin.spool import Spool
-from twin.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow
+from pam_axis.twin.params import PlantParameters, Valve
+from pam_axis.twin.physics.muscle import pressure_rate
+from pam_axis.twin.physics.spool import Spool
+from pam_axis.twin.physics.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow
+from pam_axis.twin.plant import Twin
 
 P = PlantParameters()
 V, S = P.valve, P.supply

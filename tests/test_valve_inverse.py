@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from control.model import NominalModel
-from control.valve_inverse import inverse_valve, valve_voltage
-from twin.valve import conductances, muscle_mass_flow
+from pam_axis.control.model import NominalModel
+from pam_axis.control.valve_inverse import inverse_valve, valve_voltage
+from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,9 @@ Usage::
         twin.step((v_left, v_right))             # one control period, voltages held
 
 One control period (2 ms) is ``Simulation.substeps`` plant steps. Before each plant step the twin advances the
-two valve spools exactly over the step (:mod:`twin.spool`), sets the valve conductances at the mid-step spool
+two valve spools exactly over the step (:mod:`pam_axis.twin.physics.spool`), sets the valve conductances at the mid-step spool
 position, writes the Coulomb friction into ``qfrc_applied`` and calls ``mj_step``; the muscles' force and
-pressure dynamics run inside MuJoCo through :mod:`twin.callbacks`.
+pressure dynamics run inside MuJoCo through :mod:`pam_axis.twin.model.callbacks`.
 """
 
 from __future__ import annotations
@@ -25,15 +25,16 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from twin import callbacks, kinematics
-from twin.builder import build_model, split_carriage_mass
-from twin.callbacks import MusclePhysics
-from twin.friction import FrictionModel
-from twin.muscle import force_coefficients, muscle_force, poly
-from twin.params import PlantParameters
-from twin.readings import SensorReading, TrueState
-from twin.sensors import SensorModel
-from twin.spool import Spool
+from pam_axis.twin.model import callbacks
+from pam_axis.twin.model.builder import build_model, split_carriage_mass
+from pam_axis.twin.model.callbacks import MusclePhysics
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics import kinematics
+from pam_axis.twin.physics.friction import FrictionModel
+from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, poly
+from pam_axis.twin.physics.spool import Spool
+from pam_axis.twin.readings import SensorReading, TrueState
+from pam_axis.twin.sensors import SensorModel
 
 #: The chain counts as apart above this distance between head bearing and carriage, m.
 CHAIN_LIMIT = 1.0e-3
@@ -240,7 +241,7 @@ class Twin:
         if not callbacks.is_installed():
             raise TwinError(
                 f"t = {self.time:.4f} s: the muscle callbacks are not installed (use 'with twin:' or "
-                "twin.callbacks.install())"
+                "pam_axis.twin.model.callbacks.install())"
             )
         v_left, v_right = float(voltages[0]), float(voltages[1])
         if not (math.isfinite(v_left) and math.isfinite(v_right)):

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from twin.params import Sensors
-from twin.readings import SensorReading
+from pam_axis.twin.params import Sensors
+from pam_axis.twin.readings import SensorReading
 
 
 def quantise(value: float, resolution: float) -> float:

@@ -1,0 +1,1 @@
+"""The ``pam-axis`` command line: one module per subcommand, each exposing ``register(subparsers)``."""

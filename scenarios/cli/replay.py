@@ -1,0 +1,108 @@
+"""``pam-axis replay INPUT.csv --out DIR``: drive the twin open loop with recorded valve voltages.
+
+Reads ``t_s, valve_left_v, valve_right_v`` (extra columns ignored) and writes ``DIR/timeseries.csv`` with the
+twin's true state (and its sensor readings) after every 2 ms period. The twin starts at rest at ``--z0-m``,
+with the pressures that hold it there at ``--p-mean0-bar`` (or the ones given). Exit codes: 0 ok, 2 bad input
+(one-line error, nothing written), 1 the twin failed (the rows up to the failure are written, the message
+names the sim time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.scenarios.outputs.results import (
+    TIMESERIES_FILE,
+    OutputError,
+    atomic_write,
+    check_out_dir,
+    timeseries_to_csv,
+)
+from pam_axis.scenarios.replay import ReplayInputError, read_input, replay
+from pam_axis.twin.params import BAR, PlantParameters
+from pam_axis.twin.plant import Twin
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``pam-axis replay``."""
+    p.description = __doc__.split("\n\n")[1] if __doc__ else None
+    p.add_argument("input", metavar="INPUT.csv", help="columns t_s, valve_left_v, valve_right_v")
+    p.add_argument("--out", metavar="DIR", required=True, help="result directory (absent or empty)")
+    p.add_argument("--z0-m", type=float, default=0.0, metavar="Z", help="initial carriage position, m (0)")
+    p.add_argument(
+        "--p-mean0-bar",
+        type=float,
+        default=4.0,
+        metavar="P",
+        help="initial mean muscle pressure, bar absolute (4); the split holds the carriage at rest",
+    )
+    p.add_argument("--p-left0-bar", type=float, metavar="P", help="initial left pressure, bar absolute")
+    p.add_argument("--p-right0-bar", type=float, metavar="P", help="initial right pressure, bar absolute")
+    p.add_argument("--mass-kg", type=float, metavar="M", help="carriage mass of the plant, kg (18)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the sensor noise (0)")
+    p.set_defaults(handler=run)
+
+
+def _twin(args: argparse.Namespace) -> Twin:
+    params = PlantParameters()
+    try:
+        if args.mass_kg is not None:
+            params = params.with_carriage_mass(args.mass_kg)
+        twin = Twin(params, seed=args.seed)
+        if (args.p_left0_bar is None) != (args.p_right0_bar is None):
+            raise BadInput("give both --p-left0-bar and --p-right0-bar, or neither")
+        if args.p_left0_bar is not None:
+            p_l, p_r = args.p_left0_bar * BAR, args.p_right0_bar * BAR
+        else:
+            p_l, p_r = twin.equilibrium_pressures(args.z0_m, args.p_mean0_bar * BAR)
+        twin.reset(args.z0_m, p_l, p_r)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    return twin
+
+
+def _write(out: Path, csv_text: str) -> None:
+    """``out/timeseries.csv``, all or nothing: a hidden temporary directory renamed into place (POSIX rename
+    replaces ``out`` if it is an empty directory)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        atomic_write(tmp / TIMESERIES_FILE, csv_text)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate everything, replay, write."""
+    try:
+        out = check_out_dir(args.out)
+        inputs = read_input(args.input, PlantParameters().valve.max_voltage)
+    except (OutputError, ReplayInputError) as exc:
+        raise BadInput(str(exc)) from None
+    twin = _twin(args)
+    with twin:
+        result = replay(twin, inputs)
+    _write(out, timeseries_to_csv(result.series))
+    n = len(result.series["t_s"])
+    if result.error is not None:
+        print(
+            f"pam-axis: replay failed: {result.error}; {n} rows written to {out / TIMESERIES_FILE}",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    z = result.series["z_m"]
+    t_end = result.series["t_s"][-1]
+    print(f"replayed {n - 1} periods to t = {t_end:.3f} s; z {z.min():+.4f} .. {z.max():+.4f} m")
+    print(f"wrote {out / TIMESERIES_FILE}")
+    return EXIT_OK

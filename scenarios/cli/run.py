@@ -1,0 +1,213 @@
+"""``pam-axis run SCENARIO|FILE.toml``: run one scenario headless, write its result files, print its metrics.
+
+Writes ``metrics.json``, ``timeseries.csv``, ``scenario.toml`` (resolved) and ``figure.png`` into ``--out``
+(default ``runs/<name>-<UTC timestamp>/``), all or nothing. Rerun is used only when one of its flags is given:
+``--save RUN.rrd`` (a file), ``--spawn`` (a new viewer), ``--serve`` (a web viewer), ``--connect [--url URL]``
+(a running viewer). Exit codes: 0 ok, 2 bad input (nothing written), 1 the run failed (diverged; the files are
+written for the diagnosis and the message names the sim time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+import rerun as rr
+
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.scenarios.cli.progress import ProgressBar
+from pam_axis.scenarios.outputs.results import (
+    FIGURE_FILE,
+    OutputError,
+    check_out_dir,
+    default_figure,
+    default_out_dir,
+    write_run,
+)
+from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError, dump_scenario, resolve_source
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``pam-axis run``."""
+    p.description = __doc__.split("\n\n")[1].replace("``", "") if __doc__ else None
+    p.add_argument(
+        "scenario", metavar="SCENARIO|FILE.toml", help="a built-in name (see 'pam-axis list') or a file"
+    )
+    p.add_argument("--out", metavar="DIR", help="result directory (default runs/<name>-<timestamp>/)")
+    p.add_argument("--mass-kg", type=float, metavar="X", help="carriage mass of the plant, kg")
+    p.add_argument(
+        "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
+    )
+    p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
+    p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
+    p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
+    rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
+    p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
+    p.add_argument(
+        "--connect",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="URL",
+        help="stream the run to a running Rerun viewer (its default address, or URL; --url URL also works)",
+    )
+    p.set_defaults(handler=run)
+
+
+def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    options = (
+        ("--mass-kg", "carriage_mass_kg", args.mass_kg),
+        ("--duration-s", "duration_s", args.duration_s),
+        ("--seed", "seed", args.seed),
+        ("--no-observer", "observer", False if args.no_observer else None),
+    )
+    for flag, name, value in options:
+        if value is None:
+            continue
+        try:
+            scenario = scenario.with_overrides(**{name: value})
+        except ScenarioError as exc:
+            raise BadInput(f"{flag}: {exc}") from None
+    return scenario
+
+
+def _rerun_modes(args: argparse.Namespace) -> list[str]:
+    modes = [("--save", args.save), ("--spawn", args.spawn), ("--serve", args.serve),
+             ("--connect", args.connect), ("--stdout", args.stdout)]  # fmt: skip
+    return [flag for flag, on in modes if on]
+
+
+def _mm(x: Any) -> str:
+    return f"{'n/a':>8}" if x is None or x != x else f"{1e3 * x:8.3f} mm"
+
+
+def _bar(x: Any) -> str:
+    return f"{'n/a':>8}" if x is None or x != x else f"{x:8.3f} bar"
+
+
+def _ms(x: Any) -> str:
+    return "n/a" if x is None or x != x else f"{1e3 * x:.3f}"
+
+
+def metrics_table(metrics: dict[str, Any]) -> str:
+    """The short metrics table printed after a run."""
+    m = metrics
+    rows = [
+        f"scenario {m['scenario']}: {m['sim_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "
+        f"({m['real_time_factor']:.2f}x real time)",
+        f"  max position error              {_mm(m['max_position_error_m'])}",
+        f"    while moving                  {_mm(m['max_position_error_moving_m'])}",
+        f"    steady (at rest >= 0.5 s)     {_mm(m['max_position_error_steady_m'])}",
+        f"  rms position error              {_mm(m['rms_position_error_m'])}",
+        f"  max mean-pressure error moving  {_bar(m['max_mean_pressure_error_moving_bar'])}",
+        f"  max mean-pressure error steady  {_bar(m['max_mean_pressure_error_steady_bar'])}",
+        f"  NMPC step median / p99 / max    {_ms(m['nmpc_step_time_median_s'])} / "
+        f"{_ms(m['nmpc_step_time_p99_s'])} / {_ms(m['nmpc_step_time_max_s'])} ms",
+    ]
+    return "\n".join(rows)
+
+
+def _serve_until_interrupted(url: str | None, out: TextIO) -> None:
+    print(f"serving the recording{f' at {url}' if url else ''}; press Ctrl-C to stop", file=out)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        print("stopped", file=out)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the scenario; returns the exit code."""
+    from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
+    from pam_axis.scenarios.rerun import log as rerun_log
+    from pam_axis.scenarios.rerun import sink as rerun_sink
+
+    out_stream = sys.stderr if args.stdout else sys.stdout
+    try:
+        scenario = resolve_source(args.scenario)
+    except ScenarioError as exc:
+        raise BadInput(str(exc)) from None
+    scenario = _apply_overrides(scenario, args)
+    modes = _rerun_modes(args)
+    if len(modes) > 1:
+        raise BadInput(f"{' and '.join(modes)}: choose one Rerun sink")
+    try:
+        prepared = prepare(scenario)
+    except ScenarioError as exc:
+        raise BadInput(f"{scenario.name}: {exc}") from None
+    scenario = prepared.scenario
+    try:
+        out = check_out_dir(args.out) if args.out else default_out_dir(scenario.name)
+    except OutputError as exc:
+        raise BadInput(str(exc)) from None
+    try:
+        recording = rerun_sink.open_recording(args, name=scenario.name)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+
+    def run_and_write() -> tuple[Any, Path]:
+        assert scenario.duration_s is not None
+        # A live viewer (--spawn, --serve, --connect, --stdout) gets the run in chunks while it is computed;
+        # a --save file gets it whole at the end (send_columns, one chunk per entity).
+        live = None
+        if recording is not None and recording.save_path is None:
+            live = rerun_log.LiveLogger(recording.rec, prepared.plant, scenario.to_dict(), chunk_samples=250)
+        with ProgressBar(scenario.duration_s, label=scenario.name) as bar:
+            try:
+                result = run_prepared(
+                    prepared,
+                    progress=lambda frac: bar(frac * scenario.duration_s),
+                    on_rows=live.send_new if live is not None else None,
+                )
+            except ScenarioError as exc:
+                raise BadInput(f"{scenario.name}: {exc}") from None
+        if live is not None:
+            live.close()
+            rerun_log.log_events(recording.rec, result.events)
+        elif recording is not None:
+            rerun_log.log_run(
+                recording.rec,
+                result.series,
+                prepared.plant,
+                scenario_properties=scenario.to_dict(),
+                events=result.events,
+            )
+        written = write_run(
+            out,
+            series=result.series,
+            metrics=result.metrics,
+            scenario_toml=dump_scenario(scenario),
+            figure=lambda series, path: default_figure(
+                series,
+                path,
+                title=f"{scenario.name}: m_C = {prepared.plant.mechanics.carriage_mass:g} kg at start",
+                events=result.events,
+            ),
+        )
+        return result, written
+
+    def report(result: Any, written: Path) -> None:
+        print(metrics_table(result.metrics), file=out_stream)
+        print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+
+    if recording is None:
+        result, written = run_and_write()
+        report(result, written)
+    else:
+        with recording:
+            result, written = run_and_write()
+            report(result, written)
+            if args.serve:
+                _serve_until_interrupted(recording.url, out_stream)
+        if recording.save_path is not None:
+            print(
+                f"recording: {recording.save_path} (open it with: rerun {recording.save_path})",
+                file=out_stream,
+            )
+    if result.diverged:
+        print(f"pam-axis: run failed: {result.error}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK

@@ -1,0 +1,105 @@
+"""``pam-axis sweep SPEC.toml``: run a robustness sweep (:mod:`pam_axis.scenarios.sweeps.run`, :mod:`pam_axis.scenarios.sweeps.spec`).
+
+Everything is checked before anything is run or written: a bad spec (unknown variation, negative mass, empty
+grid, ...), a results folder that already holds results (without ``--resume``) or another sweep's results,
+or an engine that cannot start gives a one-line error and exit code 2. The sweep itself exits 0 when every
+sample has its row (failed samples are rows with their error), 1 when it was interrupted (the finished rows
+are kept; ``--resume`` completes them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.scenarios.sweeps.engines import ENGINES, EngineError
+from pam_axis.scenarios.sweeps.spec import SpecError, load_spec
+from pam_axis.scenarios.sweeps.store import StoreError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``pam-axis sweep``."""
+    p.description = (
+        "Run one base scenario over the plant/controller variations of SPEC.toml, in parallel; "
+        "writes DIR/results.csv, DIR/results.parquet, DIR/summary.md and DIR/summary.png."
+    )
+    p.add_argument(
+        "spec",
+        metavar="SPEC.toml",
+        help="sweep spec file, or the name of a shipped spec (scenarios/builtin/sweeps/)",
+    )
+    p.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="worker processes (default: one per core)"
+    )
+    p.add_argument(
+        "--engine", choices=ENGINES, default="local", help="local process pool or Dask (default: local)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Dask scheduler address, e.g. tcp://host:8786 (default with --engine dask: a local cluster)",
+    )
+    p.add_argument(
+        "--out", metavar="DIR", default=None, help="results folder (default: runs/sweep-<name>-<time>/)"
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="complete the results in --out DIR: run only missing samples"
+    )
+    p.add_argument(
+        "--duration-s",
+        type=float,
+        default=None,
+        metavar="T",
+        help="override the run duration of every sample, s",
+    )
+    p.set_defaults(handler=handle)
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
+    if args.scheduler is not None and args.engine != "dask":
+        raise BadInput("--scheduler needs --engine dask")
+    if args.resume and args.out is None:
+        raise BadInput("--resume needs --out DIR (the folder of the sweep to complete)")
+    if args.duration_s is not None and not args.duration_s > 0.0:
+        raise BadInput(f"--duration-s = {args.duration_s} is out of range: must be > 0")
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run the sweep; returns the exit code."""
+    from pam_axis.scenarios.sweeps.run import SweepInterrupted, build_tasks, run_sweep
+    from pam_axis.scenarios.sweeps.summary import failed, pass_rates
+
+    _check_args(args)
+    try:
+        spec = load_spec(args.spec)
+        if args.duration_s is not None:
+            spec = dataclasses.replace(spec, duration_s=args.duration_s)
+        tasks = build_tasks(spec)
+    except SpecError as exc:
+        raise BadInput(f"{args.spec}: {exc}") from None
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    try:
+        result = run_sweep(
+            spec, out, tasks=tasks, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
+            resume=args.resume,
+        )  # fmt: skip
+    except (StoreError, EngineError) as exc:
+        raise BadInput(str(exc)) from None
+    except SweepInterrupted as exc:
+        print(f"pam-axis: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    rows = result.rows
+    n_all, total = pass_rates(rows)["all"]
+    rate = result.executed / result.wall_time_s * 60.0 if result.wall_time_s > 0 and result.executed else 0.0
+    print(f"sweep {spec.name}: {total} samples ({result.executed} run now in {result.wall_time_s:.1f} s, "
+          f"{rate:.1f} samples/min, engine {args.engine})")  # fmt: skip
+    print(f"passed all bars: {n_all} / {total}; failed runs: {sum(failed(r) for r in rows)}")
+    print(f"results: {out / 'results.parquet'}  summary: {out / 'summary.md'}")
+    return EXIT_OK

@@ -1,0 +1,264 @@
+"""Run a scenario: build twin, reference and controller from it, close the loop, compute the metrics.
+
+No file I/O here: :func:`run_scenario` returns a :class:`RunResult`; :mod:`pam_axis.scenarios.outputs.results` writes it.
+
+The twin gets the scenario's plant (carriage mass, force map, supply pressure, seed) or an explicit
+``plant`` override (a sweep's plant variation); the controller always uses its own nominal model, whatever the
+plant is, and never sees the event list: events act on the twin, on the readings and on the valve commands
+through :class:`pam_axis.scenarios.closed_loop.events.EventSchedule`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.trajectory import Reference
+from pam_axis.scenarios.closed_loop.events import EventSchedule
+from pam_axis.scenarios.closed_loop.loop import simulate
+from pam_axis.scenarios.outputs.metrics import compute_metrics
+from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError
+from pam_axis.twin.params import BAR, Muscle, PlantParameters
+from pam_axis.twin.plant import Twin
+
+
+def plant_parameters(scenario: Scenario, nominal: PlantParameters | None = None) -> PlantParameters:
+    """The twin's parameters for a scenario: ``nominal`` (default the parameter set) with the scenario's
+    carriage mass, force map, supply pressure and control period."""
+    base = PlantParameters() if nominal is None else nominal
+    spec = scenario.plant
+    forces = Muscle.with_force_map(spec.force_map)
+    return dataclasses.replace(
+        base,
+        mechanics=dataclasses.replace(base.mechanics, carriage_mass=spec.carriage_mass_kg),
+        muscle=dataclasses.replace(base.muscle, force_alpha=forces.force_alpha, force_beta=forces.force_beta),
+        supply=dataclasses.replace(base.supply, supply_pressure=spec.supply_pressure_bar * BAR),
+        simulation=dataclasses.replace(base.simulation, control_period=scenario.controller.sample_time_s),
+    )
+
+
+def controller_config(scenario: Scenario, **overrides: Any) -> ControllerConfig:
+    """The controller's settings from the scenario's ``[controller]`` table, plus ``ControllerConfig``
+    field overrides."""
+    c = scenario.controller
+    cfg = ControllerConfig(
+        sample_time=c.sample_time_s,
+        horizon=c.horizon_steps,
+        iterations=c.iterations,
+        observer=c.observer,
+        observer_gain=c.observer_gain_n_m_s,
+    )
+    return dataclasses.replace(cfg, **overrides) if overrides else cfg
+
+
+def build_reference(scenario: Scenario) -> Reference:
+    """The reference trajectory of a scenario.
+
+    Raises
+    ------
+    ScenarioError
+        A trajectory the planner rejects (e.g. a sine whose peak velocity exceeds the limit).
+    """
+    tr = scenario.trajectory
+    common = {
+        "mean_pressure": tr.mean_pressure_bar * BAR,
+        "lead_in_s": tr.lead_in_s,
+        "dwell_s": tr.dwell_s,
+        "max_velocity": tr.max_velocity_m_s,
+        "max_acceleration": tr.max_acceleration_m_s2,
+        "max_jerk": tr.max_jerk_m_s3,
+    }
+    try:
+        if tr.kind == "sine":
+            return Reference.sine(
+                center_m=tr.center_m,
+                amplitude_m=tr.amplitude_m,
+                period_s=tr.period_s,
+                cycles=tr.cycles,
+                **common,
+            )
+        mpw = tr.mean_pressure_waypoints_bar
+        return Reference.plan(
+            start_m=tr.start_m,
+            waypoints_m=list(tr.waypoints_m),
+            mean_pressure_waypoints=None if mpw is None else [p * BAR for p in mpw],
+            **common,
+        )
+    except ValueError as exc:
+        raise ScenarioError(f"trajectory: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """Everything a run needs, checked before anything is simulated or written.
+
+    Attributes
+    ----------
+    scenario : the scenario as resolved (``duration_s`` filled in).
+    plant : the twin's true parameters.
+    config : the controller's settings.
+    reference : the planned trajectory.
+    """
+
+    scenario: Scenario
+    plant: PlantParameters
+    config: ControllerConfig
+    reference: Reference
+
+
+def prepare(
+    scenario: Scenario,
+    *,
+    plant: PlantParameters | None = None,
+    controller: Mapping[str, Any] | None = None,
+) -> Prepared:
+    """Resolve a scenario: plan its reference, fill in its duration, build plant and controller settings.
+
+    Parameters
+    ----------
+    scenario : the scenario.
+    plant : the twin's parameters instead of :func:`plant_parameters` of the scenario (the caller owns them).
+    controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides, e.g. ``{"horizon": 50}``.
+
+    Raises
+    ------
+    ScenarioError
+        A trajectory the planner rejects, events after the end of the run, bad controller overrides.
+    """
+    reference = build_reference(scenario)
+    if scenario.duration_s is None:
+        # whole samples that cover the reference to its end
+        ts = scenario.controller.sample_time_s
+        scenario = scenario.replace(duration_s=round(math.ceil(reference.duration / ts - 1e-6) * ts, 9))
+    try:
+        config = controller_config(scenario, **dict(controller or {}))
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"controller: {exc}") from None
+    params = plant_parameters(scenario) if plant is None else plant
+    if not math.isclose(params.simulation.control_period, config.sample_time, rel_tol=1e-12):
+        raise ScenarioError(
+            f"controller.sample_time_s = {config.sample_time!r} must equal the plant's control period "
+            f"({params.simulation.control_period!r} s)"
+        )
+    return Prepared(scenario=scenario, plant=params, config=config, reference=reference)
+
+
+@dataclass
+class RunResult:
+    """Outcome of one run (no files written).
+
+    Attributes
+    ----------
+    scenario : the scenario as resolved (what ``scenario.toml`` records).
+    series : the closed loop's series (one row per sample, :data:`pam_axis.scenarios.closed_loop.loop.COLUMNS`).
+    metrics : :func:`pam_axis.scenarios.outputs.metrics.compute_metrics` plus ``scenario``, ``wall_time_s``,
+        ``real_time_factor``, ``diverged``, ``error``, ``sim_time_s``, ``events`` and ``controller_stats``.
+    diverged : the twin failed (non-finite, chain apart, end stop); ``error`` says when and why.
+    error : the failure message with the sim time, else None.
+    wall_time_s : wall time of the closed loop, s.
+    events : ``(t_s, text)`` of every event that started or ended.
+    plant : the twin's parameters of the run.
+    """
+
+    scenario: Scenario
+    series: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    diverged: bool
+    error: str | None
+    wall_time_s: float
+    events: list[tuple[float, str]] = field(default_factory=list)
+    plant: PlantParameters | None = None
+
+
+def run_prepared(
+    prepared: Prepared,
+    *,
+    progress: Callable[[float], None] | None = None,
+    on_rows: Callable[[Mapping[str, np.ndarray], int], None] | None = None,
+) -> RunResult:
+    """Run a :class:`Prepared` scenario; ``progress`` gets the completed fraction 0..1.
+
+    ``on_rows(columns, rows)`` is called now and then with the growing series (see
+    :func:`pam_axis.scenarios.closed_loop.loop.simulate`), e.g. to stream the run to a live viewer.
+
+    Raises
+    ------
+    ScenarioError
+        If the plant cannot rest at the start of the reference (pressures outside the supply range, a slack
+        muscle); nothing has been simulated then.
+    """
+    scenario = prepared.scenario
+    assert scenario.duration_s is not None
+    controller = Controller(prepared.config, prepared.reference)
+    schedule = EventSchedule(scenario.events, prepared.plant)
+    twin = Twin(prepared.plant, seed=scenario.plant.seed)
+    start = prepared.reference.at(0.0)
+    with twin:
+        try:
+            p_left, p_right = twin.equilibrium_pressures(start.z, start.p_mean)
+        except ValueError as exc:
+            raise ScenarioError(f"trajectory: the plant cannot rest at the start: {exc}") from None
+        twin.reset(z=start.z, p_left=p_left, p_right=p_right)
+        loop = simulate(
+            twin, controller, scenario.duration_s, hooks=schedule, progress=progress, on_rows=on_rows
+        )
+    series = loop.series
+    n = len(series["t_s"])
+    sim_time = n * prepared.plant.simulation.control_period
+    metrics: dict[str, Any] = {"scenario": scenario.name}
+    metrics.update(compute_metrics(series))
+    metrics.update(
+        {
+            "wall_time_s": loop.wall_time_s,
+            "sim_time_s": sim_time,
+            "real_time_factor": sim_time / loop.wall_time_s if loop.wall_time_s > 0 else float("nan"),
+            "diverged": bool(loop.diverged),
+            "error": loop.error,
+            "carriage_mass_kg": prepared.plant.mechanics.carriage_mass,
+            "seed": scenario.plant.seed,
+            "events": [{"t_s": round(t, 9), "event": text} for t, text in schedule.log],
+            "controller_stats": dict(loop.controller_stats),
+        }
+    )
+    return RunResult(
+        scenario=scenario,
+        series=series,
+        metrics=metrics,
+        diverged=bool(loop.diverged),
+        error=loop.error,
+        wall_time_s=loop.wall_time_s,
+        events=list(schedule.log),
+        plant=prepared.plant,
+    )
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    plant: PlantParameters | None = None,
+    controller: Mapping[str, Any] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Run one scenario headless and return its series and metrics (no files).
+
+    Parameters
+    ----------
+    scenario : the scenario (``duration_s`` None: end of the trajectory + final dwell).
+    plant : the twin's parameters instead of those the scenario gives (e.g. a sweep's plant variation,
+        starting from :func:`plant_parameters`); used as they are.
+    controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides.
+    progress : called with the completed fraction 0..1 now and then.
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario cannot be run (a trajectory the planner rejects, bad overrides, a start the plant
+        cannot rest at).
+    """
+    return run_prepared(prepare(scenario, plant=plant, controller=controller), progress=progress)

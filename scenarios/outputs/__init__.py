@@ -1,0 +1,1 @@
+"""What a run leaves behind: tracking metrics, result files (written atomically) and the run figure."""

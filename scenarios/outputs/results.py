@@ -1,0 +1,184 @@
+"""Result files of a run, written atomically.
+
+A run directory holds ``metrics.json``, ``timeseries.csv``, ``scenario.toml`` (the scenario as resolved, so
+the run can be repeated exactly) and ``figure.png``. Everything is written into a hidden temporary directory
+next to the target, which is renamed into place only once every file is complete: an interrupted run (Ctrl-C,
+a crash) leaves either the complete directory or nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+METRICS_FILE = "metrics.json"
+TIMESERIES_FILE = "timeseries.csv"
+SCENARIO_FILE = "scenario.toml"
+FIGURE_FILE = "figure.png"
+RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, SCENARIO_FILE, FIGURE_FILE)
+
+
+class OutputError(ValueError):
+    """The output location cannot be used (exists and is not empty, is a file, ...)."""
+
+
+def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | None = None) -> Path:
+    """``runs/<name>-<UTC timestamp>/``, with a numeric suffix if that already exists."""
+    now = now or _dt.datetime.now(_dt.UTC)
+    base = Path(root) / f"{name}-{now.strftime('%Y%m%d-%H%M%S')}"
+    candidate, n = base, 2
+    while candidate.exists():
+        candidate = base.with_name(f"{base.name}-{n}")
+        n += 1
+    return candidate
+
+
+def check_out_dir(path: str | Path) -> Path:
+    """Check before a run that ``path`` can become its result directory (absent or an empty directory)."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise OutputError(f"--out {path}: exists and is not a directory")
+        if any(path.iterdir()):
+            raise OutputError(f"--out {path}: directory exists and is not empty (choose a new one)")
+    return path
+
+
+def _plain_number(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def metrics_to_json(metrics: Mapping[str, Any]) -> str:
+    """The metrics as JSON (numpy scalars as numbers, non-finite values as null)."""
+
+    def convert(v: Any) -> Any:
+        if isinstance(v, Mapping):
+            return {str(k): convert(x) for k, x in v.items()}
+        if isinstance(v, list | tuple | np.ndarray):
+            return [convert(x) for x in v]
+        return _plain_number(v)
+
+    return json.dumps(convert(metrics), indent=2, allow_nan=False) + "\n"
+
+
+def timeseries_to_csv(series: Mapping[str, np.ndarray]) -> str:
+    """The series as CSV text, one row per sample, every value with full (round-trip) precision."""
+    columns = list(series)
+    arrays = [np.asarray(series[c], dtype=float) for c in columns]
+    n = len(arrays[0]) if arrays else 0
+    if any(len(a) != n for a in arrays):
+        raise ValueError("timeseries columns differ in length")
+    lines = [",".join(columns)]
+    rows = np.column_stack(arrays).tolist() if n else []
+    lines.extend(",".join(map(repr, row)) for row in rows)
+    return "\n".join(lines) + "\n"
+
+
+def read_timeseries_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a ``timeseries.csv`` back into a dict of float arrays."""
+    with open(path, encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+        data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    if data.size == 0:
+        return {c: np.empty(0) for c in header}
+    return {c: data[:, i].copy() for i, c in enumerate(header)}
+
+
+def _write_file(path: Path, data: str | bytes) -> None:
+    """Write one file by temp + rename in its own directory."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> None:
+    """Write a single file atomically (a reader sees the old file, or the new one complete)."""
+    _write_file(Path(path), data)
+
+
+def default_figure(
+    series: Mapping[str, np.ndarray],
+    path: Path,
+    title: str | None = None,
+    events: Sequence[tuple[float, str]] = (),
+) -> None:
+    """``figure.png`` as :func:`pam_axis.scenarios.outputs.figure.plot_run` draws it, with the run's events marked."""
+    from pam_axis.scenarios.outputs.figure import plot_run
+
+    plot_run(series, path, title=title, events=events)
+
+
+def write_run(
+    out_dir: str | Path,
+    *,
+    series: Mapping[str, np.ndarray],
+    metrics: Mapping[str, Any],
+    scenario_toml: str,
+    figure: Callable[[Mapping[str, np.ndarray], Path], None] | None = default_figure,
+) -> Path:
+    """Write the run's files into ``out_dir``, all or nothing.
+
+    Parameters
+    ----------
+    out_dir : the result directory; must be absent or an empty directory (see :func:`check_out_dir`).
+    series : the run's time series (the columns of ``timeseries.csv``).
+    metrics : what goes into ``metrics.json``.
+    scenario_toml : the resolved scenario as TOML text.
+    figure : ``figure(series, path)`` draws ``figure.png`` (not drawn for fewer than 2 samples); None: none.
+
+    Returns
+    -------
+    The result directory.
+    """
+    out = check_out_dir(out_dir)
+    made_parents: list[Path] = []
+    parent = out.parent
+    while not parent.exists():
+        made_parents.append(parent)
+        parent = parent.parent
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        _write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
+        _write_file(tmp / SCENARIO_FILE, scenario_toml)
+        if figure is not None and len(next(iter(series.values()), ())) >= 2:
+            figure(series, tmp / FIGURE_FILE)
+        _write_file(tmp / METRICS_FILE, metrics_to_json(metrics))
+        os.chmod(tmp, 0o777 & ~_umask())
+        os.rename(tmp, out)  # POSIX: atomically replaces ``out`` if that is an empty directory
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for p in made_parents:  # innermost first
+            with contextlib.suppress(OSError):
+                p.rmdir()
+        raise
+    return out
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -1,0 +1,478 @@
+"""Scenario files: the dataclasses, TOML loading with validation, and the resolved-scenario writer.
+
+A scenario is a TOML file (stdlib :mod:`tomllib`) with SI, unit-suffixed keys. Everything but ``name`` is
+optional; the defaults are those of the project's parameter set. Each key is declared once, with its type,
+unit and accepted range, by :func:`pam_axis.scenarios.schema.keys.key` (events: :mod:`pam_axis.scenarios.schema.events`);
+:func:`parse_scenario` rejects unknown keys, wrong types, values out
+of range, waypoints outside the workspace and events out of time order with a :class:`ScenarioError` whose
+one-line message names the key and the accepted range.
+
+Example::
+
+    name = "nominal"
+    description = "Fig. 6 of the paper"
+    duration_s = 11.0                 # default: end of the trajectory + final dwell
+    [trajectory]
+    start_m = -0.33
+    waypoints_m = [0.33, -0.33, 0.33]
+    mean_pressure_bar = 4.0           # absolute
+    [plant]
+    carriage_mass_kg = 18.0
+    force_map = "datasheet"           # or "measured" (fit B)
+    seed = 0
+    [controller]
+    horizon_steps = 75
+    [[events]]
+    time_s = 5.0
+    carriage_mass_kg = 43.0           # payload step; see pam_axis.scenarios.schema.events for the faults
+
+Built-in scenarios are the ``*.toml`` files of :mod:`pam_axis.scenarios.builtin` (:func:`builtin_names`).
+:func:`dump_scenario` writes a scenario back as TOML with every default filled in, so that a run can be
+repeated exactly from its ``scenario.toml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pam_axis.control.config import ControllerConfig
+from pam_axis.scenarios import builtin
+from pam_axis.scenarios.schema.events import (
+    EXHAUST_BAR,
+    MAX_SUPPLY_BAR,
+    Event,
+    parse_event,
+)
+from pam_axis.scenarios.schema.keys import ScenarioError, Section, check_keys, check_value, key, optional
+from pam_axis.twin.params import BAR, FORCE_MAPS, Mechanics, Simulation, Supply
+
+#: Scenario names become directory names: letters, digits, ``_`` and ``-`` only.
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+
+_NOMINAL_MECHANICS = Mechanics()
+_NOMINAL_SUPPLY = Supply()
+_NOMINAL_SIMULATION = Simulation()
+#: The controller's own defaults: the scenario's [controller] defaults are taken from them.
+_CONTROLLER = ControllerConfig()
+
+#: The carriage workspace (+-), m: waypoints and sine excursions must stay inside it.
+WORKSPACE_M = _NOMINAL_MECHANICS.workspace
+
+TRAJECTORY_KINDS = ("waypoints", "sine")
+TOP_KEYS = ("name", "description", "duration_s", "trajectory", "plant", "controller", "events")
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Sections
+# ----------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrajectorySpec(Section):
+    """The reference: jerk-limited point-to-point moves through waypoints, or a smooth sinusoid.
+
+    Both kinds use ``lead_in_s, dwell_s``, the limits (for a sine: checked, not imposed) and the mean
+    pressure; ``kind = "waypoints"`` adds ``start_m, waypoints_m`` (and optionally
+    ``mean_pressure_waypoints_bar``), ``kind = "sine"`` adds ``center_m, amplitude_m, period_s, cycles``.
+    """
+
+    section = "trajectory"
+
+    kind: str = key("waypoints", "str", choices=TRAJECTORY_KINDS, doc="waypoints or sine")
+    start_m: float = key(
+        -0.33, "float", "m", -WORKSPACE_M, WORKSPACE_M, workspace=True, doc="carriage position at t = 0"
+    )
+    waypoints_m: tuple[float, ...] = key(
+        [0.33, -0.33, 0.33],
+        "floats",
+        "m",
+        -WORKSPACE_M,
+        WORKSPACE_M,
+        workspace=True,
+        doc="targets, visited in order",
+    )
+    lead_in_s: float = key(0.0, "float", "s", 0.0, 60.0, doc="rest at the start before the first move")
+    dwell_s: float = key(1.5, "float", "s", 0.0, 60.0, doc="rest after each move (after the sinusoid)")
+    max_velocity_m_s: float = key(0.8, "float", "m/s", 0.0, 5.0, lo_open=True, doc="paper: 0.8 m/s")
+    max_acceleration_m_s2: float = key(3.0, "float", "m/s^2", 0.0, 50.0, lo_open=True, doc="EST: 3 m/s^2")
+    max_jerk_m_s3: float = key(30.0, "float", "m/s^3", 0.0, 5000.0, lo_open=True, doc="EST: 30 m/s^3")
+    mean_pressure_bar: float = key(
+        4.0,
+        "float",
+        "bar",
+        EXHAUST_BAR,
+        MAX_SUPPLY_BAR,
+        lo_open=True,
+        hi_open=True,
+        doc="absolute mean muscle pressure at the start (constant unless waypoints are given)",
+    )
+    mean_pressure_waypoints_bar: tuple[float, ...] | None = optional(
+        key(
+            None,
+            "floats",
+            "bar",
+            EXHAUST_BAR,
+            MAX_SUPPLY_BAR,
+            lo_open=True,
+            hi_open=True,
+            doc="mean pressure reached at each waypoint, moved synchronously with the position",
+        )
+    )
+    center_m: float = key(0.0, "float", "m", -WORKSPACE_M, WORKSPACE_M, workspace=True, doc="sine: centre")
+    amplitude_m: float = key(0.25, "float", "m", 0.0, WORKSPACE_M, lo_open=True, doc="sine: amplitude")
+    period_s: float = key(2.0, "float", "s", 0.1, 60.0, doc="sine: period")
+    cycles: float = key(
+        4.0, "float", "", 2.0, 1000.0, doc="sine: number of periods (one each to ramp up and down)"
+    )
+
+    def _check(self) -> None:
+        if self.kind == "sine":
+            for sign in (-1.0, 1.0):
+                z = self.center_m + sign * self.amplitude_m
+                if abs(z) > WORKSPACE_M:
+                    raise ScenarioError(
+                        f"trajectory.center_m +- amplitude_m reaches {z:g} m, outside the workspace: "
+                        f"must stay in [{-WORKSPACE_M:g}, {WORKSPACE_M:g}] m"
+                    )
+        mpw = self.mean_pressure_waypoints_bar
+        if mpw is not None and len(mpw) != len(self.waypoints_m):
+            raise ScenarioError(
+                f"trajectory.mean_pressure_waypoints_bar has {len(mpw)} entries: must have one per "
+                f"waypoint ({len(self.waypoints_m)})"
+            )
+        if mpw is not None and self.kind != "waypoints":
+            raise ScenarioError(
+                "trajectory.mean_pressure_waypoints_bar is accepted only with kind = 'waypoints'"
+            )
+
+    def keys_for_kind(self) -> tuple[str, ...]:
+        """The keys that mean something for this kind (what :func:`dump_scenario` writes)."""
+        common = (
+            "kind",
+            "lead_in_s",
+            "dwell_s",
+            "max_velocity_m_s",
+            "max_acceleration_m_s2",
+            "max_jerk_m_s3",
+            "mean_pressure_bar",
+        )
+        if self.kind == "sine":
+            return (*common, "center_m", "amplitude_m", "period_s", "cycles")
+        keys = (*common, "start_m", "waypoints_m")
+        if self.mean_pressure_waypoints_bar is not None:
+            keys = (*keys, "mean_pressure_waypoints_bar")
+        return keys
+
+
+@dataclass(frozen=True)
+class PlantSpec(Section):
+    """The twin: changes relative to the nominal plant parameter set."""
+
+    section = "plant"
+
+    carriage_mass_kg: float = key(
+        _NOMINAL_MECHANICS.carriage_mass, "float", "kg", 0.0, 500.0, lo_open=True, doc="m_C"
+    )
+    force_map: str = key("datasheet", "str", choices=tuple(sorted(FORCE_MAPS)), doc="fit A or fit B")
+    supply_pressure_bar: float = key(
+        _NOMINAL_SUPPLY.supply_pressure / BAR,
+        "float",
+        "bar",
+        EXHAUST_BAR,
+        MAX_SUPPLY_BAR,
+        lo_open=True,
+        doc="absolute supply pressure",
+    )
+    seed: int = key(0, "int", "", 0, 2**32 - 1, doc="seed of the sensor noise")
+
+
+@dataclass(frozen=True)
+class ControllerSpec(Section):
+    """The NMPC's settings (its model is always the nominal one: it never sees the plant's changes)."""
+
+    section = "controller"
+
+    sample_time_s: float = key(
+        _NOMINAL_SIMULATION.control_period,
+        "float",
+        "s",
+        5e-4,
+        1e-2,
+        doc="t_s; also the twin's control period, a whole number of plant time steps",
+    )
+    horizon_steps: int = key(_CONTROLLER.horizon, "int", "", 2, 500, doc="M")
+    iterations: int = key(_CONTROLLER.iterations, "int", "", 1, 10, doc="Newton steps per sample")
+    observer: bool = key(_CONTROLLER.observer, "bool", doc="disturbance observer on/off")
+    observer_gain_n_m_s: float = key(
+        _CONTROLLER.observer_gain, "float", "N m s", -1000.0, -300.0, doc="h_1 (parameters.md: -300..-1000)"
+    )
+
+    def _check(self) -> None:
+        ratio = self.sample_time_s / _NOMINAL_SIMULATION.timestep
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ScenarioError(
+                f"controller.sample_time_s = {self.sample_time_s!r} is not accepted: must be a whole "
+                f"multiple of the plant time step ({_NOMINAL_SIMULATION.timestep:g} s) in [0.0005, 0.01] s"
+            )
+
+
+_TOP_META = {
+    "name": key("", "str").metadata,
+    "description": key("", "str").metadata,
+    "duration_s": key(None, "float", "s", 0.0, 3600.0, lo_open=True).metadata,
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete scenario. ``duration_s`` None means: end of the trajectory + final dwell."""
+
+    name: str
+    description: str = ""
+    duration_s: float | None = None
+    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    events: tuple[Event, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):
+            raise ScenarioError(
+                f"name = {self.name!r} is not accepted: must be 1-64 letters, digits, '_' or '-', "
+                "starting with a letter or digit"
+            )
+        if self.duration_s is not None:
+            object.__setattr__(
+                self, "duration_s", check_value("duration_s", self.duration_s, _TOP_META["duration_s"])
+            )
+        mpw = self.trajectory.mean_pressure_waypoints_bar or ()
+        for path, p in [("trajectory.mean_pressure_bar", self.trajectory.mean_pressure_bar)] + [
+            (f"trajectory.mean_pressure_waypoints_bar[{i}]", v) for i, v in enumerate(mpw)
+        ]:
+            if p >= self.plant.supply_pressure_bar:
+                raise ScenarioError(
+                    f"{path} = {p!r} is out of range: must be in ({EXHAUST_BAR:g}, "
+                    f"{self.plant.supply_pressure_bar:g}) bar (below plant.supply_pressure_bar)"
+                )
+        previous = 0.0
+        for i, ev in enumerate(self.events):
+            if ev.time_s < previous:
+                raise ScenarioError(
+                    f"events[{i}].time_s = {ev.time_s!r} is out of order: events must be in time order, "
+                    f"so it must be >= {previous:g} s (events[{i - 1}].time_s)"
+                )
+            if self.duration_s is not None and ev.time_s >= self.duration_s:
+                raise ScenarioError(
+                    f"events[{i}].time_s = {ev.time_s!r} is out of range: must be in "
+                    f"[0, {self.duration_s:g}) s (before duration_s)"
+                )
+            previous = ev.time_s
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_overrides(
+        self,
+        *,
+        carriage_mass_kg: float | None = None,
+        duration_s: float | None = None,
+        seed: int | None = None,
+        observer: bool | None = None,
+    ) -> Scenario:
+        """The scenario with the command-line overrides applied (None = keep). Events after a shortened
+        ``duration_s`` are kept: they simply never fire."""
+        plant, controller = self.plant, self.controller
+        if carriage_mass_kg is not None:
+            plant = dataclasses.replace(plant, carriage_mass_kg=carriage_mass_kg)
+        if seed is not None:
+            plant = dataclasses.replace(plant, seed=seed)
+        if observer is not None:
+            controller = dataclasses.replace(controller, observer=observer)
+        events = self.events
+        if duration_s is not None:
+            check_value("duration_s", duration_s, _TOP_META["duration_s"])
+            events = tuple(ev for ev in self.events if ev.time_s < duration_s)
+        return dataclasses.replace(
+            self,
+            plant=plant,
+            controller=controller,
+            duration_s=self.duration_s if duration_s is None else float(duration_s),
+            events=events,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as plain data, as it is written to a file (None values left out)."""
+        out: dict[str, Any] = {"name": self.name, "description": self.description}
+        if self.duration_s is not None:
+            out["duration_s"] = self.duration_s
+        out["trajectory"] = {k: _plain(getattr(self.trajectory, k)) for k in self.trajectory.keys_for_kind()}
+        out["plant"] = {f.name: getattr(self.plant, f.name) for f in dataclasses.fields(self.plant)}
+        out["controller"] = {
+            f.name: getattr(self.controller, f.name) for f in dataclasses.fields(self.controller)
+        }
+        if self.events:
+            out["events"] = [ev.to_table() for ev in self.events]
+        return out
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Parsing
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _section_keys(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _parse_section(cls: type, name: str, table: Any) -> Any:
+    table = check_keys(name, table, _section_keys(cls))
+    return cls(**table)
+
+
+def parse_scenario(data: dict[str, Any]) -> Scenario:
+    """Build a validated :class:`Scenario` from the tables of a TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown key, wrong type, value out of range, waypoint outside the workspace, event out of order.
+    """
+    check_keys("", data, list(TOP_KEYS))
+    if "name" not in data:
+        raise ScenarioError("name is missing: every scenario needs a name (letters, digits, '_' or '-')")
+    name = check_value("name", data["name"], _TOP_META["name"])
+    description = check_value("description", data.get("description", ""), _TOP_META["description"])
+    duration = data.get("duration_s")
+    if duration is not None:
+        duration = check_value("duration_s", duration, _TOP_META["duration_s"])
+    trajectory = _parse_section(TrajectorySpec, "trajectory", data.get("trajectory", {}))
+    allowed = list(trajectory.keys_for_kind())
+    if trajectory.kind == "waypoints" and "mean_pressure_waypoints_bar" not in allowed:
+        allowed.append("mean_pressure_waypoints_bar")
+    for k in data.get("trajectory", {}):
+        if k not in allowed:
+            raise ScenarioError(
+                f"trajectory.{k} is not used with kind = {trajectory.kind!r}: accepted keys are "
+                f"{', '.join(allowed)}"
+            )
+    plant = _parse_section(PlantSpec, "plant", data.get("plant", {}))
+    controller = _parse_section(ControllerSpec, "controller", data.get("controller", {}))
+    raw_events = data.get("events", [])
+    if not isinstance(raw_events, list):
+        raise ScenarioError(f"events must be an array of tables ([[events]]), got {raw_events!r}")
+    events = tuple(parse_event(i, t) for i, t in enumerate(raw_events))
+    return Scenario(
+        name=name,
+        description=description,
+        duration_s=duration,
+        trajectory=trajectory,
+        plant=plant,
+        controller=controller,
+        events=events,
+    )
+
+
+def load_scenario_file(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; errors are prefixed with the file name."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") from None
+    return loads_scenario(text, source=str(path))
+
+
+def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse and validate scenario TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    try:
+        return parse_scenario(data)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    except ValueError as exc:  # a range check of a shared parameter class
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Built-ins
+# ----------------------------------------------------------------------------------------------------------
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped in the ``scenarios`` package, sorted."""
+    return builtin.scenario_names()
+
+
+def load_builtin(name: str) -> Scenario:
+    """Load a built-in scenario by name."""
+    if name not in builtin_names():
+        raise ScenarioError(
+            f"unknown scenario {name!r}: not a .toml file and not a built-in "
+            f"(one of {', '.join(builtin_names())})"
+        )
+    res = builtin.scenario_file(name)
+    return loads_scenario(res.read_text(encoding="utf-8"), source=f"{name}.toml")
+
+
+def resolve_source(source: str) -> Scenario:
+    """A scenario from a built-in name or a path to a ``.toml`` file."""
+    path = Path(source)
+    if source.endswith(".toml") or path.is_file() or "/" in source:
+        if not path.is_file():
+            raise ScenarioError(f"{source}: no such scenario file")
+        return load_scenario_file(path)
+    return load_builtin(source)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Writer
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"cannot write a non-finite value {value!r} to TOML")
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as TOML text, every default filled in; :func:`loads_scenario` reads it back equal."""
+    data = scenario.to_dict()
+    lines = []
+    for k in ("name", "description", "duration_s"):
+        if k in data:
+            lines.append(f"{k} = {_toml_value(data[k])}")
+    for section in ("trajectory", "plant", "controller"):
+        lines.append("")
+        lines.append(f"[{section}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in data[section].items())
+    for ev in data.get("events", []):
+        lines.append("")
+        lines.append("[[events]]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in ev.items())
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,1 @@
+"""Robustness sweeps: specs, plant/controller variations, execution engines, results store and summary."""

@@ -1,0 +1,125 @@
+"""Execution engines for sweeps, all behind the :class:`concurrent.futures.Executor` interface.
+
+``local``
+    A :class:`~concurrent.futures.ProcessPoolExecutor` with the ``forkserver`` start method (``spawn`` where
+    forkserver is not available), one worker per core by default, and an initializer that installs the twin's
+    process-global MuJoCo callbacks (children started by forkserver/spawn do not inherit them).
+``dask``
+    Dask distributed: ``Client(address).get_executor()``, with a worker plugin that installs the callbacks on
+    every worker, including workers that join later. Without a scheduler address a ``LocalCluster`` of worker
+    processes on 127.0.0.1 (one thread each, no dashboard) is started and closed with the executor. Needs the
+    optional extra ``pam-axis[cluster]``; :mod:`distributed` is imported only when this engine is used.
+
+Closed-loop runs have a Python controller in the loop, so they parallelise over processes, not threads.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+
+ENGINES = ("local", "dask")
+
+
+class EngineError(RuntimeError):
+    """An engine could not be started (missing extra, unreachable scheduler, ...)."""
+
+
+def install_callbacks() -> None:
+    """Install the twin's MuJoCo callbacks in this process (a pool worker's initializer)."""
+    from pam_axis.twin.model import callbacks
+
+    callbacks.install()
+
+
+def default_workers() -> int:
+    """One worker per core available to this process."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # pragma: no cover - platforms without sched_getaffinity
+        return max(os.cpu_count() or 1, 1)
+
+
+def _start_method() -> str:
+    methods = multiprocessing.get_all_start_methods()
+    return "forkserver" if "forkserver" in methods else "spawn"
+
+
+@contextlib.contextmanager
+def local_executor(
+    workers: int | None = None,
+    initializer: Callable[[], None] | None = install_callbacks,
+    preload: Sequence[str] = (),
+) -> Iterator[Executor]:
+    """A process pool of ``workers`` processes (default: one per core), shut down on exit.
+
+    ``preload`` names modules the forkserver imports once, before it forks the workers (so that every new
+    pool's workers start with them loaded; the forkserver lives as long as this process). On exit the pending
+    work is cancelled (an interrupted sweep does not keep running in the background).
+    """
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise EngineError(f"workers = {n}: needs at least one worker")
+    context = multiprocessing.get_context(_start_method())
+    if preload and context.get_start_method() == "forkserver":
+        context.set_forkserver_preload(list(preload))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=context, initializer=initializer)
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def dask_executor(
+    workers: int | None = None,
+    scheduler: str | None = None,
+    initializer: Callable[[], None] | None = install_callbacks,
+) -> contextlib.AbstractContextManager[Executor]:
+    """A Dask distributed executor (see the module docstring); :class:`EngineError` if it is missing."""
+    try:
+        engine_dask = importlib.import_module("pam_axis.scenarios.sweeps.engine_dask")
+    except ImportError as exc:
+        raise EngineError(
+            f"the dask engine needs the 'distributed' package ({exc}); "
+            "install it with: pip install 'pam-axis[cluster]'"
+        ) from None
+    return engine_dask.dask_executor(workers=workers, scheduler=scheduler, initializer=initializer)
+
+
+def open_executor(
+    engine: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    initializer: Callable[[], None] | None = install_callbacks,
+    preload: Sequence[str] = (),
+) -> contextlib.AbstractContextManager[Executor]:
+    """A context manager yielding the executor of ``engine`` (``"local"`` or ``"dask"``).
+
+    Parameters
+    ----------
+    engine : str
+        ``"local"`` or ``"dask"``.
+    workers : int, optional
+        Number of worker processes (default: one per core). With a ``scheduler`` the cluster's own workers are
+        used and this is ignored.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); only with ``engine="dask"``.
+    initializer : callable, optional
+        Run once in every worker process before any task; default :func:`install_callbacks`. Must be a
+        module-level function (it is pickled).
+    preload : sequence of str
+        Modules the local engine's forkserver imports before forking workers (e.g. the task's module).
+    """
+    if engine not in ENGINES:
+        raise EngineError(f"engine = {engine!r} is not one of {list(ENGINES)}")
+    if workers is not None and workers < 1:
+        raise EngineError(f"workers = {workers}: needs at least one worker")
+    if engine == "local":
+        if scheduler is not None:
+            raise EngineError("a scheduler address only goes with engine 'dask'")
+        return local_executor(workers=workers, initializer=initializer, preload=preload)
+    return dask_executor(workers=workers, scheduler=scheduler, initializer=initializer)

@@ -1,0 +1,91 @@
+"""Force and volume characteristics of the pneumatic muscle and its pressure dynamics, eq. (5)-(7).
+
+Pressures are ABSOLUTE in Pa and the contraction length dl in m. The datasheet fits are written in relative
+contraction kappa and gauge pressure in bar; :func:`force_coefficients` converts them once.
+
+The kernels use plain arithmetic only, so the same source serves the plant (interpreted) and the controller
+(compiled with numba). Coefficient tuples are in ascending powers.
+"""
+
+from __future__ import annotations
+
+from numba.extending import register_jitable
+
+from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle
+
+
+def force_coefficients(muscle: Muscle) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """SI coefficients of eq. (7), F = Fbar(dl) p - f(dl), with dl in m and p ABSOLUTE in Pa.
+
+    a_m = alpha_m / (l_M^m 1e5), b_n = beta_n / l_M^n + a_n p_atm (n <= 3): the gauge-to-absolute shift.
+    """
+    lm = muscle.length
+    a = tuple(alpha / (lm**m * BAR) for m, alpha in enumerate(muscle.force_alpha))
+    b = [beta / lm**n for n, beta in enumerate(muscle.force_beta)]
+    for n, an in enumerate(a):
+        b[n] += an * ATMOSPHERE_PA
+    return a, tuple(b)
+
+
+@register_jitable
+def poly(c: tuple[float, ...], x: float) -> tuple[float, float, float]:
+    """Value, first and second derivative of sum_i c_i x^i (Horner)."""
+    p0 = 0.0
+    p1 = 0.0
+    p2 = 0.0
+    for i in range(len(c) - 1, -1, -1):
+        p2 = p2 * x + 2.0 * p1
+        p1 = p1 * x + p0
+        p0 = p0 * x + c[i]
+    return p0, p1, p2
+
+
+@register_jitable
+def muscle_force(
+    fa: tuple[float, ...], fb: tuple[float, ...], dl: float, p: float
+) -> tuple[float, float, float]:
+    """Static muscle force of eq. (7) and its partial derivatives.
+
+    Returns
+    -------
+    (F, dF/ddl, dF/dp) in N, N/m, N/Pa. The polynomial may go negative; a tendon cannot push, so the plant
+    clips at F >= 0 and the controller must keep both muscles taut.
+    """
+    fbar, fbar1, _ = poly(fa, dl)
+    f, f1, _ = poly(fb, dl)
+    return fbar * p - f, fbar1 * p - f1, fbar
+
+
+@register_jitable
+def volume(
+    va: tuple[float, ...], vb0: float, vb1: float, dl: float, p: float
+) -> tuple[float, float, float, float, float]:
+    """Muscle volume of eq. (5), V = (sum_j a_j dl^j)(b_0 + b_1 p), and its partial derivatives.
+
+    Returns
+    -------
+    (V, dV/dp, dV/ddl, d2V/ddl2, d2V/(ddl dp)) in m^3, m^3/Pa, m^2, m, m^2/Pa.
+    """
+    g, g1, g2 = poly(va, dl)
+    h = vb0 + vb1 * p
+    return g * h, g * vb1, g1 * h, g2 * h, g1 * vb1
+
+
+@register_jitable
+def pressure_rate(
+    va: tuple[float, ...],
+    vb0: float,
+    vb1: float,
+    n: float,
+    dl: float,
+    dl_rate: float,
+    p: float,
+    u: float,
+) -> float:
+    """Pressure dynamics of eq. (6), dp/dt in Pa/s.
+
+    dp/dt = n / (V + n p dV/dp) * (u - dV/ddl * p * d(dl)/dt), with u = R_L T_0 mdot in Pa m^3/s and
+    d(dl)/dt = d(dl)/dphi * dphi/dt.
+    """
+    v, vp, vl, _, _ = volume(va, vb0, vb1, dl, p)
+    return n / (v + n * p * vp) * (u - vl * p * dl_rate)
