@@ -1,7 +1,7 @@
 """Open-loop replay: drive the twin with recorded valve voltages and record what it does.
 
 This is how a user compares the twin with data recorded on the rig: the same voltage sequence, the same start,
-side by side. The input is a CSV file with (at least) the columns ``t_s, valve_left_v, valve_right_v``; extra
+side by side. The input is a CSV, Parquet or MATLAB ``.mat`` file (:mod:`pam_axis.tables`) with (at least) the columns ``t_s, valve_left_v, valve_right_v``; extra
 columns are ignored. Time must increase strictly; the voltages must be finite and inside the valve's range.
 
 The twin runs in control periods (2 ms). The voltage of each period is the input's sample-and-hold at the
@@ -12,7 +12,6 @@ the voltages held from that row's time on (as in the input).
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.tables import TableError, read_table
 from pam_axis.twin.plant import Twin, TwinError
 
 #: Columns the input must have.
@@ -66,7 +66,19 @@ class ReplayInput:
 
 
 def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
-    """Read and validate a replay input CSV.
+    """Read and validate a replay input: CSV, Parquet or MATLAB ``.mat`` (:mod:`pam_axis.tables`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The recording; columns ``t_s, valve_left_v, valve_right_v`` (others are ignored).
+    max_voltage : float
+        Highest valve command accepted, V.
+
+    Returns
+    -------
+    ReplayInput
+        The validated times and voltages.
 
     Raises
     ------
@@ -74,55 +86,25 @@ def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
         Missing file or column, a non-numeric or non-finite value, time not strictly increasing, a voltage
         outside 0..``max_voltage``, fewer than two rows.
     """
-    path = Path(path)
     try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if header is None:
-                raise ReplayInputError(f"{path}: empty file (expected columns {', '.join(INPUT_COLUMNS)})")
-            names = [h.strip() for h in header]
-            missing = [c for c in INPUT_COLUMNS if c not in names]
-            if missing:
-                raise ReplayInputError(
-                    f"{path}: missing column(s) {', '.join(missing)} (has {', '.join(names)})"
-                )
-            idx = [names.index(c) for c in INPUT_COLUMNS]
-            rows: list[tuple[float, float, float]] = []
-            for line_no, row in enumerate(reader, start=2):
-                if not row or all(not cell.strip() for cell in row):
-                    continue
-                rows.append(_parse_row(path, line_no, row, idx, max_voltage, rows[-1][0] if rows else None))
-    except OSError as exc:
-        raise ReplayInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ReplayInputError(f"{path}: not a text (UTF-8) CSV file") from None
-    if len(rows) < 2:
-        raise ReplayInputError(f"{path}: needs at least two rows of data, has {len(rows)}")
-    data = np.array(rows)
-    return ReplayInput(t=data[:, 0], valve_left=data[:, 1], valve_right=data[:, 2])
-
-
-def _parse_row(
-    path: Path, line_no: int, row: list[str], idx: list[int], max_voltage: float, t_prev: float | None
-) -> tuple[float, float, float]:
-    values = []
-    for col, i in zip(INPUT_COLUMNS, idx, strict=True):
-        text = row[i].strip() if i < len(row) else ""
-        try:
-            value = float(text)
-        except ValueError:
-            raise ReplayInputError(f"{path} line {line_no}: {col} = {text!r} is not a number") from None
-        if not math.isfinite(value):
-            raise ReplayInputError(f"{path} line {line_no}: {col} = {text} is not finite")
-        values.append(value)
-    t, u_l, u_r = values
-    if t_prev is not None and t <= t_prev:
-        raise ReplayInputError(f"{path} line {line_no}: t_s = {t!r} does not increase (previous {t_prev!r})")
+        table = read_table(path, INPUT_COLUMNS, min_rows=2)
+    except TableError as exc:
+        raise ReplayInputError(str(exc)) from None
+    t, u_l, u_r = (table.columns[c] for c in INPUT_COLUMNS)
+    steps = np.flatnonzero(np.diff(t) <= 0.0)
+    if steps.size:
+        i = int(steps[0]) + 1
+        raise ReplayInputError(
+            f"{table.where(i)}: t_s = {float(t[i])!r} does not increase (previous {float(t[i - 1])!r})"
+        )
     for col, u in (("valve_left_v", u_l), ("valve_right_v", u_r)):
-        if not 0.0 <= u <= max_voltage:
-            raise ReplayInputError(f"{path} line {line_no}: {col} = {u!r} V is outside 0..{max_voltage:g} V")
-    return t, u_l, u_r
+        bad = np.flatnonzero((u < 0.0) | (u > max_voltage))
+        if bad.size:
+            i = int(bad[0])
+            raise ReplayInputError(
+                f"{table.where(i)}: {col} = {float(u[i])!r} V is outside 0..{max_voltage:g} V"
+            )
+    return ReplayInput(t=t, valve_left=u_l, valve_right=u_r)
 
 
 @dataclass

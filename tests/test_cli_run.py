@@ -186,7 +186,7 @@ def test_ctrl_c_while_writing_leaves_nothing(with_rrd, workdir, monkeypatch):
     monkeypatch.setattr(cmd_run, "default_figure", interrupted_figure)
     extra = ["--save", "run.rrd"] if with_rrd else []
     assert run_cli(["nominal", *SHORT, "--out", "runs/deep/out", *extra]) == 130
-    assert seen["partial"] == ["scenario.toml", "timeseries.csv"]
+    assert seen["partial"] == ["scenario.toml", "timeseries.csv", "timeseries.parquet"]
     assert files_under(workdir) == []  # not even the parents that were made for it
 
 
@@ -252,7 +252,12 @@ def test_write_run_is_all_or_nothing(tmp_path):
     out = write_run(
         tmp_path / "empty", series=series, metrics={"x": float("nan")}, scenario_toml="", figure=None
     )
-    assert sorted(os.listdir(out)) == ["metrics.json", "scenario.toml", "timeseries.csv"]
+    assert sorted(os.listdir(out)) == [
+        "metrics.json",
+        "scenario.toml",
+        "timeseries.csv",
+        "timeseries.parquet",
+    ]
     assert json.loads((out / "metrics.json").read_text()) == {"x": None}
     back = read_timeseries_csv(out / "timeseries.csv")
     np.testing.assert_array_equal(back["z_m"], series["z_m"])

@@ -34,7 +34,7 @@ def test_good_replay_writes_timeseries(tmp_path: Path, capsys: pytest.CaptureFix
     src = good_input(tmp_path / "in.csv")
     out = tmp_path / "out"
     assert main(["replay", str(src), "--out", str(out), "--z0-m", "-0.05", "--p-mean0-bar", "4"]) == 0
-    assert [p.name for p in out.iterdir()] == ["timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["timeseries.csv", "timeseries.parquet"]
     series = read_timeseries_csv(out / "timeseries.csv")
     assert list(series) == list(OUTPUT_COLUMNS)
     assert set(REQUIRED_OUT) <= set(series)

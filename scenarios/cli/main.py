@@ -69,6 +69,14 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         prog="pam-axis",
         description="Digital twin of a pneumatic-muscle linear axis with its NMPC.",
     )
+    if argv is None or "--version" in argv:
+        from pam_axis.provenance import version_line
+
+        parser.add_argument("--version", action="version", version=version_line())
+    else:
+        parser.add_argument(
+            "--version", action="store_true", help="print the versions of pam-axis and its libraries"
+        )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     chosen = None if argv is None else _chosen_command(argv)
     for name, command in COMMANDS.items():

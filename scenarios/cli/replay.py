@@ -19,12 +19,14 @@ from pathlib import Path
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.outputs.results import (
     TIMESERIES_FILE,
+    TIMESERIES_PARQUET_FILE,
     OutputError,
     atomic_write,
     check_out_dir,
     timeseries_to_csv,
 )
 from pam_axis.scenarios.replay import ReplayInputError, read_input, replay
+from pam_axis.tables import table_bytes
 from pam_axis.twin.params import BAR, PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -67,13 +69,14 @@ def _twin(args: argparse.Namespace) -> Twin:
     return twin
 
 
-def _write(out: Path, csv_text: str) -> None:
+def _write(out: Path, series: dict) -> None:
     """``out/timeseries.csv``, all or nothing: a hidden temporary directory renamed into place (POSIX rename
     replaces ``out`` if it is an empty directory)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     try:
-        atomic_write(tmp / TIMESERIES_FILE, csv_text)
+        atomic_write(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
+        atomic_write(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o777 & ~mask)
@@ -93,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     twin = _twin(args)
     with twin:
         result = replay(twin, inputs)
-    _write(out, timeseries_to_csv(result.series))
+    _write(out, result.series)
     n = len(result.series["t_s"])
     if result.error is not None:
         print(

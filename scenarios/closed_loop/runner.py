@@ -20,6 +20,7 @@ import numpy as np
 
 from pam_axis.control.controller import Controller, ControllerConfig
 from pam_axis.control.trajectory import Reference
+from pam_axis.provenance import versions
 from pam_axis.scenarios.closed_loop.events import EventSchedule
 from pam_axis.scenarios.closed_loop.loop import simulate
 from pam_axis.scenarios.outputs.metrics import compute_metrics
@@ -211,7 +212,7 @@ def run_prepared(
     series = loop.series
     n = len(series["t_s"])
     sim_time = n * prepared.plant.simulation.control_period
-    metrics: dict[str, Any] = {"scenario": scenario.name}
+    metrics: dict[str, Any] = {"scenario": scenario.name, "versions": versions()}
     metrics.update(compute_metrics(series))
     metrics.update(
         {

@@ -21,11 +21,15 @@ from typing import Any
 
 import numpy as np
 
+from pam_axis.tables import table_bytes
+
 METRICS_FILE = "metrics.json"
 TIMESERIES_FILE = "timeseries.csv"
+#: The same series as Parquet (float64 columns), for tools that read large logs column-wise.
+TIMESERIES_PARQUET_FILE = "timeseries.parquet"
 SCENARIO_FILE = "scenario.toml"
 FIGURE_FILE = "figure.png"
-RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, SCENARIO_FILE, FIGURE_FILE)
+RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, TIMESERIES_PARQUET_FILE, SCENARIO_FILE, FIGURE_FILE)
 
 
 class OutputError(ValueError):
@@ -163,6 +167,7 @@ def write_run(
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     try:
         _write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
+        _write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
         _write_file(tmp / SCENARIO_FILE, scenario_toml)
         if figure is not None and len(next(iter(series.values()), ())) >= 2:
             figure(series, tmp / FIGURE_FILE)

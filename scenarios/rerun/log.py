@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+from pam_axis.provenance import versions
 from pam_axis.scenarios.rerun import blueprint as bp
 from pam_axis.scenarios.rerun.scene import log_model_geometry
 from pam_axis.scenarios.rerun.sink import RunRecording, open_recording, wants_recording
@@ -292,6 +293,7 @@ def log_properties(
             rec.send_recording_name(name)
         rec.send_property("scenario", rr.AnyValues(**flatten_properties(scenario_properties)))
     rec.send_property("plant", rr.AnyValues(**_plant_properties(params)))
+    rec.send_property("versions", rr.AnyValues(**{k.replace("-", "_"): v for k, v in versions().items()}))
 
 
 def log_run(

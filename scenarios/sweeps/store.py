@@ -28,6 +28,8 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pam_axis.provenance import versions
+
 SPEC_FILE = "sweep.json"
 CSV_FILE = "results.csv"
 PARQUET_FILE = "results.parquet"
@@ -122,7 +124,10 @@ class ResultsStore:
             raise StoreError(f"{out_dir} holds no sweep to resume (no {SPEC_FILE})") from None
         except (OSError, ValueError) as exc:
             raise StoreError(f"{out_dir}/{SPEC_FILE} cannot be read: {exc}") from None
-        if recorded != json.loads(store._spec_bytes(spec)):
+        expected = json.loads(store._spec_bytes(spec))
+        if not isinstance(recorded, dict) or {k: recorded.get(k) for k in ("spec", "columns")} != {
+            k: expected[k] for k in ("spec", "columns")
+        }:
             raise StoreError(
                 f"{out_dir} holds the results of a different sweep spec: resume with the same spec"
             )
@@ -130,7 +135,9 @@ class ResultsStore:
         return store
 
     def _spec_bytes(self, spec: Mapping[str, Any]) -> bytes:
-        return (json.dumps({"spec": spec, "columns": self.columns}, indent=2) + "\n").encode()
+        # The versions are a record of what produced the rows; a resume compares only spec and columns.
+        record = {"spec": spec, "columns": self.columns, "versions": versions()}
+        return (json.dumps(record, indent=2) + "\n").encode()
 
     def _header(self) -> str:
         buf = io.StringIO()
