@@ -6,12 +6,12 @@ names are used in every format:
 - ``.csv`` - a header row of names, one row per sample (UTF-8; a byte-order mark is accepted);
 - ``.parquet`` - one numeric column per name (Apache Parquet through :mod:`pyarrow`);
 - ``.mat`` - MATLAB level 5 files (``save -v7``, ``-v6`` or ``-v4`` and older; read and written through
-  :func:`scipy.io.loadmat` / :func:`scipy.io.savemat`): one vector variable per name, or one struct variable holding
-  them as fields. MATLAB v7.3 files are HDF5 files and are refused with a one-line message (save them with
+  :func:`scipy.io.loadmat` / :func:`scipy.io.savemat`): one vector variable per name, or one struct variable
+  holding them as fields. MATLAB v7.3 files are HDF5 files and are refused with a one-line message (save them with
   ``save(..., '-v7')`` or export CSV).
 
-:func:`read_table` validates everything before any work starts (missing column, non-numeric or non-finite value,
-wrong shape, too few rows) and raises :class:`TableError` with one line naming the file and the place;
+:func:`read_table` validates everything before any work starts (missing column, non-numeric or non-finite
+value, wrong shape, too few rows) and raises :class:`TableError` with one line naming the file and the place;
 :func:`table_bytes` encodes a table for an atomic write.
 """
 
@@ -63,7 +63,7 @@ class Table:
         return len(next(iter(self.columns.values()))) if self.columns else 0
 
     def where(self, row: int) -> str:
-        """``FILE line N`` (CSV) or ``FILE row N`` (binary formats, 1-based) for messages about data row ``row``."""
+        """``FILE line N`` (CSV) or ``FILE row N`` (binary formats, 1-based): where data row ``row`` is."""
         if self.lines:
             return f"{self.path} line {self.lines[row]}"
         return f"{self.path} row {row + 1}"
@@ -207,7 +207,8 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
         head = fh.read(128)
     if head.startswith(_MAT73_MAGIC):
         raise TableError(
-            f"{path}: MATLAB v7.3 (HDF5) .mat files are not supported; save with save(..., '-v7') or export CSV"
+            f"{path}: MATLAB v7.3 (HDF5) .mat files are not supported; "
+            "save with save(..., '-v7') or export CSV"
         )
     try:
         raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
@@ -277,8 +278,8 @@ def table_bytes(columns: Mapping[str, np.ndarray], suffix: str) -> bytes:
     Returns
     -------
     bytes
-        The file's contents (CSV with round-trip precision; Parquet with float64 columns; ``.mat`` level 5 with
-        one column vector per name).
+        The file's contents (CSV with round-trip precision; Parquet with float64 columns; ``.mat`` level 5
+        with one column vector per name).
     """
     arrays = {name: np.asarray(values, dtype=float) for name, values in columns.items()}
     if len({len(a) for a in arrays.values()}) > 1:

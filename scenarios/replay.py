@@ -1,8 +1,9 @@
 """Open-loop replay: drive the twin with recorded valve voltages and record what it does.
 
 This is how a user compares the twin with data recorded on the rig: the same voltage sequence, the same start,
-side by side. The input is a CSV, Parquet or MATLAB ``.mat`` file (:mod:`pam_axis.tables`) with (at least) the columns ``t_s, valve_left_v, valve_right_v``; extra
-columns are ignored. Time must increase strictly; the voltages must be finite and inside the valve's range.
+side by side. The input is a CSV, Parquet or MATLAB ``.mat`` file (:mod:`pam_axis.tables`) with (at least) the
+columns ``t_s, valve_left_v, valve_right_v``; extra columns are ignored. Time must increase strictly; the voltages
+must be finite and inside the valve's range.
 
 The twin runs in control periods (2 ms). The voltage of each period is the input's sample-and-hold at the
 period's start (the latest row with ``t_s <= t``), as a recorded command would have been applied. The output

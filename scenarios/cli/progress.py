@@ -28,8 +28,8 @@ class ProgressBar:
 
     Notes
     -----
-    Use it as a callable, ``bar(done)``, or with :meth:`update`; :meth:`close` ends the line. Rate, elapsed time
-    and the estimate of the time left are tqdm's.
+    Use it as a callable, ``bar(done)``, or with :meth:`update`; :meth:`close` ends the line. Rate, elapsed
+    time and the estimate of the time left are tqdm's.
     """
 
     def __init__(
