@@ -7,8 +7,8 @@ names are used in every format:
 - ``.parquet`` - one numeric column per name (Apache Parquet through :mod:`pyarrow`);
 - ``.mat`` - MATLAB level 5 files (``save -v7``, ``-v6`` or ``-v4`` and older; read and written through
   :func:`scipy.io.loadmat` / :func:`scipy.io.savemat`): one vector variable per name, or one struct variable
-  holding them as fields. MATLAB v7.3 files are HDF5 files and are refused with a one-line message (save them with
-  ``save(..., '-v7')`` or export CSV).
+  holding them as fields. MATLAB v7.3 files are HDF5 files and are refused with a one-line message (save
+  them with ``save(..., '-v7')`` or export CSV).
 
 :func:`read_table` validates everything before any work starts (missing column, non-numeric or non-finite
 value, wrong shape, too few rows) and raises :class:`TableError` with one line naming the file and the place;

@@ -2,8 +2,8 @@
 
 This is how a user compares the twin with data recorded on the rig: the same voltage sequence, the same start,
 side by side. The input is a CSV, Parquet or MATLAB ``.mat`` file (:mod:`pam_axis.tables`) with (at least) the
-columns ``t_s, valve_left_v, valve_right_v``; extra columns are ignored. Time must increase strictly; the voltages
-must be finite and inside the valve's range.
+columns ``t_s, valve_left_v, valve_right_v``; extra columns are ignored. Time must increase strictly; the
+voltages must be finite and inside the range of the valve.
 
 The twin runs in control periods (2 ms). The voltage of each period is the input's sample-and-hold at the
 period's start (the latest row with ``t_s <= t``), as a recorded command would have been applied. The output
