@@ -117,12 +117,49 @@ def test_muscles_are_horizontal_at_rest() -> None:
         assert length == pytest.approx(PARAMS.muscle.length * (1.0 - PARAMS.mechanics.rest_contraction))
 
 
-def test_muscle_style_grows_and_warms_with_pressure() -> None:
-    radii, colours = rl.muscle_style(np.array([1e5, 4e5, 7e5, 9e5, 0.5e5]))
+@pytest.mark.parametrize("side_rgb", [rl.LEFT_RGB, rl.RIGHT_RGB])
+def test_muscle_style_grows_and_brightens_with_pressure_in_its_side_colour(side_rgb) -> None:
+    radii, colours = rl.muscle_style(np.array([1e5, 4e5, 7e5, 9e5, 0.5e5]), side_rgb)
     assert np.all(np.diff(radii[:3]) > 0)
     assert radii[3] == radii[2] and radii[4] == radii[0]  # clipped to 0..6 bar gauge
     assert colours.dtype == np.uint8 and colours.shape == (5, 4)
-    assert colours[0, 2] > colours[0, 0] and colours[2, 0] > colours[2, 2]  # blue at 1 bar, red at 7 bar
+    brightness = colours[:3, :3].astype(int).sum(axis=1)
+    assert np.all(np.diff(brightness) > 0)  # dark at 0 bar gauge, light at 6 bar
+    np.testing.assert_array_equal(colours[1, :3], side_rgb)  # the plot traces' colour at 3 bar gauge
+    assert int(np.argmax(colours[1, :3])) == int(np.argmax(side_rgb))  # green left, purple (blue-red) right
+
+
+def test_default_camera_shows_the_left_muscle_on_the_left() -> None:
+    """Project the muscles' frame mounts with the blueprint's camera: ``left`` must land left of ``right``."""
+    eye, target = np.array(bp.CAMERA_POSITION), np.array(bp.CAMERA_TARGET)
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    screen_right = np.cross(forward, [0.0, 0.0, 1.0])
+    g = rl.AxisGeometry.from_params(PARAMS)
+    left_x = float(np.dot(g.frame_mount(LEFT) - eye, screen_right))
+    right_x = float(np.dot(g.frame_mount(-LEFT) - eye, screen_right))
+    assert left_x < 0.0 < right_x
+    # both guideways in sight: the camera is above the guideways and off the plane through them
+    assert eye[2] > PARAMS.mechanics.lever_length and abs(eye[1]) > 1.0
+
+
+def test_plot_ranges_are_readable() -> None:
+    """Every ranged plot spans several 1-2-5 ticks with margin, whatever the amplitude of the signal."""
+    for lo, hi, min_span, symmetric in (
+        (-0.43, 0.41, 1.0, True),
+        (-3.4, 2.9, 1.0, True),
+        (3.95, 4.12, 0.4, False),
+    ):
+        low, high = bp.readable_range(lo, hi, min_span=min_span, symmetric=symmetric)
+        assert low < lo and high > hi and high - low >= min_span
+        step = 10.0 ** np.floor(np.log10((high - low) / 2.0))  # the viewer's grid: powers of ten
+        ticks = np.arange(np.ceil(low / step), np.floor(high / step) + 1) * step
+        assert len(ticks) >= 3 and ticks[0] > low and ticks[-1] < high  # outer ticks inside: labelled
+        if symmetric:
+            assert low == -high
+    series = synthetic_series()
+    ranges = rl.plot_ranges(series)
+    assert set(ranges) == set(bp.RANGED_PLOTS)
+    assert ranges[bp.NMPC_TIME][0] == 0.0 and ranges[bp.NMPC_TIME][1] > 2.0  # the 2 ms budget line is inside
 
 
 def test_flatten_properties_names_nested_keys() -> None:
@@ -188,7 +225,7 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
     expected_ends = rl.AxisGeometry.from_params(PARAMS).rocker_mount(series["phi_rad"], LEFT)
     np.testing.assert_allclose(ends, expected_ends, atol=1e-6)
     radii = np.array([r[0] for r in store[f"/{bp.MUSCLE_RIGHT}"]["temporal"]["LineStrips3D:radii"]])
-    np.testing.assert_allclose(radii, rl.muscle_style(series["p_right_pa"])[0], rtol=1e-6)
+    np.testing.assert_allclose(radii, rl.muscle_style(series["p_right_pa"], rl.RIGHT_RGB)[0], rtol=1e-6)
 
     error = scalars(store, f"{bp.POSITION_ERROR}/error")
     np.testing.assert_allclose(error, 1e3 * (series["z_m"] - series["z_ref_m"]), atol=1e-9)
@@ -204,13 +241,24 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
 
     reader = RrdReader(path)
     assert [r.recording_id for r in reader.recordings()] == ["test-run"]
-    origins = []
-    for chunk in reader.stream(store=reader.blueprints()[0]):
-        batch = chunk.to_record_batch()
-        if "ViewBlueprint:space_origin" in batch.schema.names:
-            origins += [o[0] for o in batch.column("ViewBlueprint:space_origin").to_pylist()]
+    layouts = []
+    for blueprint in reader.blueprints():
+        origins = []
+        for chunk in reader.stream(store=blueprint):
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:space_origin" in batch.schema.names:
+                origins += [o[0] for o in batch.column("ViewBlueprint:space_origin").to_pylist()]
+        layouts.append(sorted(origins))
     views = (bp.AXIS, bp.POSITION, bp.POSITION_ERROR, bp.MEAN_PRESSURE, bp.PRESSURES, bp.VALVES, bp.TAU_U)
-    assert sorted(origins) == sorted((*views, bp.NMPC_TIME, bp.EVENTS))
+    views = (*views, bp.NMPC_TIME, bp.ROCKER_ANGLE, bp.FORCES)
+    # The layout opened with the file (live-viewer ranges, events log), then the one fitted to the whole run,
+    # which leaves the events log out when the run had none.
+    assert sorted(sum(layouts, [])) == sorted((*views, bp.EVENTS, *views)), layouts
+    np.testing.assert_allclose(scalars(store, f"{bp.FORCES}/left"), series["force_left_n"])
+    np.testing.assert_allclose(scalars(store, f"{bp.ROCKER_ANGLE}/phi"), np.degrees(series["phi_rad"]))
+    np.testing.assert_allclose(
+        scalars(store, f"{bp.NMPC_TIME}/budget"), 1e3 * PARAMS.simulation.control_period
+    )
 
 
 def test_open_loop_twin_run_matches_the_twin_bodies(tmp_path: Path) -> None:
@@ -233,7 +281,7 @@ def test_open_loop_twin_run_matches_the_twin_bodies(tmp_path: Path) -> None:
                 "t_s": st.t, "z_m": st.z, "z_ref_m": -0.1, "phi_rad": st.phi, "p_left_pa": st.p_left,
                 "p_right_pa": st.p_right, "p_mean_pa": 0.5 * (st.p_left + st.p_right), "p_mean_ref_pa": 4e5,
                 "valve_left_v": voltages[0], "valve_right_v": voltages[1], "tau_u_hat_nm": 0.0,
-                "nmpc_time_s": 0.0,
+                "nmpc_time_s": 0.0, "force_left_n": st.force_left, "force_right_n": st.force_right,
             })  # fmt: skip
             probe.qpos[:] = twin.data.qpos
             mujoco.mj_kinematics(twin.model, probe)

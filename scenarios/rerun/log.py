@@ -66,14 +66,18 @@ LOGGED_COLUMNS = (
     "valve_right_v",
     "tau_u_hat_nm",
     "nmpc_time_s",
+    "force_left_n",
+    "force_right_n",
 )
 
 #: Muscle radius drawn at atmospheric pressure and its growth up to 6 bar gauge, m (display only).
 MUSCLE_RADIUS_M = 0.010
 MUSCLE_RADIUS_GAIN_M = 0.010
-#: Colour ramp of the muscles over gauge pressure 0 .. 6 bar: blue, pale yellow, red.
+#: Colours of the left and right muscle, the same as their traces in the plots (p_l, u_l, F_l green; the right
+#: ones purple); the 3D muscles go from dark (0 bar gauge) through this colour (3 bar) to light (6 bar).
+LEFT_RGB = (44, 160, 44)
+RIGHT_RGB = (148, 103, 189)
 _RAMP_BAR = np.array([0.0, 3.0, 6.0])
-_RAMP_RGB = np.array([[40.0, 90.0, 220.0], [250.0, 220.0, 120.0], [220.0, 40.0, 40.0]])
 
 
 @dataclass(frozen=True)
@@ -110,25 +114,48 @@ class AxisGeometry:
 
 
 _SERIES_STYLE = {
-    f"{bp.POSITION}/z": ("z", (31, 119, 180)),
-    f"{bp.POSITION}/z_ref": ("z_ref", (160, 160, 160)),
-    f"{bp.POSITION_ERROR}/error": ("z - z_ref", (214, 39, 40)),
-    f"{bp.MEAN_PRESSURE}/p_mean": ("p_M", (31, 119, 180)),
-    f"{bp.MEAN_PRESSURE}/p_mean_ref": ("p_M ref", (160, 160, 160)),
-    f"{bp.PRESSURES}/left": ("p_l", (44, 160, 44)),
-    f"{bp.PRESSURES}/right": ("p_r", (148, 103, 189)),
-    f"{bp.VALVES}/left": ("u_l", (44, 160, 44)),
-    f"{bp.VALVES}/right": ("u_r", (148, 103, 189)),
-    f"{bp.TAU_U}/estimate": ("tau_U estimate", (255, 127, 14)),
-    f"{bp.NMPC_TIME}/step": ("NMPC step", (140, 86, 75)),
+    # The references wide and translucent, the measured value thin and opaque: both stay visible where they
+    # coincide (which is most of the time).
+    f"{bp.POSITION}/z": ("z", (80, 170, 255), 1.5),
+    f"{bp.POSITION}/z_ref": ("z_ref", (255, 200, 80, 70), 5.0),
+    f"{bp.POSITION_ERROR}/error": ("z - z_ref", (214, 39, 40), 1.5),
+    f"{bp.MEAN_PRESSURE}/p_mean": ("p_M", (80, 170, 255), 1.5),
+    f"{bp.MEAN_PRESSURE}/p_mean_ref": ("p_M ref", (255, 200, 80, 70), 5.0),
+    f"{bp.PRESSURES}/left": ("p_l (left)", LEFT_RGB, 1.5),
+    f"{bp.PRESSURES}/right": ("p_r (right)", RIGHT_RGB, 1.5),
+    f"{bp.ROCKER_ANGLE}/phi": ("phi", (31, 119, 180), 1.5),
+    f"{bp.FORCES}/left": ("F_l (left)", LEFT_RGB, 1.5),
+    f"{bp.FORCES}/right": ("F_r (right)", RIGHT_RGB, 1.5),
+    f"{bp.VALVES}/left": ("u_l (left)", LEFT_RGB, 1.5),
+    f"{bp.VALVES}/right": ("u_r (right)", RIGHT_RGB, 1.5),
+    f"{bp.TAU_U}/estimate": ("tau_U estimate", (255, 127, 14), 1.5),
+    f"{bp.NMPC_TIME}/step": ("NMPC step", (140, 86, 75), 1.0),
+    f"{bp.NMPC_TIME}/budget": ("sample time (budget)", (214, 39, 40), 2.0),
 }
 
 
-def muscle_style(pressure_pa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Radii (m, float32) and RGBA colours (uint8) showing absolute muscle pressures."""
+def muscle_style(
+    pressure_pa: np.ndarray, base_rgb: tuple[int, int, int] = LEFT_RGB
+) -> tuple[np.ndarray, np.ndarray]:
+    """Radii (m, float32) and RGBA colours (uint8) showing absolute muscle pressures.
+
+    Parameters
+    ----------
+    pressure_pa : numpy.ndarray
+        Absolute muscle pressures, Pa.
+    base_rgb : tuple of int
+        The muscle's colour (that of its plot traces), shown at 3 bar gauge; darker below, lighter above.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Radii growing with the pressure, and the colours.
+    """
     gauge_bar = np.clip((np.asarray(pressure_pa, dtype=float) - ATMOSPHERE_PA) / BAR, 0.0, 6.0)
     radii = (MUSCLE_RADIUS_M + MUSCLE_RADIUS_GAIN_M * gauge_bar / 6.0).astype(np.float32)
-    rgb = np.stack([np.interp(gauge_bar, _RAMP_BAR, _RAMP_RGB[:, k]) for k in range(3)], axis=-1)
+    base = np.asarray(base_rgb, dtype=float)
+    ramp = np.stack([0.35 * base, base, base + 0.6 * (255.0 - base)])
+    rgb = np.stack([np.interp(gauge_bar, _RAMP_BAR, ramp[:, k]) for k in range(3)], axis=-1)
     colours = np.concatenate([rgb, np.full((rgb.shape[0], 1), 255.0)], axis=-1)
     return radii, colours.round().astype(np.uint8)
 
@@ -160,8 +187,8 @@ def log_static_geometry(
         model = build_model(params)
     rec.log(bp.AXIS, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     drawn = log_model_geometry(rec, model, params.mechanics.end_stop)
-    for path, (name, colour) in _SERIES_STYLE.items():
-        rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=1.5), static=True)
+    for path, (name, colour, width) in _SERIES_STYLE.items():
+        rec.log(path, rr.SeriesLines(names=name, colors=colour, widths=width), static=True)
     return drawn
 
 
@@ -176,7 +203,10 @@ def _require(series: Mapping[str, Any], names: tuple[str, ...]) -> int:
 
 
 def log_series(
-    rec: rr.RecordingStream, series: Mapping[str, Any], params: PlantParameters | AxisGeometry
+    rec: rr.RecordingStream,
+    series: Mapping[str, Any],
+    params: PlantParameters | AxisGeometry,
+    budget_s: float = 0.002,
 ) -> int:
     """Send a run's series (or a chunk of it) as columns on the ``sim_time`` timeline.
 
@@ -193,6 +223,8 @@ def log_series(
         Columns of the closed-loop series contract (SI); at least :data:`LOGGED_COLUMNS`.
     params
         The plant parameters (or an :class:`AxisGeometry`) the run used.
+    budget_s
+        The controller's sample time, s: the compute budget drawn beside the NMPC time.
 
     Returns
     -------
@@ -202,6 +234,8 @@ def log_series(
     n = _require(series, LOGGED_COLUMNS)
     if n == 0:
         return 0
+    if isinstance(params, PlantParameters):
+        budget_s = params.simulation.control_period
     g = _as_geometry(params)
     col = {c: np.asarray(series[c], dtype=float) for c in LOGGED_COLUMNS}
     index = [rr.TimeColumn(bp.TIMELINE, duration=col["t_s"])]
@@ -215,14 +249,14 @@ def log_series(
     for path, x in ((bp.CARRIAGE, col["z_m"]), (bp.CARRIAGE_REF, col["z_ref_m"])):
         translation = np.stack([x, zeros, height], axis=-1)
         rec.send_columns(path, indexes=index, columns=rr.Transform3D.columns(translation=translation))
-    for path, side, p in (
-        (bp.MUSCLE_LEFT, LEFT, col["p_left_pa"]),
-        (bp.MUSCLE_RIGHT, RIGHT, col["p_right_pa"]),
+    for path, side, p, rgb in (
+        (bp.MUSCLE_LEFT, LEFT, col["p_left_pa"], LEFT_RGB),
+        (bp.MUSCLE_RIGHT, RIGHT, col["p_right_pa"], RIGHT_RGB),
     ):
         strips = np.empty((n, 2, 3))
         strips[:, 0, :] = g.frame_mount(side)
         strips[:, 1, :] = g.rocker_mount(col["phi_rad"], side)
-        radii, colours = muscle_style(p)
+        radii, colours = muscle_style(p, rgb)
         rec.send_columns(
             path, indexes=index, columns=rr.LineStrips3D.columns(strips=strips, radii=radii, colors=colours)
         )
@@ -238,6 +272,10 @@ def log_series(
         f"{bp.VALVES}/right": col["valve_right_v"],
         f"{bp.TAU_U}/estimate": col["tau_u_hat_nm"],
         f"{bp.NMPC_TIME}/step": 1e3 * col["nmpc_time_s"],
+        f"{bp.NMPC_TIME}/budget": np.full(n, 1e3 * budget_s),
+        f"{bp.ROCKER_ANGLE}/phi": np.degrees(col["phi_rad"]),
+        f"{bp.FORCES}/left": col["force_left_n"],
+        f"{bp.FORCES}/right": col["force_right_n"],
     }
     for path, values in scalars.items():
         rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
@@ -330,7 +368,44 @@ def log_run(
     log_properties(rec, params, scenario_properties)
     log_static_geometry(rec, params, model)
     log_events(rec, events)
-    return log_series(rec, series, params)
+    n = log_series(rec, series, params)
+    if n:
+        rec.send_blueprint(bp.make_blueprint(plot_ranges(series), events=bool(events)))
+    return n
+
+
+def plot_ranges(series: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
+    """Readable y ranges of the position-error, mean-pressure and NMPC-time plots for a whole run.
+
+    Parameters
+    ----------
+    series : Mapping[str, Any]
+        The run's series (closed-loop contract columns, SI).
+
+    Returns
+    -------
+    dict
+        Plot entity -> (low, high) in the plot's unit (mm, bar, ms), from
+        :func:`pam_axis.scenarios.rerun.blueprint.readable_range`: the position error symmetric about zero
+        and at least +-0.5 mm, the mean pressure at least 0.4 bar wide, the NMPC time from 0 to above both
+        its 99th percentile and the 2 ms budget.
+    """
+    error_mm = 1e3 * (np.asarray(series["z_m"], dtype=float) - np.asarray(series["z_ref_m"], dtype=float))
+    p_mean = (
+        np.concatenate([np.asarray(series[c], dtype=float) for c in ("p_mean_pa", "p_mean_ref_pa")]) / BAR
+    )
+    step_ms = 1e3 * np.asarray(series["nmpc_time_s"], dtype=float)
+    finite = step_ms[np.isfinite(step_ms)]
+    # Up to the 99th percentile (or the budget): a few scheduler hiccups of a shared machine must not squash
+    # the budget line and the typical step into the bottom pixel row.
+    top_ms = max(2.0, float(np.percentile(finite, 99)) if finite.size else 0.0)
+    return {
+        bp.POSITION_ERROR: bp.readable_range(
+            float(np.nanmin(error_mm)), float(np.nanmax(error_mm)), min_span=1.0, symmetric=True
+        ),
+        bp.MEAN_PRESSURE: bp.readable_range(float(np.nanmin(p_mean)), float(np.nanmax(p_mean)), min_span=0.4),
+        bp.NMPC_TIME: bp.readable_range(0.0, top_ms, min_span=2.0, floor=0.0),
+    }
 
 
 class LiveLogger:

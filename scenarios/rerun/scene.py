@@ -176,6 +176,7 @@ def _log_end_stops(rec: rr.RecordingStream, model: mujoco.MjModel, end_stop: flo
             colors=[END_STOP_RGBA],
             fill_mode="solid",
             labels=["end stop"] * 2,
+            show_labels=False,  # the labels would cover the carriage at the ends; hover shows them
         ),
         static=True,
     )
