@@ -212,6 +212,84 @@ def _rocker_angle_derivatives_scalar(
 
 
 # ----------------------------------------------------------------------------------------------- validation
+#: Relative reductions of the (velocity, acceleration, jerk) limits tried, in order, when ruckig fails on a
+#: feasible rest-to-rest move. Its step 1 can miss a profile whose limits meet exactly at a phase boundary
+#: (the time to the acceleration limit, the velocity gained on the way and the distance coincide, e.g.
+#: v = a^2 / j and d = 2 a^3 / j^2): about one such move in eight failed before. A limit lowered by 1e-9 of
+#: itself moves the boundary off the degenerate case and changes nothing measurable.
+LIMIT_NUDGES = (
+    (0.0, 0.0, 0.0),
+    (1e-9, 0.0, 0.0),
+    (0.0, 1e-9, 0.0),
+    (0.0, 0.0, 1e-9),
+    (1e-9, 1e-9, 1e-9),
+    (1e-8, 2e-8, 3e-8),
+    (1e-7, 0.0, 2e-7),
+)
+
+
+_RUCKIG_ERRORS = (RuntimeError, *((ruckig.RuckigError,) if hasattr(ruckig, "RuckigError") else ()))
+
+
+class PlanningError(ValueError):
+    """A move the planner cannot make; the message is one line naming the move."""
+
+
+def _plan_move(
+    otg: ruckig.Ruckig,
+    start: Sequence[float],
+    target: Sequence[float],
+    max_velocity: Sequence[float],
+    max_acceleration: Sequence[float],
+    max_jerk: Sequence[float],
+    *,
+    move: str,
+) -> ruckig.Trajectory:
+    """One time-synchronised rest-to-rest ruckig trajectory, retried with :data:`LIMIT_NUDGES` on a failure.
+
+    Parameters
+    ----------
+    otg : ruckig.Ruckig
+        The planner (its degrees of freedom match the sequences).
+    start, target : Sequence[float]
+        Positions at the start and the end of the move, per degree of freedom.
+    max_velocity, max_acceleration, max_jerk : Sequence[float]
+        Limits per degree of freedom (never exceeded: the nudges only lower them).
+    move : str
+        The move as a user reads it, for the error message.
+
+    Returns
+    -------
+    ruckig.Trajectory
+        The planned trajectory.
+
+    Raises
+    ------
+    PlanningError
+        If no nudge gives a trajectory.
+    """
+    dofs = len(start)
+    last = "no attempt"
+    for dv, da, dj in LIMIT_NUDGES:
+        inp = ruckig.InputParameter(dofs)  # velocities and accelerations default to zero: rest to rest
+        inp.current_position = list(start)
+        inp.target_position = list(target)
+        inp.max_velocity = [v * (1.0 - dv) for v in max_velocity]
+        inp.max_acceleration = [a * (1.0 - da) for a in max_acceleration]
+        inp.max_jerk = [j * (1.0 - dj) for j in max_jerk]
+        inp.synchronization = ruckig.Synchronization.Time
+        traj = ruckig.Trajectory(dofs)
+        try:
+            result = otg.calculate(inp, traj)
+        except _RUCKIG_ERRORS as exc:  # ruckig's error carries its input dump: keep the first line
+            last = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            continue
+        if result in (ruckig.Result.Working, ruckig.Result.Finished):
+            return traj
+        last = str(result)
+    raise PlanningError(f"the trajectory planner could not plan the move {move} ({last})")
+
+
 def _number(name: str, value: object, accepted: str) -> float:
     """``value`` as a float; a ValueError names the argument and the accepted range otherwise."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
@@ -432,20 +510,15 @@ class Reference:
         cursor, z_cur, p_cur = lead_in, z0, p0
         otg = ruckig.Ruckig(2)
         for z_next, p_next in zip(targets, p_targets, strict=True):
-            inp = ruckig.InputParameter(2)  # velocities and accelerations default to zero: rest to rest
-            inp.current_position = [z_cur, p_cur / BAR]
-            inp.target_position = [z_next, p_next / BAR]
-            inp.max_velocity = [vmax, plim[0] / BAR]
-            inp.max_acceleration = [amax, plim[1] / BAR]
-            inp.max_jerk = [jmax, plim[2] / BAR]
-            inp.synchronization = ruckig.Synchronization.Time
-            traj = ruckig.Trajectory(2)
-            result = otg.calculate(inp, traj)
-            if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-                raise RuntimeError(
-                    f"ruckig could not plan the move {z_cur} m -> {z_next} m, "
-                    f"{p_cur} Pa -> {p_next} Pa: {result}"
-                )
+            traj = _plan_move(
+                otg,
+                (z_cur, p_cur / BAR),
+                (z_next, p_next / BAR),
+                (vmax, plim[0] / BAR),
+                (amax, plim[1] / BAR),
+                (jmax, plim[2] / BAR),
+                move=f"{z_cur!r} m -> {z_next!r} m, {p_cur / BAR!r} bar -> {p_next / BAR!r} bar",
+            )
             move = float(traj.duration)
             end = cursor + move
             z_profile, p_profile = traj.profiles[0]
