@@ -32,7 +32,9 @@ def _run_python(code: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["list"]])
+@pytest.mark.parametrize(
+    "argv", [["--help"], ["list"], ["identify", "--help"], ["identify", "force", "--help"]]
+)
 def test_help_and_list_load_no_heavy_dependency(argv, tmp_path):
     code = (
         "import sys\n"

@@ -44,6 +44,10 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.replay",
         "drive the twin open loop with recorded valve voltages (CSV) and write its time series",
     ),
+    "identify": Command(
+        "pam_axis.scenarios.cli.identify",
+        "fit the plant's characteristics to bench data: identified.toml, report.md, figure.png",
+    ),
 }
 
 EXIT_OK = 0

@@ -1,0 +1,110 @@
+"""``pam-axis identify WHAT DATA --out DIR``: fit characteristics of the plant to measurements of a rig.
+
+One subcommand per characteristic (:data:`SUBCOMMANDS`). Each writes into ``--out DIR`` (absent or empty):
+``identified.toml`` (a partial plant parameter file holding what was fitted, each value with its unit and
+source ``identified from <files>, <date>, +-<standard error>``), ``report.md`` (parameters with start value,
+identified value and standard error; residuals; correlation matrix; warnings) and ``figure.png``. The data
+are validated before any fitting; bad data or a used ``--out`` give a one-line error, exit code 2 and nothing
+written. The directory appears complete or not at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import importlib
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Subcommand:
+    """A subcommand of ``identify``: the module and the function in it that adds its arguments (and sets
+    ``handler``), and its one-line help."""
+
+    module: str
+    help: str
+    add_arguments: str = "add_arguments"
+
+
+#: The subcommands, in the order ``pam-axis identify --help`` lists them. Their modules are imported only
+#: when ``identify`` runs and must keep heavy imports (scipy, matplotlib, numba) inside the handlers.
+SUBCOMMANDS: dict[str, Subcommand] = {
+    "force": Subcommand(
+        "pam_axis.scenarios.cli.identify_static",
+        "force characteristic, eq. (7), from tensile-bench data",
+        "add_force_arguments",
+    ),
+    "volume": Subcommand(
+        "pam_axis.scenarios.cli.identify_static",
+        "volume characteristic, eq. (5), from volume-bench data",
+        "add_volume_arguments",
+    ),
+    "valve": Subcommand(
+        "pam_axis.scenarios.cli.identify_static",
+        "valve characteristic (ISO 6358: C_max, b, overlap, leakage) from flow-bench data",
+        "add_valve_arguments",
+    ),
+}
+
+TOML_FILE = "identified.toml"
+REPORT_FILE = "report.md"
+FIGURE_FILE = "figure.png"
+OUTPUT_FILES = (TOML_FILE, REPORT_FILE, FIGURE_FILE)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The subcommands of ``pam-axis identify``."""
+    p.description = (
+        "Fit characteristics of the plant to measurements; each subcommand writes identified.toml (a partial "
+        "plant parameter file), report.md and figure.png into --out DIR (absent or empty). Bad data: exit 2, "
+        "one line, nothing written."
+    )
+    sub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
+    for name, command in SUBCOMMANDS.items():
+        q = sub.add_parser(name, help=command.help, description=command.help)
+        getattr(importlib.import_module(command.module), command.add_arguments)(q)
+
+
+def add_out_argument(p: argparse.ArgumentParser) -> None:
+    """``--out DIR``, the same for every subcommand."""
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        required=True,
+        help=f"result directory, absent or empty: {', '.join(OUTPUT_FILES)}",
+    )
+
+
+def today() -> str:
+    """The UTC date, as the sources in ``identified.toml`` give it."""
+    return _dt.datetime.now(_dt.UTC).date().isoformat()
+
+
+def write_outputs(
+    out: str | Path, *, toml_text: str, report_text: str, draw_figure: Callable[[Path], None]
+) -> Path:
+    """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``, all or
+    nothing: a hidden temporary directory next to it, renamed into place once every file is complete (POSIX
+    rename replaces ``out`` if it is an empty directory)."""
+    from pam_axis.scenarios.outputs.results import atomic_write, check_out_dir
+
+    out = check_out_dir(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        atomic_write(tmp / TOML_FILE, toml_text)
+        atomic_write(tmp / REPORT_FILE, report_text)
+        draw_figure(tmp / FIGURE_FILE)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out

@@ -1,0 +1,272 @@
+"""Static identification: the fits of eq. (7), eq. (5) and the ISO 6358 valve model against known truths.
+
+Synthetic bench files come from examples/make_bench_data.py (fit B of the parameter set with 5 N noise, the
+parameter set's volume characteristic, a valve with C = 2.4e-8, b = 0.35) with seeds other than the shipped
+files'; the truths are evaluated with the twin's own physics formulas.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pam_axis.twin.identification import force, valve, volume
+from pam_axis.twin.identification.bench import BenchDataError, read_bench
+from pam_axis.twin.identification.report import format_report
+from pam_axis.twin.identification.toml_out import format_partial_toml, identified_toml
+from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle, PlantParameters, Supply, Valve
+from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
+from pam_axis.twin.physics.muscle import volume as twin_volume
+from pam_axis.twin.physics.valve import conductances, iso6358_flow
+
+REPO = Path(__file__).resolve().parents[1]
+TRUTH_MUSCLE = Muscle.with_force_map("measured")
+TRUTH_VALVE = Valve(sonic_conductance=2.4e-8, critical_ratio=0.35)
+#: The region the fitted characteristics are held against: 0..25 % contraction, 1..7 bar absolute.
+GRID_DL = np.linspace(0.0, 0.25, 51) * Muscle().length
+GRID_P = np.linspace(1.0, 7.0, 31) * BAR
+
+
+def _bench_module():
+    spec = importlib.util.spec_from_file_location("make_bench_data", REPO / "examples" / "make_bench_data.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def make_bench():
+    return _bench_module().make
+
+
+def _write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    names = list(columns)
+    rows = [",".join(names)] + [
+        ",".join(repr(float(columns[c][i])) for c in names) for i in range(len(columns[names[0]]))
+    ]
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    return path
+
+
+def _forces(muscle: Muscle) -> np.ndarray:
+    a, b = force_coefficients(muscle)
+    return np.array([[muscle_force(a, b, dl, p)[0] for p in GRID_P] for dl in GRID_DL])
+
+
+def _volumes(muscle: Muscle) -> np.ndarray:
+    return np.array(
+        [
+            [twin_volume(muscle.volume_a, muscle.volume_b0, muscle.volume_b1, dl, p)[0] for p in GRID_P]
+            for dl in GRID_DL
+        ]
+    )
+
+
+# --------------------------------------------------------------------------------------------------------
+# Force, eq. (7)
+# --------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_force_from_fit_b_with_5n_noise_within_1_percent_of_fmax(make_bench, tmp_path, seed):
+    make_bench(tmp_path, seed)
+    result = force.fit_force(force.read_force_bench(tmp_path / "force.csv"))
+    fitted = result.parameters().muscle
+    truth, got = _forces(TRUTH_MUSCLE), _forces(fitted)
+    f_max = Muscle().max_force
+    # What the twin uses (a tendon cannot push: F >= 0) over the whole region ...
+    assert np.max(np.abs(np.maximum(got, 0.0) - np.maximum(truth, 0.0))) <= 0.01 * f_max
+    # ... and the polynomial itself wherever the true muscle is taut.
+    assert np.max(np.abs(got - truth)[truth > 0.0]) <= 0.01 * f_max
+    assert 4.0 < result.residual_rms < 6.0  # the 5 N noise, seen through the residuals
+
+
+def test_force_fit_is_exact_on_noiseless_data(tmp_path):
+    kappa, p_g = np.meshgrid(np.linspace(0.0, 0.25, 11), np.arange(1.0, 7.0))
+    dl, p = kappa.ravel() * TRUTH_MUSCLE.length, ATMOSPHERE_PA + p_g.ravel() * BAR
+    a, b = force_coefficients(TRUTH_MUSCLE)
+    f = np.array([muscle_force(a, b, x, y)[0] for x, y in zip(dl, p, strict=True)])
+    path = _write_csv(tmp_path / "f.csv", {"contraction_m": dl, "pressure_pa": p, "force_n": f})
+    result = force.fit_force(force.read_force_bench(path))
+    np.testing.assert_allclose(result.value("muscle", "force_alpha"), TRUTH_MUSCLE.force_alpha, rtol=1e-7)
+    np.testing.assert_allclose(result.value("muscle", "force_beta"), TRUTH_MUSCLE.force_beta, rtol=1e-7)
+    assert result.residual_max < 1e-6
+
+
+def test_force_lower_degrees_fix_the_rest_at_zero(make_bench, tmp_path):
+    make_bench(tmp_path, 4)
+    result = force.fit_force(force.read_force_bench(tmp_path / "force.csv", degrees=(2, 3)), degrees=(2, 3))
+    assert len(result.fitted) == 7
+    assert result.value("muscle", "force_alpha")[3] == 0.0
+    assert result.value("muscle", "force_beta")[4] == 0.0
+    text = identified_toml(result, "2026-01-02")
+    assert "alpha_3 fixed at 0 (--degrees 2,3)" in text and "beta_4 fixed at 0 (--degrees 2,3)" in text
+    result.parameters()  # still a valid parameter set
+    with pytest.raises(BenchDataError, match="--degrees 4,4"):
+        force.read_force_bench(tmp_path / "force.csv", degrees=(4, 4))
+
+
+def test_force_standard_errors_match_the_scatter_over_seeds(make_bench, tmp_path):
+    """The stated standard error of alpha_0 (best determined) matches the scatter over repeated benches."""
+    values, errors = [], []
+    for seed in range(20, 32):
+        make_bench(tmp_path / str(seed), seed)
+        result = force.fit_force(force.read_force_bench(tmp_path / str(seed) / "force.csv"))
+        values.append(result.value("muscle", "force_alpha")[0])
+        errors.append(result.fitted[0].std_error)
+    spread = float(np.std(values, ddof=1))
+    assert 0.5 < spread / float(np.mean(errors)) < 2.0
+
+
+# --------------------------------------------------------------------------------------------------------
+# Volume, eq. (5)
+# --------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_volume_within_1_percent(make_bench, tmp_path, seed):
+    make_bench(tmp_path, seed)
+    result = volume.fit_volume(volume.read_volume_bench(tmp_path / "volume.csv"))
+    fitted = result.parameters().muscle
+    assert fitted.volume_b0 + fitted.volume_b1 * BAR == pytest.approx(1.0, abs=1e-12)  # B(1 bar) = 1
+    rel = np.abs(_volumes(fitted) / _volumes(Muscle()) - 1.0)
+    assert rel.max() <= 0.01
+
+
+def test_volume_fit_is_exact_on_noiseless_data(tmp_path):
+    m = Muscle()
+    dl, p = (g.ravel() for g in np.meshgrid(np.linspace(0.0, 0.2, 9), np.linspace(2e5, 7e5, 6)))
+    v = np.array(
+        [twin_volume(m.volume_a, m.volume_b0, m.volume_b1, x, y)[0] for x, y in zip(dl, p, strict=True)]
+    )
+    path = _write_csv(tmp_path / "v.csv", {"contraction_m": dl, "pressure_pa": p, "volume_m3": v})
+    result = volume.fit_volume(volume.read_volume_bench(path))
+    np.testing.assert_allclose(result.value("muscle", "volume_a"), m.volume_a, rtol=1e-6)
+    assert result.value("muscle", "volume_b1") == pytest.approx(m.volume_b1, rel=1e-6)
+    assert result.value("muscle", "volume_b0") == pytest.approx(m.volume_b0, rel=1e-9)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Valve, ISO 6358
+# --------------------------------------------------------------------------------------------------------
+
+
+def test_valve_flow_is_the_twins_model_per_path():
+    """A choked fill row at 10 V: C rho_0 p_up through the supply path, minus the vent port's leakage."""
+    ports = valve.PortPressures.nominal()
+    v = TRUTH_VALVE
+    got = valve.valve_flow(v, np.array([10.0]), np.array([7e5]), np.array([1.4e5]), ports)[0]
+    _, c_vent = conductances(10.0, v.sonic_conductance, 5.0, 10.0, v.overlap, v.leakage)
+    leak = iso6358_flow(
+        c_vent,
+        v.critical_ratio,
+        v.reference_density,
+        v.reference_temperature,
+        1.4e5,
+        1e5,
+        Supply().temperature,
+    )
+    assert got == pytest.approx(v.sonic_conductance * v.reference_density * 7e5 - leak, rel=1e-12)
+    vent = valve.valve_flow(v, np.array([0.0]), np.array([7e5]), np.array([1e5]), ports)[0]
+    assert vent == pytest.approx(-v.sonic_conductance * v.reference_density * 7e5, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_valve_c_and_b_within_2_percent(make_bench, tmp_path, seed):
+    make_bench(tmp_path, seed)
+    result = valve.fit_valve(valve.read_valve_bench(tmp_path / "valve_flow.csv"))
+    assert result.value("valve", "sonic_conductance") == pytest.approx(2.4e-8, rel=0.02)
+    assert result.value("valve", "critical_ratio") == pytest.approx(0.35, rel=0.02)
+    assert result.value("valve", "overlap") == pytest.approx(0.1, rel=0.1)
+    assert result.value("valve", "leakage") == pytest.approx(0.01, rel=0.1)
+    assert result.warnings == ()
+
+
+def test_valve_warns_when_the_bench_never_leaves_the_choked_region(make_bench, tmp_path):
+    make_bench(tmp_path, 1)
+    data = read_bench(tmp_path / "valve_flow.csv", valve.COLUMNS, min_rows=8)
+    keep = data["downstream_pa"] / data["upstream_pa"] <= 0.3
+    path = _write_csv(tmp_path / "choked.csv", {c: data[c][keep] for c in valve.COLUMNS})
+    result = valve.fit_valve(valve.read_valve_bench(path))
+    assert any("subsonic" in w for w in result.warnings)
+    b = next(e for e in result.fitted if e.symbol == "b")
+    assert b.std_error > 0.05  # and its standard error says how little the data tell about it
+
+
+# --------------------------------------------------------------------------------------------------------
+# Files: identified.toml and report.md
+# --------------------------------------------------------------------------------------------------------
+
+
+def test_format_partial_toml_round_trips_and_refuses_what_toml_cannot_hold():
+    tables = {
+        "valve": {
+            "sonic_conductance": (2.4000000000000003e-08, "m^3/(s Pa); identified"),
+            "overlap": (0.1, ""),
+        },
+        "muscle": {"force_alpha": ((276.1, -1.0e3, 0.0, 1e-300), "N/bar"), "length": (1, "m")},
+    }
+    text = format_partial_toml(tables, header="two\nlines")
+    assert text.startswith("# two\n# lines\n")
+    back = tomllib.loads(text)
+    assert back["valve"]["sonic_conductance"] == 2.4000000000000003e-08
+    assert back["muscle"]["force_alpha"] == [276.1, -1.0e3, 0.0, 1e-300]
+    assert list(back) == ["valve", "muscle"]
+    for bad in (
+        {"bad table": {"k": (1.0, "")}},
+        {"t": {"bad.key": (1.0, "")}},
+        {"t": {"k": (1.0, "two\nlines")}},
+        {"t": {"k": (math.nan, "")}},
+    ):
+        with pytest.raises(ValueError):
+            format_partial_toml(bad)
+
+
+@pytest.mark.parametrize("characteristic", ["force", "volume", "valve"])
+def test_identified_toml_is_a_valid_partial_parameter_file(make_bench, tmp_path, characteristic):
+    make_bench(tmp_path, 5)
+    reader, fitter, name = {
+        "force": (force.read_force_bench, force.fit_force, "force.csv"),
+        "volume": (volume.read_volume_bench, volume.fit_volume, "volume.csv"),
+        "valve": (valve.read_valve_bench, valve.fit_valve, "valve_flow.csv"),
+    }[characteristic]
+    result = fitter(reader(tmp_path / name))
+    text = identified_toml(result, "2026-03-04")
+    tables = tomllib.loads(text)
+    params = PlantParameters()
+    for table, entries in tables.items():
+        group = getattr(params, table)
+        assert set(entries) <= {f.name for f in dataclasses.fields(group)}
+        group = dataclasses.replace(
+            group, **{k: tuple(v) if isinstance(v, list) else v for k, v in entries.items()}
+        )
+        params = dataclasses.replace(params, **{table: group})
+    assert params == result.parameters()
+    # Every fitted key says where it came from, with its unit and standard error(s).
+    for e in result.fitted:
+        line = next(x for x in text.splitlines() if x.startswith(f"{e.key} = "))
+        assert f"# {e.unit}; identified from {tmp_path / name}, 2026-03-04, +-" in line
+        assert f"{e.std_error:.3g}" in line
+
+
+def test_report_lists_parameters_residuals_correlations_and_warnings(make_bench, tmp_path):
+    make_bench(tmp_path, 6)
+    result = force.fit_force(force.read_force_bench(tmp_path / "force.csv"))
+    text = format_report(result, "2026-03-04")
+    assert "| parameter | symbol | start value | identified value | standard error | unit |" in text
+    for e in result.fitted:
+        row = next(x for x in text.splitlines() if x.startswith(f"| `{e.name}` |"))
+        assert f"{e.start:.6g}" in row and f"{e.value:.6g}" in row and f"{e.std_error:.6g}" in row
+        assert row.endswith(f"| {e.unit} |")
+    assert f"rms {result.residual_rms:.4g} N, max {result.residual_max:.4g} N" in text
+    assert "## Correlation matrix" in text and "| alpha_0 | +1.000 |" in text
+    assert "## Warnings" in text
+    # The monomial coefficients of eq. (7) are strongly correlated, and the report says so plainly.
+    assert "alpha_2 and alpha_3 are correlated" in text
+    assert "what the data determine is the force curve" in text
