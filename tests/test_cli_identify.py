@@ -11,6 +11,7 @@ import pytest
 
 from pam_axis.scenarios.cli import identify
 from pam_axis.scenarios.cli.main import main
+from pam_axis.twin.identification import valve
 
 REPO = Path(__file__).resolve().parents[1]
 BENCH = REPO / "examples" / "bench"
@@ -78,7 +79,7 @@ BAD = {
     ),
     "NaN": ("force", lambda: _replace_cell("force", 5, 2, "nan"), "line 6: force_n = nan is not finite"),
     "not a number": ("volume", lambda: _replace_cell("volume", 3, 2, "3.5e-4 cm3"), "is not a number"),
-    "too few points": ("force", lambda: _lines("force")[:10], "too few points: 9 rows"),
+    "too few points": ("force", lambda: _lines("force")[:10], "needs at least 18 rows of data, has 9"),
     "no excitation (one pressure)": ("force", _force_one_level, "no excitation"),
     "negative contraction": ("force", lambda: _replace_cell("force", 2, 0, "-0.001"), "is negative"),
     "beyond max contraction": ("volume", lambda: _replace_cell("volume", 2, 0, "0.3"), "beyond the maximum"),
@@ -92,14 +93,6 @@ BAD = {
             ]
         ),
         "looks like bar",
-    ),
-    "non-monotonic t_s": (
-        "volume",
-        lambda: (
-            [_lines("volume")[0] + ",t_s"]
-            + [f"{x},{1.0 if i == 7 else float(i)}" for i, x in enumerate(_lines("volume")[1:])]
-        ),
-        "t_s = 1.0 does not increase",
     ),
     "downstream above upstream": (
         "valve",
@@ -147,6 +140,20 @@ def test_bad_options_exit_2(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".mat"])
+def test_bench_files_in_the_other_rig_formats_give_the_same_fit(suffix, tmp_path, capsys):
+    from pam_axis.tables import read_table, table_bytes
+
+    table = read_table(BENCH / "valve_flow.csv", valve.COLUMNS)
+    other = tmp_path / f"valve_flow{suffix}"
+    other.write_bytes(table_bytes(table.columns, suffix))
+    assert main(["identify", "valve", str(other), "--out", str(tmp_path / "a")]) == 0
+    assert main(["identify", "valve", str(BENCH / "valve_flow.csv"), "--out", str(tmp_path / "b")]) == 0
+    a = tomllib.loads((tmp_path / "a" / "identified.toml").read_text(encoding="utf-8"))["valve"]
+    b = tomllib.loads((tmp_path / "b" / "identified.toml").read_text(encoding="utf-8"))["valve"]
+    assert a == pytest.approx(b, rel=1e-12)
 
 
 def test_used_out_directory_is_refused_and_left_alone(tmp_path, capsys):

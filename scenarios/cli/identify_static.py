@@ -1,5 +1,7 @@
 """``pam-axis identify force|volume|valve BENCH.csv --out DIR``: the static characteristics from bench data.
 
+Bench files are CSV, Parquet or MATLAB ``.mat`` (:mod:`pam_axis.tables`).
+
 - ``force``: columns ``contraction_m`` (dl_M >= 0), ``pressure_pa`` (absolute), ``force_n``; least squares of
   eq. (7) with the paper's degrees (``--degrees 3,4``);
 - ``volume``: columns ``contraction_m``, ``pressure_pa``, ``volume_m3``; eq. (5) with B(1 bar) = 1;
@@ -19,6 +21,9 @@ from typing import Any
 
 from pam_axis.scenarios.cli.identify import add_out_argument, today, write_outputs
 from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+
+#: What a bench file may be (:mod:`pam_axis.tables`).
+_TABLE = "CSV, Parquet or MATLAB .mat file with the columns"
 
 
 def _degrees(text: str) -> tuple[int, int]:
@@ -43,7 +48,7 @@ def _muscle_length_argument(p: argparse.ArgumentParser) -> None:
 
 def add_force_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``pam-axis identify force``."""
-    p.add_argument("bench", metavar="BENCH.csv", help="columns contraction_m, pressure_pa, force_n")
+    p.add_argument("bench", metavar="BENCH.csv", help=f"{_TABLE}: contraction_m, pressure_pa, force_n")
     add_out_argument(p)
     p.add_argument(
         "--degrees",
@@ -58,7 +63,7 @@ def add_force_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_volume_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``pam-axis identify volume``."""
-    p.add_argument("bench", metavar="BENCH.csv", help="columns contraction_m, pressure_pa, volume_m3")
+    p.add_argument("bench", metavar="BENCH.csv", help=f"{_TABLE}: contraction_m, pressure_pa, volume_m3")
     add_out_argument(p)
     _muscle_length_argument(p)
     p.set_defaults(handler=run_volume)
@@ -69,7 +74,7 @@ def add_valve_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "bench",
         metavar="FLOW.csv",
-        help="columns voltage_v, upstream_pa, downstream_pa, mass_flow_kg_s (positive into the muscle)",
+        help=f"{_TABLE}: voltage_v, upstream_pa, downstream_pa, mass_flow_kg_s (positive into the muscle)",
     )
     add_out_argument(p)
     p.add_argument(
@@ -129,7 +134,8 @@ def _identify(
     print(f"{result.title}: {len(data)} points from {data.path}")
     for e in result.fitted:
         print(f"  {e.name:<28} {e.value:>14.6g} +- {e.std_error:<10.3g} {e.unit}")
-    print(f"  residual rms {result.residual_rms:.4g} {result.residual_unit}, max {result.residual_max:.4g}")
+    unit = result.residual_unit
+    print(f"  residual rms {result.residual_rms:.4g} {unit}, max {result.residual_max:.4g} {unit}")
     for w in result.warnings:
         print(f"  warning: {w}")
     print(f"wrote {out}/ (identified.toml, report.md, figure.png)")

@@ -61,7 +61,7 @@ def _residual_axis(ax, x: np.ndarray, residuals: np.ndarray, colors: list, masks
     for mask, color in zip(masks, colors, strict=True):
         ax.scatter(x[mask], residuals[mask], color=color, **_POINT)
     ax.axhline(0.0, color="0.4", lw=0.8)
-    ax.set_ylabel(f"residual [{unit}]")
+    ax.set_ylabel(f"residual [{unit.replace('^3', '$^3$')}]")
     ax.grid(True, alpha=0.3)
 
 

@@ -17,7 +17,6 @@ correlations are s^2 (X^T X)^-1 unscaled back.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -143,43 +142,11 @@ def fit_force(
     cov = cov_s / np.outer(scale, scale)
     cond = float(np.linalg.cond(xs))
 
-    fitted = [
-        Estimate("muscle", "force_alpha", i, f"alpha_{i}", muscle.force_alpha[i], float(coef[i]), 0.0)
-        for i in range(m_deg + 1)
-    ] + [
-        Estimate(
-            "muscle", "force_beta", i, f"beta_{i}", muscle.force_beta[i], float(coef[m_deg + 1 + i]), 0.0
-        )
-        for i in range(n_deg + 1)
-    ]
-    fitted = with_std_errors(fitted, cov)
-    fixed = [
-        Estimate(
-            "muscle",
-            "force_alpha",
-            i,
-            f"alpha_{i}",
-            muscle.force_alpha[i],
-            0.0,
-            0.0,
-            "given",
-            f"alpha_{i} fixed at 0 (--degrees {m_deg},{n_deg})",
-        )
-        for i in range(m_deg + 1, DEFAULT_DEGREES[0] + 1)
-    ] + [
-        Estimate(
-            "muscle",
-            "force_beta",
-            i,
-            f"beta_{i}",
-            muscle.force_beta[i],
-            0.0,
-            0.0,
-            "given",
-            f"beta_{i} fixed at 0 (--degrees {m_deg},{n_deg})",
-        )
-        for i in range(n_deg + 1, DEFAULT_DEGREES[1] + 1)
-    ]
+    text = f"{m_deg},{n_deg}"
+    alpha, alpha_fixed = _coefficients("force_alpha", "alpha", muscle.force_alpha, coef[: m_deg + 1], text)
+    beta, beta_fixed = _coefficients("force_beta", "beta", muscle.force_beta, coef[m_deg + 1 :], text)
+    fitted = with_std_errors([*alpha, *beta], cov)
+    fixed = [*alpha_fixed, *beta_fixed]
     length = Estimate(
         "muscle",
         "length",
@@ -225,19 +192,32 @@ def fit_force(
     )
 
 
+def _coefficients(
+    key: str, symbol: str, start: tuple[float, ...], coef: np.ndarray, degrees: str
+) -> tuple[list[Estimate], list[Estimate]]:
+    """Estimates of the fitted coefficients of ``muscle.<key>`` and of those fixed at 0 above the degree."""
+    fitted = [
+        Estimate("muscle", key, i, f"{symbol}_{i}", start[i], float(c), 0.0) for i, c in enumerate(coef)
+    ]
+    fixed = [
+        Estimate(
+            "muscle",
+            key,
+            i,
+            f"{symbol}_{i}",
+            start[i],
+            0.0,
+            0.0,
+            "given",
+            f"{symbol}_{i} fixed at 0 (--degrees {degrees})",
+        )
+        for i in range(len(coef), len(start))
+    ]
+    return fitted, fixed
+
+
 def _curve_error(x: np.ndarray, cov: np.ndarray) -> float:
     """Largest standard error of the fitted force over the rows of the design matrix ``x``."""
     if not np.all(np.isfinite(cov)):
         return float("inf")
     return float(np.sqrt(np.max(np.einsum("ij,jk,ik->i", x, cov, x))))
-
-
-def fitted_muscle(result: FitResult, muscle: Muscle | None = None) -> Muscle:
-    """``muscle`` with the identified force map (and length)."""
-    muscle = muscle or Muscle()
-    return dataclasses.replace(
-        muscle,
-        force_alpha=result.value("muscle", "force_alpha"),
-        force_beta=result.value("muscle", "force_beta"),
-        length=result.value("muscle", "length"),
-    )

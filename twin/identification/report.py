@@ -28,7 +28,9 @@ def _num(x: float) -> str:
 
 def format_report(result: FitResult, date: str) -> str:
     """The Markdown text of ``report.md``."""
-    out = [f"# {result.title}", "", f"{source_text(result.files, date)}.", ""]
+    from pam_axis.provenance import version_line
+
+    out = [f"# {result.title}", "", f"{source_text(result.files, date)}; {version_line()}.", ""]
     out.extend(f"- {note}" for note in result.notes)
     out += [
         "",

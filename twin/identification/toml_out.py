@@ -95,8 +95,11 @@ def identified_tables(result: FitResult, date: str) -> dict[str, dict[str, tuple
 
 def identified_toml(result: FitResult, date: str) -> str:
     """The text of ``identified.toml`` for one fit."""
+    from pam_axis.provenance import version_line
+
     header = (
         f"{result.title}: a partial plant parameter file (SI; keys as in the parameter set).\n"
-        f"{source_text(result.files, date)}; standard errors after +-, see report.md."
+        f"{source_text(result.files, date)}; standard errors after +-, see report.md.\n"
+        f"{version_line()}"
     )
     return format_partial_toml(identified_tables(result, date), header=header)
