@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.tables import TableError, read_table
 from pam_axis.twin.plant import Twin, TwinError
 
@@ -105,6 +106,11 @@ def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
             raise ReplayInputError(
                 f"{table.where(i)}: {col} = {float(u[i])!r} V is outside 0..{max_voltage:g} V"
             )
+    if t[-1] - t[0] > MAX_SIM_TIME_S:
+        raise ReplayInputError(
+            f"{table.path}: the recording spans {t[-1] - t[0]:.6g} s; a replay covers at most {MAX_SIM_TIME_S:g} s "
+            "(split the recording)"
+        )
     return ReplayInput(t=t, valve_left=u_l, valve_right=u_r)
 
 
@@ -132,8 +138,10 @@ def replay(
     period = twin.params.simulation.control_period
     t0 = float(inputs.t[0])
     periods = math.floor((float(inputs.t[-1]) - t0) / period + 1e-9)
-    rows: list[tuple[float, ...]] = [_row(twin, t0, inputs.voltages_at(t0))]
-    error = None
+    # Preallocated (memory proportional to the output: 18 float64 columns, 144 bytes a period).
+    data = np.empty((periods + 1, len(OUTPUT_COLUMNS)))
+    data[0] = _row(twin, t0, inputs.voltages_at(t0))
+    n, error = 1, None
     for k in range(periods):
         volts = inputs.voltages_at(t0 + k * period)
         try:
@@ -142,11 +150,11 @@ def replay(
             error = str(exc)
             break
         t_next = t0 + (k + 1) * period
-        rows.append(_row(twin, t_next, inputs.voltages_at(t_next)))
+        data[n] = _row(twin, t_next, inputs.voltages_at(t_next))
+        n += 1
         if progress is not None and k % 500 == 0:
             progress(k / max(periods, 1))
-    data = np.array(rows)
-    return ReplayResult(series={c: data[:, i].copy() for i, c in enumerate(OUTPUT_COLUMNS)}, error=error)
+    return ReplayResult(series={c: data[:n, i].copy() for i, c in enumerate(OUTPUT_COLUMNS)}, error=error)
 
 
 def _row(twin: Twin, t: float, volts: tuple[float, float]) -> tuple[float, ...]:

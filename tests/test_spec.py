@@ -184,7 +184,7 @@ BAD = {
         'name = "a"\n[trajectory]\nmean_pressure_bar = 5.5\n[plant]\nsupply_pressure_bar = 5.0',
         ["trajectory.mean_pressure_bar", "(1, 5) bar"],
     ),
-    "duration": ('name = "a"\nduration_s = 0.0', ["duration_s = 0.0", "(0, 3600] s"]),
+    "duration": ('name = "a"\nduration_s = 0.0', ["duration_s = 0.0", "[0.004, 3600] s"]),
     "events out of order": (
         'name = "a"\n[[events]]\ntime_s = 2.0\ncarriage_mass_kg = 40.0\n'
         "[[events]]\ntime_s = 1.0\ncarriage_mass_kg = 30.0",

@@ -56,7 +56,7 @@ BAD_SPECS = {
         "carriage_mass_kg = -10.0 is out of range",
     ),
     "unknown scenario": ('name = "x"\nscenario = "no_such"\n[grid]\ncarriage_mass_kg = [18.0]\n', "no_such"),
-    "not toml": ("name = \n", "not a readable TOML file"),
+    "not toml": ("name = \n", "not valid TOML"),
     "bad controller value": (
         'name = "x"\n[grid]\nhorizon_steps = [75, 1]\n',
         "horizon_steps = 1 is out of range",
@@ -122,7 +122,7 @@ def test_small_sweep_end_to_end_and_resume(folder: Path, capsys: pytest.CaptureF
     assert "(0 run now" in capsys.readouterr().out
     # a different duration is a different sweep
     assert main(["sweep", str(spec), "--out", str(out), "--resume", "--duration-s", "0.5"]) == 2
-    assert "different sweep spec" in capsys.readouterr().err
+    assert "different sweep" in capsys.readouterr().err
 
 
 def test_unreachable_scheduler_exits_2_and_writes_nothing(

@@ -151,7 +151,7 @@ def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> Non
     with pytest.raises(StoreError, match="already holds sweep results"):
         run_sweep(spec, out, workers=1)
     other = mc_spec(scenario_file, samples=3)
-    with pytest.raises(StoreError, match="different sweep spec"):
+    with pytest.raises(StoreError, match="different sweep"):
         run_sweep(other, out, workers=1, resume=True)
     with pytest.raises(StoreError, match="no sweep to resume"):
         run_sweep(spec, tmp_path / "empty", workers=1, resume=True)

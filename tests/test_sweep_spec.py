@@ -216,7 +216,7 @@ def test_unreadable_spec_files(tmp_path: Path) -> None:
         load_spec(tmp_path / "missing.toml")
     bad = tmp_path / "bad.toml"
     bad.write_text("name = [unclosed\n")
-    with pytest.raises(SpecError, match="not a readable TOML file"):
+    with pytest.raises(SpecError, match="not valid TOML"):
         load_spec(bad)
 
 

@@ -1,14 +1,20 @@
 """The ``pam-axis`` command line.
 
-Each subcommand lives in its own module that exposes ``register(subparsers)``; the handler it sets with
-``set_defaults(handler=...)`` returns the process exit code: 0 ok, 2 bad input, 1 the run failed.
+Each subcommand lives in its own module (:data:`COMMANDS`) that exposes ``add_arguments(parser)``; the handler
+it sets with ``set_defaults(handler=...)`` returns the process exit code (:data:`EXIT_CODES`). :func:`main` is
+the one place that turns what escapes a handler into an exit code and one line on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
+import threading
+import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -49,6 +55,31 @@ COMMANDS: dict[str, Command] = {
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a pipeline whose reader went away
+EXIT_INTERRUPTED = 130  # 128 + SIGINT (Ctrl-C)
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+#: Every exit code of ``pam-axis``, as ``--help`` and the README list them.
+EXIT_CODES = {
+    EXIT_OK: "success",
+    EXIT_FAILED: "the run failed (e.g. diverged; the message names the sim time); its files are kept",
+    EXIT_BAD_INPUT: "bad input (one-line message, nothing written)",
+    EXIT_INTERNAL: "internal error (one line; --traceback or PAM_AXIS_TRACEBACK=1 shows the trace)",
+    EXIT_INTERRUPTED: "interrupted by Ctrl-C (SIGINT); nothing half-written is left",
+    EXIT_BROKEN_PIPE: "the reader of stdout went away (e.g. '| head'); quiet",
+    EXIT_TERMINATED: "terminated by SIGTERM; handled like Ctrl-C",
+}
+#: Environment variable that makes an internal error print its full traceback.
+TRACEBACK_ENV = "PAM_AXIS_TRACEBACK"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds (and cleans up) exactly like Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 class BadInput(Exception):
@@ -68,6 +99,12 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pam-axis",
         description="Digital twin of a pneumatic-muscle linear axis with its NMPC.",
+        epilog="exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items()),
+    )
+    parser.add_argument(
+        "--traceback",
+        action="store_true",
+        help=f"show the full trace of an internal error (or {TRACEBACK_ENV}=1)",
     )
     if argv is None or "--version" in argv:
         from pam_axis.provenance import version_line
@@ -87,18 +124,77 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code (:data:`EXIT_CODES`).
+
+    Parameters
+    ----------
+    argv : Sequence[str], optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)
+    previous = _install_sigterm()
     try:
         return int(args.handler(args))
     except BadInput as exc:
         print(f"pam-axis: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Terminated:
+        print("pam-axis: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("pam-axis: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    except Exception as exc:  # the one guard: any other escape is a bug, reported in one line
+        if getattr(args, "traceback", False) or os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
+            traceback.print_exc()
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        print(
+            f"pam-axis: internal error: {type(exc).__name__}{': ' + first if first else ''} "
+            f"(run with --traceback or {TRACEBACK_ENV}=1 for the full trace)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    finally:
+        _restore_sigterm(previous)
+        _flush_stdout()
+
+
+def _install_sigterm() -> object:
+    """Handle SIGTERM like Ctrl-C while a command runs (main thread only); returns the previous handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _restore_sigterm(previous: object) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)  # type: ignore[arg-type]
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that the interpreter's final flush stays quiet."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+
+
+def _flush_stdout() -> None:
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ names the sim time).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
@@ -27,7 +28,7 @@ from pam_axis.scenarios.outputs.results import (
 )
 from pam_axis.scenarios.replay import ReplayInputError, read_input, replay
 from pam_axis.tables import table_bytes
-from pam_axis.twin.params import BAR, PlantParameters
+from pam_axis.twin.params import ATMOSPHERE_PA, BAR, PlantParameters
 from pam_axis.twin.plant import Twin
 
 
@@ -49,6 +50,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mass-kg", type=float, metavar="M", help="carriage mass of the plant, kg (18)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the sensor noise (0)")
     p.set_defaults(handler=run)
+
+
+def _check_options(args: argparse.Namespace, params: PlantParameters) -> None:
+    """Refuse out-of-range options before anything is read or simulated."""
+    if not 0 <= args.seed <= 2**32 - 1:
+        raise BadInput(f"--seed = {args.seed} is out of range: must be 0..{2**32 - 1}")
+    lo, hi = ATMOSPHERE_PA / BAR, params.supply.supply_pressure / BAR
+    for flag, value in (
+        ("--p-mean0-bar", args.p_mean0_bar),
+        ("--p-left0-bar", args.p_left0_bar),
+        ("--p-right0-bar", args.p_right0_bar),
+    ):
+        if value is not None and not (math.isfinite(value) and lo <= value <= hi):
+            raise BadInput(f"{flag} = {value} is out of range: must be {lo:g}..{hi:g} bar absolute")
+    if not math.isfinite(args.z0_m):
+        raise BadInput(f"--z0-m = {args.z0_m} is not finite")
 
 
 def _twin(args: argparse.Namespace) -> Twin:
@@ -88,6 +105,7 @@ def _write(out: Path, series: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, replay, write."""
+    _check_options(args, PlantParameters())
     try:
         out = check_out_dir(args.out)
         inputs = read_input(args.input, PlantParameters().valve.max_voltage)

@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         raise BadInput(f"{scenario.name}: {exc}") from None
     scenario = prepared.scenario
     try:
-        out = check_out_dir(args.out) if args.out else default_out_dir(scenario.name)
+        out = check_out_dir(args.out) if args.out is not None else default_out_dir(scenario.name)
     except OutputError as exc:
         raise BadInput(str(exc)) from None
     try:

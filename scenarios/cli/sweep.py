@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import re
 import sys
 import time
 from pathlib import Path
 
+from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.scenarios.schema.scenario import MIN_DURATION_S
 from pam_axis.scenarios.sweeps.engines import ENGINES, EngineError
 from pam_axis.scenarios.sweeps.spec import SpecError, load_spec
 from pam_axis.scenarios.sweeps.store import StoreError
@@ -60,15 +64,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(handler=handle)
 
 
+#: What a Dask scheduler address looks like: ``tcp://host:8786`` (also tls, ws, wss, ucx, inproc).
+SCHEDULER_PATTERN = re.compile(r"(tcp|tls|ws|wss|ucx|inproc)://[A-Za-z0-9_.:\[\]-]+(:[0-9]{1,5})?/?")
+
+
 def _check_args(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
+    cores = os.cpu_count() or 1
+    if args.workers is not None and args.scheduler is None and args.workers > cores * MAX_WORKERS_PER_CORE:
+        where = "a local Dask cluster" if args.engine == "dask" else "the local engine"
+        raise BadInput(
+            f"--workers = {args.workers} is more than the {cores * MAX_WORKERS_PER_CORE} this machine has "
+            f"cores for ({where}); give --scheduler to use a Dask cluster's workers"
+        )
     if args.scheduler is not None and args.engine != "dask":
         raise BadInput("--scheduler needs --engine dask")
+    if args.scheduler is not None and SCHEDULER_PATTERN.fullmatch(args.scheduler) is None:
+        raise BadInput(f"--scheduler {args.scheduler!r} is not a scheduler address such as tcp://host:8786")
+    if args.out is not None and not str(args.out).strip():
+        raise BadInput("--out is empty: name a folder (or leave --out out for runs/sweep-<name>-<time>/)")
     if args.resume and args.out is None:
         raise BadInput("--resume needs --out DIR (the folder of the sweep to complete)")
-    if args.duration_s is not None and not args.duration_s > 0.0:
-        raise BadInput(f"--duration-s = {args.duration_s} is out of range: must be > 0")
+    if args.duration_s is not None and not MIN_DURATION_S <= args.duration_s <= MAX_SIM_TIME_S:
+        raise BadInput(
+            f"--duration-s = {args.duration_s} is out of range: must be {MIN_DURATION_S:g}..{MAX_SIM_TIME_S:g} s"
+        )
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -83,7 +104,8 @@ def handle(args: argparse.Namespace) -> int:
             spec = dataclasses.replace(spec, duration_s=args.duration_s)
         tasks = build_tasks(spec)
     except SpecError as exc:
-        raise BadInput(f"{args.spec}: {exc}") from None
+        text = str(exc)
+        raise BadInput(text if text.startswith(str(args.spec)) else f"{args.spec}: {text}") from None
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
         result = run_sweep(

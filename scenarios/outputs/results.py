@@ -49,6 +49,8 @@ def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | No
 
 def check_out_dir(path: str | Path) -> Path:
     """Check before a run that ``path`` can become its result directory (absent or an empty directory)."""
+    if not str(path).strip():
+        raise OutputError("--out is empty: name a directory")
     path = Path(path)
     if path.exists():
         if not path.is_dir():

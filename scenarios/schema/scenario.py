@@ -36,13 +36,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pam_axis.control.config import ControllerConfig
+from pam_axis.limits import MAX_SIM_TIME_S
+from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
 from pam_axis.scenarios.schema.events import (
     EXHAUST_BAR,
@@ -51,10 +51,10 @@ from pam_axis.scenarios.schema.events import (
     parse_event,
 )
 from pam_axis.scenarios.schema.keys import ScenarioError, Section, check_keys, check_value, key, optional
+from pam_axis.toml_files import TomlFileError, load_toml, loads_toml
 from pam_axis.twin.params import BAR, FORCE_MAPS, Mechanics, Simulation, Supply
 
 #: Scenario names become directory names: letters, digits, ``_`` and ``-`` only.
-NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 _NOMINAL_MECHANICS = Mechanics()
 _NOMINAL_SUPPLY = Supply()
@@ -66,6 +66,8 @@ _CONTROLLER = ControllerConfig()
 WORKSPACE_M = _NOMINAL_MECHANICS.workspace
 
 TRAJECTORY_KINDS = ("waypoints", "sine")
+#: Shortest run, s: two control periods of 2 ms.
+MIN_DURATION_S = 0.004
 TOP_KEYS = ("name", "description", "duration_s", "trajectory", "plant", "controller", "events")
 
 
@@ -226,7 +228,8 @@ class ControllerSpec(Section):
 _TOP_META = {
     "name": key("", "str").metadata,
     "description": key("", "str").metadata,
-    "duration_s": key(None, "float", "s", 0.0, 3600.0, lo_open=True).metadata,
+    # At least two 2 ms samples (a run needs a start and an end); at most MAX_SIM_TIME_S.
+    "duration_s": key(None, "float", "s", MIN_DURATION_S, MAX_SIM_TIME_S).metadata,
 }
 
 
@@ -243,11 +246,10 @@ class Scenario:
     events: tuple[Event, ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):
-            raise ScenarioError(
-                f"name = {self.name!r} is not accepted: must be 1-64 letters, digits, '_' or '-', "
-                "starting with a letter or digit"
-            )
+        try:
+            check_name(self.name)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
         if self.duration_s is not None:
             object.__setattr__(
                 self, "duration_s", check_value("duration_s", self.duration_s, _TOP_META["duration_s"])
@@ -386,20 +388,23 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
 
 def load_scenario_file(path: str | Path) -> Scenario:
     """Read and validate a scenario file; errors are prefixed with the file name."""
-    path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") from None
-    return loads_scenario(text, source=str(path))
+        data = load_toml(path, "scenario file")
+    except TomlFileError as exc:
+        raise ScenarioError(str(exc)) from None
+    return _parse(data, str(path))
 
 
 def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
     """Parse and validate scenario TOML text."""
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+        data = loads_toml(text, source)
+    except TomlFileError as exc:
+        raise ScenarioError(str(exc)) from None
+    return _parse(data, source)
+
+
+def _parse(data: dict[str, Any], source: str) -> Scenario:
     try:
         return parse_scenario(data)
     except ScenarioError as exc:

@@ -15,10 +15,15 @@ Closed-loop runs have a Python controller in the loop, so they parallelise over 
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import importlib
 import multiprocessing
 import os
+import shutil
+import tempfile
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 
@@ -49,6 +54,88 @@ def _start_method() -> str:
     return "forkserver" if "forkserver" in methods else "spawn"
 
 
+#: How often a worker checks that the process that started the sweep is still alive, s.
+PARENT_CHECK_S = 0.5
+#: Prefix of the temporary directory of a local pool (its forkserver's socket): ``pam-axis-pool-<pid>-``.
+POOL_TEMP_PREFIX = "pam-axis-pool-"
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """End this worker as soon as the sweep's main process is gone (SIGKILL leaves no clean-up to it)."""
+    while True:
+        time.sleep(PARENT_CHECK_S)
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except PermissionError:  # the pid was reused by another user's process: ours is gone
+            os._exit(1)
+
+
+def _worker_start(parent_pid: int, initializer: Callable[[], None] | None) -> None:
+    """A local worker's initializer: watch the parent, then run the sweep's own initializer."""
+    threading.Thread(target=_watch_parent, args=(parent_pid,), name="parent-watch", daemon=True).start()
+    if initializer is not None:
+        initializer()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_pool_dirs(root: str | None = None) -> list[str]:
+    """Remove temporary pool directories left by killed sweeps (their process is gone); returns them."""
+    root = tempfile.gettempdir() if root is None else root
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(root):
+            if not (entry.name.startswith(POOL_TEMP_PREFIX) and entry.is_dir(follow_symlinks=False)):
+                continue
+            pid_text = entry.name[len(POOL_TEMP_PREFIX) :].split("-", 1)[0]
+            if pid_text.isdigit() and not _pid_alive(int(pid_text)):
+                shutil.rmtree(entry.path, ignore_errors=True)
+                removed.append(entry.path)
+    return removed
+
+
+def _ensure_pool_temp_dir() -> str:
+    """This process's temporary directory for multiprocessing (the forkserver's socket), named after its pid.
+
+    multiprocessing would otherwise make an anonymous ``pymp-*`` directory that a killed sweep leaves behind;
+    this one carries the owner's pid, so that the next sweep recognises and removes it
+    (:func:`remove_stale_pool_dirs`). It lives as long as the process (the forkserver does) and is removed at
+    a normal exit.
+    """
+    config = multiprocessing.current_process()._config  # where multiprocessing.util.get_temp_dir looks first
+    path = config.get("tempdir")
+    if path and os.path.basename(path).startswith(f"{POOL_TEMP_PREFIX}{os.getpid()}-"):
+        return path
+    remove_stale_pool_dirs()
+    path = tempfile.mkdtemp(prefix=f"{POOL_TEMP_PREFIX}{os.getpid()}-")
+    config["tempdir"] = path
+    atexit.register(shutil.rmtree, path, True)
+    return path
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """Stop the pool's workers now (an interrupted sweep must not finish its samples in the background)."""
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        with contextlib.suppress(Exception):
+            process.terminate()
+    for process in list(processes.values()):
+        with contextlib.suppress(Exception):
+            process.join(timeout=5.0)
+            if process.is_alive():
+                process.kill()
+
+
 @contextlib.contextmanager
 def local_executor(
     workers: int | None = None,
@@ -67,11 +154,18 @@ def local_executor(
     context = multiprocessing.get_context(_start_method())
     if preload and context.get_start_method() == "forkserver":
         context.set_forkserver_preload(list(preload))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=context, initializer=initializer)
+    if context.get_start_method() == "forkserver":
+        _ensure_pool_temp_dir()
+    pool = ProcessPoolExecutor(
+        max_workers=n, mp_context=context, initializer=_worker_start, initargs=(os.getpid(), initializer)
+    )
     try:
         yield pool
-    finally:
+    except BaseException:
+        _terminate_workers(pool)
         pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def dask_executor(

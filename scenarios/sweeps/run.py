@@ -11,9 +11,11 @@ lost sweep. When all samples are done, ``summary.md`` and ``summary.png`` are wr
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -25,7 +27,7 @@ from pam_axis.scenarios.closed_loop.runner import prepare, run_scenario
 from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError, resolve_source
 from pam_axis.scenarios.sweeps.engines import install_callbacks, open_executor
 from pam_axis.scenarios.sweeps.spec import Sample, SpecError, SweepSpec
-from pam_axis.scenarios.sweeps.store import ResultsStore
+from pam_axis.scenarios.sweeps.store import ResultsStore, StoreError
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, apply_controller, apply_variations
 from pam_axis.twin.params import PlantParameters
 
@@ -125,6 +127,19 @@ def build_tasks(spec: SweepSpec, scenario: Scenario | None = None) -> list[Sampl
     return tasks
 
 
+def fingerprint(tasks: Sequence[SampleTask]) -> str:
+    """SHA-256 of everything that defines the samples: each one's resolved scenario and plant parameters.
+
+    A results folder records it, so that ``--resume`` refuses to mix rows of a changed base scenario, plant or
+    controller file (their contents, not their names) with new ones.
+    """
+    digest = hashlib.sha256()
+    for task in tasks:
+        record = {"index": task.sample.index, "scenario": task.scenario.to_dict(), "plant": repr(task.plant)}
+        digest.update(json.dumps(record, sort_keys=True, default=repr).encode())
+    return digest.hexdigest()
+
+
 def _row(task: SampleTask) -> dict[str, Any]:
     s = task.sample
     return {
@@ -210,10 +225,18 @@ def run_sweep(
     out_dir = Path(out_dir)
     tasks = build_tasks(spec) if tasks is None else tasks
     columns = columns_for(spec)
-    data = spec.to_data()
+    data = {**spec.to_data(), "samples_sha256": fingerprint(tasks)}
     store: ResultsStore | None = None
     if resume:
         store = ResultsStore.open(out_dir, columns, data)
+        indices = {t.sample.index for t in tasks}
+        foreign = sorted(set(store.rows) - indices)
+        if foreign:
+            raise StoreError(
+                f"{out_dir}/results.csv has rows for samples the spec does not have "
+                f"({', '.join(map(str, foreign[:5]))}{', ...' if len(foreign) > 5 else ''}): "
+                "it is not this sweep's results"
+            )
         todo = [t for t in tasks if t.sample.index not in store.rows]
     else:
         ResultsStore.check_new(out_dir)

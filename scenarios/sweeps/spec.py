@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,8 +43,11 @@ from typing import Any
 
 import numpy as np
 
+from pam_axis.limits import MAX_GRID_VALUES, MAX_SIM_TIME_S, MAX_SWEEP_SAMPLES
+from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, Value, apply_variations, lookup
+from pam_axis.toml_files import TomlFileError, load_toml
 
 TOP_KEYS = {"name", "description", "scenario", "duration_s", "seed", "fixed", "grid", "monte_carlo"}
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
@@ -184,13 +186,22 @@ def _grid_values(name: str, raw: Any) -> tuple[Value, ...]:
         for k in ("start", "stop", "step"):
             _expect(raw[k], int | float, f"{key}.{k}", "a number")
         start, stop, step = float(raw["start"]), float(raw["stop"]), float(raw["step"])
+        if not all(math.isfinite(x) for x in (start, stop, step)):
+            raise SpecError(f"{key}: start, stop and step must be finite numbers, got {dict(raw)}")
         if step <= 0.0 or stop < start:
             raise SpecError(f"{key}: needs step > 0 and stop >= start, got {dict(raw)}")
         count = math.floor((stop - start) / step + 1e-9) + 1
+        if count > MAX_GRID_VALUES:
+            raise SpecError(
+                f"{key}: {{start = {start:g}, stop = {stop:g}, step = {step:g}}} has {count:.3g} values; "
+                f"at most {MAX_GRID_VALUES} per variation"
+            )
         raw = [round(start + i * step, 12) for i in range(count)]
     _expect(raw, list, key, "a list or {start, stop, step}")
     if not raw:
         raise SpecError(f"{key} is empty: give at least one value")
+    if len(raw) > MAX_GRID_VALUES:
+        raise SpecError(f"{key} has {len(raw)} values; at most {MAX_GRID_VALUES} per variation")
     return tuple(_check_variation(name, v, key) for v in raw)
 
 
@@ -238,14 +249,17 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
         raise SpecError(f"unknown key {unknown[0]!r}; accepted: {', '.join(sorted(TOP_KEYS))}")
     if "name" not in data:
         raise SpecError("name is missing: every sweep spec needs a name")
-    name = _expect(data["name"], str, "name", "a string")
-    if not name.strip():
-        raise SpecError("name must not be empty")
+    try:
+        name = check_name(data["name"])
+    except ValueError as exc:
+        raise SpecError(str(exc)) from None
     duration = data.get("duration_s")
     if duration is not None:
         duration = float(_expect(duration, int | float, "duration_s", "a number of seconds"))
-        if not (math.isfinite(duration) and duration > 0.0):
-            raise SpecError(f"duration_s = {duration!r} is out of range: must be > 0")
+        if not (math.isfinite(duration) and 0.0 < duration <= MAX_SIM_TIME_S):
+            raise SpecError(
+                f"duration_s = {duration!r} is out of range: must be > 0 and <= {MAX_SIM_TIME_S:g} s"
+            )
     seed = _expect(data.get("seed", 0), int, "seed", "a whole number >= 0")
     if seed < 0:
         raise SpecError(f"seed = {seed} is out of range: must be >= 0")
@@ -258,8 +272,10 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
     mc_samples, mc_seed, mc = 0, 0, {}
     if "monte_carlo" in data:
         mc_samples = _expect(mc_raw.get("samples"), int, "monte_carlo.samples", "a whole number >= 1")
-        if mc_samples < 1:
-            raise SpecError(f"monte_carlo.samples = {mc_samples} is out of range: must be >= 1")
+        if not 1 <= mc_samples <= MAX_SWEEP_SAMPLES:
+            raise SpecError(
+                f"monte_carlo.samples = {mc_samples} is out of range: must be 1..{MAX_SWEEP_SAMPLES}"
+            )
         mc_seed = _expect(mc_raw.get("seed", 0), int, "monte_carlo.seed", "a whole number >= 0")
         if mc_seed < 0:
             raise SpecError(f"monte_carlo.seed = {mc_seed} is out of range: must be >= 0")
@@ -268,6 +284,12 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
             raise SpecError("[monte_carlo] varies nothing: give at least one variation with a distribution")
     if not grid and not mc_samples:
         raise SpecError("the spec defines no samples: give a [grid] and/or a [monte_carlo] table")
+    total = math.prod(len(v) for v in grid.values()) * max(mc_samples, 1)
+    if total > MAX_SWEEP_SAMPLES:
+        sizes = " x ".join(
+            [*(str(len(v)) for v in grid.values()), *([str(mc_samples)] if mc_samples else [])]
+        )
+        raise SpecError(f"the spec has {sizes} = {total} samples; at most {MAX_SWEEP_SAMPLES} per sweep")
     seen: dict[str, str] = {}
     for table, names in (("fixed", fixed), ("grid", grid), ("monte_carlo", mc)):
         for n in names:
@@ -307,10 +329,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec file (or a shipped spec by name); :class:`SpecError` if missing or bad."""
     path = resolve_spec_path(path)
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise SpecError(f"{path}: no such sweep spec") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise SpecError(f"{path}: not a readable TOML file: {exc}") from None
+        data = load_toml(path, "sweep spec")
+    except TomlFileError as exc:
+        raise SpecError(str(exc)) from None
     return parse_spec(data, base_dir=path.resolve().parent)

@@ -101,6 +101,10 @@ class ResultsStore:
             raise StoreError(
                 f"{out_dir} already holds sweep results: use --resume to complete them, or another --out"
             )
+        if out_dir.exists() and not out_dir.is_dir():
+            raise StoreError(f"--out {out_dir}: exists and is not a directory")
+        if out_dir.is_dir() and any(out_dir.iterdir()):
+            raise StoreError(f"--out {out_dir}: directory exists and is not empty (choose a new one)")
 
     @classmethod
     def create(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
@@ -129,7 +133,8 @@ class ResultsStore:
             k: expected[k] for k in ("spec", "columns")
         }:
             raise StoreError(
-                f"{out_dir} holds the results of a different sweep spec: resume with the same spec"
+                f"{out_dir} holds the results of a different sweep (the spec, its base scenario or a plant or "
+                "controller file changed since): resume with the same inputs, or use another --out"
             )
         store._load_csv()
         return store
@@ -153,12 +158,21 @@ class ResultsStore:
             text = text[: text.rfind("\n") + 1]  # drop the half-written last line of a killed sweep
         reader = csv.reader(io.StringIO(text))
         next(reader)
-        for fields in reader:
+        for line, fields in enumerate(reader, start=2):
             if len(fields) != len(self.columns):
-                continue
-            row = {
-                name: _parse(v, kind) for (name, kind), v in zip(self.columns.items(), fields, strict=True)
-            }
+                raise StoreError(
+                    f"{path} line {line}: {len(fields)} fields where the sweep has {len(self.columns)} columns "
+                    "(the file was edited or damaged; resume into a fresh --out)"
+                )
+            try:
+                row = {
+                    name: _parse(v, kind)
+                    for (name, kind), v in zip(self.columns.items(), fields, strict=True)
+                }
+            except ValueError as exc:
+                raise StoreError(f"{path} line {line}: {exc} (the file was edited or damaged)") from None
+            if row["sample"] in self.rows:
+                raise StoreError(f"{path} line {line}: sample {row['sample']} appears twice")
             self.rows[row["sample"]] = row
         write_atomic(path, text.encode())
 

@@ -1,0 +1,23 @@
+"""Bounds on the work a user's input can ask for, checked before any work starts.
+
+A small file must not be able to plan a simulation of days, a sweep of a billion samples or a process per
+sample. Every command checks its inputs against these bounds up front and refuses with one line that names
+the bound; within them, memory stays proportional to the output asked for.
+"""
+
+from __future__ import annotations
+
+#: Longest simulated time of one run, replay or sweep sample, s (1 h: 1.8 million 2 ms samples, about 250 MB
+#: of series).
+MAX_SIM_TIME_S = 3600.0
+#: Most samples one sweep may have (grid points x Monte Carlo draws).
+MAX_SWEEP_SAMPLES = 10_000
+#: Most values one grid variation may have.
+MAX_GRID_VALUES = 1_000
+#: Most worker processes of a sweep on the local engine per core of the machine (a Dask cluster is sized by
+#: its owner instead).
+MAX_WORKERS_PER_CORE = 1
+#: Longest name of a scenario or sweep, characters (it becomes a directory name).
+MAX_NAME_LENGTH = 64
+#: Deepest nesting of tables and arrays accepted in a TOML input file.
+MAX_TOML_DEPTH = 16
