@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import ruckig
 
+from pam_axis.errors import InputError
 from pam_axis.twin.params import BAR, Mechanics, Supply
 from pam_axis.twin.physics.kinematics import rocker_angle
 
@@ -231,7 +232,7 @@ LIMIT_NUDGES = (
 _RUCKIG_ERRORS = (RuntimeError, *((ruckig.RuckigError,) if hasattr(ruckig, "RuckigError") else ()))
 
 
-class PlanningError(ValueError):
+class PlanningError(InputError):
     """A move the planner cannot make; the message is one line naming the move."""
 
 

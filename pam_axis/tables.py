@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.errors import InputError
+
 __all__ = ["FORMATS", "Table", "TableError", "read_table", "table_bytes"]
 
 #: Supported file suffixes and what they are.
@@ -35,7 +37,7 @@ MAX_CSV_FIELD = 1 << 10
 _MAT73_MAGIC = b"MATLAB 7.3 MAT-file"
 
 
-class TableError(ValueError):
+class TableError(InputError):
     """A table file is unusable; the message is one line naming the file and the place."""
 
 

@@ -6,6 +6,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from pam_axis.errors import InputError
 from pam_axis.limits import MAX_TOML_DEPTH
 
 __all__ = ["TomlFileError", "load_toml", "loads_toml"]
@@ -14,7 +15,7 @@ __all__ = ["TomlFileError", "load_toml", "loads_toml"]
 MAX_TOML_BYTES = 1 << 20
 
 
-class TomlFileError(ValueError):
+class TomlFileError(InputError):
     """A TOML input that cannot be read; the message is one line naming the file."""
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.tables import TableError, read_table
 from pam_axis.twin.plant import Twin, TwinError
@@ -49,7 +50,7 @@ OUTPUT_COLUMNS = (
 )
 
 
-class ReplayInputError(ValueError):
+class ReplayInputError(InputError):
     """The replay input file is unusable; the message is one line naming the file and the line."""
 
 

@@ -109,7 +109,10 @@ BAD_CASES = {
         ["nominal", "--mass-kg", "-1"],
         ["--mass-kg", "plant.carriage_mass_kg", "(0, 500] kg"],
     ),
-    "bad duration option": (["nominal", "--duration-s", "0"], ["--duration-s", "duration_s", "[0.004, 3600] s"]),
+    "bad duration option": (
+        ["nominal", "--duration-s", "0"],
+        ["--duration-s", "duration_s", "[0.004, 3600] s"],
+    ),
     "bad seed option": (["nominal", "--seed", "-4"], ["--seed", "plant.seed", "[0, 4294967295]"]),
     "out not empty": (["nominal", "--out", "full"], ["--out full", "not empty"]),
     "out is a file": (["nominal", "--out", "afile"], ["--out afile", "not a directory"]),

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from pam_axis.errors import RunError
 from pam_axis.twin.model import callbacks
 from pam_axis.twin.model.builder import build_model, split_carriage_mass
 from pam_axis.twin.model.callbacks import MusclePhysics
@@ -48,7 +49,7 @@ _FATAL_WARNINGS = (
 )
 
 
-class TwinError(RuntimeError):
+class TwinError(RunError):
     """The twin's state became invalid (non-finite, chain apart, carriage past an end stop)."""
 
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
-from pam_axis.scenarios.schema.scenario import ScenarioError, builtin_names, load_builtin
+from pam_axis.errors import input_context
+from pam_axis.scenarios.cli.main import EXIT_OK
+from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,9 +19,7 @@ def run(args: argparse.Namespace) -> int:
     names = builtin_names()
     width = max((len(n) for n in names), default=0)
     for name in names:
-        try:
+        with input_context(f"built-in scenario {name}"):
             scenario = load_builtin(name)
-        except ScenarioError as exc:
-            raise BadInput(f"built-in scenario {name}: {exc}") from None
         print(f"{name:<{width}}  {scenario.description}")
     return EXIT_OK

@@ -3,6 +3,8 @@
 Each subcommand lives in its own module (:data:`COMMANDS`) that exposes ``add_arguments(parser)``; the handler
 it sets with ``set_defaults(handler=...)`` returns the process exit code (:data:`EXIT_CODES`). :func:`main` is
 the one place that turns what escapes a handler into an exit code and one line on stderr.
+A handler lets :class:`pam_axis.errors.InputError` (exit 2) and :class:`pam_axis.errors.RunError` (exit 1)
+propagate: :func:`main` reports either as one line on stderr.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import threading
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+from pam_axis.errors import InputError, RunError
 
 
 @dataclass(frozen=True)
@@ -86,8 +90,12 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
 
-class BadInput(Exception):
-    """A user error: reported as one line on stderr with exit code 2, no traceback."""
+class BadInput(InputError):
+    """A bad command-line option: reported as one line on stderr with exit code 2, no traceback.
+
+    Every :class:`pam_axis.errors.InputError` (scenario, sweep spec, output folder, replay input, ...) is
+    reported the same way by :func:`main`; this one is for what only the command line can check.
+    """
 
 
 def _chosen_command(argv: Sequence[str]) -> str | None:
@@ -146,9 +154,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = _install_sigterm()
     try:
         return int(args.handler(args))
-    except BadInput as exc:
+    except InputError as exc:
         print(f"pam-axis: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RunError as exc:
+        print(f"pam-axis: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except Terminated:
         print("pam-axis: terminated (SIGTERM)", file=sys.stderr)
         return EXIT_TERMINATED

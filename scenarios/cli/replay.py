@@ -21,12 +21,11 @@ from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.outputs.results import (
     TIMESERIES_FILE,
     TIMESERIES_PARQUET_FILE,
-    OutputError,
     atomic_write,
     check_out_dir,
     timeseries_to_csv,
 )
-from pam_axis.scenarios.replay import ReplayInputError, read_input, replay
+from pam_axis.scenarios.replay import read_input, replay
 from pam_axis.tables import table_bytes
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, PlantParameters
 from pam_axis.twin.plant import Twin
@@ -106,11 +105,8 @@ def _write(out: Path, series: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate everything, replay, write."""
     _check_options(args, PlantParameters())
-    try:
-        out = check_out_dir(args.out)
-        inputs = read_input(args.input, PlantParameters().valve.max_voltage)
-    except (OutputError, ReplayInputError) as exc:
-        raise BadInput(str(exc)) from None
+    out = check_out_dir(args.out)
+    inputs = read_input(args.input, PlantParameters().valve.max_voltage)
     twin = _twin(args)
     with twin:
         result = replay(twin, inputs)

@@ -17,17 +17,17 @@ from typing import Any, TextIO
 
 import rerun as rr
 
+from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
     FIGURE_FILE,
-    OutputError,
     check_out_dir,
     default_figure,
     default_out_dir,
     write_run,
 )
-from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError, dump_scenario, resolve_source
+from pam_axis.scenarios.schema.scenario import Scenario, dump_scenario, resolve_source
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,10 +67,8 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     for flag, name, value in options:
         if value is None:
             continue
-        try:
+        with input_context(flag):
             scenario = scenario.with_overrides(**{name: value})
-        except ScenarioError as exc:
-            raise BadInput(f"{flag}: {exc}") from None
     return scenario
 
 
@@ -126,23 +124,15 @@ def run(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.rerun import sink as rerun_sink
 
     out_stream = sys.stderr if args.stdout else sys.stdout
-    try:
-        scenario = resolve_source(args.scenario)
-    except ScenarioError as exc:
-        raise BadInput(str(exc)) from None
+    scenario = resolve_source(args.scenario)
     scenario = _apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
         raise BadInput(f"{' and '.join(modes)}: choose one Rerun sink")
-    try:
+    with input_context(scenario.name):
         prepared = prepare(scenario)
-    except ScenarioError as exc:
-        raise BadInput(f"{scenario.name}: {exc}") from None
     scenario = prepared.scenario
-    try:
-        out = check_out_dir(args.out) if args.out is not None else default_out_dir(scenario.name)
-    except OutputError as exc:
-        raise BadInput(str(exc)) from None
+    out = check_out_dir(args.out) if args.out is not None else default_out_dir(scenario.name)
     try:
         recording = rerun_sink.open_recording(args, name=scenario.name)
     except ValueError as exc:
@@ -155,15 +145,12 @@ def run(args: argparse.Namespace) -> int:
         live = None
         if recording is not None and recording.save_path is None:
             live = rerun_log.LiveLogger(recording.rec, prepared.plant, scenario.to_dict(), chunk_samples=250)
-        with ProgressBar(scenario.duration_s, label=scenario.name) as bar:
-            try:
-                result = run_prepared(
-                    prepared,
-                    progress=lambda frac: bar(frac * scenario.duration_s),
-                    on_rows=live.send_new if live is not None else None,
-                )
-            except ScenarioError as exc:
-                raise BadInput(f"{scenario.name}: {exc}") from None
+        with ProgressBar(scenario.duration_s, label=scenario.name) as bar, input_context(scenario.name):
+            result = run_prepared(
+                prepared,
+                progress=lambda frac: bar(frac * scenario.duration_s),
+                on_rows=live.send_new if live is not None else None,
+            )
         if live is not None:
             live.close()
             rerun_log.log_events(recording.rec, result.events)

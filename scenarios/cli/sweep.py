@@ -13,16 +13,15 @@ import argparse
 import dataclasses
 import os
 import re
-import sys
 import time
 from pathlib import Path
 
+from pam_axis.errors import input_context
 from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
 from pam_axis.scenarios.schema.scenario import MIN_DURATION_S
-from pam_axis.scenarios.sweeps.engines import ENGINES, EngineError
-from pam_axis.scenarios.sweeps.spec import SpecError, load_spec
-from pam_axis.scenarios.sweeps.store import StoreError
+from pam_axis.scenarios.sweeps.engines import ENGINES
+from pam_axis.scenarios.sweeps.spec import load_spec
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -94,29 +93,20 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     """Run the sweep; returns the exit code."""
-    from pam_axis.scenarios.sweeps.run import SweepInterrupted, build_tasks, run_sweep
+    from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
     from pam_axis.scenarios.sweeps.summary import failed, pass_rates
 
     _check_args(args)
-    try:
+    with input_context(args.spec):
         spec = load_spec(args.spec)
         if args.duration_s is not None:
             spec = dataclasses.replace(spec, duration_s=args.duration_s)
         tasks = build_tasks(spec)
-    except SpecError as exc:
-        text = str(exc)
-        raise BadInput(text if text.startswith(str(args.spec)) else f"{args.spec}: {text}") from None
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    try:
-        result = run_sweep(
-            spec, out, tasks=tasks, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
-            resume=args.resume,
-        )  # fmt: skip
-    except (StoreError, EngineError) as exc:
-        raise BadInput(str(exc)) from None
-    except SweepInterrupted as exc:
-        print(f"pam-axis: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+    result = run_sweep(
+        spec, out, tasks=tasks, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
+        resume=args.resume,
+    )  # fmt: skip
     rows = result.rows
     n_all, total = pass_rates(rows)["all"]
     rate = result.executed / result.wall_time_s * 60.0 if result.wall_time_s > 0 and result.executed else 0.0

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.tables import table_bytes
 
 METRICS_FILE = "metrics.json"
@@ -32,7 +33,7 @@ FIGURE_FILE = "figure.png"
 RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, TIMESERIES_PARQUET_FILE, SCENARIO_FILE, FIGURE_FILE)
 
 
-class OutputError(ValueError):
+class OutputError(InputError):
     """The output location cannot be used (exists and is not empty, is a file, ...)."""
 
 

@@ -8,8 +8,10 @@ import math
 from dataclasses import field
 from typing import Any
 
+from pam_axis.errors import InputError
 
-class ScenarioError(ValueError):
+
+class ScenarioError(InputError):
     """A scenario that cannot be run; the message is one line naming the key and the accepted range."""
 
 

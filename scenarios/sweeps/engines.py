@@ -27,10 +27,12 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 
+from pam_axis.errors import InputError
+
 ENGINES = ("local", "dask")
 
 
-class EngineError(RuntimeError):
+class EngineError(InputError, RuntimeError):
     """An engine could not be started (missing extra, unreachable scheduler, ...)."""
 
 

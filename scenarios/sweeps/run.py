@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pam_axis.errors import RunError
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.closed_loop.runner import prepare, run_scenario
 from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError, resolve_source
@@ -49,7 +50,7 @@ TIMING_COLUMNS = ("nmpc_step_time_median_s", "nmpc_step_time_p99_s", "nmpc_step_
 _KINDS = {float: "float", int: "int", bool: "bool", str: "str"}
 
 
-class SweepInterrupted(RuntimeError):
+class SweepInterrupted(RunError):
     """The sweep stopped before every sample was done; the finished rows are kept (``--resume``)."""
 
 

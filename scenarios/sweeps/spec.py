@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.limits import MAX_GRID_VALUES, MAX_SIM_TIME_S, MAX_SWEEP_SAMPLES
 from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
@@ -53,7 +54,7 @@ TOP_KEYS = {"name", "description", "scenario", "duration_s", "seed", "fixed", "g
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
 
 
-class SpecError(ValueError):
+class SpecError(InputError):
     """A bad sweep spec; the message is one line that names the key."""
 
 

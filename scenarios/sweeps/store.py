@@ -28,6 +28,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pam_axis.errors import InputError
 from pam_axis.provenance import versions
 
 SPEC_FILE = "sweep.json"
@@ -35,7 +36,7 @@ CSV_FILE = "results.csv"
 PARQUET_FILE = "results.parquet"
 
 
-class StoreError(ValueError):
+class StoreError(InputError):
     """The results folder cannot be used (exists without ``--resume``, belongs to another sweep, ...)."""
 
 

@@ -29,6 +29,7 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 
+from pam_axis.errors import RunError
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, poly, pressure_rate
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
@@ -36,7 +37,7 @@ from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 Callback = Callable[[mujoco.MjModel, mujoco.MjData, int], float] | None
 
 
-class UnregisteredModelError(RuntimeError):
+class UnregisteredModelError(RunError):
     """A model with user actuators was stepped while no twin physics is registered for it."""
 
 

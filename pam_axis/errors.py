@@ -1,0 +1,39 @@
+"""The exceptions of pam-axis: one base, with one branch for bad input and one for a run that failed.
+
+The command line catches the two branches once (:func:`pam_axis.scenarios.cli.main.main`):
+:class:`InputError` is reported as one line on stderr with exit code 2 and nothing written, :class:`RunError`
+as one line with exit code 1. Every specific error of the packages derives from one of them (and keeps the
+built-in base it had: an :class:`InputError` is a :class:`ValueError`, a :class:`RunError` a
+:class:`RuntimeError`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = ["InputError", "PamAxisError", "RunError", "input_context"]
+
+
+class PamAxisError(Exception):
+    """Base of every error pam-axis raises on purpose."""
+
+
+class InputError(PamAxisError, ValueError):
+    """Bad user input (a file, a key, a value, an option); the message is one line naming it."""
+
+
+class RunError(PamAxisError, RuntimeError):
+    """A run that could not be completed (the plant diverged, a worker died, the sweep was stopped)."""
+
+
+@contextmanager
+def input_context(prefix: str) -> Iterator[None]:
+    """Prefix the message of an :class:`InputError` raised inside the block with ``prefix: `` (same type),
+    unless it already starts with ``prefix``."""
+    try:
+        yield
+    except InputError as exc:
+        if not str(exc).startswith(str(prefix)):
+            exc.args = (f"{prefix}: {exc}",)
+        raise exc from None
