@@ -11,17 +11,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
+from pam_axis.atomic import atomic_dir, write_file
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.outputs.results import (
     TIMESERIES_FILE,
     TIMESERIES_PARQUET_FILE,
-    atomic_write,
     check_out_dir,
     timeseries_to_csv,
 )
@@ -86,20 +83,11 @@ def _twin(args: argparse.Namespace) -> Twin:
 
 
 def _write(out: Path, series: dict) -> None:
-    """``out/timeseries.csv``, all or nothing: a hidden temporary directory renamed into place (POSIX rename
-    replaces ``out`` if it is an empty directory)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
-    try:
-        atomic_write(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
-        atomic_write(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    """``out/timeseries.csv`` and ``out/timeseries.parquet``, all or nothing (a hidden temporary directory
+    renamed into place)."""
+    with atomic_dir(out) as tmp:
+        write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
+        write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
 
 
 def run(args: argparse.Namespace) -> int:

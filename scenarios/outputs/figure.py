@@ -7,9 +7,7 @@ object API on the Agg canvas (no display, no global pyplot state) and written at
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from pam_axis.atomic import atomic_file
 from pam_axis.twin.params import BAR
 
 #: Series columns the figure reads (a subset of the closed loop's series contract).
@@ -164,14 +163,6 @@ def plot_run(
     """
     target, fmt = _target(path)
     fig = build_figure(series, title, events)
-    fd, temp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt)
-        os.chmod(temp, 0o644)  # mkstemp creates 0600; a figure is for everyone to read
-        os.replace(temp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temp)
-        raise
+    with atomic_file(target) as fh:
+        fig.savefig(fh, format=fmt)
     return target

@@ -8,19 +8,16 @@ a crash) leaves either the complete directory or nothing.
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import json
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pam_axis.atomic import atomic_dir, write_file
 from pam_axis.errors import InputError
 from pam_axis.tables import table_bytes
 
@@ -105,25 +102,9 @@ def read_timeseries_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {c: data[:, i].copy() for i, c in enumerate(header)}
 
 
-def _write_file(path: Path, data: str | bytes) -> None:
-    """Write one file by temp + rename in its own directory."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def atomic_write(path: str | Path, data: str | bytes) -> None:
     """Write a single file atomically (a reader sees the old file, or the new one complete)."""
-    _write_file(Path(path), data)
+    write_file(path, data)
 
 
 def default_figure(
@@ -161,32 +142,11 @@ def write_run(
     The result directory.
     """
     out = check_out_dir(out_dir)
-    made_parents: list[Path] = []
-    parent = out.parent
-    while not parent.exists():
-        made_parents.append(parent)
-        parent = parent.parent
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
-    try:
-        _write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
-        _write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
-        _write_file(tmp / SCENARIO_FILE, scenario_toml)
+    with atomic_dir(out) as tmp:
+        write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
+        write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
+        write_file(tmp / SCENARIO_FILE, scenario_toml)
         if figure is not None and len(next(iter(series.values()), ())) >= 2:
             figure(series, tmp / FIGURE_FILE)
-        _write_file(tmp / METRICS_FILE, metrics_to_json(metrics))
-        os.chmod(tmp, 0o777 & ~_umask())
-        os.rename(tmp, out)  # POSIX: atomically replaces ``out`` if that is an empty directory
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for p in made_parents:  # innermost first
-            with contextlib.suppress(OSError):
-                p.rmdir()
-        raise
+        write_file(tmp / METRICS_FILE, metrics_to_json(metrics))
     return out
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

@@ -9,7 +9,6 @@ the process-global one.
 from __future__ import annotations
 
 import contextlib
-import os
 import uuid
 from pathlib import Path
 from types import TracebackType
@@ -18,6 +17,7 @@ from typing import Any
 import rerun as rr
 import rerun.blueprint as rrb
 
+from pam_axis.atomic import PendingFile
 from pam_axis.scenarios.rerun import blueprint as bp
 
 #: Application id of every pam-axis recording.
@@ -55,7 +55,7 @@ class RunRecording:
         self.rec = rec
         self.save_path: Path | None = None
         self.url: str | None = None
-        self._temp: Path | None = None
+        self._pending: PendingFile | None = None
         self._made_dirs: list[Path] = []
         self._closed = False
 
@@ -70,9 +70,9 @@ class RunRecording:
             raise ValueError(
                 f"--save {path}: cannot create directory {path.parent} ({exc.strerror})"
             ) from None
-        self._temp = path.with_name(f".{path.name}.{os.getpid()}.partial")
+        self._pending = PendingFile(path)
         self.save_path = path
-        self.rec.save(self._temp, default_blueprint=blueprint)
+        self.rec.save(self._pending.temp, default_blueprint=blueprint)
 
     def close(self, commit: bool = True) -> None:
         """Close the stream; move a saved file into place (``commit``) or delete it."""
@@ -80,13 +80,12 @@ class RunRecording:
             return
         self._closed = True
         self.rec.disconnect()
-        if self._temp is None or self.save_path is None:
+        if self._pending is None or self.save_path is None:
             return
         if commit:
-            os.replace(self._temp, self.save_path)
+            self._pending.commit()
             return
-        with contextlib.suppress(FileNotFoundError):
-            self._temp.unlink()
+        self._pending.discard()
         for directory in self._made_dirs:
             with contextlib.suppress(OSError):
                 directory.rmdir()

@@ -28,6 +28,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pam_axis.atomic import write_file
 from pam_axis.errors import InputError
 from pam_axis.provenance import versions
 
@@ -38,16 +39,6 @@ PARQUET_FILE = "results.parquet"
 
 class StoreError(InputError):
     """The results folder cannot be used (exists without ``--resume``, belongs to another sweep, ...)."""
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file and a rename: the file is complete or absent."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with tmp.open("wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def _format(value: Any, kind: str) -> str:
@@ -114,8 +105,8 @@ class ResultsStore:
         cls.check_new(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         store = cls(out_dir, columns)
-        write_atomic(out_dir / SPEC_FILE, store._spec_bytes(spec))
-        write_atomic(out_dir / CSV_FILE, store._header().encode())
+        write_file(out_dir / SPEC_FILE, store._spec_bytes(spec))
+        write_file(out_dir / CSV_FILE, store._header().encode())
         return store
 
     @classmethod
@@ -175,7 +166,7 @@ class ResultsStore:
             if row["sample"] in self.rows:
                 raise StoreError(f"{path} line {line}: sample {row['sample']} appears twice")
             self.rows[row["sample"]] = row
-        write_atomic(path, text.encode())
+        write_file(path, text.encode())
 
     # -- writing -------------------------------------------------------------------------------------------
 
@@ -213,10 +204,10 @@ class ResultsStore:
         writer = csv.writer(buf, lineterminator="\n")
         for row in rows:
             writer.writerow(_format(row[n], kind) for n, kind in self.columns.items())
-        write_atomic(self.out_dir / CSV_FILE, buf.getvalue().encode())
+        write_file(self.out_dir / CSV_FILE, buf.getvalue().encode())
         sink = pa.BufferOutputStream()
         pq.write_table(to_table(rows, self.columns), sink)
-        write_atomic(self.out_dir / PARQUET_FILE, sink.getvalue().to_pybytes())
+        write_file(self.out_dir / PARQUET_FILE, sink.getvalue().to_pybytes())
 
 
 _ARROW = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pam_axis.atomic import write_file
 from pam_axis.scenarios.sweeps.spec import SweepSpec
-from pam_axis.scenarios.sweeps.store import write_atomic
 
 SUMMARY_FILE = "summary.md"
 FIGURE_FILE = "summary.png"
@@ -233,7 +233,7 @@ def render_figure(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     axes[2].set(xlabel="max position error, steady [mm]", ylabel="samples", title="steady error distribution")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    write_atomic(path, buf.getvalue())
+    write_file(path, buf.getvalue())
 
 
 def write_summary(out_dir: Path | str, spec: SweepSpec, rows: Sequence[Mapping[str, Any]]) -> Path:
@@ -241,5 +241,5 @@ def write_summary(out_dir: Path | str, spec: SweepSpec, rows: Sequence[Mapping[s
     out_dir = Path(out_dir)
     render_figure(rows, out_dir / FIGURE_FILE)
     path = out_dir / SUMMARY_FILE
-    write_atomic(path, render_summary(spec, rows).encode())
+    write_file(path, render_summary(spec, rows).encode())
     return path
