@@ -1,11 +1,64 @@
-"""The controller's settings: one frozen dataclass, light to import (no compiled kernels)."""
+"""The controller's settings: one frozen dataclass, light to import (no compiled kernels).
+
+Every setting is declared once, with :func:`setting`: its default, accepted range and unit; a setting that
+scenario files may set also declares its file key (SI, unit-suffixed) and the range a file may ask for, and a
+setting that sweeps may vary its place among the sweep variations. The ``[controller]`` table of a scenario
+(:class:`pam_axis.scenarios.schema.scenario.ControllerSpec`) and the controller variations of a sweep
+(:mod:`pam_axis.scenarios.sweeps.variations`) are derived from these declarations.
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+import dataclasses
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
-__all__ = ["ControllerConfig"]
+from pam_axis.errors import InputError
+from pam_axis.validation import Bounds, check_choice, check_flag, check_number
+
+__all__ = ["ControllerConfig", "FileKey", "file_keys", "setting"]
+
+
+def setting(
+    default: Any,
+    kind: str,
+    unit: str = "",
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[str, ...] = (),
+    length: int = 0,
+    key: str = "",
+    key_range: tuple[float, float] | None = None,
+    sweep: int = 0,
+    doc: str = "",
+) -> Any:
+    """Declare a controller setting.
+
+    Parameters
+    ----------
+    default : the default value.
+    kind : ``"float"``, ``"int"``, ``"bool"``, ``"str"`` (one of ``choices``) or ``"floats"`` (``length``
+        numbers, each in the range).
+    unit, lo, hi, lo_open, hi_open : the accepted range of the setting and its unit.
+    key : the setting's key in a scenario's ``[controller]`` table ("": not settable from a file).
+    key_range : the closed range a file may ask for (default: the setting's range).
+    sweep : position among the controller variations of a sweep (0: not a sweep variation).
+    doc : what the key means (shown where the file keys are listed).
+    """
+    meta = {
+        "kind": kind,
+        "bounds": Bounds(lo, hi, lo_open, hi_open, unit, choices),
+        "length": length,
+        "key": key,
+        "key_range": key_range,
+        "sweep": sweep,
+        "doc": doc,
+    }
+    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -37,56 +90,109 @@ class ControllerConfig:
         variant).
     """
 
-    sample_time: float = 0.002
-    horizon: int = 75
-    iterations: int = 1
-    observer: bool = True
-    observer_gain: float = -800.0
-    max_halvings: int = 6
-    armijo_sigma: float = 1e-4
-    cond_max: float = 1e12
-    input_scale: float = 1000.0
-    error_scales: tuple[float, float, float, float] = (1e-3, 1e-2, 1e4, 1e4)
-    project_inputs: bool = True
-    velocity_filter: float = 0.5
-    velocity_prediction: float = 1.0
-    jacobian: str = "exact"
+    sample_time: float = setting(
+        0.002,
+        "float",
+        "s",
+        0.0,
+        lo_open=True,
+        key="sample_time_s",
+        key_range=(5e-4, 1e-2),
+        doc="t_s; also the twin's control period, a whole number of plant time steps",
+    )
+    horizon: int = setting(75, "int", "", 2, key="horizon_steps", key_range=(2, 500), sweep=3, doc="M")
+    iterations: int = setting(
+        1, "int", "", 1, key="iterations", key_range=(1, 10), doc="Newton steps per sample"
+    )
+    observer: bool = setting(True, "bool", key="observer", sweep=1, doc="disturbance observer on/off")
+    observer_gain: float = setting(
+        -800.0,
+        "float",
+        "N m s",
+        hi=0.0,
+        hi_open=True,
+        key="observer_gain_n_m_s",
+        key_range=(-1000.0, -300.0),
+        sweep=2,
+        doc="h_1 (parameters.md: -300..-1000)",
+    )
+    max_halvings: int = setting(6, "int", "", 0)
+    armijo_sigma: float = setting(1e-4, "float", "", 0.0, 0.5, lo_open=True, hi_open=True)
+    cond_max: float = setting(1e12, "float", "", 1.0, lo_open=True)
+    input_scale: float = setting(1000.0, "float", "Pa m^3/s", 0.0, lo_open=True)
+    error_scales: tuple[float, float, float, float] = setting(
+        (1e-3, 1e-2, 1e4, 1e4), "floats", "", 0.0, lo_open=True, length=4
+    )
+    project_inputs: bool = setting(True, "bool")
+    velocity_filter: float = setting(0.5, "float", "", 0.0, 1.0, lo_open=True)
+    velocity_prediction: float = setting(1.0, "float", "", 0.0, 1.0)
+    jacobian: str = setting("exact", "str", choices=("exact", "fd"))
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.sample_time) and self.sample_time > 0.0):
-            raise ValueError(f"ControllerConfig.sample_time = {self.sample_time!r} s must be > 0")
-        if not (isinstance(self.horizon, int) and self.horizon >= 2):
-            raise ValueError(f"ControllerConfig.horizon = {self.horizon!r} must be an integer >= 2")
-        if not (isinstance(self.iterations, int) and self.iterations >= 1):
-            raise ValueError(f"ControllerConfig.iterations = {self.iterations!r} must be an integer >= 1")
-        if not self.observer_gain < 0.0:
-            raise ValueError(
-                f"ControllerConfig.observer_gain = {self.observer_gain!r} N m s must be negative"
-            )
-        if not (isinstance(self.max_halvings, int) and self.max_halvings >= 0):
-            raise ValueError(f"ControllerConfig.max_halvings = {self.max_halvings!r} must be an integer >= 0")
-        if not 0.0 < self.armijo_sigma < 0.5:
-            raise ValueError(f"ControllerConfig.armijo_sigma = {self.armijo_sigma!r} must lie in (0, 0.5)")
-        if not self.cond_max > 1.0:
-            raise ValueError(f"ControllerConfig.cond_max = {self.cond_max!r} must be > 1")
-        if not self.input_scale > 0.0:
-            raise ValueError(f"ControllerConfig.input_scale = {self.input_scale!r} must be > 0")
-        if len(self.error_scales) != 4 or not all(s > 0.0 for s in self.error_scales):
-            raise ValueError(
-                f"ControllerConfig.error_scales = {self.error_scales!r} must be 4 positive scales"
-            )
-        if not 0.0 < self.velocity_filter <= 1.0:
-            raise ValueError(
-                f"ControllerConfig.velocity_filter = {self.velocity_filter!r} must lie in (0, 1]"
-            )
-        if not 0.0 <= self.velocity_prediction <= 1.0:
-            raise ValueError(
-                f"ControllerConfig.velocity_prediction = {self.velocity_prediction!r} must lie in [0, 1]"
-            )
-        if self.jacobian not in ("exact", "fd"):
-            raise ValueError(f"ControllerConfig.jacobian = {self.jacobian!r} is not one of 'exact', 'fd'")
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _check(f"ControllerConfig.{f.name}", getattr(self, f.name), f))
 
     @property
     def prediction_horizon(self) -> float:
         """T_P = M t_s, s."""
         return self.horizon * self.sample_time
+
+    @classmethod
+    def from_file_keys(cls, values: Mapping[str, Any], **overrides: Any) -> ControllerConfig:
+        """The settings from ``{file key: value}`` (a scenario's ``[controller]`` table), then ``overrides``
+        (setting names)."""
+        by_key = {k.key: k.name for k in file_keys()}
+        settings = {by_key[k]: v for k, v in values.items()}
+        return cls(**{**settings, **overrides})
+
+
+def _check(name: str, value: Any, f: dataclasses.Field[Any]) -> Any:
+    kind, bounds = f.metadata["kind"], f.metadata["bounds"]
+    if kind == "bool":
+        return check_flag(name, value)
+    if kind == "str":
+        return check_choice(name, value, bounds.choices)
+    if kind == "floats":
+        n = f.metadata["length"]
+        if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != n:
+            raise InputError(f"{name} = {value!r} must be {n} numbers, each {bounds.text()}")
+        return tuple(check_number(f"{name}[{i}]", v, bounds, show_unit=True) for i, v in enumerate(value))
+    return check_number(name, value, bounds, integer=kind == "int", show_unit=True)
+
+
+@dataclass(frozen=True)
+class FileKey:
+    """A controller setting as a scenario file key.
+
+    Attributes
+    ----------
+    key : the key in the ``[controller]`` table.
+    name : the :class:`ControllerConfig` field.
+    kind : ``"float"``, ``"int"`` or ``"bool"``.
+    default : the default value.
+    bounds : the range a file may ask for, with the unit.
+    sweep : position among the controller variations of a sweep (0: not one).
+    doc : what the key means.
+    """
+
+    key: str
+    name: str
+    kind: str
+    default: Any
+    bounds: Bounds
+    sweep: int
+    doc: str
+
+
+def file_keys() -> Iterator[FileKey]:
+    """The settings a scenario file may set, in the order of :class:`ControllerConfig`."""
+    for f in dataclasses.fields(ControllerConfig):
+        m = f.metadata
+        if not m["key"]:
+            continue
+        b = m["bounds"]
+        if m["key_range"] is not None:
+            b = dataclasses.replace(
+                b, lo=m["key_range"][0], hi=m["key_range"][1], lo_open=False, hi_open=False
+            )
+        yield FileKey(m["key"], f.name, m["kind"], f.default, b, m["sweep"], m["doc"])

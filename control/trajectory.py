@@ -29,6 +29,7 @@ import ruckig
 from pam_axis.errors import InputError
 from pam_axis.twin.params import BAR, Mechanics, Supply
 from pam_axis.twin.physics.kinematics import rocker_angle
+from pam_axis.validation import Bounds, check_number
 
 _MECHANICS = Mechanics()
 _SUPPLY = Supply()
@@ -291,48 +292,30 @@ def _plan_move(
     raise PlanningError(f"the trajectory planner could not plan the move {move} ({last})")
 
 
-def _number(name: str, value: object, accepted: str) -> float:
-    """``value`` as a float; a ValueError names the argument and the accepted range otherwise."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"{name} must be a number {accepted}, got {value!r}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite and {accepted}, got {value!r}")
-    return x
-
-
 def _positive(name: str, value: object, unit: str) -> float:
-    accepted = f"> 0 {unit}".rstrip()
-    x = _number(name, value, accepted)
-    if x <= 0.0:
-        raise ValueError(f"{name} = {x!r} {unit} is out of range: must be positive and finite ({accepted})")
-    return x
+    return check_number(name, value, Bounds(0.0, lo_open=True, unit=unit), show_unit=True)
 
 
 def _non_negative(name: str, value: object, unit: str) -> float:
-    x = _number(name, value, f">= 0 {unit}")
-    if x < 0.0:
-        raise ValueError(f"{name} = {x!r} {unit} is out of range: must be >= 0")
-    return x
+    return check_number(name, value, Bounds(0.0, unit=unit), show_unit=True)
 
 
 def _position(name: str, value: object, workspace: float) -> float:
-    accepted = f"in the workspace [-{workspace}, {workspace}] m"
-    x = _number(name, value, accepted)
-    if abs(x) > workspace:
-        raise ValueError(f"{name} = {x!r} m is outside the workspace [-{workspace}, {workspace}] m")
-    return x
+    bounds = Bounds(-workspace, workspace, unit="m")
+    return check_number(name, value, bounds, show_unit=True, outside="outside the workspace")
+
+
+#: The accepted mean pressures: exhaust to supply, absolute.
+_MEAN_PRESSURE = Bounds(
+    MIN_MEAN_PRESSURE,
+    MAX_MEAN_PRESSURE,
+    unit="Pa",
+    note=f"{MIN_MEAN_PRESSURE / BAR:g}..{MAX_MEAN_PRESSURE / BAR:g} bar absolute",
+)
 
 
 def _pressure(name: str, value: object) -> float:
-    accepted = (
-        f"within {MIN_MEAN_PRESSURE:g}..{MAX_MEAN_PRESSURE:g} Pa absolute "
-        f"({MIN_MEAN_PRESSURE / BAR:g}..{MAX_MEAN_PRESSURE / BAR:g} bar)"
-    )
-    x = _number(name, value, accepted)
-    if not MIN_MEAN_PRESSURE <= x <= MAX_MEAN_PRESSURE:
-        raise ValueError(f"{name} = {x!r} Pa is out of range: the mean pressure must be {accepted}")
-    return x
+    return check_number(name, value, _MEAN_PRESSURE, show_unit=True)
 
 
 def _sequence(name: str, value: object) -> list[object]:

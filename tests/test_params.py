@@ -47,7 +47,7 @@ def test_defaults_validate() -> None:
 @pytest.mark.parametrize(("cls", "name", "lo", "hi", "lo_open"), RANGED, ids=IDS)
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_rejected(cls: type, name: str, lo: float, hi: float, lo_open: bool, bad: float) -> None:
-    with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} must be finite, got {bad!r}"):
+    with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} must be finite and .*, got {bad!r}"):
         cls(**{name: bad})
 
 
@@ -64,7 +64,9 @@ def test_below_range_rejected(cls: type, name: str, lo: float, hi: float, lo_ope
 def test_above_range_rejected(cls: type, name: str, lo: float, hi: float, lo_open: bool) -> None:
     if hi is None:
         pytest.skip("no upper bound")  # pragma: no cover
-    with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} = .* out of range: must be <= "):
+    with pytest.raises(
+        ValueError, match=rf"{cls.__name__}\.{name} = .* out of range: must be in [[(].*, {hi:g}\]"
+    ):
         cls(**{name: hi + max(abs(hi), 1.0) * 1e-3})
 
 
@@ -77,7 +79,9 @@ def test_non_numbers_rejected(bad: object) -> None:
 def test_named_cases_of_the_issue() -> None:
     with pytest.raises(ValueError, match=r"Mechanics\.carriage_mass = -1\.0 kg is out of range"):
         Mechanics(carriage_mass=-1.0)
-    with pytest.raises(ValueError, match=r"Mechanics\.rest_contraction = 0\.3 1 is out of range"):
+    with pytest.raises(
+        ValueError, match=r"Mechanics\.rest_contraction = 0\.3 is out of range: must be in \[0, 0\.25\]$"
+    ):
         Mechanics(rest_contraction=0.3)
     with pytest.raises(ValueError, match=r"Muscle\.max_contraction = 0\.26"):
         Muscle(max_contraction=0.26)

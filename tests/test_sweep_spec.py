@@ -99,7 +99,7 @@ def test_controller_variations_are_overrides_and_leave_the_plant_alone() -> None
         ({"carriage_mass_add_kg": -20.0}, "gives an invalid plant"),
         ({"mass": 20.0}, "unknown variation 'mass'"),
         ({"force_map": "fit_c"}, "force_map = 'fit_c' is not one of"),
-        ({"horizon_steps": 7.5}, "horizon_steps must be a whole number"),
+        ({"horizon_steps": 7.5}, "horizon_steps must be an integer"),
         ({"observer": 1}, "observer must be true or false"),
         ({"observer_gain_n_m_s": 500.0}, "observer_gain_n_m_s = 500.0 is out of range"),
         ({"carriage_mass_kg": 20.0, "carriage_mass_add_kg": 5.0}, "set the same quantity"),

@@ -372,19 +372,25 @@ def test_sine_checks_optional_limits():
 @pytest.mark.parametrize(
     ("change", "match"),
     [
-        (dict(start_m=0.4), r"start_m = 0\.4 m is outside the workspace \[-0\.33, 0\.33\]"),
+        (dict(start_m=0.4), r"start_m = 0\.4 m is outside the workspace: must be in \[-0\.33, 0\.33\] m"),
         (dict(waypoints_m=[0.3, -0.34]), r"waypoints_m\[1\] = -0\.34 m is outside the workspace"),
         (dict(waypoints_m=[]), "waypoints_m must be a non-empty sequence"),
         (dict(waypoints_m=0.3), "waypoints_m must be a non-empty sequence"),
-        (dict(waypoints_m=[0.1, float("nan")]), r"waypoints_m\[1\] must be finite and in the workspace"),
+        (
+            dict(waypoints_m=[0.1, float("nan")]),
+            r"waypoints_m\[1\] must be finite and in \[-0\.33, 0\.33\] m, got nan",
+        ),
         (dict(dwell_s=-0.1), r"dwell_s = -0\.1 s is out of range: must be >= 0"),
         (dict(lead_in_s=-1.0), "lead_in_s"),
-        (dict(max_velocity=0.0), r"max_velocity = 0\.0 m/s is out of range: must be positive .*\(> 0 m/s\)"),
+        (dict(max_velocity=0.0), r"max_velocity = 0\.0 m/s is out of range: must be > 0 m/s"),
         (dict(max_velocity=-1.0), "max_velocity"),
         (dict(max_acceleration=float("inf")), r"max_acceleration must be finite and > 0 m/s\^2, got inf"),
         (dict(max_jerk=float("nan")), "max_jerk must be finite"),
         (dict(max_jerk="30"), r"max_jerk must be a number > 0 m/s\^3, got '30'"),
-        (dict(mean_pressure=0.5e5), r"mean_pressure = 50000\.0 Pa is out of range: .*\(1\.\.7 bar\)"),
+        (
+            dict(mean_pressure=0.5e5),
+            r"mean_pressure = 50000\.0 Pa is out of range: must be in \[100000, 700000\] Pa \(1\.\.7 bar absolute\)",
+        ),
         (dict(mean_pressure=8e5), "mean_pressure"),
         (dict(mean_pressure_waypoints=[4e5, 7.5e5, 4e5]), r"mean_pressure_waypoints\[1\] = 750000\.0 Pa"),
         (dict(mean_pressure_waypoints=[4e5]), "needs one per waypoint"),
@@ -392,7 +398,7 @@ def test_sine_checks_optional_limits():
         (dict(pressure_rate_limits=(2e5, 2e6)), "pressure_rate_limits must be"),
         (dict(lever_length=0.0), "lever_length"),
         (dict(workspace=-0.33), "workspace"),
-        (dict(workspace=0.2), r"start_m = -0\.33 m is outside the workspace \[-0\.2, 0\.2\]"),
+        (dict(workspace=0.2), r"start_m = -0\.33 m is outside the workspace: must be in \[-0\.2, 0\.2\] m"),
     ],
 )
 def test_plan_rejects_bad_input(change, match):

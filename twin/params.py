@@ -6,16 +6,17 @@ MPYE data, or engineering estimates (EST) checked for consistency with the resul
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
 and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range and raises a
-``ValueError`` that names the field and the bad value. Variations are applied with :func:`dataclasses.replace`
+``ValueError`` (:class:`pam_axis.errors.InputError`) that names the field and the bad value. Variations are applied with :func:`dataclasses.replace`
 so that the nominal set is never mutated and a reset is exact.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
+
+from pam_axis.validation import Bounds, check_number
 
 #: Standard atmosphere used to convert the datasheet's gauge pressures, Pa.
 ATMOSPHERE_PA = 1.0e5
@@ -40,17 +41,10 @@ def param(
 
 
 def _check_number(owner: str, name: str, value: float, meta: dict[str, Any]) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
-    lo, hi = meta.get("lo"), meta.get("hi")
-    unit = meta.get("unit", "")
-    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
-        bound = f"> {lo}" if meta.get("lo_open") else f">= {lo}"
-        raise ValueError(f"{owner}.{name} = {value!r} {unit} is out of range: must be {bound}")
-    if hi is not None and value > hi:
-        raise ValueError(f"{owner}.{name} = {value!r} {unit} is out of range: must be <= {hi}")
+    bounds = Bounds(
+        meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
+    )
+    check_number(f"{owner}.{name}", value, bounds, show_unit=True)
 
 
 class _Validated:

@@ -47,15 +47,7 @@ def plant_parameters(scenario: Scenario, nominal: PlantParameters | None = None)
 def controller_config(scenario: Scenario, **overrides: Any) -> ControllerConfig:
     """The controller's settings from the scenario's ``[controller]`` table, plus ``ControllerConfig``
     field overrides."""
-    c = scenario.controller
-    cfg = ControllerConfig(
-        sample_time=c.sample_time_s,
-        horizon=c.horizon_steps,
-        iterations=c.iterations,
-        observer=c.observer,
-        observer_gain=c.observer_gain_n_m_s,
-    )
-    return dataclasses.replace(cfg, **overrides) if overrides else cfg
+    return ControllerConfig.from_file_keys(dataclasses.asdict(scenario.controller), **overrides)
 
 
 def build_reference(scenario: Scenario) -> Reference:

@@ -4,11 +4,12 @@ one-line :class:`ScenarioError` naming the key and the accepted range."""
 from __future__ import annotations
 
 import dataclasses
-import math
+from collections.abc import Mapping
 from dataclasses import field
 from typing import Any
 
 from pam_axis.errors import InputError
+from pam_axis.validation import Bounds, check_choice, check_flag, check_number
 
 
 class ScenarioError(InputError):
@@ -50,66 +51,26 @@ def key(
     return field(default=default, metadata=meta)
 
 
-def _fmt(x: float) -> str:
-    if float(x).is_integer() and abs(x) < 1e15:
-        return str(int(x))
-    return f"{x:g}"
+def bounds(meta: Mapping[str, Any]) -> Bounds:
+    """The accepted values of a key declared with :func:`key`."""
+    return Bounds(meta["lo"], meta["hi"], meta["lo_open"], meta["hi_open"], meta["unit"], meta["choices"])
 
 
-def range_text(meta: dict[str, Any]) -> str:
-    """The accepted range of a key as text, e.g. ``(0, 500] kg`` or ``one of 'left', 'right'``."""
-    if meta["choices"]:
-        return "one of " + ", ".join(repr(c) for c in meta["choices"])
-    lo, hi = meta["lo"], meta["hi"]
-    unit = f" {meta['unit']}" if meta["unit"] else ""
-    if lo is None and hi is None:
-        return f"any finite value{unit}"
-    if hi is None:
-        return (f"> {_fmt(lo)}" if meta["lo_open"] else f">= {_fmt(lo)}") + unit
-    if lo is None:
-        return (f"< {_fmt(hi)}" if meta["hi_open"] else f"<= {_fmt(hi)}") + unit
-    left = "(" if meta["lo_open"] else "["
-    right = ")" if meta["hi_open"] else "]"
-    return f"{left}{_fmt(lo)}, {_fmt(hi)}{right}{unit}"
-
-
-def in_range(value: float, meta: dict[str, Any]) -> bool:
-    lo, hi = meta["lo"], meta["hi"]
-    if lo is not None and (value < lo or (meta["lo_open"] and value == lo)):
-        return False
-    return not (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def check_value(path: str, value: Any, meta: dict[str, Any]) -> Any:
+def check_value(path: str, value: Any, meta: Mapping[str, Any]) -> Any:
     """Type- and range-check one value; returns it normalised (floats as float, lists as tuples)."""
     kind = meta["kind"]
-    if kind == "float":
-        if not _is_number(value):
-            raise ScenarioError(f"{path} must be a number ({range_text(meta)}), got {value!r}")
-        value = float(value)
-        if not math.isfinite(value) or not in_range(value, meta):
-            what = "outside the workspace" if meta.get("workspace") else "out of range"
-            raise ScenarioError(f"{path} = {value!r} is {what}: must be in {range_text(meta)}")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{path} must be an integer ({range_text(meta)}), got {value!r}")
-        if not in_range(value, meta):
-            raise ScenarioError(f"{path} = {value!r} is out of range: must be in {range_text(meta)}")
-        return value
+    if kind in ("float", "int"):
+        outside = "outside the workspace" if meta.get("workspace") else "out of range"
+        return check_number(
+            path, value, bounds(meta), integer=kind == "int", outside=outside, error=ScenarioError
+        )
     if kind == "bool":
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{path} must be true or false, got {value!r}")
-        return value
+        return check_flag(path, value, error=ScenarioError)
     if kind == "str":
         if not isinstance(value, str):
             raise ScenarioError(f"{path} must be a string, got {value!r}")
-        if meta["choices"] and value not in meta["choices"]:
-            raise ScenarioError(f"{path} = {value!r} is not accepted: must be {range_text(meta)}")
+        if meta["choices"]:
+            check_choice(path, value, meta["choices"], error=ScenarioError)
         return value
     if kind == "floats":
         if not isinstance(value, list | tuple) or len(value) == 0:

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pam_axis.control.config import ControllerConfig
+from pam_axis.control.config import file_keys
 from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
@@ -59,8 +59,6 @@ from pam_axis.twin.params import BAR, FORCE_MAPS, Mechanics, Simulation, Supply
 _NOMINAL_MECHANICS = Mechanics()
 _NOMINAL_SUPPLY = Supply()
 _NOMINAL_SIMULATION = Simulation()
-#: The controller's own defaults: the scenario's [controller] defaults are taken from them.
-_CONTROLLER = ControllerConfig()
 
 #: The carriage workspace (+-), m: waypoints and sine excursions must stay inside it.
 WORKSPACE_M = _NOMINAL_MECHANICS.workspace
@@ -195,34 +193,37 @@ class PlantSpec(Section):
     seed: int = key(0, "int", "", 0, 2**32 - 1, doc="seed of the sensor noise")
 
 
-@dataclass(frozen=True)
-class ControllerSpec(Section):
-    """The NMPC's settings (its model is always the nominal one: it never sees the plant's changes)."""
+def _controller_check(self: Section) -> None:
+    ratio = self.sample_time_s / _NOMINAL_SIMULATION.timestep  # type: ignore[attr-defined]
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ScenarioError(
+            f"controller.sample_time_s = {self.sample_time_s!r} is not accepted: must be a whole "  # type: ignore[attr-defined]
+            f"multiple of the plant time step ({_NOMINAL_SIMULATION.timestep:g} s) in [0.0005, 0.01] s"
+        )
 
-    section = "controller"
 
-    sample_time_s: float = key(
-        _NOMINAL_SIMULATION.control_period,
-        "float",
-        "s",
-        5e-4,
-        1e-2,
-        doc="t_s; also the twin's control period, a whole number of plant time steps",
-    )
-    horizon_steps: int = key(_CONTROLLER.horizon, "int", "", 2, 500, doc="M")
-    iterations: int = key(_CONTROLLER.iterations, "int", "", 1, 10, doc="Newton steps per sample")
-    observer: bool = key(_CONTROLLER.observer, "bool", doc="disturbance observer on/off")
-    observer_gain_n_m_s: float = key(
-        _CONTROLLER.observer_gain, "float", "N m s", -1000.0, -300.0, doc="h_1 (parameters.md: -300..-1000)"
-    )
+_KEY_TYPES = {"float": float, "int": int, "bool": bool}
 
-    def _check(self) -> None:
-        ratio = self.sample_time_s / _NOMINAL_SIMULATION.timestep
-        if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ScenarioError(
-                f"controller.sample_time_s = {self.sample_time_s!r} is not accepted: must be a whole "
-                f"multiple of the plant time step ({_NOMINAL_SIMULATION.timestep:g} s) in [0.0005, 0.01] s"
-            )
+ControllerSpec = dataclasses.make_dataclass(
+    "ControllerSpec",
+    [
+        (
+            k.key,
+            _KEY_TYPES[k.kind],
+            key(k.default, k.kind, k.bounds.unit, k.bounds.lo, k.bounds.hi, doc=k.doc),
+        )
+        for k in file_keys()
+    ],
+    bases=(Section,),
+    frozen=True,
+    namespace={
+        "section": "controller",
+        "_check": _controller_check,
+        "__doc__": "The NMPC's settings of a scenario (its model is always the nominal one); the keys, defaults "
+        "and ranges are those :class:`~pam_axis.control.config.ControllerConfig` declares.",
+        "__module__": __name__,
+    },
+)
 
 
 _TOP_META = {

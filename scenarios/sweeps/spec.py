@@ -49,9 +49,12 @@ from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, Value, apply_variations, lookup
 from pam_axis.toml_files import TomlFileError, load_toml
+from pam_axis.validation import Bounds, check_number
 
 TOP_KEYS = {"name", "description", "scenario", "duration_s", "seed", "fixed", "grid", "monte_carlo"}
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
+#: Seeds of the sensor noise and of the Monte Carlo draws.
+_SEED = Bounds(0)
 
 
 class SpecError(InputError):
@@ -256,14 +259,10 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
         raise SpecError(str(exc)) from None
     duration = data.get("duration_s")
     if duration is not None:
-        duration = float(_expect(duration, int | float, "duration_s", "a number of seconds"))
-        if not (math.isfinite(duration) and 0.0 < duration <= MAX_SIM_TIME_S):
-            raise SpecError(
-                f"duration_s = {duration!r} is out of range: must be > 0 and <= {MAX_SIM_TIME_S:g} s"
-            )
-    seed = _expect(data.get("seed", 0), int, "seed", "a whole number >= 0")
-    if seed < 0:
-        raise SpecError(f"seed = {seed} is out of range: must be >= 0")
+        duration = check_number(
+            "duration_s", duration, Bounds(0.0, MAX_SIM_TIME_S, lo_open=True, unit="s"), error=SpecError
+        )
+    seed = check_number("seed", data.get("seed", 0), _SEED, integer=True, error=SpecError)
 
     fixed_raw, grid_raw, mc_raw = (_table(data, k) for k in ("fixed", "grid", "monte_carlo"))
     fixed = {n: _check_variation(n, v, f"fixed.{n}") for n, v in fixed_raw.items()}
@@ -272,14 +271,13 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
     grid = {n: _grid_values(n, v) for n, v in grid_raw.items()}
     mc_samples, mc_seed, mc = 0, 0, {}
     if "monte_carlo" in data:
-        mc_samples = _expect(mc_raw.get("samples"), int, "monte_carlo.samples", "a whole number >= 1")
-        if not 1 <= mc_samples <= MAX_SWEEP_SAMPLES:
-            raise SpecError(
-                f"monte_carlo.samples = {mc_samples} is out of range: must be 1..{MAX_SWEEP_SAMPLES}"
-            )
-        mc_seed = _expect(mc_raw.get("seed", 0), int, "monte_carlo.seed", "a whole number >= 0")
-        if mc_seed < 0:
-            raise SpecError(f"monte_carlo.seed = {mc_seed} is out of range: must be >= 0")
+        samples = mc_raw.get("samples")
+        mc_samples = check_number(
+            "monte_carlo.samples", samples, Bounds(1, MAX_SWEEP_SAMPLES), integer=True, error=SpecError
+        )
+        mc_seed = check_number(
+            "monte_carlo.seed", mc_raw.get("seed", 0), _SEED, integer=True, error=SpecError
+        )
         mc = {n: _distribution(n, v) for n, v in mc_raw.items() if n not in ("samples", "seed")}
         if not mc:
             raise SpecError("[monte_carlo] varies nothing: give at least one variation with a distribution")

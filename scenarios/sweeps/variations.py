@@ -32,13 +32,14 @@ name                                    target      operation
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from pam_axis.scenarios.schema.scenario import ControllerSpec, Scenario
+from pam_axis.control.config import file_keys
+from pam_axis.scenarios.schema.scenario import Scenario
 from pam_axis.twin.params import BAR, FORCE_MAPS, PlantParameters
+from pam_axis.validation import Bounds, check_choice, check_flag, check_number
 
 Value = float | int | bool | str
 
@@ -79,41 +80,22 @@ class Variation:
     apply: Callable[[PlantParameters, Any], PlantParameters] | None = None
     field: str = ""
 
+    @property
+    def bounds(self) -> Bounds:
+        """The accepted values."""
+        return Bounds(self.lo, self.hi, self.lo_open, self.hi_open, choices=self.choices)
+
     def check(self, value: Any) -> Value:
         """The value in this variation's type; ``ValueError`` naming the variation if it is not valid."""
         if self.kind is bool:
-            if not isinstance(value, bool):
-                raise ValueError(f"{self.name} must be true or false, got {value!r}")
-            return value
+            return check_flag(self.name, value)
         if self.kind is str:
-            if value not in self.choices:
-                raise ValueError(f"{self.name} = {value!r} is not one of {list(self.choices)}")
-            return value
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"{self.name} must be a number, got {value!r}")
-        if self.kind is int:
-            if float(value) != int(value):
-                raise ValueError(f"{self.name} must be a whole number, got {value!r}")
-            value = int(value)
-        else:
-            value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"{self.name} must be finite, got {value!r}")
-        if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
-            raise ValueError(f"{self.name} = {value!r} is out of range: {self.range_text()}")
-        if self.hi is not None and (value > self.hi or (self.hi_open and value == self.hi)):
-            raise ValueError(f"{self.name} = {value!r} is out of range: {self.range_text()}")
-        return value
+            return check_choice(self.name, value, self.choices)
+        return check_number(self.name, value, self.bounds, integer=self.kind is int, whole_floats=True)
 
     def range_text(self) -> str:
         """The accepted range in words, for error messages."""
-        if self.kind is str:
-            return f"one of {list(self.choices)}"
-        if self.kind is bool:
-            return "true or false"
-        lo = "" if self.lo is None else (f"> {self.lo:g}" if self.lo_open else f">= {self.lo:g}")
-        hi = "" if self.hi is None else (f"< {self.hi:g}" if self.hi_open else f"<= {self.hi:g}")
-        return "must be " + " and ".join(t for t in (lo, hi) if t)
+        return "true or false" if self.kind is bool else self.bounds.text()
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -183,15 +165,16 @@ def _offset_add(plant: PlantParameters, bar: float) -> PlantParameters:
     return _replace(plant, "sensors", pressure_offset=plant.sensors.pressure_offset + bar * BAR)
 
 
-#: Controller variations: the scenario's controller keys, with the ranges declared there.
-_CONTROLLER_VARIATIONS = {"observer": bool, "observer_gain_n_m_s": float, "horizon_steps": int}
-
-
-def _controller_variation(name: str, kind: type) -> Variation:
-    meta = {f.name: f.metadata for f in dataclasses.fields(ControllerSpec)}[name]
-    doc = f"controller.{name}: {meta['doc']}" + (f", {meta['unit']}" if meta["unit"] else "")
-    return Variation(name, kind, "controller", doc, meta["lo"], meta["hi"], lo_open=meta["lo_open"],
-                     hi_open=meta["hi_open"], field=name)  # fmt: skip
+def _controller_variations() -> list[Variation]:
+    """The controller settings that sweeps may vary (declared in :class:`ControllerConfig`), in their order;
+    the ranges are those of the scenario's ``[controller]`` keys."""
+    variations = []
+    for k in sorted((k for k in file_keys() if k.sweep), key=lambda k: k.sweep):
+        b = k.bounds
+        doc = f"controller.{k.key}: {k.doc}" + (f", {b.unit}" if b.unit else "")
+        kind = {"float": float, "int": int, "bool": bool}[k.kind]
+        variations.append(Variation(k.key, kind, "controller", doc, b.lo, b.hi, field=k.key))
+    return variations
 
 
 #: Every variation, in the order they are applied (a force-map switch before its scale).
@@ -294,7 +277,7 @@ VARIATIONS: dict[str, Variation] = {
             1.0,
             apply=_offset_add,
         ),
-        *(_controller_variation(name, kind) for name, kind in _CONTROLLER_VARIATIONS.items()),
+        *_controller_variations(),
     )
 }
 
