@@ -22,32 +22,14 @@ import numpy as np
 
 from pam_axis.errors import InputError
 from pam_axis.limits import MAX_SIM_TIME_S
+from pam_axis.scenarios.outputs import columns
 from pam_axis.tables import TableError, read_table
 from pam_axis.twin.plant import Twin, TwinError
 
 #: Columns the input must have.
-INPUT_COLUMNS = ("t_s", "valve_left_v", "valve_right_v")
+INPUT_COLUMNS = columns.REPLAY_INPUT
 #: Columns of the output ``timeseries.csv`` (true plant values, then what the sensors read), SI.
-OUTPUT_COLUMNS = (
-    "t_s",
-    "z_m",
-    "z_dot_m_s",
-    "phi_rad",
-    "phi_dot_rad_s",
-    "p_left_pa",
-    "p_right_pa",
-    "force_left_n",
-    "force_right_n",
-    "contraction_left_m",
-    "contraction_right_m",
-    "valve_left_v",
-    "valve_right_v",
-    "spool_left_v",
-    "spool_right_v",
-    "z_sensor_m",
-    "p_left_sensor_pa",
-    "p_right_sensor_pa",
-)
+OUTPUT_COLUMNS = columns.REPLAY_OUTPUT
 
 
 class ReplayInputError(InputError):

@@ -15,6 +15,13 @@ import pytest
 from pam_axis.control.controller import Controller, ControllerConfig
 from pam_axis.control.trajectory import Reference
 from pam_axis.scenarios.closed_loop.loop import COLUMNS, LoopHooks, LoopResult, simulate
+from pam_axis.scenarios.outputs.bars import (
+    MOVING_BAR_HEAVY_M,
+    MOVING_BAR_M,
+    PRESSURE_MOVING_BAR_BAR,
+    PRESSURE_STEADY_BAR_BAR,
+    STEADY_BAR_M,
+)
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
@@ -172,10 +179,10 @@ def _case(name: str) -> tuple[dict, LoopResult, dict]:
 def test_nominal_meets_the_paper():
     m, result, stats = _case("nominal")
     assert not result.diverged
-    assert m["max_position_error_moving_m"] <= 2.0e-3
-    assert m["max_position_error_steady_m"] <= 0.3e-3
-    assert m["max_mean_pressure_error_moving_bar"] <= 1.1
-    assert m["max_mean_pressure_error_steady_bar"] <= 0.1
+    assert m["max_position_error_moving_m"] <= MOVING_BAR_M
+    assert m["max_position_error_steady_m"] <= STEADY_BAR_M
+    assert m["max_mean_pressure_error_moving_bar"] <= PRESSURE_MOVING_BAR_BAR
+    assert m["max_mean_pressure_error_steady_bar"] <= PRESSURE_STEADY_BAR_BAR
     assert m["samples_steady"] > 1000  # four dwells of 1 s each counted as steady
     assert stats["cholesky_fallbacks"] == 0
 
@@ -186,10 +193,10 @@ def test_heavier_carriage_same_controller(case):
     """Fig. 7: the carriage 25 kg heavier (43 kg), and 25 kg: max error <= 6 mm, steady <= 0.3 mm."""
     m, result, _ = _case(case)
     assert not result.diverged
-    assert m["max_position_error_m"] <= 6.0e-3
-    assert m["max_position_error_steady_m"] <= 0.3e-3
-    assert m["max_mean_pressure_error_moving_bar"] <= 1.1
-    assert m["max_mean_pressure_error_steady_bar"] <= 0.1
+    assert m["max_position_error_m"] <= MOVING_BAR_HEAVY_M
+    assert m["max_position_error_steady_m"] <= STEADY_BAR_M
+    assert m["max_mean_pressure_error_moving_bar"] <= PRESSURE_MOVING_BAR_BAR
+    assert m["max_mean_pressure_error_steady_bar"] <= PRESSURE_STEADY_BAR_BAR
 
 
 @pytest.mark.slow
@@ -229,4 +236,4 @@ def test_valve_saturation_does_not_destabilise_the_loop():
     for seg in ref.segments:
         end_of_dwell = (t > seg.t_end + 1.3) & (t <= seg.t_end + 1.5)
         assert end_of_dwell.any()
-        assert err[end_of_dwell].max() < 0.3e-3
+        assert err[end_of_dwell].max() < STEADY_BAR_M

@@ -11,6 +11,7 @@ from pam_axis.control.controller import Controller, ControllerConfig, StepInfo
 from pam_axis.control.estimator import VelocityEstimator
 from pam_axis.control.model import NominalModel
 from pam_axis.control.trajectory import Reference
+from pam_axis.scenarios.outputs.bars import STEADY_BAR_M
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.readings import SensorReading
@@ -198,7 +199,7 @@ def test_saturation_does_not_destabilise_the_loop():
     assert ctrl.stats["active_inputs"] > 0
     assert np.abs(err).max() < 0.02
     late = np.abs(err[-125:]).max()
-    assert late < 0.3e-3
+    assert late < STEADY_BAR_M
     assert late < 0.5 * np.abs(err[-375:-250]).max()  # still settling, not a limit cycle
 
 

@@ -18,14 +18,14 @@ import pytest
 
 from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
 from pam_axis.scenarios.closed_loop.runner import RunResult, prepare, run_scenario
-from pam_axis.scenarios.outputs.metrics import SampleClass, classify_samples
-from pam_axis.scenarios.schema.scenario import Event, Scenario, load_builtin
-from pam_axis.scenarios.sweeps.summary import (
+from pam_axis.scenarios.outputs.bars import (
     MOVING_BAR_M,
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,
 )
+from pam_axis.scenarios.outputs.metrics import SampleClass, classify_samples
+from pam_axis.scenarios.schema.scenario import Event, Scenario, load_builtin
 from pam_axis.twin.params import BAR
 from pam_axis.twin.readings import SensorReading
 

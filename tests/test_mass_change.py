@@ -13,13 +13,13 @@ import dataclasses
 import pytest
 
 from pam_axis.scenarios.closed_loop.runner import RunResult, run_scenario
-from pam_axis.scenarios.schema.scenario import load_builtin
-from pam_axis.scenarios.sweeps.summary import (
+from pam_axis.scenarios.outputs.bars import (
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,
     moving_bar_m,
 )
+from pam_axis.scenarios.schema.scenario import load_builtin
 
 #: A time at which the carriage moves at its peak speed (0.8 m/s) in the third stroke of the built-in
 #: strokes, s.

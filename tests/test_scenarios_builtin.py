@@ -16,17 +16,24 @@ import pytest
 
 from pam_axis.scenarios.cli import main as cli
 from pam_axis.scenarios.closed_loop.runner import run_scenario
+from pam_axis.scenarios.outputs.bars import (
+    MOVING_BAR_HEAVY_M,
+    MOVING_BAR_M,
+    PRESSURE_MOVING_BAR_BAR,
+    PRESSURE_STEADY_BAR_BAR,
+    STEADY_BAR_M,
+)
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.scenarios.outputs.results import RUN_FILES, read_timeseries_csv
 from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin, load_scenario_file
 
-#: Bars of the paper (parameters.md section 7 and the controller issue): max error moving, steady error (m),
-#: mean-pressure error moving / at rest (bar); None where no bar applies.
+#: The paper's bars per scenario: max error moving, steady error (m), mean-pressure error moving / at rest
+#: (bar); None where no bar applies.
 BARS = {
-    "nominal": (2.0e-3, 0.3e-3, 1.1, 0.1),
-    "mass_change": (6.0e-3, 0.3e-3, None, None),
-    "mass_25kg": (6.0e-3, 0.3e-3, None, None),
-    "payload_step": (6.0e-3, 0.3e-3, None, None),
+    "nominal": (MOVING_BAR_M, STEADY_BAR_M, PRESSURE_MOVING_BAR_BAR, PRESSURE_STEADY_BAR_BAR),
+    "mass_change": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
+    "mass_25kg": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
+    "payload_step": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
 }
 
 
@@ -97,5 +104,5 @@ def test_payload_step_18_to_25kg_meets_the_mass_change_bars():
     sc = dataclasses.replace(sc, events=(dataclasses.replace(sc.events[0], value=25.0),))
     res = run_scenario(sc)
     assert not res.diverged
-    assert res.metrics["max_position_error_moving_m"] <= 6.0e-3
-    assert res.metrics["max_position_error_steady_m"] <= 0.3e-3
+    assert res.metrics["max_position_error_moving_m"] <= MOVING_BAR_HEAVY_M
+    assert res.metrics["max_position_error_steady_m"] <= STEADY_BAR_M

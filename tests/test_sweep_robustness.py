@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 import sweep_helpers
 
+from pam_axis.scenarios.outputs.bars import STEADY_BAR_M, moving_bar_m
 from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
 from pam_axis.scenarios.sweeps.spec import load_spec
-from pam_axis.scenarios.sweeps.summary import SUMMARY_FILE, failed, moving_bar_m
+from pam_axis.scenarios.sweeps.summary import SUMMARY_FILE, failed
 
 SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "builtin" / "sweeps"
 
@@ -46,7 +47,7 @@ def test_mass_grid_reports_the_error_growth(tmp_path: Path) -> None:
     assert moving[43.0] > 2.0 * moving[18.0]
     for m in (18.0, 25.0, 43.0):  # the paper's cases meet their bars
         assert moving[m] <= moving_bar_m(m)
-        assert rows[m]["max_position_error_steady_m"] <= 0.3e-3
+        assert rows[m]["max_position_error_steady_m"] <= STEADY_BAR_M
     summary = (tmp_path / "out" / SUMMARY_FILE).read_text()
     table = summary.split("## By carriage_mass_kg", 1)[1]
     assert all(f"| {m:.4g} |" in table for m in rows)

@@ -22,27 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_axis.scenarios.outputs import columns
 from pam_axis.twin.plant import Twin, TwinError
 from pam_axis.twin.readings import SensorReading
 
 #: The series columns, in order (true plant values, SI).
-COLUMNS = (
-    "t_s",
-    "z_m",
-    "z_ref_m",
-    "phi_rad",
-    "phi_dot_rad_s",
-    "p_left_pa",
-    "p_right_pa",
-    "p_mean_pa",
-    "p_mean_ref_pa",
-    "valve_left_v",
-    "valve_right_v",
-    "force_left_n",
-    "force_right_n",
-    "tau_u_hat_nm",
-    "nmpc_time_s",
-)
+COLUMNS = columns.SERIES
 
 
 class LoopHooks:

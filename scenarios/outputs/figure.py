@@ -17,10 +17,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pam_axis.atomic import atomic_file
+from pam_axis.scenarios.outputs import columns
 from pam_axis.twin.params import BAR
 
 #: Series columns the figure reads (a subset of the closed loop's series contract).
-FIGURE_COLUMNS = ("t_s", "z_m", "z_ref_m", "p_mean_pa", "p_mean_ref_pa")
+FIGURE_COLUMNS = columns.FIGURE
 #: Output formats by file suffix.
 FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
 

@@ -28,8 +28,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from pam_axis.scenarios.outputs import columns
+
 #: Columns :func:`compute_metrics` reads.
-REQUIRED_COLUMNS = ("t_s", "z_m", "z_ref_m", "p_mean_pa", "p_mean_ref_pa", "nmpc_time_s")
+REQUIRED_COLUMNS = columns.METRICS
 
 #: Change of z_ref (m) and of p_mean_ref (Pa) between two samples up to which the reference counts as at rest.
 REST_TOLERANCE_M = 0.0

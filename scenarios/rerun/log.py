@@ -29,6 +29,7 @@ import numpy as np
 import rerun as rr
 
 from pam_axis.provenance import versions
+from pam_axis.scenarios.outputs import columns
 from pam_axis.scenarios.rerun import blueprint as bp
 from pam_axis.scenarios.rerun.scene import log_model_geometry
 from pam_axis.scenarios.rerun.sink import RunRecording, open_recording, wants_recording
@@ -53,22 +54,7 @@ __all__ = [
 ]
 
 #: Series columns this module reads (a subset of the closed loop's series contract).
-LOGGED_COLUMNS = (
-    "t_s",
-    "z_m",
-    "z_ref_m",
-    "phi_rad",
-    "p_left_pa",
-    "p_right_pa",
-    "p_mean_pa",
-    "p_mean_ref_pa",
-    "valve_left_v",
-    "valve_right_v",
-    "tau_u_hat_nm",
-    "nmpc_time_s",
-    "force_left_n",
-    "force_right_n",
-)
+LOGGED_COLUMNS = columns.RERUN
 
 #: Muscle radius drawn at atmospheric pressure and its growth up to 6 bar gauge, m (display only).
 MUSCLE_RADIUS_M = 0.010

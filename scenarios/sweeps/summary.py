@@ -1,6 +1,6 @@
 """The summary of a sweep: pass rates against the paper's bars, worst cases, a figure.
 
-The bars (paper section 6; ``parameters.md`` section 7), checked per sample:
+The bars (:mod:`pam_axis.scenarios.outputs.bars`; paper section 6), checked per sample:
 
 - max position error while the reference moves <= 2 mm, or <= 6 mm when the carriage mass at the start of the
   run is >= 43 kg (the paper's 18 + 25 kg case: the same controller with the added mass);
@@ -22,23 +22,19 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.atomic import write_file
+from pam_axis.scenarios.outputs.bars import (
+    HEAVY_MASS_KG,
+    MOVING_BAR_HEAVY_M,
+    MOVING_BAR_M,
+    PRESSURE_MOVING_BAR_BAR,
+    PRESSURE_STEADY_BAR_BAR,
+    STEADY_BAR_M,
+    moving_bar_m,
+)
 from pam_axis.scenarios.sweeps.spec import SweepSpec
 
 SUMMARY_FILE = "summary.md"
 FIGURE_FILE = "summary.png"
-
-#: Carriage mass from which the added-mass bar applies, kg (18 + 25 kg).
-HEAVY_MASS_KG = 43.0
-MOVING_BAR_M = 2.0e-3
-MOVING_BAR_HEAVY_M = 6.0e-3
-STEADY_BAR_M = 0.3e-3
-PRESSURE_MOVING_BAR_BAR = 1.1
-PRESSURE_STEADY_BAR_BAR = 0.1
-
-
-def moving_bar_m(mass_kg: float) -> float:
-    """The max moving position error allowed at this carriage mass, m."""
-    return MOVING_BAR_HEAVY_M if mass_kg >= HEAVY_MASS_KG else MOVING_BAR_M
 
 
 @dataclass(frozen=True)
