@@ -6,7 +6,7 @@ comparison: the sampled reference, the velocity estimate from the encoder, the d
 tau_U_hat enters the peer's prediction and its x_d / u_d like in the project's NMPC), the flatness inverse
 that gives x_d and u_d, and the inverse valve characteristic. ``StepInfo.nmpc_time_s`` covers the same work
 as the project's: from the estimated state to the first input (x_d, u_d over the horizon and the IPOPT solve),
-because the peer replaces only :meth:`Controller._nmpc_step`.
+because the peer replaces only :meth:`Controller.nmpc_step`.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class PeerController(Controller):
         super().reset(reading)
         self.nmpc.reset()
 
-    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+    def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
         """The peer's NMPC part of a sample: x_d, u_d over the horizon, then one warm-started IPOPT solve.
 
         Everything around it (velocity estimate with its prediction, observer, valve inverse, the restart on a

@@ -30,6 +30,7 @@ from pam_axis.control.nmpc import (
     INFO_SIZE,
     JAC_EXACT,
     JAC_FD,
+    NmpcOptions,
     nmpc_track_step,
     work_size,
 )
@@ -127,6 +128,17 @@ class Controller:
         self._weights = 1.0 / np.asarray(config.error_scales, dtype=float)
         self._u_scale = np.full(2, config.input_scale)
         self._jac_mode = JAC_FD if config.jacobian == "fd" else JAC_EXACT
+        self._options = NmpcOptions(
+            float(config.sample_time),
+            self._weights,
+            self._u_scale,
+            int(config.iterations),
+            int(config.max_halvings),
+            float(config.armijo_sigma),
+            float(config.cond_max),
+            bool(config.project_inputs),
+            self._jac_mode,
+        )
         self._u = np.zeros((m, 2))
         self._work = np.zeros(work_size(m))
         self._info = np.zeros(INFO_SIZE)
@@ -149,20 +161,12 @@ class Controller:
         u = np.repeat(self._ud0[:1], cfg.horizon, axis=0)
         nmpc_track_step(
             th,
-            cfg.sample_time,
+            self._options,
             x0,
             0.0,
             u,
             self._grid,
             0,
-            self._weights,
-            self._u_scale,
-            cfg.iterations,
-            cfg.max_halvings,
-            cfg.armijo_sigma,
-            cfg.cond_max,
-            cfg.project_inputs,
-            self._jac_mode,
             np.zeros_like(self._work),
             np.zeros(INFO_SIZE),
             np.zeros(2),
@@ -220,34 +224,17 @@ class Controller:
         self._acc = 0.0
         self._is_reset = True
 
-    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+    def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
         """The NMPC part of a sample: from the estimated state x0 and tau_U_hat at sample k to the input.
 
         Fills ``self._info`` (the ``INFO_*`` statistics) and returns (u_left, u_right), Pa m^3/s. A subclass
-        may replace it to close the same estimator, observer and valve inverse around another NMPC.
+        may replace it to close the same estimator, observer and valve inverse around another NMPC (the
+        extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
         """
-        cfg = self.config
-        th = self.model.theta
         nmpc_track_step(
-            th,
-            cfg.sample_time,
-            x0,
-            tau_hat,
-            self._u,
-            self._grid,
-            k,
-            self._weights,
-            self._u_scale,
-            cfg.iterations,
-            cfg.max_halvings,
-            cfg.armijo_sigma,
-            cfg.cond_max,
-            cfg.project_inputs,
-            self._jac_mode,
-            self._work,
-            self._info,
+            self.model.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
             self._u_applied,
-        )
+        )  # fmt: skip
         return float(self._u_applied[0]), float(self._u_applied[1])
 
     def step(self, reading: SensorReading) -> tuple[float, float]:
@@ -265,7 +252,7 @@ class Controller:
         x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
         k = self._index(reading.t)
         t_nmpc = time.perf_counter()
-        ul, ur = self._nmpc_step(x0, tau_hat, k)
+        ul, ur = self.nmpc_step(x0, tau_hat, k)
         nmpc_time = time.perf_counter() - t_nmpc
         if not (math.isfinite(ul) and math.isfinite(ur)):
             # numerical breakdown of the step: restart the sequence from the flatness inverse, hold u_d now

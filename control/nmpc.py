@@ -32,6 +32,8 @@ the remaining inputs take over the correction.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
@@ -290,6 +292,34 @@ def line_search(
     return eta, end_cost(xc, xd, weights, e), halvings
 
 
+class NmpcOptions(NamedTuple):
+    """The NMPC's fixed settings, built once per controller and passed to :func:`nmpc_iterate` and
+    :func:`nmpc_track_step` as one argument (a named tuple the compiled kernels read by field).
+
+    Attributes
+    ----------
+    ts : sample time t_s, s.
+    weights : per-state weights of the end-point error e_M (4,), the inverse error scales.
+    u_scale : input scaling (2,), Pa m^3/s.
+    iterations : Newton iterations per sample.
+    max_halvings : Armijo halvings of eta from 1.
+    sigma : sufficient-decrease constant of the Armijo test.
+    cond_max : bound on the Cholesky condition estimate beyond which the damped fallback is used.
+    project : project the inputs onto what the nominal valve can deliver.
+    jac_mode : :data:`JAC_EXACT` or :data:`JAC_FD`.
+    """
+
+    ts: float
+    weights: np.ndarray
+    u_scale: np.ndarray
+    iterations: int
+    max_halvings: int
+    sigma: float
+    cond_max: float
+    project: bool
+    jac_mode: int
+
+
 @numba.njit(cache=True)
 def _free_active(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, du: np.ndarray, jac: np.ndarray) -> int:
     """Zero the Jacobian columns of inputs at a bound that du pushes outwards; returns how many."""
@@ -309,27 +339,22 @@ def _free_active(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, du: np.ndarray, 
 @numba.njit(cache=True)
 def nmpc_iterate(
     th: np.ndarray,
-    ts: float,
+    opts: NmpcOptions,
     x0: np.ndarray,
     tau_u: float,
     u: np.ndarray,
     xd: np.ndarray,
-    weights: np.ndarray,
-    u_scale: np.ndarray,
-    iterations: int,
-    max_halvings: int,
-    sigma: float,
-    cond_max: float,
-    project: bool,
-    jac_mode: int,
     work: np.ndarray,
     info: np.ndarray,
 ) -> None:
     """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; statistics into ``info``.
 
-    ``work`` is a float64 scratch array of :func:`work_size` (M) elements (no allocation per sample beyond
-    the small kernels' locals).
+    ``opts`` are the fixed settings (:class:`NmpcOptions`); ``work`` is a float64 scratch array of
+    :func:`work_size` (M) elements (no allocation per sample beyond the small kernels' locals).
     """
+    ts, weights, u_scale, iterations = opts.ts, opts.weights, opts.u_scale, opts.iterations
+    max_halvings, sigma, cond_max = opts.max_halvings, opts.sigma, opts.cond_max
+    project, jac_mode = opts.project, opts.jac_mode
     m = u.shape[0]
     # Carve the scratch buffer (no allocation per step beyond the small kernels' locals).
     o = 0
@@ -412,20 +437,12 @@ def work_size(horizon: int) -> int:
 @numba.njit(cache=True)
 def nmpc_track_step(
     th: np.ndarray,
-    ts: float,
+    opts: NmpcOptions,
     x0: np.ndarray,
     tau_u: float,
     u: np.ndarray,
     grid: np.ndarray,
     k: int,
-    weights: np.ndarray,
-    u_scale: np.ndarray,
-    iterations: int,
-    max_halvings: int,
-    sigma: float,
-    cond_max: float,
-    project: bool,
-    jac_mode: int,
     work: np.ndarray,
     info: np.ndarray,
     u_applied: np.ndarray,
@@ -441,24 +458,7 @@ def nmpc_track_step(
     r = flat_point(th, grid[j, 0], grid[j, 1], grid[j, 2], grid[j, 3], grid[j, 4], grid[j, 5], tau_u)
     xd = np.empty(4)
     xd[0], xd[1], xd[2], xd[3] = r[0], r[1], r[2], r[3]
-    nmpc_iterate(
-        th,
-        ts,
-        x0,
-        tau_u,
-        u,
-        xd,
-        weights,
-        u_scale,
-        iterations,
-        max_halvings,
-        sigma,
-        cond_max,
-        project,
-        jac_mode,
-        work,
-        info,
-    )
+    nmpc_iterate(th, opts, x0, tau_u, u, xd, work, info)
     u_applied[0], u_applied[1] = u[0, 0], u[0, 1]
     for i in range(m - 1):
         u[i, 0], u[i, 1] = u[i + 1, 0], u[i + 1, 1]

@@ -16,6 +16,7 @@ from pam_axis.control.nmpc import (
     INFO_SIZE,
     JAC_EXACT,
     JAC_FD,
+    NmpcOptions,
     end_cost,
     horizon_jacobian,
     line_search,
@@ -132,9 +133,8 @@ def test_step_is_invariant_to_the_error_weights(model):
 def _iterate(model, x0, u, xd, iterations, project, tau=0.0):
     info = np.zeros(INFO_SIZE)
     work = np.zeros(work_size(u.shape[0]))
-    nmpc_iterate(
-        model.theta, TS, x0, tau, u, xd, W, US, iterations, 6, 1e-4, 1e12, project, JAC_EXACT, work, info
-    )
+    opts = NmpcOptions(TS, W, US, iterations, 6, 1e-4, 1e12, project, JAC_EXACT)
+    nmpc_iterate(model.theta, opts, x0, tau, u, xd, work, info)
     return info
 
 
@@ -213,26 +213,8 @@ def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
     u_applied = np.empty(2)
     info = np.zeros(INFO_SIZE)
     x0 = xd[k] + np.array([1e-3, 0.0, 0.0, 0.0])
-    nmpc_track_step(
-        model.theta,
-        TS,
-        x0,
-        0.0,
-        u,
-        grid,
-        k,
-        W,
-        US,
-        1,
-        6,
-        1e-4,
-        1e12,
-        False,
-        JAC_EXACT,
-        np.zeros(work_size(M)),
-        info,
-        u_applied,
-    )
+    opts = NmpcOptions(TS, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT)
+    nmpc_track_step(model.theta, opts, x0, 0.0, u, grid, k, np.zeros(work_size(M)), info, u_applied)
     r = flat_point(model.theta, *grid[k + M], 0.0)
     np.testing.assert_allclose(u[-1], r[4:])
     # replay: v = [u_applied, u[:-1]] is the improved sequence, and it drives the end point onto x_d(t_k +
