@@ -23,13 +23,8 @@ __all__ = ["ControllerConfig", "FileKey", "file_keys", "setting"]
 def setting(
     default: Any,
     kind: str,
-    unit: str = "",
-    lo: float | None = None,
-    hi: float | None = None,
+    bounds: Bounds = Bounds(),  # noqa: B008 - frozen, shared safely
     *,
-    lo_open: bool = False,
-    hi_open: bool = False,
-    choices: tuple[str, ...] = (),
     length: int = 0,
     key: str = "",
     key_range: tuple[float, float] | None = None,
@@ -41,24 +36,16 @@ def setting(
     Parameters
     ----------
     default : the default value.
-    kind : ``"float"``, ``"int"``, ``"bool"``, ``"str"`` (one of ``choices``) or ``"floats"`` (``length``
-        numbers, each in the range).
-    unit, lo, hi, lo_open, hi_open : the accepted range of the setting and its unit.
+    kind : ``"float"``, ``"int"``, ``"bool"``, ``"str"`` (one of ``bounds.choices``) or ``"floats"``
+        (``length`` numbers, each in ``bounds``).
+    bounds : the accepted values and their unit.
     key : the setting's key in a scenario's ``[controller]`` table ("": not settable from a file).
-    key_range : the closed range a file may ask for (default: the setting's range).
+    key_range : the closed range a file may ask for (default: ``bounds``).
     sweep : position among the controller variations of a sweep (0: not a sweep variation).
     doc : what the key means (shown where the file keys are listed).
     """
-    meta = {
-        "kind": kind,
-        "bounds": Bounds(lo, hi, lo_open, hi_open, unit, choices),
-        "length": length,
-        "key": key,
-        "key_range": key_range,
-        "sweep": sweep,
-        "doc": doc,
-    }
-    return field(default=default, metadata=meta)
+    meta = {"kind": kind, "bounds": bounds, "length": length, "key": key, "key_range": key_range}
+    return field(default=default, metadata={**meta, "sweep": sweep, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -93,40 +80,36 @@ class ControllerConfig:
     sample_time: float = setting(
         0.002,
         "float",
-        "s",
-        0.0,
-        lo_open=True,
+        Bounds(0.0, lo_open=True, unit="s"),
         key="sample_time_s",
         key_range=(5e-4, 1e-2),
         doc="t_s; also the twin's control period, a whole number of plant time steps",
     )
-    horizon: int = setting(75, "int", "", 2, key="horizon_steps", key_range=(2, 500), sweep=3, doc="M")
+    horizon: int = setting(75, "int", Bounds(2), key="horizon_steps", key_range=(2, 500), sweep=3, doc="M")
     iterations: int = setting(
-        1, "int", "", 1, key="iterations", key_range=(1, 10), doc="Newton steps per sample"
+        1, "int", Bounds(1), key="iterations", key_range=(1, 10), doc="Newton steps per sample"
     )
     observer: bool = setting(True, "bool", key="observer", sweep=1, doc="disturbance observer on/off")
     observer_gain: float = setting(
         -800.0,
         "float",
-        "N m s",
-        hi=0.0,
-        hi_open=True,
+        Bounds(hi=0.0, hi_open=True, unit="N m s"),
         key="observer_gain_n_m_s",
         key_range=(-1000.0, -300.0),
         sweep=2,
         doc="h_1 (parameters.md: -300..-1000)",
     )
-    max_halvings: int = setting(6, "int", "", 0)
-    armijo_sigma: float = setting(1e-4, "float", "", 0.0, 0.5, lo_open=True, hi_open=True)
-    cond_max: float = setting(1e12, "float", "", 1.0, lo_open=True)
-    input_scale: float = setting(1000.0, "float", "Pa m^3/s", 0.0, lo_open=True)
+    max_halvings: int = setting(6, "int", Bounds(0))
+    armijo_sigma: float = setting(1e-4, "float", Bounds(0.0, 0.5, lo_open=True, hi_open=True))
+    cond_max: float = setting(1e12, "float", Bounds(1.0, lo_open=True))
+    input_scale: float = setting(1000.0, "float", Bounds(0.0, lo_open=True, unit="Pa m^3/s"))
     error_scales: tuple[float, float, float, float] = setting(
-        (1e-3, 1e-2, 1e4, 1e4), "floats", "", 0.0, lo_open=True, length=4
+        (1e-3, 1e-2, 1e4, 1e4), "floats", Bounds(0.0, lo_open=True), length=4
     )
     project_inputs: bool = setting(True, "bool")
-    velocity_filter: float = setting(0.5, "float", "", 0.0, 1.0, lo_open=True)
-    velocity_prediction: float = setting(1.0, "float", "", 0.0, 1.0)
-    jacobian: str = setting("exact", "str", choices=("exact", "fd"))
+    velocity_filter: float = setting(0.5, "float", Bounds(0.0, 1.0, lo_open=True))
+    velocity_prediction: float = setting(1.0, "float", Bounds(0.0, 1.0))
+    jacobian: str = setting("exact", "str", Bounds(choices=("exact", "fd")))
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
