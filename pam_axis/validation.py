@@ -69,7 +69,10 @@ class Bounds:
 
 
 def range_text(bounds: Bounds) -> str:
-    """The accepted values as the words after "must be": ``in (0, 500] kg``, ``>= 0 s``, ``one of 'a', 'b'``."""
+    """The accepted values as the words after "must be".
+
+    E.g. ``in (0, 500] kg``, ``>= 0 s`` or ``one of 'a', 'b'``.
+    """
     if bounds.choices:
         return "one of " + ", ".join(repr(c) for c in bounds.choices)
     lo, hi, unit = bounds.lo, bounds.hi, bounds.unit_text

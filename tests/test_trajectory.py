@@ -389,7 +389,8 @@ def test_sine_checks_optional_limits():
         (dict(max_jerk="30"), r"max_jerk must be a number > 0 m/s\^3, got '30'"),
         (
             dict(mean_pressure=0.5e5),
-            r"mean_pressure = 50000\.0 Pa is out of range: must be in \[100000, 700000\] Pa \(1\.\.7 bar absolute\)",
+            r"mean_pressure = 50000\.0 Pa is out of range: "
+            r"must be in \[100000, 700000\] Pa \(1\.\.7 bar absolute\)",
         ),
         (dict(mean_pressure=8e5), "mean_pressure"),
         (dict(mean_pressure_waypoints=[4e5, 7.5e5, 4e5]), r"mean_pressure_waypoints\[1\] = 750000\.0 Pa"),

@@ -5,9 +5,10 @@ structure of the model but almost no numbers; the numbers are from the paper, fr
 MPYE data, or engineering estimates (EST) checked for consistency with the results the paper reports.
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
-and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range and raises a
-``ValueError`` (:class:`pam_axis.errors.InputError`) that names the field and the bad value. Variations are applied with :func:`dataclasses.replace`
-so that the nominal set is never mutated and a reset is exact.
+and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range
+(:mod:`pam_axis.validation`) and raises a ``ValueError`` (:class:`pam_axis.errors.InputError`) that names the
+field, the bad value and the accepted range. Variations are applied with :func:`dataclasses.replace` so that
+the nominal set is never mutated and a reset is exact.
 """
 
 from __future__ import annotations

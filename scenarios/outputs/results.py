@@ -102,11 +102,6 @@ def read_timeseries_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {c: data[:, i].copy() for i, c in enumerate(header)}
 
 
-def atomic_write(path: str | Path, data: str | bytes) -> None:
-    """Write a single file atomically (a reader sees the old file, or the new one complete)."""
-    write_file(path, data)
-
-
 def default_figure(
     series: Mapping[str, np.ndarray],
     path: Path,

@@ -219,8 +219,8 @@ ControllerSpec = dataclasses.make_dataclass(
     namespace={
         "section": "controller",
         "_check": _controller_check,
-        "__doc__": "The NMPC's settings of a scenario (its model is always the nominal one); the keys, defaults "
-        "and ranges are those :class:`~pam_axis.control.config.ControllerConfig` declares.",
+        "__doc__": "The NMPC's settings of a scenario (its model is always the nominal one); the keys, "
+        "defaults and ranges are those :class:`~pam_axis.control.config.ControllerConfig` declares.",
         "__module__": __name__,
     },
 )
