@@ -13,9 +13,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import importlib
-import os
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,20 +88,12 @@ def write_outputs(
     """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``, all or
     nothing: a hidden temporary directory next to it, renamed into place once every file is complete (POSIX
     rename replaces ``out`` if it is an empty directory)."""
-    from pam_axis.scenarios.outputs.results import atomic_write, check_out_dir
+    from pam_axis.atomic import atomic_dir, write_file
+    from pam_axis.scenarios.outputs.results import check_out_dir
 
     out = check_out_dir(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
-    try:
-        atomic_write(tmp / TOML_FILE, toml_text)
-        atomic_write(tmp / REPORT_FILE, report_text)
+    with atomic_dir(out) as tmp:
+        write_file(tmp / TOML_FILE, toml_text)
+        write_file(tmp / REPORT_FILE, report_text)
         draw_figure(tmp / FIGURE_FILE)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return out
