@@ -175,4 +175,4 @@ def test_a_failing_writer_leaves_nothing(tmp_path):
     with pytest.raises(RuntimeError, match="disk full"):
         identify.write_outputs(out, toml_text="x = 1\n", report_text="# r\n", draw_figure=broken_figure)
     assert not out.exists()
-    assert os.listdir(tmp_path / "new") == []
+    assert os.listdir(tmp_path) == []  # the folder made for it is removed again

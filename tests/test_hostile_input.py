@@ -106,7 +106,7 @@ def test_replay_longer_than_the_bound_is_refused_before_it_runs(workdir, capsys)
         ),
         (
             "[monte_carlo]\nsamples = 1000000000\ncarriage_mass_kg = {uniform = [18, 43]}\n",
-            "must be 1..10000",
+            "must be in [1, 10000]",
         ),
         (
             "[grid]\ncarriage_mass_kg = [18.0, 25.0]\n[monte_carlo]\nsamples = 9000\n"

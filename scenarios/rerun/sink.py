@@ -70,8 +70,8 @@ class RunRecording:
             raise ValueError(
                 f"--save {path}: cannot create directory {path.parent} ({exc.strerror})"
             ) from None
-        self._pending = PendingFile(path)
         self.save_path = path
+        self._pending = PendingFile(path)
         self.rec.save(self._pending.temp, default_blueprint=blueprint)
 
     def close(self, commit: bool = True) -> None:
@@ -151,18 +151,22 @@ def open_recording(
         APPLICATION_ID, recording_id=recording_id if recording_id is not None else uuid.uuid4()
     )
     run = RunRecording(rec)
-    if stdout:
-        rec.stdout(default_blueprint=layout)
-    elif serve:
-        run.url = rec.serve_grpc(default_blueprint=layout)
-        rr.serve_web_viewer(open_browser=False, connect_to=run.url)
-    elif connect:
-        url = connect if isinstance(connect, str) else getattr(args, "url", None)
-        rec.connect_grpc(url, default_blueprint=layout)
-    elif save:
-        run._save(Path(save), layout)
-    else:
-        rec.spawn(default_blueprint=layout)
-    if name:
-        rec.send_recording_name(name)
+    try:
+        if stdout:
+            rec.stdout(default_blueprint=layout)
+        elif serve:
+            run.url = rec.serve_grpc(default_blueprint=layout)
+            rr.serve_web_viewer(open_browser=False, connect_to=run.url)
+        elif connect:
+            url = connect if isinstance(connect, str) else getattr(args, "url", None)
+            rec.connect_grpc(url, default_blueprint=layout)
+        elif save:
+            run._save(Path(save), layout)
+        else:
+            rec.spawn(default_blueprint=layout)
+        if name:
+            rec.send_recording_name(name)
+    except BaseException:  # also Ctrl-C / SIGTERM while the sink opens: no partial file is left
+        run.close(commit=False)
+        raise
     return run
