@@ -74,7 +74,7 @@ def test_overrides_reach_the_run(workdir):
     sc = load_scenario_file(workdir / "o" / "scenario.toml")
     assert (sc.plant.carriage_mass_kg, sc.plant.seed, sc.controller.observer) == (43.0, 5, False)
     series = read_timeseries_csv(workdir / "o" / "timeseries.csv")
-    assert np.all(series["tau_u_hat_nm"] == 0.0)  # the observer is off
+    assert np.all(series["tau_u_hat_nm"] == 0.0)  # exact: the observer is off and reports 0.0
 
 
 def test_resolved_scenario_repeats_the_run(workdir):

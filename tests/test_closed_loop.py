@@ -68,7 +68,7 @@ def test_series_has_exactly_the_contract_columns():
     np.testing.assert_allclose(s["p_mean_pa"], 0.5 * (s["p_left_pa"] + s["p_right_pa"]))
     assert np.all((s["valve_left_v"] >= 0.0) & (s["valve_left_v"] <= 10.0))
     assert np.all(s["nmpc_time_s"] > 0.0)
-    assert s["tau_u_hat_nm"][-1] == ctrl.last.tau_u_hat
+    assert s["tau_u_hat_nm"][-1] == ctrl.last.tau_u_hat  # exact: the series stores the controller's value
     assert result.controller_stats["steps"] == n
     assert result.wall_time_s > 0.0
 
@@ -94,6 +94,7 @@ def test_hooks_and_progress():
         ref=paper_reference(waypoints=[0.33]), duration=0.2, hooks=hooks, progress=fractions.append
     )
     assert hooks.times == pytest.approx(list(result.series["t_s"]))
+    # exact: a finished run reports the fraction 1.0 itself
     assert fractions[-1] == 1.0 and fractions == sorted(fractions) and len(fractions) >= 10
     # a reading fault reaches the controller: a 5 mm encoder offset moves the carriage by -5 mm
     faulty, _ = run(ref=paper_reference(waypoints=[0.33]), duration=1.0, hooks=_Recorder(offset=5e-3))

@@ -83,7 +83,7 @@ def test_sensor_offset_on_one_side_acts_on_the_reading_only():
 def test_freeze_holds_the_last_value_before_it():
     events = [Event(0.004, "pressure_sensor_freeze", True, duration_s=0.006, side="left")]
     _, readings, _ = drive(EventSchedule(events, PlantParameters()), 8)
-    left = [r.p_left for r in readings]
+    left = [r.p_left for r in readings]  # exact: readings pass through or are held, never recomputed
     assert left == [4e5, 4e5 + 1, 4e5 + 1, 4e5 + 1, 4e5 + 1, 4e5 + 5, 4e5 + 6, 4e5 + 7]
     assert [r.p_right for r in readings] == [3e5 - k for k in range(8)]
     assert [r.z for r in readings] == [0.01 * k for k in range(8)]
@@ -141,7 +141,7 @@ def test_valve_stuck_and_payload_reach_the_twin():
     )
     res = run_scenario(sc)
     s = res.series
-    stuck = np.flatnonzero(s["valve_left_v"] == 10.0)
+    stuck = np.flatnonzero(s["valve_left_v"] == 10.0)  # exact: the stuck voltage is the event's value
     assert s["t_s"][stuck[0]] == pytest.approx(0.4) and len(stuck) == 10
     # the open valve fills the left muscle: its pressure rises well beyond the noise
     k0 = stuck[0]

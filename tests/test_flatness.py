@@ -38,7 +38,7 @@ def test_desired_state_satisfies_the_model(model, stroke):
         xd, ud = flat_inverse(model.theta, s, tau_u)
         for i in range(0, t.size, 10):
             f = model.rhs(xd[i], ud[i], tau_u)
-            assert xd[i, 0] == s["phi"][i] and xd[i, 1] == s["phi_dot"][i]
+            assert xd[i, 0] == s["phi"][i] and xd[i, 1] == s["phi_dot"][i]  # exact: the flat outputs, copied
             assert f[1] == pytest.approx(s["phi_ddot"][i], abs=1e-9)
             assert 0.5 * (xd[i, 2] + xd[i, 3]) == pytest.approx(s["p_mean"][i], rel=1e-12)
             assert 0.5 * (f[2] + f[3]) == pytest.approx(s["p_mean_dot"][i], abs=1e-6)
@@ -63,6 +63,7 @@ def test_scalar_and_vectorised_agree(model, stroke):
     xd, ud = flat_inverse(model.theta, s, -4.0)
     for i in range(t.size):
         r = flat_point(model.theta, *(s[c][i] for c in REF_COLUMNS), -4.0)
+        # exact: the vectorised form calls the same compiled flat_point per row
         np.testing.assert_array_equal(np.array(r), np.concatenate([xd[i], ud[i]]))
     with pytest.raises(ValueError, match="lack"):
         flat_inverse(model.theta, {"phi": t})

@@ -70,7 +70,7 @@ def test_tendon_torque_is_eq2(paper: SimpleNamespace) -> None:
                 assert f_l >= 0.0 and f_r >= 0.0
                 tau = paper.drive_torque(params, phi, f_l, f_r)
                 assert abs(d.qfrc_actuator[hinge] - tau) < 1e-9 * max(1.0, abs(tau))
-                # the tendons act on the rocker only
+                # the tendons act on the rocker only (exact: the tendon Jacobian has no other dof)
                 others = [j for j in range(m.nv) if j != hinge]
                 assert np.abs(d.qfrc_actuator[others]).max() == 0.0
 
@@ -97,7 +97,7 @@ def test_tension_only_clipping() -> None:
     with twin:
         twin.reset(0.33, 1.0e5, 4e5)  # left muscle contracted 16 % at 1 bar: eq. (7) is negative there
         s = twin.state()
-        assert s.force_left == 0.0
+        assert s.force_left == 0.0  # exact: a slack tendon's force is set to zero
         assert twin.data.actuator("muscle_left").force[0] == 0.0
 
 

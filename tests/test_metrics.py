@@ -69,6 +69,7 @@ def test_classification_matches_construction():
     np.testing.assert_array_equal(classes == SampleClass.STEADY, expect["steady"])
     np.testing.assert_array_equal(classes == SampleClass.SETTLING, ~expect["moving"] & ~expect["steady"])
     held = rest_duration(series["t_s"], series["z_ref_m"])
+    # exact zeros: a moving sample has held for no time
     assert held[0] == 0.0 and held[300] == pytest.approx(0.6) and held[400] == 0.0
     assert held[999] == pytest.approx(599 * DT)
 
@@ -94,7 +95,7 @@ def test_rest_time_is_a_parameter():
     series, _ = constructed_series()
     m = compute_metrics(series, rest_time_s=1.0)  # only samples 900..999 are 1 s after the move
     assert m["samples_steady"] == 100
-    assert m["max_position_error_steady_m"] == 0.0
+    assert m["max_position_error_steady_m"] == 0.0  # exact: z_m = z_ref_m + 0.0 there
     assert m["max_mean_pressure_error_steady_bar"] == pytest.approx(0.05)
     assert compute_metrics(series, rest_time_s=0.0)["samples_steady"] == N - 100
 

@@ -62,7 +62,7 @@ def test_rollout_is_repeated_euler_steps(model):
     for i in range(M):
         xs = model.step(xs, u[i], 2.0, TS)
     np.testing.assert_allclose(x[-1], xs, rtol=1e-13)
-    np.testing.assert_array_equal(v, u)
+    np.testing.assert_array_equal(v, u)  # exact: without projection the rollout copies the inputs
 
 
 @pytest.mark.parametrize("mode", [JAC_EXACT, JAC_FD])
@@ -144,7 +144,7 @@ def test_newton_iterations_reach_the_end_point(model):
     xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
     info1 = _iterate(model, x0, u.copy(), xd, 1, False)
     assert info1[INFO_COST1] < 0.05 * info1[INFO_COST0]
-    assert info1[INFO_ETA] == 1.0
+    assert info1[INFO_ETA] == 1.0  # exact: the full Newton step is taken
     u5 = u.copy()
     info5 = _iterate(model, x0, u5, xd, 4, False)
     assert info5[INFO_COST1] < 1e-8 * info5[INFO_COST0]
@@ -170,10 +170,11 @@ def test_armijo_keeps_the_inputs_when_no_step_decreases_the_cost(model):
         np.empty(4),
     ]
     eta, c, h = line_search(model.theta, TS, x0, 0.0, u, du, US, xd, W, cost, 6, 1e-4, False, *bufs)
+    # exact step lengths: eta is 1 halved h times, 0.0 when every halving fails
     assert eta == 1.0 and c <= (1 - 2e-4) * cost and h == 0
     eta, c, h = line_search(model.theta, TS, x0, 0.0, u, -du, US, xd, W, cost, 6, 1e-4, False, *bufs)
     assert eta == 0.0 and c == pytest.approx(cost) and h == 6
-    np.testing.assert_array_equal(bufs[1], u)
+    np.testing.assert_array_equal(bufs[1], u)  # exact: the inputs kept as they were
 
 
 def test_projection_keeps_inputs_inside_the_valve_capacity(model):
@@ -181,7 +182,7 @@ def test_projection_keeps_inputs_inside_the_valve_capacity(model):
     u = np.full((M, 2), [5000.0, -5000.0])  # far beyond what a valve delivers
     x, v, lo, hi = _roll(model, x0, u, project=True)
     assert np.all(v <= hi + 1e-9) and np.all(v >= lo - 1e-9)
-    np.testing.assert_array_equal(v, np.column_stack([hi[:, 0], lo[:, 1]]))
+    np.testing.assert_array_equal(v, np.column_stack([hi[:, 0], lo[:, 1]]))  # exact: clipped to the bounds
     for i in range(M):  # the bounds are the nominal valve's at the PREDICTED pressure
         assert (lo[i, 0], hi[i, 0]) == pytest.approx(model.input_bounds(x[i, 2]), rel=1e-13)
     # a fast pressure change (3 bar in 60 ms) needs more flow than the valves give: the iterate saturates,
@@ -192,7 +193,7 @@ def test_projection_keeps_inputs_inside_the_valve_capacity(model):
     u = np.zeros((M, 2))
     info = _iterate(model, x0, u, xd, 3, True)
     x, v, lo, hi = _roll(model, x0, u, project=True)
-    np.testing.assert_array_equal(v, u)
+    np.testing.assert_array_equal(v, u)  # exact: the iterate is feasible, the projection keeps it
     assert info[INFO_COST1] < info[INFO_COST0]
     assert info[INFO_ACTIVE] > 0
     assert np.any(np.isclose(u, hi) | np.isclose(u, lo))

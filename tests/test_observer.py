@@ -78,6 +78,6 @@ def test_static_initialisation_and_switching_off(model):
         assert obs.update(*x) == pytest.approx(obs.tau_hat, abs=1e-9)
     off = DisturbanceObserver(model.theta, TS, -500.0, enabled=False)
     off.reset(*x)
-    assert off.update(*x) == 0.0
+    assert off.update(*x) == 0.0  # exact: a disabled observer reports 0.0
     with pytest.raises(ValueError, match="negative"):
         DisturbanceObserver(model.theta, TS, 500.0)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tomllib
 from pathlib import Path
 
 import pytest
+from packaging.version import Version
 
 REPO = Path(__file__).resolve().parents[1]
 FOLDERS = {"twin": "pam_axis.twin", "control": "pam_axis.control", "scenarios": "pam_axis.scenarios"}
@@ -64,3 +66,40 @@ def test_coexists_with_python_control(tmp_path):
     proc = _run_python(code, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "OK" in proc.stdout
+
+
+def _requirements() -> dict[str, str]:
+    """Lower bound of every direct dependency, extras included: {name: version}."""
+    project = _pyproject()["project"]
+    reqs = [
+        *project["dependencies"],
+        *(r for extra in project["optional-dependencies"].values() for r in extra),
+    ]
+    bounds = {}
+    for r in reqs:
+        m = re.fullmatch(r"([A-Za-z0-9._-]+)>=([0-9.]+)(,<[0-9.]+)?", r)
+        assert m, f"{r!r}: every dependency has a lower bound (and at most an upper one)"
+        bounds[m.group(1).lower()] = m.group(2)
+    return bounds
+
+
+def test_lowest_constraints_pin_every_declared_lower_bound():
+    lines = (REPO / ".ci" / "lowest-constraints.txt").read_text(encoding="utf-8").splitlines()
+    pins = dict(line.lower().split("==") for line in lines if line and not line.startswith("#"))
+    bounds = _requirements()
+    assert set(pins) == set(bounds)
+    for name, lower in bounds.items():
+        assert Version(pins[name]) == Version(lower), name
+
+
+def test_supported_pythons_are_the_tested_ones():
+    """requires-python, the classifiers and the newest Python that .ci/run tests name the same range."""
+    project = _pyproject()["project"]
+    lo, hi = re.fullmatch(r">=3\.(\d+),<3\.(\d+)", project["requires-python"]).groups()
+    listed = sorted(
+        int(c.rsplit(".", 1)[1]) for c in project["classifiers"] if re.search(r"Python :: 3\.\d+$", c)
+    )
+    assert listed == list(range(int(lo), int(hi)))
+    ci = (REPO / ".ci" / "run").read_text(encoding="utf-8")
+    assert re.search(r"^NEWEST_PYTHON=3\.(\d+)$", ci, re.M).group(1) == str(int(hi) - 1)
+    assert f"Python 3.{lo} to 3.{int(hi) - 1}" in (REPO / "README.md").read_text(encoding="utf-8")

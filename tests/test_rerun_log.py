@@ -315,7 +315,8 @@ def test_scenario_events_are_logged_on_the_timeline(tmp_path: Path) -> None:
     with rl.open_recording(save_args(path)) as run:
         rl.log_run(run.rec, synthetic_series(300), PARAMS, {"name": "payload_step"}, events=events)
     entry = read_rrd(path)[f"/{bp.EVENTS}"]["temporal"]
-    assert [t.total_seconds() for t in entry["sim_time"]] == [0.2, 0.5]
+    # the timeline stores integer nanoseconds: the times come back to within that resolution
+    assert [t.total_seconds() for t in entry["sim_time"]] == pytest.approx([0.2, 0.5], abs=1e-9)
     assert entry["TextLog:text"] == [[text] for _, text in events]
 
 

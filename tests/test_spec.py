@@ -85,7 +85,7 @@ def test_builtin_contents_match_their_purpose():
 def test_defaults_are_the_parameter_set():
     plant, ctrl, cfg = PlantSpec(), ControllerSpec(), ControllerConfig()
     assert plant.carriage_mass_kg == Mechanics().carriage_mass
-    assert plant.supply_pressure_bar * BAR == Supply().supply_pressure
+    assert plant.supply_pressure_bar * BAR == pytest.approx(Supply().supply_pressure, rel=1e-12)
     assert ctrl.sample_time_s == Simulation().control_period == cfg.sample_time
     assert (ctrl.horizon_steps, ctrl.iterations, ctrl.observer, ctrl.observer_gain_n_m_s) == (
         cfg.horizon,

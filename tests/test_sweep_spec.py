@@ -70,8 +70,12 @@ def test_each_plant_variation_changes_only_its_field_relative_to_nominal() -> No
             if getattr(applied.plant, part) != getattr(nominal, part)
         ]
         assert len(changed) == 1, (name, changed)
-    assert apply_variations({"carriage_mass_add_kg": 25.0}, heavy).plant.mechanics.carriage_mass == 55.0
-    assert apply_variations({"carriage_mass_add_kg": 25.0}).plant.mechanics.carriage_mass == 43.0
+    assert apply_variations(
+        {"carriage_mass_add_kg": 25.0}, heavy
+    ).plant.mechanics.carriage_mass == pytest.approx(55.0, rel=1e-12)
+    assert apply_variations({"carriage_mass_add_kg": 25.0}).plant.mechanics.carriage_mass == pytest.approx(
+        43.0, rel=1e-12
+    )
     assert PlantParameters() == nominal  # the nominal set is never mutated
 
 

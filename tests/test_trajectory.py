@@ -85,13 +85,14 @@ def test_pressure_move_duration_uses_pressure_limits():
     assert seg.t_end - seg.t_start == pytest.approx(2 * BAR / v + v / a + a / j, rel=1e-9)
     s = ref.sample(np.linspace(0.0, ref.duration, 20001))
     assert np.max(s["p_mean_dot"]) == pytest.approx(v, rel=1e-9)
-    assert np.all(s["z"] == 0.1)
+    assert np.all(s["z"] == 0.1)  # exact: see test_reaches_each_waypoint_at_rest_and_dwells
 
 
 # ------------------------------------------------------------------------------------ waypoints and limits
 @pytest.mark.parametrize("make", [paper_reference, pressure_reference])
 def test_reaches_each_waypoint_at_rest_and_dwells(make):
     ref = make()
+    # exact at rest: a rest piece stores the end point with zero rates, and p0 + dt * 0.0 is p0
     for k, seg in enumerate(ref.segments):
         end = ref.at(seg.t_end)
         assert end.z == seg.z_end and end.p_mean == seg.p_end
@@ -102,7 +103,10 @@ def test_reaches_each_waypoint_at_rest_and_dwells(make):
         # the jerk is right-continuous: the next move's first phase owns its start time
         held = ref.sample(np.linspace(seg.t_end, dwell_end, 101, endpoint=False))
         for name in FIELDS:
-            assert np.all(held[name] == getattr(end, name)), name
+            if name == "phi":  # atan(z / l): numpy's arctan and math.atan may differ in the last bit
+                np.testing.assert_allclose(held[name], end.phi, rtol=4 * np.finfo(float).eps, atol=0.0)
+            else:
+                assert np.all(held[name] == getattr(end, name)), name
 
 
 @pytest.mark.parametrize("make", [paper_reference, pressure_reference])

@@ -217,8 +217,8 @@ def test_friction_damps_the_oscillation(frictionless_params: PlantParameters) ->
 def test_coulomb_friction_opposes_motion() -> None:
     assert coulomb(0.1, 10.0, 0.005) == pytest.approx(-10.0)
     assert coulomb(-0.1, 10.0, 0.005) == pytest.approx(10.0)
-    assert coulomb(0.0, 10.0, 0.005) == 0.0
-    assert coulomb(0.1, 0.0, 0.005) == 0.0
+    assert coulomb(0.0, 10.0, 0.005) == 0.0  # exact: tanh(0) = 0
+    assert coulomb(0.1, 0.0, 0.005) == 0.0  # exact: no friction level, no force
     twin = Twin()
     with twin:
         twin.reset(0.0, 4e5, 4e5)

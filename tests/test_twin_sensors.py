@@ -16,7 +16,7 @@ from pam_axis.twin.sensors import SensorModel, quantise
 def test_quantise_rounds_to_the_nearest_count() -> None:
     assert quantise(0.123456, 1e-5) == pytest.approx(0.12346, abs=1e-15)
     assert quantise(-0.1234549, 1e-5) == pytest.approx(-0.12345, abs=1e-15)
-    assert quantise(0.1234, 0.0) == 0.1234
+    assert quantise(0.1234, 0.0) == 0.1234  # exact: no resolution, the value itself
 
 
 def test_encoder_quantised_to_10_um() -> None:

@@ -8,8 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.linalg import expm
 
 from pam_axis.twin.params import PlantParameters, Valve
+from pam_axis.twin.physics import spool as spool_module
 from pam_axis.twin.physics.muscle import pressure_rate
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.physics.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow
@@ -114,7 +116,7 @@ def test_vent_at_4_bar() -> None:
 def test_flow_continuous_at_critical_ratio() -> None:
     b = V.critical_ratio
     eps = 1e-9
-    assert flow_function(b - eps, b) == 1.0
+    assert flow_function(b - eps, b) == 1.0  # exact: the choked branch
     assert flow_function(b + eps, b) == pytest.approx(1.0, abs=1e-8)
     p_up = 6e5
     below = iso6358_flow(
@@ -201,7 +203,54 @@ def test_spool_travel_is_physical() -> None:
     spool = Spool(Valve(), 5e-4)
     for _ in range(100):
         spool.advance(10.0)
-    assert spool.position == 10.0 and spool.velocity == 0.0  # overshoot stopped at the end of travel
+    # overshoot stopped at the end of travel; exact: the stop sets the position and a zero velocity
+    assert spool.position == 10.0 and spool.velocity == 0.0
     for _ in range(100):
         spool.advance(0.0)
-    assert spool.position == 0.0
+    assert spool.position == 0.0 and spool.velocity == 0.0
+
+
+def _expm_off_by(ulps: int):
+    """scipy's expm with every entry moved by ``ulps`` units in the last place, as another build may round."""
+
+    def off(a: np.ndarray) -> np.ndarray:
+        m = expm(a)
+        for _ in range(abs(ulps)):
+            m = np.nextafter(m, np.sign(ulps) * np.inf)
+        return m
+
+    return off
+
+
+@pytest.mark.parametrize("ulps", [-4, -1, 0, 1, 4])
+def test_spool_at_rest_is_exact_whatever_the_rounding_of_the_discretisation(monkeypatch, ulps) -> None:
+    """At rest at the end of travel is at the stop with zero velocity, and at rest at a command is there,
+    also when the discretisation's coefficients are a few ulps off (other numpy / scipy builds)."""
+    monkeypatch.setattr(spool_module, "expm", _expm_off_by(ulps))
+    valve = Valve()
+    for dt in (5e-4, 1e-5):
+        spool = Spool(valve, dt)
+        for _ in range(round(0.1 / dt)):  # 0.1 s: nine periods of the 90 Hz lag
+            spool.advance(valve.max_voltage)
+        assert (spool.position, spool.velocity) == (valve.max_voltage, 0.0)  # the stop's values, assigned
+        spool.advance(12.0)  # a command beyond the travel holds the spool at the stop
+        assert (spool.position, spool.velocity) == (valve.max_voltage, 0.0)
+        spool.reset(6.3)
+        for _ in range(1000):
+            spool.advance(6.3)
+        assert (spool.position, spool.velocity) == (6.3, 0.0)  # exact: zero error stays zero
+
+
+def test_spool_leaves_a_stop_for_a_command_just_inside_the_travel() -> None:
+    """The end-of-travel tolerance holds only a spool that is not moving away: a command 1 uV below the stop
+    moves the spool off it even when one plant step moves it less than the tolerance."""
+    valve = Valve()
+    target = valve.max_voltage - 1e-6
+    for dt in (5e-4, 1e-5):
+        spool = Spool(valve, dt)
+        spool.reset(valve.max_voltage)
+        spool.advance(target)
+        assert spool.position < valve.max_voltage and spool.velocity < 0.0
+        for _ in range(round(0.1 / dt)):
+            spool.advance(target)
+        assert spool.position == pytest.approx(target, abs=1e-9)

@@ -55,6 +55,7 @@ def test_direction_deadband_and_saturation(model):
     assert valve_voltage(model.theta, 0.5 * hi, p) > v.closed_voltage + v.overlap
     assert valve_voltage(model.theta, 0.5 * lo, p) < v.closed_voltage - v.overlap
     # beyond the capacity the command saturates at the rails
+    # exact: beyond the valve's capacity the voltage is clipped to its end of travel
     assert valve_voltage(model.theta, 2.0 * hi, p) == v.max_voltage
     assert valve_voltage(model.theta, 2.0 * lo, p) == 0.0
     # cannot fill at the supply pressure, cannot vent at the exhaust pressure

@@ -2,11 +2,16 @@
 
 x'' + 2 zeta omega x' + omega^2 x = omega^2 u, with x the spool position as its equivalent voltage (V),
 omega = 2 pi f (f = 90 Hz, zeta = 0.7 by default). The command u is held over one plant step (zero-order hold
-inside the control period), so the step is discretised EXACTLY: [x, v]_{k+1} = A_d [x, v]_k + B_d u with
-A_d = expm(A dt) and B_d = A^-1 (A_d - I) B, computed once. The valve flow of a plant step is evaluated at the
-spool position in the middle of the step (second-order accurate in dt), from the exact solution at dt / 2.
+inside the control period), so the step is discretised EXACTLY: with A_d = expm(A dt), computed once,
+[x - u, v]_{k+1} = A_d [x - u, v]_k. Written about the equilibrium (x = u, v = 0), the update has unit
+static gain by construction: a spool at rest at its command stays there to the last bit, whatever the rounding
+of A_d.
+The valve flow of a plant step is evaluated at the spool position in the middle of the step (second-order
+accurate in dt), from the exact solution at dt / 2.
 
-The spool travel is physical: it stops at 0 and at the maximum voltage (velocity set to zero there).
+The spool travel is physical: it stops at 0 and at the maximum voltage, where the velocity is set to zero. A
+spool that ends a step past a stop, or within :data:`END_OF_TRAVEL_TOLERANCE` of the travel from it and not
+moving away from it, is at that stop.
 The per-step update is plain scalar Python (it runs a few thousand times per simulated second).
 """
 
@@ -19,14 +24,18 @@ from scipy.linalg import expm
 
 from pam_axis.twin.params import Valve
 
+END_OF_TRAVEL_TOLERANCE = 1e-9
+"""Distance from an end stop, as a fraction of the spool travel, within which the spool is at the stop.
 
-def _discretise(omega: float, zeta: float, dt: float) -> tuple[float, float, float, float, float, float]:
-    """(a11, a12, a21, a22, b1, b2) of the exact zero-order-hold discretisation over ``dt``."""
+For the 0..10 V valve that is 10 nV of spool position: orders of magnitude below any spool clearance or the
+valve's own command resolution, and far above the round-off of one update (about 1e-15 of the travel)."""
+
+
+def _discretise(omega: float, zeta: float, dt: float) -> tuple[float, float, float, float]:
+    """(a11, a12, a21, a22) = expm(A dt): the spool lag's exact zero-order-hold step about equilibrium."""
     a = np.array([[0.0, 1.0], [-(omega**2), -2.0 * zeta * omega]])
-    b = np.array([0.0, omega**2])
     ad = expm(a * dt)
-    bd = np.linalg.solve(a, (ad - np.eye(2)) @ b)
-    return (float(ad[0, 0]), float(ad[0, 1]), float(ad[1, 0]), float(ad[1, 1]), float(bd[0]), float(bd[1]))
+    return (float(ad[0, 0]), float(ad[0, 1]), float(ad[1, 0]), float(ad[1, 1]))
 
 
 class Spool:
@@ -44,6 +53,7 @@ class Spool:
         self._half = _discretise(omega, valve.spool_damping, 0.5 * dt)
         self._lo = 0.0
         self._hi = valve.max_voltage
+        self._stop_tol = END_OF_TRAVEL_TOLERANCE * (self._hi - self._lo)
         self.position = valve.closed_voltage
         self.velocity = 0.0
 
@@ -54,15 +64,16 @@ class Spool:
 
     def advance(self, command: float) -> float:
         """Advance one plant step with ``command`` (V) held; return the mid-step spool position (V)."""
-        x, v = self.position, self.velocity
-        h11, h12, _, _, hb1, _ = self._half
-        mid = h11 * x + h12 * v + hb1 * command
-        a11, a12, a21, a22, b1, b2 = self._full
-        x_new = a11 * x + a12 * v + b1 * command
-        v_new = a21 * x + a22 * v + b2 * command
-        if x_new < self._lo:
+        e, v = self.position - command, self.velocity
+        h11, h12, _, _ = self._half
+        mid = command + (h11 * e + h12 * v)
+        a11, a12, a21, a22 = self._full
+        x_new = command + (a11 * e + a12 * v)
+        v_new = a21 * e + a22 * v
+        # at a stop: past it, or within the tolerance of it and not moving away (a spool leaving it is free)
+        if x_new < self._lo or (x_new <= self._lo + self._stop_tol and v_new <= 0.0):
             x_new, v_new = self._lo, 0.0
-        elif x_new > self._hi:
+        elif x_new > self._hi or (x_new >= self._hi - self._stop_tol and v_new >= 0.0):
             x_new, v_new = self._hi, 0.0
         self.position, self.velocity = x_new, v_new
         return min(max(mid, self._lo), self._hi)
