@@ -20,7 +20,6 @@ Jacobians A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import pathlib
 from dataclasses import dataclass
 
@@ -30,49 +29,24 @@ import numpy as np
 import pam_axis.twin.physics.kinematics
 import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.valve
+from pam_axis import _kernel_cache
 from pam_axis.twin.params import PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
 from pam_axis.twin.physics.valve import muscle_mass_flow
 
-#: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call.
+#: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call: the
+#: cache of every kernel is keyed on all of them (:mod:`pam_axis._kernel_cache`).
 _KERNEL_SOURCES = ("model.py", "flatness.py", "nmpc.py", "observer.py", "valve_inverse.py")
 _PHYSICS_MODULES = (
     pam_axis.twin.physics.kinematics,
     pam_axis.twin.physics.muscle,
     pam_axis.twin.physics.valve,
 )
-
-
-def _refresh_kernel_cache() -> None:
-    """Drop numba's on-disk cache of the control kernels when any source they are compiled from has changed.
-
-    numba checks only the source file of the cached function itself, not the files of the functions it calls
-    (the shared physics in :mod:`twin`, or another control module): an edit there would otherwise leave stale
-    machine code in use. A digest of all those sources is kept beside the cache; on a mismatch the cache index
-    files are removed before anything is compiled. Best effort: a read-only cache directory is left alone.
-    """
-    here = pathlib.Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    try:
-        for name in _KERNEL_SOURCES:
-            digest.update((here / name).read_bytes())
-        for mod in _PHYSICS_MODULES:
-            digest.update(pathlib.Path(mod.__file__).read_bytes())
-        cache_dir = here / "__pycache__"
-        stamp = cache_dir / "kernel_sources.sha256"
-        value = digest.hexdigest()
-        if stamp.is_file() and stamp.read_text() == value:
-            return
-        for f in cache_dir.glob("*.nb[ic]"):
-            f.unlink(missing_ok=True)
-        cache_dir.mkdir(exist_ok=True)
-        stamp.write_text(value)
-    except OSError:
-        pass
-
-
-_refresh_kernel_cache()
+_kernel_cache.declare(
+    [pathlib.Path(__file__).resolve().parent / name for name in _KERNEL_SOURCES]
+    + [pathlib.Path(mod.__file__) for mod in _PHYSICS_MODULES]
+)
 
 #: State and input names, declared once.
 STATE_NAMES = ("phi", "phi_dot", "p_left", "p_right")

@@ -128,17 +128,18 @@
   </tendon>
 
   <actuator>
-    <!-- act = absolute muscle pressure, Pa; ctrl = commanded valve voltage, V (for logging; the valve spool is
-         integrated by the twin). Force = gain * act + bias from the twin's callbacks; tension only: a tendon
-         actuator pulls with a negative force, so forcerange is (-F_max, 0). -->
-    <general name="muscle_left" tendon="muscle_left" dyntype="user" gaintype="user" biastype="user"
+    <!-- Three activation states per muscle: valve spool position (V) and velocity (V/s), absolute muscle
+         pressure (Pa, last: MuJoCo's force is gain * the last state); ctrl = commanded valve voltage, V. The
+         twin's callbacks give the spool, pressure and force (twin/model/callbacks.py); force = gain * pressure
+         + bias; tension only: a tendon actuator pulls with a negative force, so forcerange is (-F_max, 0). -->
+    <general name="muscle_left" tendon="muscle_left" dyntype="user" actdim="3" gaintype="user" biastype="user"
              ctrlrange="0 10" forcerange="-1500 0"/>
-    <general name="muscle_right" tendon="muscle_right" dyntype="user" gaintype="user" biastype="user"
+    <general name="muscle_right" tendon="muscle_right" dyntype="user" actdim="3" gaintype="user" biastype="user"
              ctrlrange="0 10" forcerange="-1500 0"/>
   </actuator>
 
   <keyframe>
-    <!-- At rest in the centre, both muscles at the 4 bar mean pressure, valves closed. -->
-    <key name="home" qpos="0 0 0" qvel="0 0 0" act="4e5 4e5" ctrl="5 5"/>
+    <!-- At rest in the centre, both muscles at the 4 bar mean pressure, valves closed (spools at 5 V). -->
+    <key name="home" qpos="0 0 0" qvel="0 0 0" act="5 0 4e5 5 0 4e5" ctrl="5 5"/>
   </keyframe>
 </mujoco>

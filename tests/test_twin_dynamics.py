@@ -146,8 +146,6 @@ def test_set_carriage_mass_mid_run_equals_a_heavy_build() -> None:
         state = np.empty(mujoco.mj_stateSize(twin.model, spec))
         mujoco.mj_getState(twin.model, twin.data, state, spec)
         mujoco.mj_setState(heavy.model, heavy.data, state, spec)
-        for mine, theirs in zip(twin.spools, heavy.spools, strict=True):
-            theirs.position, theirs.velocity = mine.position, mine.velocity
         mujoco.mj_forward(heavy.model, heavy.data)
         z_twin = run(twin, (7.0, 3.0), 100)
         z_heavy = run(heavy, (7.0, 3.0), 100)
@@ -223,8 +221,10 @@ def test_coulomb_friction_opposes_motion() -> None:
     with twin:
         twin.reset(0.0, 4e5, 4e5)
         run(twin, (7.0, 3.0), 30)
-        qfrc = twin.data.qfrc_applied
-        cart = twin.model.joint("carriage_slide").dofadr[0]
-        hinge = twin.model.joint("rocker_hinge").dofadr[0]
-        assert qfrc[cart] == pytest.approx(-10.0, rel=1e-3)
-        assert qfrc[hinge] == pytest.approx(-0.1, rel=1e-3)
+        # the passive callback adds the Coulomb parts to MuJoCo's passive force (the viscous part is damping)
+        d, m = twin.data, twin.model
+        cart = m.joint("carriage_slide").dofadr[0]
+        hinge = m.joint("rocker_hinge").dofadr[0]
+        viscous = -m.dof_damping[cart] * d.qvel[cart]
+        assert d.qfrc_passive[cart] - viscous == pytest.approx(-10.0, rel=1e-3)
+        assert d.qfrc_passive[hinge] == pytest.approx(-0.1, rel=1e-3)

@@ -27,7 +27,8 @@ def _no_warnings(data: mujoco.MjData) -> None:
 
 def test_structure_pinned() -> None:
     model = build_model(PlantParameters())
-    assert (model.nq, model.nv, model.nu, model.na, model.ntendon, model.neq) == (3, 3, 2, 2, 2, 1)
+    # act per muscle: spool position, spool velocity, pressure
+    assert (model.nq, model.nv, model.nu, model.na, model.ntendon, model.neq) == (3, 3, 2, 6, 2, 1)
     for name in BODIES:
         model.body(name)
     for name in JOINTS:
@@ -148,8 +149,16 @@ def test_unregistered_model_raises_instead_of_silent_zero() -> None:
     with callbacks.suspended():
         model = mujoco.MjModel.from_xml_path(str(mjcf_path("linear_axis.xml")))
     data = mujoco.MjData(model)
-    with callbacks.installed(), pytest.raises(callbacks.UnregisteredModelError, match="no twin physics"):
+    with (
+        callbacks.installed("python"),
+        pytest.raises(callbacks.UnregisteredModelError, match="no twin physics"),
+    ):
         mujoco.mj_step(model, data)
+    # the compiled callbacks cannot raise: the model gets NaN forces (a twin then reports a non-finite state)
+    with callbacks.installed("native"):
+        mujoco.mj_step(model, data)
+    assert np.isnan(data.actuator_force).all()
+    assert not np.isfinite(data.qpos).all()
 
 
 def test_two_twins_dispatch_on_their_own_model() -> None:

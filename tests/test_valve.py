@@ -10,6 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from pam_axis.twin.model.block import ACT_PRESSURE, ACT_SPOOL
 from pam_axis.twin.params import PlantParameters, Valve
 from pam_axis.twin.physics import spool as spool_module
 from pam_axis.twin.physics.muscle import pressure_rate
@@ -86,8 +87,9 @@ def test_twin_pressure_rate_uses_the_valve_flow() -> None:
     with twin:
         twin.reset(0.0, 1.0e5, 4e5)
         left = twin.model.actuator("muscle_left").id
-        twin.physics.set_spool(left, 10.0)
-        twin.data.qfrc_applied[:] = 0.0
+        adr = twin.model.actuator_actadr[left]
+        twin.data.act[adr + ACT_SPOOL] = 10.0  # spool open and held there
+        twin.data.ctrl[left] = 10.0
         mujoco.mj_forward(twin.model, twin.data)
         mus = P.muscle
         dl = twin.state().contraction_left
@@ -95,7 +97,7 @@ def test_twin_pressure_rate_uses_the_valve_flow() -> None:
         expected = pressure_rate(
             mus.volume_a, mus.volume_b0, mus.volume_b1, mus.polytropic_exponent, dl, 0.0, 1.0e5, u
         )
-        assert twin.data.act_dot[left] == pytest.approx(expected, rel=1e-9)
+        assert twin.data.act_dot[adr + ACT_PRESSURE] == pytest.approx(expected, rel=1e-9)
 
 
 def test_vent_at_4_bar() -> None:

@@ -3,16 +3,17 @@
 Usage::
 
     twin = Twin(PlantParameters(), seed=0)
-    with twin:                                   # installs the actuator callbacks, restores them on exit
+    with twin:                                   # installs the MuJoCo callbacks, restores them on exit
         p_l, p_r = twin.equilibrium_pressures(z=-0.33, p_mean=4e5)
         twin.reset(z=-0.33, p_left=p_l, p_right=p_r)
         reading = twin.sensors()
         twin.step((v_left, v_right))             # one control period, voltages held
 
-One control period (2 ms) is ``Simulation.substeps`` plant steps. Before each plant step the twin advances the
-two valve spools exactly over the step (:mod:`pam_axis.twin.physics.spool`), sets the valve conductances at the mid-step spool
-position, writes the Coulomb friction into ``qfrc_applied`` and calls ``mj_step``; the muscles' force and
-pressure dynamics run inside MuJoCo through :mod:`pam_axis.twin.model.callbacks`.
+One control period (2 ms) is ONE call ``mj_step(model, data, nstep=Simulation.substeps)`` with the valve
+commands in ``ctrl``: the valve spools (exact over each plant step, flow at the mid-step spool position), the
+muscles' pressure dynamics and force and the Coulomb friction all run inside MuJoCo through its callbacks
+(:mod:`pam_axis.twin.model.callbacks`): compiled by default (``physics="native"``), or the readable Python
+reference (``physics="python"``), which gives the same numbers.
 """
 
 from __future__ import annotations
@@ -26,14 +27,12 @@ import mujoco
 import numpy as np
 
 from pam_axis.errors import RunError
-from pam_axis.twin.model import callbacks
+from pam_axis.twin.model import block, callbacks
 from pam_axis.twin.model.builder import build_model, split_carriage_mass
 from pam_axis.twin.model.callbacks import MusclePhysics
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics import kinematics
-from pam_axis.twin.physics.friction import FrictionModel
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, poly
-from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.readings import SensorReading, TrueState
 from pam_axis.twin.sensors import SensorModel
 
@@ -49,6 +48,12 @@ _FATAL_WARNINGS = (
 )
 
 
+def _forget(model: mujoco.MjModel) -> None:
+    """A twin is gone: its model no longer gets physics (its parameter block is freed with it)."""
+    callbacks.unregister(model)
+    block.detach(model)
+
+
 class TwinError(RunError):
     """The twin's state became invalid (non-finite, chain apart, carriage past an end stop)."""
 
@@ -61,24 +66,35 @@ class Twin:
     params : the true plant parameters.
     seed : seed of the sensor noise.
     filename : MJCF file to build from (``linear_axis.xml`` or ``scene.xml``).
+    physics : which implementation of the callbacks ``with twin:`` installs: ``"native"`` (compiled, default)
+        or ``"python"`` (the reference).
     """
 
     def __init__(
-        self, params: PlantParameters | None = None, seed: int = 0, filename: str = "linear_axis.xml"
+        self,
+        params: PlantParameters | None = None,
+        seed: int = 0,
+        filename: str = "linear_axis.xml",
+        physics: str = callbacks.DEFAULT_PHYSICS,
     ) -> None:
+        self.implementation = callbacks.check_physics(physics)
         self.params = params if params is not None else PlantParameters()
         self.model = build_model(self.params, filename)
         self.data = mujoco.MjData(self.model)
         self.physics = MusclePhysics(self.model, self.params)
-        self.physics.bind(self.data)
         callbacks.register(self.model, self.physics)
-        weakref.finalize(self, callbacks.unregister, self.model)
+        weakref.finalize(self, _forget, self.model)
         #: The callback module (``install()`` / ``uninstall()``), e.g. for pool-worker initialisers.
         self.callbacks = callbacks
         self._saved: list[callbacks.Saved] = []
 
         m, d = self.model, self.data
         self._act_ids = (m.actuator("muscle_left").id, m.actuator("muscle_right").id)
+        adr = [int(m.actuator_actadr[i]) for i in self._act_ids]
+        #: Indices into ``data.act`` of the spool positions and the pressures (left, right).
+        self._spool_adr = (adr[0] + block.ACT_SPOOL, adr[1] + block.ACT_SPOOL)
+        self._spool_rate_adr = (adr[0] + block.ACT_SPOOL_RATE, adr[1] + block.ACT_SPOOL_RATE)
+        self._p_adr = (adr[0] + block.ACT_PRESSURE, adr[1] + block.ACT_PRESSURE)
         self._ten_ids = (m.tendon("muscle_left").id, m.tendon("muscle_right").id)
         self._hinge_q = m.joint("rocker_hinge").qposadr[0]
         self._slide_q = m.joint("head_slide").qposadr[0]
@@ -90,19 +106,16 @@ class Twin:
         self._slider_body = m.body("head_slider").id
         self._bearing_site = m.site("head_bearing").id
         self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl
-        self._qfrc = d.qfrc_applied
 
         sim = self.params.simulation
         self.substeps = sim.substeps
-        self.spools = (Spool(self.params.valve, sim.timestep), Spool(self.params.valve, sim.timestep))
-        self.friction = FrictionModel(self.params.friction)
         self._sensors = SensorModel(self.params.sensors, seed)
         self._force_a, self._force_b = force_coefficients(self.params.muscle)
         self.reset(0.0, 4.0e5, 4.0e5)
 
     # ------------------------------------------------------------------ context: the callbacks
     def __enter__(self) -> Twin:
-        self._saved.append(callbacks.install())
+        self._saved.append(callbacks.install(self.implementation))
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -208,13 +221,12 @@ class Twin:
         d.qpos[self._hinge_q] = phi
         d.qpos[self._slide_q] = lever / math.cos(phi) - lever
         d.qpos[self._cart_q] = z
-        d.act[self._act_ids[0]] = p_left
-        d.act[self._act_ids[1]] = p_right
         closed = self.params.valve.closed_voltage
+        for i in range(2):
+            d.act[self._p_adr[i]] = (p_left, p_right)[i]
+            d.act[self._spool_adr[i]] = closed
+            d.act[self._spool_rate_adr[i]] = 0.0
         d.ctrl[:] = closed
-        for spool, act_id in zip(self.spools, self._act_ids, strict=True):
-            spool.reset(closed)
-            self.physics.set_spool(act_id, closed)
         mujoco.mj_forward(m, d)
         err = self.chain_error()
         if err > 1e-9:
@@ -250,19 +262,11 @@ class Twin:
         vmax = self.params.valve.max_voltage
         v_left = min(max(v_left, 0.0), vmax)
         v_right = min(max(v_right, 0.0), vmax)
-        m, d, phys, fr = self.model, self.data, self.physics, self.friction
+        m, d = self.model, self.data
         id_l, id_r = self._act_ids
         self._ctrl[id_l] = v_left
         self._ctrl[id_r] = v_right
-        spool_l, spool_r = self.spools
-        qvel, qfrc = self._qvel, self._qfrc
-        cv, hv = self._cart_v, self._hinge_v
-        for _ in range(self.substeps):
-            phys.set_spool(id_l, spool_l.advance(v_left))
-            phys.set_spool(id_r, spool_r.advance(v_right))
-            qfrc[cv] = fr.carriage(qvel.item(cv))
-            qfrc[hv] = fr.pivot(qvel.item(hv))
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, self.substeps)
         # mj_step leaves the derived quantities (tendon lengths and velocities, site positions) at the start
         # of its step: bring them to the new state for state(), the chain check and any reader of the data.
         # (Position and velocity stages only: the actuator callbacks are not run here.)
@@ -303,7 +307,7 @@ class Twin:
         """What the controller sees at :attr:`time`: quantised encoder, seeded noisy pressures, offset."""
         q, act = self._qpos, self._act
         return self._sensors.read(
-            self.time, q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
+            self.time, q.item(self._cart_q), act.item(self._p_adr[0]), act.item(self._p_adr[1])
         )
 
     def muscle_forces(self) -> tuple[float, float]:
@@ -311,9 +315,9 @@ class Twin:
         d = self.data
         fmax = self.params.muscle.max_force
         out = []
-        for act_id, ten_id in zip(self._act_ids, self._ten_ids, strict=True):
+        for p_adr, ten_id in zip(self._p_adr, self._ten_ids, strict=True):
             dl = self.params.muscle.length - d.ten_length.item(ten_id)
-            out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(act_id), fmax))
+            out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(p_adr), fmax))
         return out[0], out[1]
 
     def state(self) -> TrueState:
@@ -327,14 +331,14 @@ class Twin:
             phi_dot=d.qvel.item(self._hinge_v),
             z=d.qpos.item(self._cart_q),
             z_dot=d.qvel.item(self._cart_v),
-            p_left=d.act.item(self._act_ids[0]),
-            p_right=d.act.item(self._act_ids[1]),
+            p_left=d.act.item(self._p_adr[0]),
+            p_right=d.act.item(self._p_adr[1]),
             force_left=f_l,
             force_right=f_r,
             contraction_left=lm - d.ten_length.item(self._ten_ids[0]),
             contraction_right=lm - d.ten_length.item(self._ten_ids[1]),
-            spool_left=self.spools[0].position,
-            spool_right=self.spools[1].position,
+            spool_left=d.act.item(self._spool_adr[0]),
+            spool_right=d.act.item(self._spool_adr[1]),
         )
 
     # ------------------------------------------------------------------ scenario events

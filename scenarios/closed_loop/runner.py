@@ -25,6 +25,7 @@ from pam_axis.scenarios.closed_loop.events import EventSchedule
 from pam_axis.scenarios.closed_loop.loop import simulate
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError
+from pam_axis.twin.model.callbacks import DEFAULT_PHYSICS
 from pam_axis.twin.params import BAR, Muscle, PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -174,8 +175,12 @@ def run_prepared(
     *,
     progress: Callable[[float], None] | None = None,
     on_rows: Callable[[Mapping[str, np.ndarray], int], None] | None = None,
+    physics: str = DEFAULT_PHYSICS,
 ) -> RunResult:
     """Run a :class:`Prepared` scenario; ``progress`` gets the completed fraction 0..1.
+
+    ``physics`` selects the twin's callbacks: ``"native"`` (compiled, default) or ``"python"`` (the reference;
+    same series).
 
     ``on_rows(columns, rows)`` is called now and then with the growing series (see
     :func:`pam_axis.scenarios.closed_loop.loop.simulate`), e.g. to stream the run to a live viewer.
@@ -190,7 +195,7 @@ def run_prepared(
     assert scenario.duration_s is not None
     controller = Controller(prepared.config, prepared.reference)
     schedule = EventSchedule(scenario.events, prepared.plant)
-    twin = Twin(prepared.plant, seed=scenario.plant.seed)
+    twin = Twin(prepared.plant, seed=scenario.plant.seed, physics=physics)
     start = prepared.reference.at(0.0)
     with twin:
         try:
@@ -237,6 +242,7 @@ def run_scenario(
     plant: PlantParameters | None = None,
     controller: Mapping[str, Any] | None = None,
     progress: Callable[[float], None] | None = None,
+    physics: str = DEFAULT_PHYSICS,
 ) -> RunResult:
     """Run one scenario headless and return its series and metrics (no files).
 
@@ -247,6 +253,7 @@ def run_scenario(
         starting from :func:`plant_parameters`); used as they are.
     controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides.
     progress : called with the completed fraction 0..1 now and then.
+    physics : the twin's callbacks, ``"native"`` or ``"python"`` (:mod:`pam_axis.twin.model.callbacks`).
 
     Raises
     ------
@@ -254,4 +261,6 @@ def run_scenario(
         If the scenario cannot be run (a trajectory the planner rejects, bad overrides, a start the plant
         cannot rest at).
     """
-    return run_prepared(prepare(scenario, plant=plant, controller=controller), progress=progress)
+    return run_prepared(
+        prepare(scenario, plant=plant, controller=controller), progress=progress, physics=physics
+    )

@@ -1,11 +1,23 @@
-"""MuJoCo actuator callbacks of the pneumatic muscles, process-global, dispatching on the model object.
+"""MuJoCo callbacks of the twin (muscles, valves, spools, friction): process-global, dispatching on the model.
 
-MuJoCo's ``mjcb_act_dyn``, ``mjcb_act_gain`` and ``mjcb_act_bias`` are global to the process: they fire for
-every model with user actuators. Each twin registers its model with its :class:`MusclePhysics`; the callbacks
-look the model up and delegate. A model with user actuators but no registered physics raises
-:class:`UnregisteredModelError` (MuJoCo would otherwise silently give zero force and zero pressure rate).
+MuJoCo's ``mjcb_act_dyn``, ``mjcb_act_gain``, ``mjcb_act_bias`` and ``mjcb_passive`` are global to the
+process: they fire for every model. Each twin registers its model with its :class:`MusclePhysics`; the
+callbacks look the model up and delegate. Two implementations of the same physics exist, chosen by
+``physics``:
 
-Per muscle (actuator on the spatial tendon, act = ABSOLUTE pressure p in Pa, dl = l_M - tendon length):
+``"native"`` (default)
+    numba ``cfunc``\\ s (:mod:`pam_axis.twin.model.native`) that read everything from the raw ``mjModel*`` /
+    ``mjData*`` they are called with and the model's parameter block (:mod:`pam_axis.twin.model.block`): no
+    Python, no GIL, safe on several threads at once (``mujoco.rollout``). A model without a block gets NaN.
+``"python"``
+    the readable reference below: scalar Python calling the :mod:`pam_axis.twin.physics` formulas. A model
+    with user actuators but no registered physics raises :class:`UnregisteredModelError`.
+
+Both evaluate exactly the same arithmetic; the tests hold them equal to 1e-12.
+
+Per muscle actuator (on the spatial tendon; dl = l_M - tendon length; three activation states
+``act = [x, x_dot, p]`` from its ``actuator_actadr``: spool position and velocity (V, V/s), ABSOLUTE
+pressure (Pa); ``ctrl`` = the valve command, V):
 
 - force (eq. 7 with hysteresis), MuJoCo's sign convention for tendon actuators is negative = pulling::
 
@@ -13,45 +25,73 @@ Per muscle (actuator on the spatial tendon, act = ABSOLUTE pressure p in Pa, dl 
 
   H < 1 while the muscle contracts (d(dl)/dt > 0) and > 1 while it is stretched: the loop is dissipative,
   +-h of the force (3 % by default). ``forcerange = (-F_max, 0)`` makes it tension only (F >= 0);
-- pressure (eq. 6, volume eq. 5): dp/dt = pressure_rate(dl, d(dl)/dt, p, u), u = R_L T_0 mdot, with d(dl)/dt =
-  -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of its current spool position
-  (set by the twin before each plant step) between the supply (may change during a run) and the exhaust.
+- spool (:func:`pam_axis.twin.physics.spool.spool_step`): the exact zero-order-hold step of the
+  second-order lag over the plant step, written as the rate ``(x_new - x) / dt`` that MuJoCo's explicit
+  activation update turns into ``x_new``; the valve flow of the step is taken at the mid-step spool position;
+- pressure (eq. 6, volume eq. 5): dp/dt = pressure_rate(dl, d(dl)/dt, p, u), u = R_L T_0 mdot, with
+  d(dl)/dt = -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of the mid-step
+  spool position between the supply (may change during a run) and the exhaust.
 
-The callbacks are scalar Python (the :mod:`pam_axis.twin.physics.muscle` and :mod:`pam_axis.twin.physics.valve` formulas, no numpy scalars):
-they run six times per ``mj_step``.
+The act-dynamics callback writes the three rates into ``act_dot`` (MuJoCo's convention for ``actdim > 1``).
+The passive callback adds the smoothed Coulomb friction of carriage and pivot
+(:mod:`pam_axis.twin.physics.friction`) to ``qfrc_passive``; the viscous carriage friction is the joint's
+damping.
 """
 
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable, Iterator
 
 import mujoco
 
 from pam_axis.errors import RunError
+from pam_axis.twin.model import block
 from pam_axis.twin.params import PlantParameters
-from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, poly, pressure_rate
+from pam_axis.twin.physics.friction import coulomb
+from pam_axis.twin.physics.muscle import (
+    force_coefficients,
+    hysteresis_factor,
+    muscle_force,
+    poly,
+    pressure_rate,
+)
+from pam_axis.twin.physics.spool import Spool, spool_step
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 
-Callback = Callable[[mujoco.MjModel, mujoco.MjData, int], float] | None
+Callback = Callable[..., float] | object | None
+#: The two implementations of the callbacks.
+PHYSICS = ("native", "python")
+DEFAULT_PHYSICS = "native"
 
 
 class UnregisteredModelError(RunError):
     """A model with user actuators was stepped while no twin physics is registered for it."""
 
 
+def check_physics(physics: str) -> str:
+    """``physics`` if it names an implementation (:data:`PHYSICS`), else ValueError."""
+    if physics not in PHYSICS:
+        raise ValueError(f"physics = {physics!r} must be one of {', '.join(PHYSICS)}")
+    return physics
+
+
 class MusclePhysics:
-    """Force and pressure dynamics of the two muscles of one model (the per-model target of the callbacks).
+    """Muscles, valves, spools and friction of one model (the per-model target of the callbacks).
 
     Parameters
     ----------
     model : the compiled model (actuators ``muscle_left`` / ``muscle_right`` on their tendons).
     params : the true plant parameters.
+
+    Attributes
+    ----------
+    block : the parameter block of the native callbacks (:func:`pam_axis.twin.model.block.pack`), attached to
+        the model; kept here so that it lives as long as the physics.
     """
 
     def __init__(self, model: mujoco.MjModel, params: PlantParameters) -> None:
-        mus, sup, val = params.muscle, params.supply, params.valve
+        mus, sup, val, fr = params.muscle, params.supply, params.valve, params.friction
         self.force_a, self.force_b = force_coefficients(mus)
         self.volume_a = tuple(mus.volume_a)
         self.volume_b0 = mus.volume_b0
@@ -62,37 +102,58 @@ class MusclePhysics:
         self.hysteresis_rate = mus.hysteresis_rate
         self.rt = sup.gas_constant * sup.temperature
         self.temperature = sup.temperature
-        self.supply = sup.supply_pressure
+        self._supply = sup.supply_pressure
         self.exhaust = sup.exhaust_pressure
         self.valve = val
         self.b = val.critical_ratio
         self.rho0 = val.reference_density
         self.t_ref = val.reference_temperature
+        self.dt = params.simulation.timestep
+        spool = Spool(val, self.dt)
+        self.spool_full, self.spool_half = spool.full_step, spool.half_step
+        self.spool_hi = val.max_voltage
+        self.spool_stop_tol = spool.stop_tolerance
+        self.carriage_coulomb = fr.carriage_coulomb
+        self.carriage_smoothing = fr.carriage_smoothing
+        self.pivot_coulomb = fr.pivot_coulomb
+        self.pivot_smoothing = fr.pivot_smoothing
         #: Actuator ids of the two muscles, by name.
-        self.ids = {name: model.actuator(name).id for name in ("muscle_left", "muscle_right")}
-        closed = conductances(
-            val.closed_voltage,
-            val.sonic_conductance,
-            val.closed_voltage,
-            val.max_voltage,
-            val.overlap,
-            val.leakage,
-        )
-        #: Sonic conductances (fill, vent) per actuator id, m^3/(s Pa), set from the spool before each step.
-        self.c_fill = [closed[0]] * model.nu
-        self.c_vent = [closed[1]] * model.nu
-        self._data: mujoco.MjData | None = None
-        self._length = self._velocity = self._act = None
+        self.ids = {name: model.actuator(name).id for name in block.MUSCLES}
+        #: First activation state of each actuator (by id).
+        self.act_address = [int(a) for a in model.actuator_actadr]
+        self.carriage_dof = int(model.joint("carriage_slide").dofadr[0])
+        self.hinge_dof = int(model.joint("rocker_hinge").dofadr[0])
+        self.block = block.pack(model, params)
+        block.attach(model, self.block)
 
-    def bind(self, data: mujoco.MjData) -> None:
-        """Cache the array views of the twin's own data (others are read through their attributes)."""
-        self._data = data
-        self._length, self._velocity, self._act = data.actuator_length, data.actuator_velocity, data.act
+    @property
+    def supply(self) -> float:
+        """Supply pressure, Pa (absolute)."""
+        return self._supply
 
-    def set_spool(self, actuator_id: int, spool_voltage: float) -> None:
-        """Conductances of one valve at the spool position ``spool_voltage`` (V)."""
+    @supply.setter
+    def supply(self, value: float) -> None:
+        self._supply = float(value)
+        self.block[block.OFFSET["supply_pressure"]] = self._supply
+
+    def _hyst(self, dl_rate: float) -> float:
+        """H = 1 - h tanh(d(dl)/dt / v_h)."""
+        return hysteresis_factor(self.hysteresis, self.hysteresis_rate, dl_rate)
+
+    def gain(self, d: mujoco.MjData, i: int) -> float:
+        """Actuator gain -Fbar(dl) H, N/Pa."""
+        ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
+        return -poly(self.force_a, self.length - ten_len)[0] * self._hyst(-ten_vel)
+
+    def bias(self, d: mujoco.MjData, i: int) -> float:
+        """Actuator bias f(dl) H, N."""
+        ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
+        return poly(self.force_b, self.length - ten_len)[0] * self._hyst(-ten_vel)
+
+    def mass_flow(self, spool_voltage: float, p: float) -> float:
+        """Net mass flow into a muscle at pressure ``p`` through its valve at the spool position, kg/s."""
         val = self.valve
-        fill, vent = conductances(
+        c_fill, c_vent = conductances(
             spool_voltage,
             val.sonic_conductance,
             val.closed_voltage,
@@ -100,55 +161,53 @@ class MusclePhysics:
             val.overlap,
             val.leakage,
         )
-        self.c_fill[actuator_id] = fill
-        self.c_vent[actuator_id] = vent
-
-    def _hyst(self, dl_rate: float) -> float:
-        """H = 1 - h tanh(d(dl)/dt / v_h)."""
-        if self.hysteresis == 0.0:
-            return 1.0
-        return 1.0 - self.hysteresis * math.tanh(dl_rate / self.hysteresis_rate)
-
-    def gain(self, d: mujoco.MjData, i: int) -> float:
-        """Actuator gain -Fbar(dl) H, N/Pa."""
-        if d is self._data:
-            ten_len, ten_vel = self._length.item(i), self._velocity.item(i)
-        else:
-            ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
-        return -poly(self.force_a, self.length - ten_len)[0] * self._hyst(-ten_vel)
-
-    def bias(self, d: mujoco.MjData, i: int) -> float:
-        """Actuator bias f(dl) H, N."""
-        if d is self._data:
-            ten_len, ten_vel = self._length.item(i), self._velocity.item(i)
-        else:
-            ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
-        return poly(self.force_b, self.length - ten_len)[0] * self._hyst(-ten_vel)
-
-    def mass_flow(self, i: int, p: float) -> float:
-        """Net mass flow into muscle ``i`` at pressure ``p`` through its valve, kg/s."""
         return muscle_mass_flow(
-            self.c_fill[i],
-            self.c_vent[i],
+            c_fill,
+            c_vent,
             self.b,
             self.rho0,
             self.t_ref,
             p,
-            self.supply,
+            self._supply,
             self.exhaust,
             self.temperature,
         )
 
     def act_dot(self, d: mujoco.MjData, i: int) -> float:
-        """Pressure rate of eq. (6), Pa/s."""
-        if d is self._data:
-            ten_len, ten_vel, p = self._length.item(i), self._velocity.item(i), self._act.item(i)
-        else:
-            ten_len, ten_vel, p = d.actuator_length.item(i), d.actuator_velocity.item(i), d.act.item(i)
-        u = self.rt * self.mass_flow(i, p)
-        return pressure_rate(
+        """Write the spool and pressure rates of actuator ``i`` into ``d.act_dot``; return dp/dt, Pa/s."""
+        adr = self.act_address[i]
+        act = d.act
+        x = act.item(adr + block.ACT_SPOOL)
+        v = act.item(adr + block.ACT_SPOOL_RATE)
+        p = act.item(adr + block.ACT_PRESSURE)
+        mid, x_new, v_new = spool_step(
+            self.spool_full, self.spool_half, 0.0, self.spool_hi, self.spool_stop_tol, x, v, d.ctrl.item(i)
+        )
+        ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
+        u = self.rt * self.mass_flow(mid, p)
+        p_dot = pressure_rate(
             self.volume_a, self.volume_b0, self.volume_b1, self.n, self.length - ten_len, -ten_vel, p, u
         )
+        act_dot = d.act_dot
+        act_dot[adr + block.ACT_SPOOL] = (x_new - x) / self.dt
+        act_dot[adr + block.ACT_SPOOL_RATE] = (v_new - v) / self.dt
+        act_dot[adr + block.ACT_PRESSURE] = p_dot
+        return p_dot
+
+    def friction(self, d: mujoco.MjData) -> tuple[float, float]:
+        """(carriage force N, pivot torque N m) of the Coulomb friction at the current velocities."""
+        qvel = d.qvel
+        return (
+            coulomb(qvel.item(self.carriage_dof), self.carriage_coulomb, self.carriage_smoothing),
+            coulomb(qvel.item(self.hinge_dof), self.pivot_coulomb, self.pivot_smoothing),
+        )
+
+    def passive(self, d: mujoco.MjData) -> None:
+        """Add the Coulomb friction to ``d.qfrc_passive``."""
+        f_c, f_p = self.friction(d)
+        qfrc = d.qfrc_passive
+        qfrc[self.carriage_dof] += f_c
+        qfrc[self.hinge_dof] += f_p
 
     def tension(self, dl: float, dl_rate: float, p: float, max_force: float) -> float:
         """Muscle tension the plant applies, N (>= 0, <= ``max_force``): what the actuator force clamps to."""
@@ -202,42 +261,80 @@ def _act_bias(m: mujoco.MjModel, d: mujoco.MjData, i: int) -> float:
     return phys.bias(d, i)
 
 
-Saved = tuple[Callback, Callback, Callback]
+def _passive(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    phys = _REGISTRY.get(m)
+    if phys is not None:  # fires for every model in the process: other models get nothing
+        phys.passive(d)
+
+
+#: (act_dyn, act_gain, act_bias, passive).
+Saved = tuple[Callback, Callback, Callback, Callback]
+_NONE: Saved = (None, None, None, None)
+_PYTHON: Saved = (_act_dyn, _act_gain, _act_bias, _passive)
+
+
+def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
+    """The (act_dyn, act_gain, act_bias, passive) callbacks of ``physics`` (native: ctypes pointers)."""
+    if check_physics(physics) == "python":
+        return _PYTHON
+    from pam_axis.twin.model import native  # compiled (or loaded from the cache) on first use
+
+    return native.CALLBACKS
 
 
 def current() -> Saved:
-    """The installed (act_dyn, act_gain, act_bias) callbacks."""
-    return mujoco.get_mjcb_act_dyn(), mujoco.get_mjcb_act_gain(), mujoco.get_mjcb_act_bias()
+    """The installed (act_dyn, act_gain, act_bias, passive) callbacks."""
+    return (
+        mujoco.get_mjcb_act_dyn(),
+        mujoco.get_mjcb_act_gain(),
+        mujoco.get_mjcb_act_bias(),
+        mujoco.get_mjcb_passive(),
+    )
 
 
 def _set(saved: Saved) -> None:
-    dyn, gain, bias = saved
+    dyn, gain, bias, passive = saved
     mujoco.set_mjcb_act_dyn(dyn)
     mujoco.set_mjcb_act_gain(gain)
     mujoco.set_mjcb_act_bias(bias)
+    mujoco.set_mjcb_passive(passive)
+
+
+def installed_physics() -> str | None:
+    """The installed implementation (``"native"`` / ``"python"``), or None if no pam-axis one is."""
+    now = current()
+    if now == _PYTHON:
+        return "python"
+    import sys
+
+    native = sys.modules.get("pam_axis.twin.model.native")
+    if native is not None and native.is_current(now):
+        return "native"
+    return None
 
 
 def is_installed() -> bool:
-    """True if the pam-axis callbacks are the installed ones."""
-    return current() == (_act_dyn, _act_gain, _act_bias)
+    """True if pam-axis callbacks (either implementation) are the installed ones."""
+    return installed_physics() is not None
 
 
-def install() -> Saved:
-    """Install the dispatching callbacks; return the previous ones (for :func:`uninstall`)."""
+def install(physics: str = DEFAULT_PHYSICS) -> Saved:
+    """Install the dispatching callbacks of ``physics``; return the previous ones (for :func:`uninstall`)."""
+    chosen = callbacks_of(physics)
     previous = current()
-    _set((_act_dyn, _act_gain, _act_bias))
+    _set(chosen)
     return previous
 
 
 def uninstall(previous: Saved | None = None) -> None:
-    """Restore ``previous`` callbacks (from :func:`install`), or clear all three."""
-    _set(previous if previous is not None else (None, None, None))
+    """Restore ``previous`` callbacks (from :func:`install`), or clear all four."""
+    _set(previous if previous is not None else _NONE)
 
 
 @contextlib.contextmanager
-def installed() -> Iterator[None]:
-    """Context manager: the callbacks installed inside, the previous ones restored on exit."""
-    previous = install()
+def installed(physics: str = DEFAULT_PHYSICS) -> Iterator[None]:
+    """Context manager: the callbacks of ``physics`` installed inside, the previous ones restored on exit."""
+    previous = install(physics)
     try:
         yield
     finally:
@@ -246,9 +343,9 @@ def installed() -> Iterator[None]:
 
 @contextlib.contextmanager
 def suspended() -> Iterator[None]:
-    """Context manager: no actuator callbacks inside (MuJoCo's compiler refuses them), restored on exit."""
+    """Context manager: no callbacks inside (MuJoCo's compiler refuses act callbacks), restored on exit."""
     previous = current()
-    _set((None, None, None))
+    _set(_NONE)
     try:
         yield
     finally:

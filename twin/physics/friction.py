@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import math
 
+from numba.extending import register_jitable
+
 from pam_axis.twin.params import Friction
 
 
+@register_jitable
 def coulomb(rate: float, level: float, smoothing: float) -> float:
     """Smoothed Coulomb friction -level * tanh(rate / smoothing) (N or N m)."""
     if level == 0.0:

@@ -9,6 +9,8 @@ The kernels use plain arithmetic only, so the same source serves the plant (inte
 
 from __future__ import annotations
 
+import math
+
 from numba.extending import register_jitable
 
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle
@@ -38,6 +40,14 @@ def poly(c: tuple[float, ...], x: float) -> tuple[float, float, float]:
         p1 = p1 * x + p0
         p0 = p0 * x + c[i]
     return p0, p1, p2
+
+
+@register_jitable
+def hysteresis_factor(h: float, rate_scale: float, dl_rate: float) -> float:
+    """H = 1 - h tanh(d(dl)/dt / v_h) of the force hysteresis (exactly 1 for h = 0)."""
+    if h == 0.0:
+        return 1.0
+    return 1.0 - h * math.tanh(dl_rate / rate_scale)
 
 
 @register_jitable

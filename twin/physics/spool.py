@@ -12,7 +12,8 @@ accurate in dt), from the exact solution at dt / 2.
 The spool travel is physical: it stops at 0 and at the maximum voltage, where the velocity is set to zero. A
 spool that ends a step past a stop, or within :data:`END_OF_TRAVEL_TOLERANCE` of the travel from it and not
 moving away from it, is at that stop.
-The per-step update is plain scalar Python (it runs a few thousand times per simulated second).
+The per-step update :func:`spool_step` is plain arithmetic: the Python reference callbacks run it
+interpreted, the native ones compiled.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.extending import register_jitable
 from scipy.linalg import expm
 
 from pam_axis.twin.params import Valve
@@ -57,6 +59,21 @@ class Spool:
         self.position = valve.closed_voltage
         self.velocity = 0.0
 
+    @property
+    def full_step(self) -> tuple[float, float, float, float]:
+        """(a11, a12, a21, a22) of the exact step about equilibrium over one plant step."""
+        return self._full
+
+    @property
+    def half_step(self) -> tuple[float, float, float, float]:
+        """(a11, a12, a21, a22) of the exact step about equilibrium over half a plant step."""
+        return self._half
+
+    @property
+    def stop_tolerance(self) -> float:
+        """Distance from an end stop within which the spool is at the stop, V."""
+        return self._stop_tol
+
     def reset(self, position: float) -> None:
         """Spool at rest at ``position`` (V)."""
         self.position = min(max(position, self._lo), self._hi)
@@ -64,16 +81,36 @@ class Spool:
 
     def advance(self, command: float) -> float:
         """Advance one plant step with ``command`` (V) held; return the mid-step spool position (V)."""
-        e, v = self.position - command, self.velocity
-        h11, h12, _, _ = self._half
-        mid = command + (h11 * e + h12 * v)
-        a11, a12, a21, a22 = self._full
-        x_new = command + (a11 * e + a12 * v)
-        v_new = a21 * e + a22 * v
-        # at a stop: past it, or within the tolerance of it and not moving away (a spool leaving it is free)
-        if x_new < self._lo or (x_new <= self._lo + self._stop_tol and v_new <= 0.0):
-            x_new, v_new = self._lo, 0.0
-        elif x_new > self._hi or (x_new >= self._hi - self._stop_tol and v_new >= 0.0):
-            x_new, v_new = self._hi, 0.0
-        self.position, self.velocity = x_new, v_new
-        return min(max(mid, self._lo), self._hi)
+        mid, self.position, self.velocity = spool_step(
+            self._full, self._half, self._lo, self._hi, self._stop_tol, self.position, self.velocity, command
+        )
+        return mid
+
+
+@register_jitable
+def spool_step(
+    full: tuple[float, ...],
+    half: tuple[float, ...],
+    lo: float,
+    hi: float,
+    stop_tol: float,
+    x: float,
+    v: float,
+    command: float,
+) -> tuple[float, float, float]:
+    """One exact plant step of the spool from (x, v) with ``command`` held.
+
+    ``full`` and ``half`` are the (a11, a12, a21, a22) of the step about equilibrium and of half of it; the
+    travel stops at ``lo`` and ``hi`` (within ``stop_tol`` of a stop and not moving away: at the stop).
+    Returns (mid-step position, new position, new velocity), V and V/s.
+    """
+    e = x - command
+    mid = command + (half[0] * e + half[1] * v)
+    x_new = command + (full[0] * e + full[1] * v)
+    v_new = full[2] * e + full[3] * v
+    # at a stop: past it, or within the tolerance of it and not moving away (a spool leaving it is free)
+    if x_new < lo or (x_new <= lo + stop_tol and v_new <= 0.0):
+        x_new, v_new = lo, 0.0
+    elif x_new > hi or (x_new >= hi - stop_tol and v_new >= 0.0):
+        x_new, v_new = hi, 0.0
+    return min(max(mid, lo), hi), x_new, v_new
