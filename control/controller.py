@@ -47,9 +47,9 @@ class ReferenceLike(Protocol):
     def sample(self, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepInfo:
-    """What one controller sample did (SI).
+    """What one controller sample did (SI): a record, written once per sample (not frozen: cheaper to make).
 
     Attributes
     ----------

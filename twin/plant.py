@@ -46,6 +46,7 @@ _FATAL_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+_FATAL_WARNING_INDEX = tuple((int(w), w.name) for w in _FATAL_WARNINGS)
 
 
 def _forget(model: mujoco.MjModel) -> None:
@@ -267,22 +268,25 @@ class Twin:
         self._ctrl[id_l] = v_left
         self._ctrl[id_r] = v_right
         mujoco.mj_step(m, d, self.substeps)
-        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions) at the start
-        # of its step: bring them to the new state for state(), the chain check and any reader of the data.
-        # (Position and velocity stages only: the actuator callbacks are not run here.)
+        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions, actuator
+        # forces) at the start of its last plant step: bring them to the new state for state(), observables(),
+        # the chain check and any reader of the data (no acceleration stage: the state is not advanced).
         mujoco.mj_fwdPosition(m, d)
         mujoco.mj_fwdVelocity(m, d)
+        mujoco.mj_fwdActuation(m, d)
         self._check()
 
     def _check(self) -> None:
         d = self.data
-        q, v, act = self._qpos, self._qvel, self._act
-        total = sum(q.tolist()) + sum(v.tolist()) + sum(act.tolist())  # nan/inf propagate
+        total = (
+            sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + sum(self._act.tolist())
+        )  # nan/inf propagate
         if not math.isfinite(total):
             raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
-        for w in _FATAL_WARNINGS:
-            if d.warning[w].number:
-                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {w.name} (unstable step)")
+        counts = d.warning.number.tolist()
+        for index, name in _FATAL_WARNING_INDEX:
+            if counts[index]:
+                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {name} (unstable step)")
         err = self.chain_error()
         if err > CHAIN_LIMIT:
             raise TwinError(
@@ -308,6 +312,23 @@ class Twin:
         q, act = self._qpos, self._act
         return self._sensors.read(
             self.time, q.item(self._cart_q), act.item(self._p_adr[0]), act.item(self._p_adr[1])
+        )
+
+    def observables(self) -> tuple[float, float, float, float, float, float, float]:
+        """(z, phi, phi_dot, p_left, p_right, force_left, force_right) at :attr:`time`, SI (the truth).
+
+        The same quantities as :meth:`state` (the forces as MuJoCo's actuators apply them at this state), read
+        straight from the MuJoCo data: what the closed loop records every sample.
+        """
+        q, v, act, force = self._qpos, self._qvel, self._act, self.data.actuator_force
+        return (
+            q.item(self._cart_q),
+            q.item(self._hinge_q),
+            v.item(self._hinge_v),
+            act.item(self._p_adr[0]),
+            act.item(self._p_adr[1]),
+            -force.item(self._act_ids[0]),
+            -force.item(self._act_ids[1]),
         )
 
     def muscle_forces(self) -> tuple[float, float]:

@@ -23,6 +23,10 @@ def quantise(value: float, resolution: float) -> float:
     return round(value / resolution) * resolution
 
 
+#: Readings whose pressure noise is drawn at once.
+_NOISE_BLOCK = 512
+
+
 class SensorModel:
     """Encoder quantisation and seeded pressure noise.
 
@@ -37,6 +41,8 @@ class SensorModel:
         self.noise = sensors.pressure_noise
         self.offset = sensors.pressure_offset
         self._rng = np.random.default_rng(seed)
+        self._drawn: list[float] = []
+        self._next = 0
 
     def set_offset(self, offset: float) -> None:
         """Pressure sensor offset (both sensors), Pa."""
@@ -47,7 +53,13 @@ class SensorModel:
     def read(self, t: float, z: float, p_left: float, p_right: float) -> SensorReading:
         """The reading of the true carriage position ``z`` (m) and pressures (Pa) at time ``t``."""
         if self.noise > 0.0:
-            n_left, n_right = self._rng.normal(0.0, self.noise, 2).tolist()
+            # Drawn in blocks: the same sequence as one draw of two per reading, without its per-call cost.
+            if self._next >= len(self._drawn):
+                self._drawn = self._rng.normal(0.0, self.noise, 2 * _NOISE_BLOCK).tolist()
+                self._next = 0
+            i = self._next
+            n_left, n_right = self._drawn[i], self._drawn[i + 1]
+            self._next = i + 2
         else:
             n_left = n_right = 0.0
         return SensorReading(

@@ -30,6 +30,28 @@ from pam_axis.twin.readings import SensorReading
 COLUMNS = columns.SERIES
 
 
+#: The order in which a sample writes its row (every column of :data:`COLUMNS`, once).
+_ROW = (
+    "t_s",
+    "z_m",
+    "z_ref_m",
+    "phi_rad",
+    "phi_dot_rad_s",
+    "p_left_pa",
+    "p_right_pa",
+    "p_mean_pa",
+    "p_mean_ref_pa",
+    "valve_left_v",
+    "valve_right_v",
+    "force_left_n",
+    "force_right_n",
+    "tau_u_hat_nm",
+    "nmpc_time_s",
+)
+if sorted(_ROW) != sorted(COLUMNS):  # pragma: no cover - a column added to COLUMNS must be recorded here
+    raise RuntimeError("the closed loop's row layout does not cover COLUMNS")
+
+
 class LoopHooks:
     """Plant events and sensor / valve faults; the defaults do nothing. Subclass and override."""
 
@@ -96,10 +118,26 @@ def simulate(
     hooks = hooks if hooks is not None else LoopHooks()
     period = twin.params.simulation.control_period
     n = round(duration_s / period)
-    cols = {c: np.full(n, np.nan) for c in COLUMNS}
+    # One preallocated table, a column per series (Fortran order: every column is a contiguous array). Each
+    # sample writes one row of plain floats; the reference and mean-pressure columns are filled in blocks
+    # from the recorded times (vectorised reference sampling) before anyone reads them.
+    table = np.full((n, len(_ROW)), np.nan, order="F")
+    cols = {c: table[:, _ROW.index(c)] for c in COLUMNS}
     ref = controller.reference
     every = max(1, n // 100)
-    diverged, error, rows = False, None, 0
+    diverged, error, rows, filled = False, None, 0, 0
+
+    def fill_derived(upto: int) -> None:
+        nonlocal filled
+        if upto > filled:
+            part = slice(filled, upto)
+            sampled = ref.sample(cols["t_s"][part])
+            cols["z_ref_m"][part] = sampled["z"]
+            cols["p_mean_ref_pa"][part] = sampled["p_mean"]
+            cols["p_mean_pa"][part] = 0.5 * (cols["p_left_pa"][part] + cols["p_right_pa"][part])
+            filled = upto
+
+    nan = math.nan
     wall0 = time.perf_counter()
     try:
         for k in range(n):
@@ -108,31 +146,20 @@ def simulate(
             reading = hooks.reading(t, twin.sensors())
             if k == 0:
                 controller.reset(reading)
-            st = twin.state()
-            rp = ref.at(t)
-            cols["t_s"][k] = t
-            cols["z_m"][k] = st.z
-            cols["z_ref_m"][k] = rp.z
-            cols["phi_rad"][k] = st.phi
-            cols["phi_dot_rad_s"][k] = st.phi_dot
-            cols["p_left_pa"][k] = st.p_left
-            cols["p_right_pa"][k] = st.p_right
-            cols["p_mean_pa"][k] = 0.5 * (st.p_left + st.p_right)
-            cols["p_mean_ref_pa"][k] = rp.p_mean
-            cols["force_left_n"][k] = st.force_left
-            cols["force_right_n"][k] = st.force_right
+            z, phi, phi_dot, p_left, p_right, f_left, f_right = twin.observables()
             v = controller.step(reading)
             v = hooks.voltages(t, (float(v[0]), float(v[1])))
             last = controller.last
-            cols["valve_left_v"][k] = v[0]
-            cols["valve_right_v"][k] = v[1]
-            cols["tau_u_hat_nm"][k] = last.tau_u_hat
-            cols["nmpc_time_s"][k] = last.nmpc_time_s
+            table[k] = (  # in the order of _ROW
+                t, z, nan, phi, phi_dot, p_left, p_right, nan, nan, v[0], v[1], f_left, f_right,
+                last.tau_u_hat, last.nmpc_time_s,
+            )  # fmt: skip
             rows = k + 1
             twin.step(v)
             if progress is not None and (k + 1) % every == 0:
                 progress((k + 1) / n)
             if on_rows is not None and rows % rows_every == 0:
+                fill_derived(rows)
                 on_rows(cols, rows)
     except TwinError as exc:
         diverged, error = True, str(exc)
@@ -141,6 +168,7 @@ def simulate(
         # fails with its sim time instead of an unexplained traceback.
         text = str(exc)
         diverged, error = True, text if text.startswith("t = ") else f"t = {twin.time:.4f} s: {text}"
+    fill_derived(rows)
     if on_rows is not None:
         on_rows(cols, rows)
     series = {c: a[:rows].copy() for c, a in cols.items()}
