@@ -55,6 +55,10 @@ def _forget(model: mujoco.MjModel) -> None:
     block.detach(model)
 
 
+#: The MuJoCo state a twin's trajectory is carried in (time, joints, spools, pressures, ...).
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
 class TwinError(RunError):
     """The twin's state became invalid (non-finite, chain apart, carriage past an end stop)."""
 
@@ -361,6 +365,22 @@ class Twin:
             spool_left=d.act.item(self._spool_adr[0]),
             spool_right=d.act.item(self._spool_adr[1]),
         )
+
+    def physics_state(self) -> np.ndarray:
+        """The full physical state (:data:`STATE_SPEC`: time, joints, spools, pressures) as one vector."""
+        out = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
+        mujoco.mj_getState(self.model, self.data, out, STATE_SPEC)
+        return out
+
+    def set_physics_state(self, state: np.ndarray) -> None:
+        """Continue from a state of :meth:`physics_state` (or of :func:`pam_axis.twin.rollout.rollout`)."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (mujoco.mj_stateSize(self.model, STATE_SPEC),) or not np.isfinite(state).all():
+            raise ValueError(
+                f"a twin state is a finite vector of {mujoco.mj_stateSize(self.model, STATE_SPEC)}"
+            )
+        mujoco.mj_setState(self.model, self.data, state, STATE_SPEC)
+        mujoco.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------ scenario events
     def set_carriage_mass(self, mass: float) -> None:
