@@ -55,8 +55,10 @@ from pam_axis.scenarios.rerun import log as rerun_log
 from pam_axis.scenarios.schema.scenario import ScenarioError, resolve_source
 
 CASES = ("headless", "rerun")
-#: Targets of the issue: real-time factor without Rerun, and the extra wall time a recording may add.
-TARGET_RTF = 5.0
+#: Targets: real-time factor of the nominal run headless and with a Rerun recording, and the extra wall time
+#: a recording may add.
+TARGET_RTF = 25.0
+TARGET_RTF_RERUN = 20.0
 TARGET_RERUN_OVERHEAD = 0.10
 #: --quick: simulated time, s, and repeats.
 QUICK_DURATION_S = 0.3
@@ -271,8 +273,11 @@ def verdicts(summary: dict[str, Any]) -> list[str]:
         f"noise: rerun / headless - 1 is {100 * (paired - 1.0):.1f} % as the median of back-to-back pairs, "
         f"{100 * (of_medians - 1.0):.1f} % as the ratio of the medians.",
         f"The NMPC kernel takes {100 * summary['nmpc_share_of_loop_median']:.0f} % of the closed loop's wall "
-        "time (sum of its per-sample times); the rest is the twin (MuJoCo with the Python muscle and valve "
-        "callbacks), sensors, estimator, observer, valve inverse and the loop itself.",
+        "time (sum of its per-sample times); the rest is the twin (MuJoCo with the compiled muscle, valve, "
+        "spool and friction callbacks), sensors, estimator, observer, valve inverse and the loop itself.",
+        f"Real-time factor with Rerun recording: {summary['rerun']['real_time_factor_median']:.2f} median "
+        f"(target >= {TARGET_RTF_RERUN:g}: "
+        f"{'met' if summary['rerun']['real_time_factor_median'] >= TARGET_RTF_RERUN else 'NOT met'}).",
     ]
 
 

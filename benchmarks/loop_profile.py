@@ -1,15 +1,24 @@
 """Where the closed loop's wall time goes: timestamps around the parts of a sample, and a cProfile by area.
 
 Used by :mod:`benchmarks.closed_loop`; each function runs one headless closed loop of a prepared scenario.
+Run on its own, it measures the per-sample split with the Python and with the native twin callbacks, side by
+side (interleaved repeats, medians)::
+
+    python -m benchmarks.loop_profile            # nominal scenario, 3 repeats per case
+    python -m benchmarks.loop_profile --quick    # 0.5 s of it, once
 """
 
 from __future__ import annotations
 
+import argparse
 import cProfile
+import dataclasses
 import io
 import os
 import pstats
+import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,13 +26,15 @@ import numpy as np
 
 from pam_axis.control.controller import Controller
 from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
-from pam_axis.scenarios.closed_loop.runner import Prepared, run_prepared
+from pam_axis.scenarios.closed_loop.runner import Prepared, prepare, run_prepared
+from pam_axis.scenarios.schema.scenario import resolve_source
+from pam_axis.twin.model.callbacks import DEFAULT_PHYSICS, PHYSICS
 from pam_axis.twin.plant import Twin
 
 #: Areas the profile's own time is summed over: (label, test on the function's file and name).
 PROFILE_AREAS = (
     ("MuJoCo mj_step (native)", lambda f, n: "mujoco" in n and "mj_step" in n),
-    ("twin: Python MuJoCo callbacks", lambda f, n: f"twin{os.sep}callbacks.py" in f),
+    ("twin: Python MuJoCo callbacks", lambda f, n: f"model{os.sep}callbacks.py" in f),
     (
         "twin: muscle / valve / friction / spool formulas",
         lambda f, n: any(
@@ -118,7 +129,7 @@ class _SplitTimer(LoopHooks):
         return voltages
 
 
-def time_split(prepared: Prepared) -> dict[str, Any]:
+def time_split(prepared: Prepared, physics: str = DEFAULT_PHYSICS) -> dict[str, Any]:
     """Where the wall time of one headless closed loop goes, measured with timestamps (no profiler).
 
     Per sample: the twin step (voltages applied until the next sample starts), the controller step (of which
@@ -126,7 +137,7 @@ def time_split(prepared: Prepared) -> dict[str, Any]:
     """
     scenario = prepared.scenario
     controller = Controller(prepared.config, prepared.reference)
-    twin = Twin(prepared.plant, seed=scenario.plant.seed)
+    twin = Twin(prepared.plant, seed=scenario.plant.seed, physics=physics)
     start = prepared.reference.at(0.0)
     timer = _SplitTimer(controller)
     with twin:
@@ -138,6 +149,7 @@ def time_split(prepared: Prepared) -> dict[str, Any]:
         calls = {
             "twin.sensors()": twin.sensors,
             "twin.state()": twin.state,
+            "twin.observables()": twin.observables,
             "reference.at(t)": lambda: prepared.reference.at(t_mid),
         }
         per_call = {}
@@ -156,12 +168,13 @@ def time_split(prepared: Prepared) -> dict[str, Any]:
     nmpc_s = float(np.sum(timer.nmpc_s[:n]))
     total = float(starts[n] - starts[0])
     parts = {
-        "twin step (MuJoCo + Python callbacks, spools, friction)": twin_s,
+        "twin step (MuJoCo + callbacks: muscles, valves, spools, friction)": twin_s,
         "controller step: NMPC kernel": nmpc_s,
         "controller step: estimator, observer, valve inverse, bookkeeping": ctrl_s - nmpc_s,
-        "sensors, true state, reference for the record": sample_s - ctrl_s,
+        "sensors, recording the series": sample_s - ctrl_s,
     }
     return {
+        "physics": physics,
         "samples": n,
         "wall_time_s": total,
         "loop_wall_time_s": loop.wall_time_s,
@@ -170,3 +183,95 @@ def time_split(prepared: Prepared) -> dict[str, Any]:
         "per_sample_us": {k: 1e6 * v / n for k, v in parts.items()},
         "per_call_us": {k: 1e6 * v for k, v in per_call.items()},
     }
+
+
+def measure(prepared: Prepared, repeats: int) -> dict[str, Any]:
+    """Per-sample split of ``repeats`` interleaved runs per physics; per part the median over the runs."""
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in PHYSICS}
+    for name in PHYSICS:  # warm-up (compiled kernels, callbacks)
+        time_split(dataclasses.replace(prepared), physics=name)
+    for _ in range(repeats):
+        for name in PHYSICS:
+            runs[name].append(time_split(prepared, physics=name))
+    out: dict[str, Any] = {"repeats": repeats, "load_average_1min": os.getloadavg()[0]}
+    for name, results in runs.items():
+        parts = results[0]["per_sample_us"].keys()
+        out[name] = {
+            "per_sample_us": {k: float(np.median([r["per_sample_us"][k] for r in results])) for k in parts},
+            "per_call_us": {
+                k: float(np.median([r["per_call_us"][k] for r in results])) for k in results[0]["per_call_us"]
+            },
+            "sample_us": float(np.median([1e6 * r["wall_time_s"] / r["samples"] for r in results])),
+        }
+        out[name]["real_time_factor"] = prepared.plant.simulation.control_period / (
+            out[name]["sample_us"] * 1e-6
+        )
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Measure, print the table, write JSON and markdown."""
+    from benchmarks.common import (
+        add_output_args,
+        fmt,
+        machine_info,
+        machine_line,
+        markdown_table,
+        text_table,
+        write_json,
+        write_text,
+    )
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="0.5 s of the scenario, once")
+    parser.add_argument("--scenario", default="nominal", help="built-in name or TOML file (default nominal)")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved runs per case (default 3)")
+    add_output_args(parser, "loop_profile")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    scenario = resolve_source(args.scenario)
+    if args.quick:
+        scenario = dataclasses.replace(scenario, duration_s=0.5)
+    prepared = prepare(scenario)
+    res = measure(prepared, 1 if args.quick else args.repeats)
+    info = machine_info()
+    headers = ["per 2 ms sample [us]", "python callbacks", "native callbacks"]
+    parts = list(res["native"]["per_sample_us"])
+    rows = [
+        [k, fmt(res["python"]["per_sample_us"][k], ".1f"), fmt(res["native"]["per_sample_us"][k], ".1f")]
+        for k in parts
+    ]
+    rows.append(
+        ["whole sample", fmt(res["python"]["sample_us"], ".1f"), fmt(res["native"]["sample_us"], ".1f")]
+    )
+    rows.append(
+        [
+            "real-time factor",
+            fmt(res["python"]["real_time_factor"], ".1f"),
+            fmt(res["native"]["real_time_factor"], ".1f"),
+        ]
+    )
+    for k in res["native"]["per_call_us"]:
+        rows.append(
+            [
+                f"one {k} call",
+                fmt(res["python"]["per_call_us"][k], ".2f"),
+                fmt(res["native"]["per_call_us"][k], ".2f"),
+            ]
+        )
+    print(text_table(headers, rows))
+    note = (
+        f"Scenario '{scenario.name}', {res['repeats']} interleaved run(s) per case, medians; 1-min load "
+        "average "
+        f"{res['load_average_1min']:.1f} on {info['nproc']} CPUs."
+    )
+    print(note)
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": res})
+    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

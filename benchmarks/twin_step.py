@@ -1,16 +1,17 @@
-"""Cost of the digital twin: one MuJoCo plant step with and without the muscle callbacks, and one 2 ms period.
+"""Cost of the digital twin, Python reference callbacks against the compiled ones, side by side.
 
 Run from the repository root::
 
     python -m benchmarks.twin_step            # full
     python -m benchmarks.twin_step --quick    # tiny configuration (keeps the script from rotting)
 
-Three cases, measured in one run, interleaved over ``--repeats`` rounds (median of the rounds):
+Five cases, measured in one run, interleaved over ``--repeats`` rounds (median of the rounds):
 
 - ``mj_step`` on the twin's model with no callbacks installed (MuJoCo alone: user actuators give zero force);
-- ``mj_step`` on the twin's model with its six Python callbacks (force gain and bias, pressure dynamics);
-- ``Twin.step``: one control period of ``Simulation.substeps`` plant steps with spool, valve conductances,
-  friction, the state refresh and the checks.
+- ``mj_step`` with the Python callbacks and with the native (numba ``cfunc``) callbacks: muscle force gain
+  and bias, spool and pressure dynamics, friction;
+- ``Twin.step`` (one 2 ms control period: one ``mj_step(nstep=substeps)`` call, the state refresh and the
+  checks) with either implementation.
 
 The twin is driven open loop by a slow symmetric voltage wave around the closed voltage, so the carriage moves
 and the valves work while the plant stays inside its end stops.
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -37,6 +39,7 @@ from benchmarks.common import (
     write_text,
 )
 from pam_axis.twin.model.builder import build_model
+from pam_axis.twin.model.callbacks import PHYSICS
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -57,7 +60,7 @@ def time_bare_step(model: mujoco.MjModel, steps: int) -> float:
 
 
 def time_callback_step(twin: Twin, steps: int) -> float:
-    """Seconds per ``mj_step`` of the twin's model with its Python callbacks (spool held)."""
+    """Seconds per ``mj_step`` of the twin's model with the installed callbacks (valves held)."""
     model, data = twin.model, twin.data
     start = time.perf_counter()
     for _ in range(steps):
@@ -74,33 +77,41 @@ def time_period(twin: Twin, periods: int) -> float:
 
 
 def measure(repeats: int, steps: int, periods: int) -> dict:
-    """Interleaved medians of the three cases."""
+    """Interleaved medians of the five cases."""
     params = PlantParameters()
-    bare, callback, period = [], [], []
+    bare = []
+    callback: dict[str, list[float]] = {name: [] for name in PHYSICS}
+    period: dict[str, list[float]] = {name: [] for name in PHYSICS}
     bare_model = build_model(params)
-    twin = Twin(params, seed=0)
-    p_l, p_r = twin.equilibrium_pressures(0.0, 4e5)
-    with twin:  # warm-up: first calls, caches
-        twin.reset(0.0, p_l, p_r)
-        time_period(twin, 20)
+    twins = {name: Twin(params, seed=0, physics=name) for name in PHYSICS}
+    p_l, p_r = twins["native"].equilibrium_pressures(0.0, 4e5)
+    for twin in twins.values():
+        with twin:  # warm-up: first calls, caches, compiled callbacks
+            twin.reset(0.0, p_l, p_r)
+            time_period(twin, 20)
     for _ in range(repeats):
         bare.append(time_bare_step(bare_model, steps))
-        with twin:
-            twin.reset(0.0, p_l, p_r)
-            callback.append(time_callback_step(twin, steps))
-            twin.reset(0.0, p_l, p_r)
-            period.append(time_period(twin, periods))
-    substeps = twin.substeps
-    per_period = float(np.median(period))
-    return {
+        for name, twin in twins.items():
+            with twin:
+                twin.reset(0.0, p_l, p_r)
+                callback[name].append(time_callback_step(twin, steps))
+                twin.reset(0.0, p_l, p_r)
+                period[name].append(time_period(twin, periods))
+    substeps = twins["native"].substeps
+    out = {
         "plant_timestep_s": params.simulation.timestep,
         "substeps_per_period": substeps,
         "mj_step_bare_median_s": float(np.median(bare)),
-        "mj_step_callbacks_median_s": float(np.median(callback)),
-        "period_median_s": per_period,
-        "twin_real_time_factor": params.simulation.control_period / per_period,
         "repeats": repeats,
+        "load_average_1min": os.getloadavg()[0],
     }
+    for name in PHYSICS:
+        per_period = float(np.median(period[name]))
+        out[f"mj_step_{name}_median_s"] = float(np.median(callback[name]))
+        out[f"period_{name}_median_s"] = per_period
+        out[f"twin_real_time_factor_{name}"] = params.simulation.control_period / per_period
+    out["period_speedup_native_over_python"] = out["period_python_median_s"] / out["period_native_median_s"]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,22 +126,34 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeats must be >= 1")
     res = measure(repeats, steps, periods)
     info = machine_info()
-    headers = ["case", "median [us]"]
+    headers = ["case", "python callbacks [us]", "native callbacks [us]"]
     rows = [
-        ["mj_step, no callbacks (MuJoCo alone)", fmt(res["mj_step_bare_median_s"] * 1e6, ".1f")],
-        ["mj_step, muscle callbacks", fmt(res["mj_step_callbacks_median_s"] * 1e6, ".1f")],
+        ["mj_step, no callbacks (MuJoCo alone)", fmt(res["mj_step_bare_median_s"] * 1e6, ".1f"), "-"],
+        [
+            "mj_step, twin callbacks",
+            fmt(res["mj_step_python_median_s"] * 1e6, ".1f"),
+            fmt(res["mj_step_native_median_s"] * 1e6, ".1f"),
+        ],
         [
             f"Twin.step (2 ms = {res['substeps_per_period']} plant steps)",
-            fmt(res["period_median_s"] * 1e6, ".1f"),
+            fmt(res["period_python_median_s"] * 1e6, ".1f"),
+            fmt(res["period_native_median_s"] * 1e6, ".1f"),
         ],
     ]
     print(text_table(headers, rows))
-    rtf = res["twin_real_time_factor"]
     dt_ms = res["plant_timestep_s"] * 1e3
-    print(f"plant dt {dt_ms:g} ms; the twin alone runs {rtf:.1f}x faster than real time")
+    notes = (
+        f"plant dt {dt_ms:g} ms; one 2 ms period with the native callbacks takes "
+        f"{res['period_native_median_s'] * 1e6:.1f} us (target <= 20 us), "
+        f"{res['period_speedup_native_over_python']:.1f}x faster than with the Python ones; the twin alone "
+        "runs "
+        f"{res['twin_real_time_factor_native']:.0f}x faster than real time. "
+        f"1-min load average during the run: {res['load_average_1min']:.1f} on {info['nproc']} CPUs."
+    )
+    print(notes)
     print(machine_line(info))
     write_json(args.json_out, {"machine": info, "results": res})
-    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{machine_line(info)}\n")
+    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{notes}\n\n{machine_line(info)}\n")
     return 0
 
 

@@ -41,6 +41,7 @@ damping.
 from __future__ import annotations
 
 import contextlib
+import sys
 from collections.abc import Callable, Iterator
 
 import mujoco
@@ -305,8 +306,6 @@ def installed_physics() -> str | None:
     now = current()
     if now == _PYTHON:
         return "python"
-    import sys
-
     native = sys.modules.get("pam_axis.twin.model.native")
     if native is not None and native.is_current(now):
         return "native"

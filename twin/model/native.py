@@ -280,4 +280,6 @@ def _address_of(callback: object) -> int | None:
 
 def is_current(saved: tuple[object, object, object, object]) -> bool:
     """True if ``saved`` (as :func:`pam_axis.twin.model.callbacks.current` returns it) are these callbacks."""
+    if saved == CALLBACKS:  # MuJoCo hands back the very objects it was given
+        return True
     return tuple(_address_of(c) for c in saved) == ADDRESSES

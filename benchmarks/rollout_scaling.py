@@ -1,0 +1,119 @@
+"""Batched open-loop rollouts (:func:`pam_axis.twin.rollout.rollout`): throughput on 1 and 2 threads.
+
+Run from the repository root::
+
+    python -m benchmarks.rollout_scaling            # 16 trajectories x 1 s, 5 interleaved repeats
+    python -m benchmarks.rollout_scaling --quick    # tiny configuration
+
+What is measured: the twin (native callbacks) driven open loop by random valve-voltage sequences from one
+state at rest, ``--trajectories`` trajectories of ``--periods`` 2 ms control periods, in one
+``rollout(..., nthread=N)`` call for N = 1 and 2, and the same work done by sequential ``Twin.step`` calls in
+Python, for reference. Throughput = simulated control periods per second of wall time; the cases alternate
+over the repeats, medians. Target: 2 threads >= 1.6x one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from benchmarks.common import (
+    add_output_args,
+    fmt,
+    machine_info,
+    machine_line,
+    markdown_table,
+    text_table,
+    write_json,
+    write_text,
+)
+from pam_axis.twin.plant import Twin
+from pam_axis.twin.rollout import rollout
+
+
+def _voltages(trajectories: int, periods: int) -> np.ndarray:
+    """Random held voltages around the closed valve, new every 20 ms (seeded)."""
+    rng = np.random.default_rng(0)
+    steps = rng.normal(0.0, 0.4, (trajectories, (periods + 9) // 10, 2))
+    return 5.0 + np.repeat(steps, 10, axis=1)[:, :periods]
+
+
+def measure(trajectories: int, periods: int, repeats: int) -> dict:
+    """Interleaved medians of the wall time of each case."""
+    twin = Twin()
+    twin.reset(0.0, 4e5, 4e5)
+    x0 = twin.physics_state()
+    v = _voltages(trajectories, periods)
+    rollout(twin, x0, v[:, :5], nthread=2)  # warm-up
+    times: dict[str, list[float]] = {"1 thread": [], "2 threads": [], "Twin.step loop": []}
+    for _ in range(repeats):
+        for n in (1, 2):
+            t0 = time.perf_counter()
+            out = rollout(twin, x0, v, nthread=n)
+            times[f"{n} thread{'s' if n > 1 else ''}"].append(time.perf_counter() - t0)
+            assert out.finite.all()
+        seq = Twin()
+        t0 = time.perf_counter()
+        with seq:
+            for i in range(min(trajectories, 4)):  # a quarter of the work at most: it is the slow case
+                seq.set_physics_state(x0)
+                for k in range(periods):
+                    seq.step(v[i, k])
+        times["Twin.step loop"].append((time.perf_counter() - t0) * trajectories / min(trajectories, 4))
+    work = trajectories * periods
+    res = {
+        "trajectories": trajectories,
+        "periods": periods,
+        "repeats": repeats,
+        "load_average_1min": os.getloadavg()[0],
+        "cases": {
+            k: {"wall_median_s": float(np.median(t)), "periods_per_s": work / float(np.median(t))}
+            for k, t in times.items()
+        },
+    }
+    res["speedup_2_over_1"] = (
+        res["cases"]["1 thread"]["wall_median_s"] / res["cases"]["2 threads"]["wall_median_s"]
+    )
+    return res
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print the table, write JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny configuration")
+    parser.add_argument("--trajectories", type=int, default=16, help="trajectories per rollout (default 16)")
+    parser.add_argument("--periods", type=int, default=500, help="2 ms periods per trajectory (default 500)")
+    parser.add_argument("--repeats", type=int, default=5, help="interleaved rounds (default 5)")
+    add_output_args(parser, "rollout_scaling")
+    args = parser.parse_args(argv)
+    trajectories, periods, repeats = (
+        (4, 50, 1) if args.quick else (args.trajectories, args.periods, args.repeats)
+    )
+    if min(trajectories, periods, repeats) < 1:
+        parser.error("--trajectories, --periods and --repeats must be >= 1")
+    res = measure(trajectories, periods, repeats)
+    info = machine_info()
+    headers = ["case", "wall time median [s]", "control periods / s"]
+    rows = [
+        [k, fmt(c["wall_median_s"], ".3f"), fmt(c["periods_per_s"], ".0f")] for k, c in res["cases"].items()
+    ]
+    print(text_table(headers, rows))
+    note = (
+        f"{trajectories} trajectories x {periods} periods (2 ms) per rollout; 2 threads / 1 thread = "
+        f"{res['speedup_2_over_1']:.2f}x (target >= 1.6x). 1-min load average {res['load_average_1min']:.1f} "
+        f"on {info['nproc']} CPUs."
+    )
+    print(note)
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": res})
+    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
