@@ -54,9 +54,15 @@ def rows() -> tuple[list[list[str]], list[str]]:
     twin = _load("twin_step")
     if twin is not None:
         r = twin["results"]
-        what = f"twin: mj_step without / with the callbacks; 2 ms period ({r['substeps_per_period']} steps)"
-        bare, cb = r["mj_step_bare_median_s"] * 1e6, r["mj_step_callbacks_median_s"] * 1e6
-        out.append([what, f"{bare:.1f} / {cb:.1f} us; {r['period_median_s'] * 1e6:.0f} us", "twin_step"])
+        what = (
+            "twin: mj_step without / with the Python / with the native callbacks; 2 ms period "
+            f"({r['substeps_per_period']} steps) Python / native"
+        )
+        bare = r["mj_step_bare_median_s"] * 1e6
+        py, nat = r["mj_step_python_median_s"] * 1e6, r["mj_step_native_median_s"] * 1e6
+        periods = r["period_python_median_s"] * 1e6, r["period_native_median_s"] * 1e6
+        figure = f"{bare:.1f} / {py:.1f} / {nat:.1f} us; {periods[0]:.0f} / {periods[1]:.0f} us"
+        out.append([what, figure, "twin_step"])
         machines.append(machine_line(twin["machine"]))
     loop = _load("closed_loop")
     if loop is not None:

@@ -5,8 +5,9 @@
   MuJoCo);
 - pivot: Coulomb, tanh-smoothed, tau = -tau_c tanh(phi_dot / omega_eps).
 
-The Coulomb parts are generalised forces written into ``qfrc_applied`` of the named dofs before each plant
-step (explicit in the velocity; the smoothing slopes F_c / v_eps are far below the step's stability limit).
+The Coulomb parts are generalised forces that MuJoCo's passive callback adds to ``qfrc_passive`` of the named
+dofs in every plant step (:mod:`pam_axis.twin.model.callbacks`; explicit in the velocity: the smoothing slopes
+F_c / v_eps are far below the step's stability limit).
 Zero coefficients switch a part off exactly.
 """
 
@@ -16,8 +17,6 @@ import math
 
 from numba.extending import register_jitable
 
-from pam_axis.twin.params import Friction
-
 
 @register_jitable
 def coulomb(rate: float, level: float, smoothing: float) -> float:
@@ -25,21 +24,3 @@ def coulomb(rate: float, level: float, smoothing: float) -> float:
     if level == 0.0:
         return 0.0
     return -level * math.tanh(rate / smoothing)
-
-
-class FrictionModel:
-    """The Coulomb friction of carriage and pivot, evaluated from the joint velocities."""
-
-    def __init__(self, friction: Friction) -> None:
-        self.carriage_coulomb = friction.carriage_coulomb
-        self.carriage_smoothing = friction.carriage_smoothing
-        self.pivot_coulomb = friction.pivot_coulomb
-        self.pivot_smoothing = friction.pivot_smoothing
-
-    def carriage(self, velocity: float) -> float:
-        """Coulomb force on the carriage slide, N."""
-        return coulomb(velocity, self.carriage_coulomb, self.carriage_smoothing)
-
-    def pivot(self, rate: float) -> float:
-        """Coulomb torque on the rocker hinge, N m."""
-        return coulomb(rate, self.pivot_coulomb, self.pivot_smoothing)
