@@ -14,9 +14,12 @@ def test_twin_step_quick(tmp_path):
     assert twin_step.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
     res = json.loads(out_json.read_text())["results"]
     assert res["substeps_per_period"] * res["plant_timestep_s"] == pytest.approx(2e-3, rel=1e-12)
-    # A period is several callback steps plus the twin's own work: it cannot be cheaper than its plant steps.
-    assert res["period_median_s"] > res["substeps_per_period"] * res["mj_step_bare_median_s"]
-    assert res["mj_step_callbacks_median_s"] > 0.0
+    # A period with the Python callbacks is several slow callback steps: far above its bare plant steps. (With
+    # the native ones a period is within timing noise of its bare steps, so no such comparison is made.)
+    assert res["period_python_median_s"] > res["substeps_per_period"] * res["mj_step_bare_median_s"]
+    for physics in ("python", "native"):
+        assert res[f"period_{physics}_median_s"] > 0.0
+        assert res[f"mj_step_{physics}_median_s"] > 0.0
     assert "Twin.step" in out_md.read_text()
 
 
