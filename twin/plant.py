@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from pam_axis.errors import RunError
+from pam_axis.errors import InputError, RunError
 from pam_axis.twin.model import block, callbacks
 from pam_axis.twin.model.builder import build_model, split_carriage_mass
 from pam_axis.twin.model.callbacks import MusclePhysics
@@ -376,7 +376,7 @@ class Twin:
         """Continue from a state of :meth:`physics_state` (or of :func:`pam_axis.twin.rollout.rollout`)."""
         state = np.asarray(state, dtype=float)
         if state.shape != (mujoco.mj_stateSize(self.model, STATE_SPEC),) or not np.isfinite(state).all():
-            raise ValueError(
+            raise InputError(
                 f"a twin state is a finite vector of {mujoco.mj_stateSize(self.model, STATE_SPEC)}"
             )
         mujoco.mj_setState(self.model, self.data, state, STATE_SPEC)

@@ -25,6 +25,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.twin.model import block, callbacks
 from pam_axis.twin.plant import STATE_SPEC, Twin
 
@@ -85,17 +86,17 @@ def rollout(
 
     Raises
     ------
-    ValueError
+    InputError
         On inconsistent shapes, non-finite inputs, or twins of different structure or plant step.
     """
     twin_list = [twins] if isinstance(twins, Twin) else list(twins)
     if not twin_list:
-        raise ValueError("rollout needs at least one twin")
+        raise InputError("rollout needs at least one twin")
     v = np.asarray(voltages, dtype=float)
     if v.ndim == 2:
         v = v[None]
     if v.ndim != 3 or v.shape[2] != 2 or v.shape[1] < 1:
-        raise ValueError(
+        raise InputError(
             f"voltages must have the shape (periods, 2) or (trajectories, periods, 2), got {v.shape}"
         )
     x0 = np.asarray(initial_state, dtype=float)
@@ -104,24 +105,24 @@ def rollout(
     first = twin_list[0]
     nstate = mujoco.mj_stateSize(first.model, STATE_SPEC)
     if x0.ndim != 2 or x0.shape[1] != nstate:
-        raise ValueError(f"initial_state must have {nstate} entries per trajectory, got shape {x0.shape}")
+        raise InputError(f"initial_state must have {nstate} entries per trajectory, got shape {x0.shape}")
     nbatch = max(len(twin_list), v.shape[0], x0.shape[0])
     for name, size in (("twins", len(twin_list)), ("voltages", v.shape[0]), ("initial_state", x0.shape[0])):
         if size not in (1, nbatch):
-            raise ValueError(f"{name} gives {size} trajectories, others {nbatch}")
+            raise InputError(f"{name} gives {size} trajectories, others {nbatch}")
     if not (np.isfinite(v).all() and np.isfinite(x0).all()):
-        raise ValueError("voltages and initial states must be finite")
+        raise InputError("voltages and initial states must be finite")
     substeps = first.substeps
     for tw in twin_list[1:]:
         if tw.substeps != substeps or tw.model.opt.timestep != first.model.opt.timestep:
-            raise ValueError("all twins of a rollout need the same plant step and control period")
+            raise InputError("all twins of a rollout need the same plant step and control period")
         if (tw.model.nq, tw.model.nv, tw.model.na, tw.model.nu) != (
             first.model.nq,
             first.model.nv,
             first.model.na,
             first.model.nu,
         ):
-            raise ValueError("all twins of a rollout need models of the same structure")
+            raise InputError("all twins of a rollout need models of the same structure")
     periods = v.shape[1]
     vmax = np.array([tw.params.valve.max_voltage for tw in twin_list])[:, None, None]
     v = np.clip(np.broadcast_to(v, (nbatch, periods, 2)), 0.0, np.broadcast_to(vmax, (nbatch, 1, 1)))

@@ -46,7 +46,7 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 
-from pam_axis.errors import RunError
+from pam_axis.errors import InputError, RunError
 from pam_axis.twin.model import block
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.friction import coulomb
@@ -71,9 +71,9 @@ class UnregisteredModelError(RunError):
 
 
 def check_physics(physics: str) -> str:
-    """``physics`` if it names an implementation (:data:`PHYSICS`), else ValueError."""
+    """``physics`` if it names an implementation (:data:`PHYSICS`), else :class:`InputError`."""
     if physics not in PHYSICS:
-        raise ValueError(f"physics = {physics!r} must be one of {', '.join(PHYSICS)}")
+        raise InputError(f"physics = {physics!r} must be one of {', '.join(PHYSICS)}")
     return physics
 
 
