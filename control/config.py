@@ -58,7 +58,7 @@ class ControllerConfig:
     horizon : M; T_P = M t_s (eq. 9).
     iterations : Newton iterations per sample (the paper: 1).
     observer : disturbance observer and its compensation on/off.
-    observer_gain : h_1, N m s (negative; parameters.md advises -300..-1000). Default -800 (error time
+    observer_gain : h_1, N m s (negative; docs/parameters.md advises -300..-1000). Default -800 (error time
         constant J / 800 = 14 ms at the centre): on the twin's paper trajectory it gave steady errors of
         0.12 mm (18 kg) and 0.15 mm (43 kg) against 0.17 mm and 0.24 mm with -500.
     max_halvings : Armijo halvings of eta from 1.
@@ -97,7 +97,7 @@ class ControllerConfig:
         key="observer_gain_n_m_s",
         key_range=(-1000.0, -300.0),
         sweep=2,
-        doc="h_1 (parameters.md: -300..-1000)",
+        doc="h_1 (docs/parameters.md)",
     )
     max_halvings: int = setting(6, "int", Bounds(0))
     armijo_sigma: float = setting(1e-4, "float", Bounds(0.0, 0.5, lo_open=True, hi_open=True))

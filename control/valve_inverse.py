@@ -1,13 +1,13 @@
 """Inverse valve characteristic (section IV-B): commanded input + measured pressure -> valve voltage.
 
-The controller's nominal valve (ISO 6358, conductance assumed 10 % low, overlap and leakage of parameters.md
-section 3) gives the net flow u = R_L T_0 mdot = C_fill F(p) - C_vent E(p), with F(p) the filling flow per
-unit conductance from the supply and E(p) the venting flow per unit conductance to the exhaust. With both
-ports at the leakage conductance the valve delivers u_0(p) (the closed-valve flow). For u >= u_0 the valve
-fills: the vent port leaks, C_fill = (u + C_leak E) / F and the voltage is u_V = u_0V + overlap + (u_max_V -
-u_0V - overlap) C_fill / C_max; below u_0 it vents symmetrically. The voltage is saturated to 0..10 V. Since
-C_fill >= C_leak on the filling branch (and likewise venting) the inverse is exact wherever the flow is
-deliverable.
+The controller's nominal valve (ISO 6358, conductance assumed 10 % low, overlap and leakage of
+docs/parameters.md section 4) gives the net flow u = R_L T_0 mdot = C_fill F(p) - C_vent E(p), with F(p)
+the filling flow per unit conductance from the supply and E(p) the venting flow per unit conductance to
+the exhaust. With both ports at the leakage conductance the valve delivers u_0(p) (the closed-valve flow).
+For u >= u_0 the valve fills: the vent port leaks, C_fill = (u + C_leak E) / F and the voltage is u_V =
+u_0V + overlap + (u_max_V - u_0V - overlap) C_fill / C_max; below u_0 it vents symmetrically. The voltage
+is saturated to 0..10 V. Since C_fill >= C_leak on the filling branch (and likewise venting) the inverse
+is exact wherever the flow is deliverable.
 """
 
 from __future__ import annotations

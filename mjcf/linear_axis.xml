@@ -3,7 +3,7 @@
 
   World frame: x = the paper's z (carriage direction), z = the paper's y (up), hinge axis +y, rocker pivot at
   the origin. phi (joint rocker_hinge) is measured from the plumb line; phi > 0 moves the carriage to +x.
-  The numbers below are the nominal parameter set (twin/params.py); twin/builder.py overwrites every physical
+  The numbers below are the nominal parameter set (twin/params.py); twin/model/builder.py overwrites every physical
   number from a PlantParameters instance, so this file is the nominal plant and a viewer-ready model.
   Units: SI (m, kg, s, N, Pa).
 -->
@@ -50,14 +50,14 @@
       <geom class="frame" name="pivot_bracket" type="box" size="0.03 0.05 0.035" pos="0 0 -0.035"/>
       <geom class="frame" name="pivot_axle" type="cylinder" size="0.012 0.06" quat="0.7071068 0.7071068 0 0"/>
       <!-- Posts at x = +-a, up to the mount height l_A = 0.14 m. -->
-      <geom class="frame" name="post_left" type="box" size="0.02 0.04 0.1125" pos="0.80 0 0.0375"/>
-      <geom class="frame" name="post_right" type="box" size="0.02 0.04 0.1125" pos="-0.80 0 0.0375"/>
+      <geom class="frame" name="post_left" type="box" size="0.02 0.04 0.1125" pos="0.80 0 0.0275"/>
+      <geom class="frame" name="post_right" type="box" size="0.02 0.04 0.1125" pos="-0.80 0 0.0275"/>
       <!-- Frame-side muscle mounts (x = +-a, z = l_A), a = b + l_M (1 - kappa_0) = 0.78 m. -->
       <site class="mount" name="mount_frame_left" pos="0.78 0 0.14"/>
       <site class="mount" name="mount_frame_right" pos="-0.78 0 0.14"/>
       <!-- Columns carrying the guideways at height l. -->
-      <geom class="frame" name="column_left" type="box" size="0.02 0.02 0.45" pos="0.60 0.18 0.35"/>
-      <geom class="frame" name="column_right" type="box" size="0.02 0.02 0.45" pos="-0.60 0.18 0.35"/>
+      <geom class="frame" name="column_left" type="box" size="0.02 0.02 0.43" pos="0.60 0.18 0.36"/>
+      <geom class="frame" name="column_right" type="box" size="0.02 0.02 0.43" pos="-0.60 0.18 0.36"/>
     </body>
 
     <!-- Two guideways with roller bearing units, at height l = 0.75 m, one each side of the rocker plane. -->
@@ -90,9 +90,9 @@
       <site class="mount" name="mount_rocker_right" pos="-0.06 0 0.14"/>
 
       <!-- Lateral connecting rods, lumped mass m_A = 1 kg at l_A (welded to the rocker: no joint). A point mass:
-           its own rotational inertia is negligible (1e-6 kg m^2). -->
+           its own rotational inertia is negligible (1e-7 kg m^2). -->
       <body name="connecting_rods" pos="0 0 0.14">
-        <inertial pos="0 0 0" mass="1" diaginertia="1e-6 1e-6 1e-6"/>
+        <inertial pos="0 0 0" mass="1" diaginertia="1e-7 1e-7 1e-7"/>
         <geom class="rocker" name="rod_bar" type="box" size="0.07 0.03 0.012"/>
       </body>
 

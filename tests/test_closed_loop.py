@@ -3,7 +3,7 @@
 The slow tests run the default plant (force fit A, hysteresis, friction, spool lag, encoder quantisation,
 pressure noise) on the paper's trajectory, -0.33 m <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar mean
 pressure, 1.5 s dwell, two full strokes each way, and hold the errors against the paper's section V
-(parameters.md section 7). One closed-loop run per case; the runs are shared between the tests through a
+(docs/parameters.md section 11). One closed-loop run per case; the runs are shared between the tests through a
 module-level cache.
 """
 

@@ -73,7 +73,7 @@ def test_mechanics_terms_are_eq1(model):
         jj, _, kk, _, _ = mechanics_terms(model.theta, phi, w)
         assert jj == pytest.approx(j, rel=1e-12)
         assert kk == pytest.approx(k, rel=1e-12, abs=1e-12)
-    # parameters.md: J(0) = 10.9 kg m^2, J(phi at 0.33 m) = 15.2 kg m^2
+    # docs/parameters.md: J(0) = 10.9 kg m^2, J(phi at 0.33 m) = 15.2 kg m^2
     assert mechanics_terms(model.theta, 0.0, 0.0)[0] == pytest.approx(10.9, abs=0.05)
     assert mechanics_terms(model.theta, math.atan(0.33 / 0.75), 0.0)[0] == pytest.approx(15.2, abs=0.1)
 

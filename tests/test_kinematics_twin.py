@@ -43,7 +43,7 @@ def test_tendon_length_is_eq3() -> None:
 
 
 def test_contraction_range_matches_parameter_sheet() -> None:
-    """Contraction 2.3 % .. 16.3 % over +-0.33 m (parameters.md, section 6)."""
+    """Contraction 2.3 % .. 16.3 % over +-0.33 m (docs/parameters.md, section 10)."""
     twin = Twin()
     kappas = []
     for z in (-0.33, 0.33):

@@ -1,7 +1,7 @@
 """Every built-in scenario runs headless and writes its files; the full runs (slow) meet the paper's bars.
 
 Fast: each built-in shortened with ``--duration-s`` (to just past its last event, so that the events fire).
-Slow: each built-in at full length, with the bars of parameters.md checked where the scenario has one.
+Slow: each built-in at full length, with the bars of docs/parameters.md checked where the scenario has one.
 """
 
 from __future__ import annotations

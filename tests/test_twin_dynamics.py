@@ -27,7 +27,7 @@ def run(twin: Twin, voltages: tuple[float, float], periods: int) -> np.ndarray:
 
 
 def test_gravity_coefficient_is_the_stated_one() -> None:
-    """The destabilising term of eq. (1): (m_R / 2 l + m_A l_A) g = 12.4 N m (parameters.md)."""
+    """The destabilising term of eq. (1): (m_R / 2 l + m_A l_A) g = 12.4 N m (docs/parameters.md)."""
     assert Twin().gravity_torque_coefficient() == pytest.approx(12.4, abs=0.05)
 
 
@@ -101,7 +101,7 @@ def test_equilibrium_pressures_hold_at_rest(z: float) -> None:
 
 
 def test_equilibrium_at_workspace_end_matches_parameter_sheet() -> None:
-    """Holding at -0.33 m with 4 bar mean: 2.54 / 5.46 bar (parameters.md, section 6)."""
+    """Holding at -0.33 m with 4 bar mean: 2.54 / 5.46 bar (docs/parameters.md, section 10)."""
     p_l, p_r = Twin().equilibrium_pressures(-0.33, 4e5)
     assert p_l / 1e5 == pytest.approx(2.54, abs=0.01)
     assert p_r / 1e5 == pytest.approx(5.46, abs=0.01)

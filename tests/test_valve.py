@@ -74,7 +74,7 @@ def test_closed_valve_only_leaks(p: float) -> None:
 
 def test_full_open_at_1_bar_is_choked_formula() -> None:
     """10 V with the muscle at 1 bar: r = 1/7 < b, choked fill C rho_0 p_s sqrt(T_0/T); the vent leak carries
-    nothing at 1 bar against 1 bar. 22.8 g/s (parameters.md)."""
+    nothing at 1 bar against 1 bar. 22.8 g/s (docs/parameters.md)."""
     mdot = flow(10.0, 1.0e5)
     assert mdot == pytest.approx(choked(V.sonic_conductance, S.supply_pressure), rel=1e-12)
     assert mdot == pytest.approx(22.8e-3, rel=0.01)
@@ -99,7 +99,7 @@ def test_twin_pressure_rate_uses_the_valve_flow() -> None:
 
 
 def test_vent_at_4_bar() -> None:
-    """0 V at 4 bar: choked vent, 13.0 g/s (parameters.md), less the (subsonic) fill leak."""
+    """0 V at 4 bar: choked vent, 13.0 g/s (docs/parameters.md), less the (subsonic) fill leak."""
     leak_in = iso6358_flow(
         V.leakage * V.sonic_conductance,
         V.critical_ratio,

@@ -3,6 +3,7 @@
 Every value is SI, carries its unit and its provenance, and is validated on construction. The paper gives the
 structure of the model but almost no numbers; the numbers are from the paper, from public FESTO DMSP-20 and
 MPYE data, or engineering estimates (EST) checked for consistency with the results the paper reports.
+``docs/parameters.md`` documents every number with its source and the reasoning behind each estimate.
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
 and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range

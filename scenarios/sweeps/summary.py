@@ -1,6 +1,7 @@
 """The summary of a sweep: pass rates against the paper's bars, worst cases, a figure.
 
-The bars (:mod:`pam_axis.scenarios.outputs.bars`; paper section 6), checked per sample:
+The bars (:mod:`pam_axis.scenarios.outputs.bars`; paper section 6; ``docs/parameters.md`` section 11), checked
+per sample:
 
 - max position error while the reference moves <= 2 mm, or <= 6 mm when the carriage mass at the start of the
   run is >= 43 kg (the paper's 18 + 25 kg case: the same controller with the added mass);
