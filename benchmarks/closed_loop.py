@@ -2,10 +2,11 @@
 
 Two cases, measured in one process with interleaved repeats (AB, BA, AB, ...) after a warm-up run of each:
 
-- ``headless``: :func:`pam_axis.scenarios.closed_loop.runner.run_prepared` (twin + controller + metrics), no recording;
+- ``headless``: :func:`pam_axis.scenarios.closed_loop.runner.run_prepared` (twin + controller + metrics), no
+  recording;
 - ``rerun``: the same run, then the whole run logged into a Rerun recording saved to a temporary ``.rrd`` file
-  exactly as ``pam-axis run --save`` does it (:func:`pam_axis.scenarios.rerun.log.open_recording` with a file sink,
-  :func:`pam_axis.scenarios.rerun.log.log_run`, the file committed on close).
+  exactly as ``pam-axis run --save`` does it (:func:`pam_axis.scenarios.rerun.log.open_recording` with a file
+  sink, :func:`pam_axis.scenarios.rerun.log.log_run`, the file committed on close).
 
 Wall time is from the start of the closed loop to the committed file (the scenario is planned once, before).
 Real-time factor = simulated time / wall time. Reported: the median per case, the ratio of the medians and the
@@ -253,7 +254,7 @@ HEADERS = [
 
 
 def verdicts(summary: dict[str, Any]) -> list[str]:
-    """The targets of the issue, met or not."""
+    """Check the targets of the issue: met or not."""
     rtf = summary["headless"]["real_time_factor_median"]
     over = summary["rerun_overhead"]
     logging = summary["rerun_logging_median_s"]
@@ -284,7 +285,7 @@ MEMORY_NOTE = (
 
 
 def markdown(result: dict[str, Any]) -> str:
-    """The README snippet."""
+    """Render the README snippet."""
     task = result["task"]
     lines = [
         f"Measured by `python -m benchmarks.closed_loop` on {task['description']}; "

@@ -41,12 +41,14 @@ def cpu_model() -> str:
 
 
 def machine_info() -> dict[str, Any]:
-    """The machine and software a measurement was taken on.
+    """Describe the machine and software a measurement was taken on.
 
     Returns
     -------
-    dict with ``nproc`` (CPUs this process may run on), ``cpu_count`` (all logical CPUs), ``cpu_model``,
-    ``platform``, ``python``, ``versions`` (installed versions of the numeric stack) and ``utc`` (ISO time).
+    dict[str, Any]
+        dict with ``nproc`` (CPUs this process may run on), ``cpu_count`` (all logical CPUs), ``cpu_model``,
+        ``platform``, ``python``, ``versions`` (installed versions of the numeric stack) and ``utc`` (ISO
+        time).
     """
     try:
         nproc = len(os.sched_getaffinity(0))
@@ -84,7 +86,8 @@ def time_summary(samples_s: Sequence[float] | np.ndarray) -> dict[str, float]:
 
     Raises
     ------
-    ValueError: no samples, or a sample that is not finite.
+    ValueError
+        No samples, or a sample that is not finite.
     """
     arr = np.asarray(samples_s, dtype=float)
     if arr.size == 0:
@@ -114,7 +117,7 @@ def fmt(value: Any, spec: str = ".3g") -> str:
 
 
 def text_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A plain-text table with aligned columns (first column left, the others right-aligned)."""
+    """Format a plain-text table with aligned columns (first column left, the others right-aligned)."""
     cols = len(headers)
     for r in rows:
         if len(r) != cols:
@@ -134,7 +137,7 @@ def text_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A GitHub-flavoured markdown table."""
+    """Format a GitHub-flavoured markdown table."""
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     for r in rows:
         if len(r) != len(headers):

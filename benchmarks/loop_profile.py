@@ -44,7 +44,7 @@ def _area(filename: str, func: str) -> str:
 
 
 def profile_run(prepared: Prepared, top: int = 20) -> dict[str, Any]:
-    """cProfile one headless run: own time per area of the code and the functions with the most own time.
+    """Profile one headless run: own time per area of the code and the functions with the most own time.
 
     cProfile slows every Python call down, so the shares, not the absolute times, are what it tells. The own
     time of builtins (numpy methods, ``max``, numba's dispatch of a compiled kernel) is counted in the area of

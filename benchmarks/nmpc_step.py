@@ -7,14 +7,14 @@ Run from the repository root::
 
 For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the
 wall time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky
-of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s` measures it. The same run
-is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the medians is
-measured in the same process. The share of the parts is measured at M = 75 by re-running each compiled part on
-states recorded along the run (``repeats`` calls per state, median per part): rollout, Jacobian, factorisation
-(S = J J^T, Cholesky, solve) and line search (its candidate rollouts), each timed as a separate call from
-Python, beside the median of the whole step in the loop (which also holds the end point by the flatness
-inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve inverse,
-Python glue) is reported beside it.
+of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s` measures it. The
+same run is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the
+medians is measured in the same process. The share of the parts is measured at M = 75 by re-running each
+compiled part on states recorded along the run (``repeats`` calls per state, median per part): rollout,
+Jacobian, factorisation (S = J J^T, Cholesky, solve) and line search (its candidate rollouts), each timed as a
+separate call from Python, beside the median of the whole step in the loop (which also holds the end point by
+the flatness inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve
+inverse, Python glue) is reported beside it.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ HORIZONS = (25, 50, 75, 100, 150)
 
 
 def nominal_reference(strokes: int) -> Reference:
-    """The paper's trajectory: -0.33 <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar, 1.5 s dwell."""
+    """Plan the paper's trajectory: -0.33 <-> +0.33 m, 0.8 m/s, 3 m/s^2, 30 m/s^3, 4 bar, 1.5 s dwell."""
     waypoints = [0.33 if i % 2 == 0 else -0.33 for i in range(strokes)]
     return Reference.plan(
         start_m=-0.33,
@@ -61,7 +61,7 @@ def nominal_reference(strokes: int) -> Reference:
 
 
 def run_loop(horizon: int, jacobian: str, ref: Reference, duration: float, record_every: int = 0):
-    """Closed loop on the twin: (NMPC step times, whole-sample times, stats, snapshots, controller)."""
+    """Run the closed loop: (NMPC step times, whole-sample times, stats, snapshots, controller)."""
     cfg = ControllerConfig(horizon=horizon, jacobian=jacobian)
     ctrl = Controller(cfg, ref)
     twin = Twin(PlantParameters(), seed=0)
@@ -151,6 +151,7 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark from the command line; return the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="tiny configuration: M = 25, 75 over 0.4 s")
     parser.add_argument(

@@ -1,7 +1,7 @@
 """The IPOPT peer closed around the twin exactly like the project's controller, only the NMPC swapped.
 
-:class:`PeerController` is a :class:`pam_axis.control.controller.Controller` whose NMPC step is replaced by one solve
-of :class:`benchmarks.peer_nmpc.IpoptNmpc`. Everything else is the project's, unchanged, for a fair
+:class:`PeerController` is a :class:`pam_axis.control.controller.Controller` whose NMPC step is replaced by
+one solve of :class:`benchmarks.peer_nmpc.IpoptNmpc`. Everything else is the project's, unchanged, for a fair
 comparison: the sampled reference, the velocity estimate from the encoder, the disturbance observer (its
 tau_U_hat enters the peer's prediction and its x_d / u_d like in the project's NMPC), the flatness inverse
 that gives x_d and u_d, and the inverse valve characteristic. ``StepInfo.nmpc_time_s`` covers the same work
@@ -28,10 +28,14 @@ class PeerController(Controller):
 
     Parameters
     ----------
-    config : the project's controller settings (sample time, horizon, observer, velocity filter are used).
-    reference : the planned trajectory.
-    model : the controller's model; default :meth:`NominalModel.nominal`.
-    peer : formulation and solver settings of the IPOPT NMPC; its horizon and sample time must match
+    config : ControllerConfig
+        The project's controller settings (sample time, horizon, observer, velocity filter are used).
+    reference : ReferenceLike
+        The planned trajectory.
+    model : NominalModel, optional
+        The controller's model; default :meth:`NominalModel.nominal`.
+    peer : PeerConfig, optional
+        Formulation and solver settings of the IPOPT NMPC; its horizon and sample time must match
     ``config``.
     """
 
@@ -73,7 +77,7 @@ class PeerController(Controller):
         self.nmpc.reset()
 
     def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
-        """The peer's NMPC part of a sample: x_d, u_d over the horizon, then one warm-started IPOPT solve.
+        """Compute the peer's NMPC part of a sample: x_d, u_d over the horizon, one warm-started IPOPT solve.
 
         Everything around it (velocity estimate with its prediction, observer, valve inverse, the restart on a
         non-finite input, the timing in :class:`pam_axis.control.controller.StepInfo`) is the project's

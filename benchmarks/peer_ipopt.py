@@ -6,8 +6,8 @@ inverse: only the NMPC differs (:mod:`benchmarks.peer_controller`). The project'
 after the peer, so that a change of machine load during the run shows up as a difference between its two runs.
 
 Reported side by side: position errors (max, while moving, steady state), mean-pressure errors (moving / at
-rest) from :func:`pam_axis.scenarios.outputs.metrics.compute_metrics`, the NMPC time per sample (median, p99, max) and the
-time of the whole controller sample, and the ratios.
+rest) from :func:`pam_axis.scenarios.outputs.metrics.compute_metrics`, the NMPC time per sample (median, p99,
+max) and the time of the whole controller sample, and the ratios.
 
 Run from the repository root::
 
@@ -243,7 +243,7 @@ WARM_UP_S = 0.05
 
 
 def markdown(result: dict[str, Any]) -> str:
-    """The README snippet: task, table, verdict and machine."""
+    """Render the README snippet: task, table, verdict and machine."""
     task = result["task"]
     lines = [
         f"Measured by `python -m benchmarks.peer_ipopt` on {task['description']}.",

@@ -1,10 +1,10 @@
 """The project's control model, eq. (1)-(7), written as CasADi expressions for the IPOPT peer controller.
 
-The compiled kernels of :mod:`pam_axis.control.model` use ``math``/``numpy`` and cannot be traced by CasADi, so the
-same equations are written here symbolically, reading every number from the SAME packed parameter vector
-``NominalModel.theta`` (layout :data:`pam_axis.control.model.LAYOUT`). ``tests/test_benchmarks.py`` checks that these
-expressions equal :func:`pam_axis.control.model.rhs` at random states to 1e-9 relative, so the peer and the project's
-controller predict with one model.
+The compiled kernels of :mod:`pam_axis.control.model` use ``math``/``numpy`` and cannot be traced by CasADi,
+so the same equations are written here symbolically, reading every number from the SAME packed parameter
+vector ``NominalModel.theta`` (layout :data:`pam_axis.control.model.LAYOUT`). ``tests/test_benchmarks.py``
+checks that these expressions equal :func:`pam_axis.control.model.rhs` at random states to 1e-9 relative, so
+the peer and the project's controller predict with one model.
 
 States x = [phi, phi_dot, p_l, p_r] (rad, rad/s, Pa absolute), inputs u = [u_l, u_r] = R_L T_0 mdot (Pa
 m^3/s), tau_U the disturbance torque (N m) of eq. (1).
@@ -47,14 +47,19 @@ def continuous_rhs(model: NominalModel, x: Any, u: Any, tau_u: Any) -> Any:
 
     Parameters
     ----------
-    model : the controller's nominal model; its ``theta`` supplies every number.
-    x : state [phi, phi_dot, p_l, p_r] (4-vector expression).
-    u : input [u_l, u_r] (2-vector expression), Pa m^3/s.
-    tau_u : disturbance torque of eq. (1), N m (scalar expression).
+    model : NominalModel
+        The controller's nominal model; its ``theta`` supplies every number.
+    x : Any
+        State [phi, phi_dot, p_l, p_r] (4-vector expression).
+    u : Any
+        Input [u_l, u_r] (2-vector expression), Pa m^3/s.
+    tau_u : Any
+        Disturbance torque of eq. (1), N m (scalar expression).
 
     Returns
     -------
-    The 4-vector expression [phi_dot, phi_ddot, dp_l/dt, dp_r/dt].
+    Any
+        The 4-vector expression [phi_dot, phi_ddot, dp_l/dt, dp_r/dt].
     """
     th = model.theta
     mc, lev = _theta_slice(th, "carriage_mass"), _theta_slice(th, "lever_length")
@@ -119,7 +124,7 @@ def euler_function(model: NominalModel, ts: float) -> ca.Function:
 
 
 def _flow_function(r: Any, b: float) -> Any:
-    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as ``pam_axis.twin.physics.valve``)."""
+    """ISO 6358 Psi(r): 1 when choked (r <= b), the ellipse above, 0 from r = 1 (as the twin's valve)."""
     x = ca.fmin(ca.fmax((r - b) / (1.0 - b), 0.0), 1.0)
     return ca.if_else(r <= b, 1.0, ca.sqrt(1.0 - x * x))
 
@@ -135,8 +140,8 @@ def _iso6358_flow(c: float, b: float, rho0: float, t_ref: float, p1: Any, p2: An
 def input_bounds_expr(model: NominalModel, p: Any) -> tuple[Any, Any]:
     """(u_min, u_max) the nominal valve delivers at muscle pressure p, as CasADi expressions.
 
-    The same bound as :func:`pam_axis.control.model.input_bounds`, which the project's NMPC projects onto: fully
-    venting (fill port leaking) and fully filling (vent port leaking), u = R_L T_0 mdot in Pa m^3/s.
+    The same bound as :func:`pam_axis.control.model.input_bounds`, which the project's NMPC projects onto:
+    fully venting (fill port leaking) and fully filling (vent port leaking), u = R_L T_0 mdot in Pa m^3/s.
     """
     th = model.theta
     cmax = _theta_slice(th, "sonic_conductance")

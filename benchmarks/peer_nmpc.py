@@ -45,16 +45,24 @@ class PeerConfig:
 
     Attributes
     ----------
-    horizon : M, prediction steps.
-    sample_time : t_s, s.
-    state_weight : W_x, weight of each state error per unit (1/rad, s/rad, 1/Pa, 1/Pa): each error is divided
+    horizon : int
+        M, prediction steps.
+    sample_time : float
+        t_s, s.
+    state_weight : tuple[float, float, float, float]
+        W_x, weight of each state error per unit (1/rad, s/rad, 1/Pa, 1/Pa): each error is divided
         by its "acceptable" size (20 urad, i.e. 15 um of carriage; 3.3 mrad/s; 20 mbar).
-    input_weight : r, weight of the input deviation from u_d in units of :data:`INPUT_SCALE`.
-    rate_weight : r_d, weight of the input change between samples (do-mpc's ``rterm``), U_{-1} being the input
+    input_weight : float
+        r, weight of the input deviation from u_d in units of :data:`INPUT_SCALE`.
+    rate_weight : float
+        r_d, weight of the input change between samples (do-mpc's ``rterm``), U_{-1} being the input
         applied at the previous sample, in units of :data:`INPUT_SCALE`.
-    max_iter : IPOPT iteration limit per sample.
-    tol : IPOPT convergence tolerance.
-    mu_init : initial barrier parameter of the warm-started solves.
+    max_iter : int
+        IPOPT iteration limit per sample.
+    tol : float
+        IPOPT convergence tolerance.
+    mu_init : float
+        Initial barrier parameter of the warm-started solves.
 
     Notes
     -----
@@ -116,8 +124,10 @@ class IpoptNmpc:
 
     Parameters
     ----------
-    model : the controller's nominal model (the same one the project's controller uses).
-    config : formulation and solver settings.
+    model : NominalModel
+        The controller's nominal model (the same one the project's controller uses).
+    config : PeerConfig, optional
+        Formulation and solver settings.
     """
 
     def __init__(self, model: NominalModel, config: PeerConfig | None = None) -> None:
@@ -237,10 +247,14 @@ class IpoptNmpc:
 
         Parameters
         ----------
-        x0 : estimated state now, (4,).
-        xd : desired states at t + k t_s, k = 1..M, shape (M, 4).
-        ud : desired inputs at t + k t_s, k = 0..M-1, shape (M, 2).
-        tau_u : disturbance torque estimate held over the horizon, N m.
+        x0 : numpy.ndarray
+            Estimated state now, (4,).
+        xd : numpy.ndarray
+            Desired states at t + k t_s, k = 1..M, shape (M, 4).
+        ud : numpy.ndarray
+            Desired inputs at t + k t_s, k = 0..M-1, shape (M, 2).
+        tau_u : float
+            Disturbance torque estimate held over the horizon, N m.
         """
         m = self.config.horizon
         x0 = np.asarray(x0, dtype=float)

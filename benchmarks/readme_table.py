@@ -86,7 +86,7 @@ def rows() -> tuple[list[list[str]], list[str]]:
 
 
 def block() -> str:
-    """The markdown block that goes between the markers."""
+    """Render the markdown block that goes between the markers."""
     table, machines = rows()
     if not table:
         return "No benchmark results yet: run the scripts in `benchmarks/`."

@@ -6,9 +6,10 @@ Run from the repository root::
     python -m benchmarks.sweep_throughput --quick  # 4 samples of 0.5 s (keeps the script from rotting)
 
 The same samples (``scenarios/builtin/sweeps/monte_carlo.toml``, shortened to ``--samples``) run through
-``pam_axis.scenarios.sweeps.run.run_sweep`` in the order local x1, local x2, dask x2, local x2, local x1, so that slow drift
-of the shared machine's load hits both worker counts alike; each case's figure is the median of its runs. Wall
-time includes starting the pool (and the Dask LocalCluster). The speed-up is local x2 over local x1.
+``pam_axis.scenarios.sweeps.run.run_sweep`` in the order local x1, local x2, dask x2, local x2, local x1, so
+that slow drift of the shared machine's load hits both worker counts alike; each case's figure is the median
+of its runs. Wall time includes starting the pool (and the Dask LocalCluster). The speed-up is local x2 over
+local x1.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ ORDER = (("local", 1), ("local", 2), ("dask", 2), ("local", 2), ("local", 1))
 
 
 def measure(samples: int, duration_s: float | None) -> dict:
-    """Samples per minute of every case in :data:`ORDER`, and their medians per case."""
+    """Measure the samples per minute of every case in :data:`ORDER`, and their medians per case."""
     spec = dataclasses.replace(load_spec(SPEC), mc_samples=samples)
     if duration_s is not None:
         spec = dataclasses.replace(spec, duration_s=duration_s)

@@ -42,7 +42,7 @@ from pam_axis.twin.plant import Twin
 
 
 def _voltages(k: int) -> tuple[float, float]:
-    """A slow antagonistic wave: +-0.6 V around 5 V at 0.5 Hz (2 ms periods)."""
+    """Give a slow antagonistic wave: +-0.6 V around 5 V at 0.5 Hz (2 ms periods)."""
     dv = 0.6 * math.sin(2.0 * math.pi * 0.5 * k * 2e-3)
     return 5.0 + dv, 5.0 - dv
 

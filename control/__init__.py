@@ -9,8 +9,8 @@
 - :mod:`~pam_axis.control.valve_inverse` - the inverse valve characteristic;
 - :mod:`~pam_axis.control.controller` - :class:`Controller`, one 2 ms sample of all of the above.
 
-Data path of a sample: encoder + pressures -> estimator -> observer (tau_U) -> NMPC from the flatness warm start
--> mass-flow inputs -> valve inverse -> valve voltages.
+Data path of a sample: encoder + pressures -> estimator -> observer (tau_U) -> NMPC from the flatness warm
+start -> mass-flow inputs -> valve inverse -> valve voltages.
 """
 
 from pam_axis._lazy import lazy_exports

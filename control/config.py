@@ -35,14 +35,21 @@ def setting(
 
     Parameters
     ----------
-    default : the default value.
-    kind : ``"float"``, ``"int"``, ``"bool"``, ``"str"`` (one of ``bounds.choices``) or ``"floats"``
+    default : Any
+        The default value.
+    kind : str
+        ``"float"``, ``"int"``, ``"bool"``, ``"str"`` (one of ``bounds.choices``) or ``"floats"``
         (``length`` numbers, each in ``bounds``).
-    bounds : the accepted values and their unit.
-    key : the setting's key in a scenario's ``[controller]`` table ("": not settable from a file).
-    key_range : the closed range a file may ask for (default: ``bounds``).
-    sweep : position among the controller variations of a sweep (0: not a sweep variation).
-    doc : what the key means (shown where the file keys are listed).
+    bounds : Bounds, optional
+        The accepted values and their unit.
+    key : str, optional
+        The setting's key in a scenario's ``[controller]`` table ("": not settable from a file).
+    key_range : tuple[float, float], optional
+        The closed range a file may ask for (default: ``bounds``).
+    sweep : int, optional
+        Position among the controller variations of a sweep (0: not a sweep variation).
+    doc : str, optional
+        What the key means (shown where the file keys are listed).
     """
     meta = {"kind": kind, "bounds": bounds, "length": length, "key": key, "key_range": key_range}
     return field(default=default, metadata={**meta, "sweep": sweep, "doc": doc})
@@ -54,26 +61,40 @@ class ControllerConfig:
 
     Attributes
     ----------
-    sample_time : t_s, s.
-    horizon : M; T_P = M t_s (eq. 9).
-    iterations : Newton iterations per sample (the paper: 1).
-    observer : disturbance observer and its compensation on/off.
-    observer_gain : h_1, N m s (negative; docs/parameters.md advises -300..-1000). Default -800 (error time
+    sample_time : float
+        t_s, s.
+    horizon : int
+        M; T_P = M t_s (eq. 9).
+    iterations : int
+        Newton iterations per sample (the paper: 1).
+    observer : bool
+        Disturbance observer and its compensation on/off.
+    observer_gain : float
+        h_1, N m s (negative; docs/parameters.md advises -300..-1000). Default -800 (error time
         constant J / 800 = 14 ms at the centre): on the twin's paper trajectory it gave steady errors of
         0.12 mm (18 kg) and 0.15 mm (43 kg) against 0.17 mm and 0.24 mm with -500.
-    max_halvings : Armijo halvings of eta from 1.
-    armijo_sigma : sufficient-decrease constant of the Armijo test.
-    cond_max : bound on the Cholesky condition estimate of S beyond which the damped fallback is used.
-    input_scale : u scaling inside the NMPC, Pa m^3/s (inputs of order one).
-    error_scales : per-state scales of e_M (rad, rad/s, Pa, Pa); the weights are their inverses (default
+    max_halvings : int
+        Armijo halvings of eta from 1.
+    armijo_sigma : float
+        Sufficient-decrease constant of the Armijo test.
+    cond_max : float
+        Bound on the Cholesky condition estimate of S beyond which the damped fallback is used.
+    input_scale : float
+        u scaling inside the NMPC, Pa m^3/s (inputs of order one).
+    error_scales : tuple[float, float, float, float]
+        Per-state scales of e_M (rad, rad/s, Pa, Pa); the weights are their inverses (default
         1 mrad, 10 mrad/s, 0.1 bar, 0.1 bar).
-    project_inputs : project inputs onto what the nominal valve can deliver (input constraints).
-    velocity_filter : weight alpha of the new sample in the rate low-pass. Default 0.5: with the
+    project_inputs : bool
+        Project inputs onto what the nominal valve can deliver (input constraints).
+    velocity_filter : float
+        Weight alpha of the new sample in the rate low-pass. Default 0.5: with the
         model-predicted rate the filter does not need to be slower to reject the encoder quantisation.
-    velocity_prediction : weight (0..1) of the model's acceleration (drive torque from the measured pressures,
-        observer's tau_U) used to predict the rate inside the low-pass (:mod:`pam_axis.control.estimator`); 0: plain
-        low-pass.
-    jacobian : ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical
+    velocity_prediction : float
+        Weight (0..1) of the model's acceleration (drive torque from the measured pressures,
+        observer's tau_U) used to predict the rate inside the low-pass (:mod:`pam_axis.control.estimator`); 0:
+        plain low-pass.
+    jacobian : str
+        ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical
         variant).
     """
 
@@ -122,8 +143,10 @@ class ControllerConfig:
 
     @classmethod
     def from_file_keys(cls, values: Mapping[str, Any], **overrides: Any) -> ControllerConfig:
-        """The settings from ``{file key: value}`` (a scenario's ``[controller]`` table), then ``overrides``
-        (setting names)."""
+        """Build the settings from ``{file key: value}`` (a scenario's ``[controller]`` table).
+
+        ``overrides`` (by setting name) are applied after the file keys.
+        """
         by_key = {k.key: k.name for k in file_keys()}
         settings = {by_key[k]: v for k, v in values.items()}
         return cls(**{**settings, **overrides})
@@ -149,13 +172,20 @@ class FileKey:
 
     Attributes
     ----------
-    key : the key in the ``[controller]`` table.
-    name : the :class:`ControllerConfig` field.
-    kind : ``"float"``, ``"int"`` or ``"bool"``.
-    default : the default value.
-    bounds : the range a file may ask for, with the unit.
-    sweep : position among the controller variations of a sweep (0: not one).
-    doc : what the key means.
+    key : str
+        The key in the ``[controller]`` table.
+    name : str
+        The :class:`ControllerConfig` field.
+    kind : str
+        ``"float"``, ``"int"`` or ``"bool"``.
+    default : Any
+        The default value.
+    bounds : Bounds
+        The range a file may ask for, with the unit.
+    sweep : int
+        Position among the controller variations of a sweep (0: not one).
+    doc : str
+        What the key means.
     """
 
     key: str
@@ -168,7 +198,7 @@ class FileKey:
 
 
 def file_keys() -> Iterator[FileKey]:
-    """The settings a scenario file may set, in the order of :class:`ControllerConfig`."""
+    """Return the settings a scenario file may set, in the order of :class:`ControllerConfig`."""
     for f in dataclasses.fields(ControllerConfig):
         m = f.metadata
         if not m["key"]:

@@ -1,10 +1,11 @@
 """The paper's controller for one 2 ms sample: estimate -> observer -> NMPC -> valve inverse -> voltages.
 
 The controller sees only :class:`pam_axis.twin.readings.SensorReading` values (encoder position, two measured
-pressures) and its own :class:`pam_axis.control.model.NominalModel`. The reference is sampled once, at construction, on
-the sample grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled NMPC kernel
-computes the end point x_d(t_k + T_P) and u_d with the current disturbance estimate. The controller's clock is
-the reading's time stamp: sample k uses the reference at t = k t_s, k = round(reading.t / t_s).
+pressures) and its own :class:`pam_axis.control.model.NominalModel`. The reference is sampled once, at
+construction, on the sample grid t_k = k t_s (plus the horizon padding, the end held); per sample the compiled
+NMPC kernel computes the end point x_d(t_k + T_P) and u_d with the current disturbance estimate. The
+controller's clock is the reading's time stamp: sample k uses the reference at t = k t_s,
+k = round(reading.t / t_s).
 """
 
 from __future__ import annotations
@@ -53,19 +54,32 @@ class StepInfo:
 
     Attributes
     ----------
-    t : sample time, s.
-    k : reference grid index.
-    phi, phi_dot : estimated rocker angle and rate, rad, rad/s.
-    tau_u_hat : observer's disturbance torque, N m.
-    u_left, u_right : applied inputs R_L T_0 mdot, Pa m^3/s.
-    v_left, v_right : valve voltages, V.
-    cost_before, cost_after : weighted end-point cost 0.5 |W e_M|^2 before / after the Newton step.
-    eta : accepted Armijo step width (0: no candidate decreased the cost, inputs kept).
-    halvings : halvings of the last line search.
-    fallbacks : damped (fallback) solves of S in this sample.
-    active : inputs held at a valve bound and removed from the step.
-    nmpc_time_s : wall time of the NMPC kernel (end point, rollout, Jacobian, Cholesky, Armijo, shift).
-    step_time_s : wall time of the whole sample.
+    t : float
+        Sample time, s.
+    k : int
+        Reference grid index.
+    phi, phi_dot : float
+        Estimated rocker angle and rate, rad, rad/s.
+    tau_u_hat : float
+        Observer's disturbance torque, N m.
+    u_left, u_right : float
+        Applied inputs R_L T_0 mdot, Pa m^3/s.
+    v_left, v_right : float
+        Valve voltages, V.
+    cost_before, cost_after : float
+        Weighted end-point cost 0.5 |W e_M|^2 before / after the Newton step.
+    eta : float
+        Accepted Armijo step width (0: no candidate decreased the cost, inputs kept).
+    halvings : int
+        Halvings of the last line search.
+    fallbacks : int
+        Damped (fallback) solves of S in this sample.
+    active : int
+        Inputs held at a valve bound and removed from the step.
+    nmpc_time_s : float
+        Wall time of the NMPC kernel (end point, rollout, Jacobian, Cholesky, Armijo, shift).
+    step_time_s : float
+        Wall time of the whole sample.
     """
 
     t: float
@@ -102,10 +116,13 @@ class Controller:
 
     Parameters
     ----------
-    config : controller settings.
-    reference : the planned trajectory (``duration`` and ``sample(t)`` with the fields of
+    config : ControllerConfig
+        Controller settings.
+    reference : ReferenceLike
+        The planned trajectory (``duration`` and ``sample(t)`` with the fields of
         :data:`pam_axis.control.flatness.REF_COLUMNS`).
-    model : the controller's model; default :meth:`NominalModel.nominal`.
+    model : NominalModel, optional
+        The controller's model; default :meth:`NominalModel.nominal`.
     """
 
     def __init__(
@@ -190,8 +207,11 @@ class Controller:
 
     @property
     def stats(self) -> dict[str, Any]:
-        """Counters since reset: steps, cholesky_fallbacks, line_search_failures, mean_halvings,
-        active_inputs (inputs held at a valve bound, summed over samples), restarts (non-finite steps)."""
+        """Counters since reset.
+
+        steps, cholesky_fallbacks, line_search_failures, mean_halvings, active_inputs (inputs held at a
+        valve bound, summed over samples), restarts (non-finite steps).
+        """
         s = self._stats
         return {
             "steps": s.steps,
@@ -225,7 +245,7 @@ class Controller:
         self._is_reset = True
 
     def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
-        """The NMPC part of a sample: from the estimated state x0 and tau_U_hat at sample k to the input.
+        """Compute the NMPC part of a sample: from the estimated x0 and tau_U_hat at sample k to the input.
 
         Fills ``self._info`` (the ``INFO_*`` statistics) and returns (u_left, u_right), Pa m^3/s. A subclass
         may replace it to close the same estimator, observer and valve inverse around another NMPC (the

@@ -13,8 +13,8 @@ while the carriage accelerates (about 14 mm/s at 3 m/s^2). Given the acceleratio
 torque from the measured pressures and the observer's tau_U in eq. 1), the prediction w_pred removes that lag,
 and the a t_s / 2 term the half sample by which the backward difference (the mean rate over the sample) trails
 the rate at its end. The controller uses the prediction with alpha = 0.5 by default
-(:class:`pam_axis.control.controller.ControllerConfig`): on the twin the maximum position error while moving fell from
-1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
+(:class:`pam_axis.control.controller.ControllerConfig`): on the twin the maximum position error while moving
+fell from 1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
 """
 
 from __future__ import annotations
@@ -27,9 +27,12 @@ class VelocityEstimator:
 
     Parameters
     ----------
-    lever_length : l, m.
-    sample_time : t_s, s.
-    alpha : weight of the new raw sample, 0 < alpha <= 1 (1: no filtering).
+    lever_length : float
+        l, m.
+    sample_time : float
+        t_s, s.
+    alpha : float, optional
+        Weight of the new raw sample, 0 < alpha <= 1 (1: no filtering).
     """
 
     def __init__(self, lever_length: float, sample_time: float, alpha: float = 0.3) -> None:
@@ -49,7 +52,10 @@ class VelocityEstimator:
         self.phi_dot = float(phi_dot)
 
     def update(self, z: float, acceleration: float = 0.0) -> tuple[float, float]:
-        """New encoder sample -> (phi, phi_dot); ``acceleration`` is the expected phi_dd over the sample."""
+        """Take an encoder sample and return (phi, phi_dot).
+
+        ``acceleration`` is the expected phi_dd over the sample.
+        """
         ts = self.sample_time
         phi = rocker_angle(z, self.lever_length)
         raw = (phi - self.phi) / ts + 0.5 * ts * acceleration

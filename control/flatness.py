@@ -35,7 +35,8 @@ def flat_point(
 
     Returns
     -------
-    (phi_d, phi_dot_d, p_ld, p_rd, u_ld, u_rd) in rad, rad/s, Pa, Pa, Pa m^3/s, Pa m^3/s.
+    tuple[float, float, float, float, float, float]
+        (phi_d, phi_dot_d, p_ld, p_rd, u_ld, u_rd) in rad, rad/s, Pa, Pa, Pa m^3/s, Pa m^3/s.
     """
     jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
     tau_req = jj * acc + k + tau_u
@@ -81,9 +82,12 @@ def flat_inverse(
 
     Parameters
     ----------
-    theta : packed model parameters (:attr:`pam_axis.control.model.NominalModel.theta`).
-    samples : arrays ``phi, phi_dot, phi_ddot, phi_dddot, p_mean, p_mean_dot`` of equal length.
-    tau_u : disturbance torque included in the torque balance, N m.
+    theta : numpy.ndarray
+        Packed model parameters (:attr:`pam_axis.control.model.NominalModel.theta`).
+    samples : Mapping[str, numpy.ndarray]
+        Arrays ``phi, phi_dot, phi_ddot, phi_dddot, p_mean, p_mean_dot`` of equal length.
+    tau_u : float, optional
+        Disturbance torque included in the torque balance, N m.
     """
     grid = reference_grid(samples)
     xd = np.empty((grid.shape[0], 4))

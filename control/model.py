@@ -1,8 +1,8 @@
 """The controller's own control model: eq. (1)-(7) with x = [phi, phi_dot, p_l, p_r], u = [u_l, u_r].
 
-The model is built ONCE from the nominal parameter set (:class:`pam_axis.twin.params.PlantParameters` defaults: force
-fit A, 18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low, because the
-controller knows the valve only approximately. It never reads a twin.
+The model is built ONCE from the nominal parameter set (:class:`pam_axis.twin.params.PlantParameters`
+defaults: force fit A, 18 kg carriage, nominal geometry) with the valve's sonic conductance assumed 10 % low,
+because the controller knows the valve only approximately. It never reads a twin.
 
 States and inputs (SI):
 
@@ -12,9 +12,10 @@ States and inputs (SI):
 
 The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`;
 the compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
-:mod:`pam_axis.twin.physics.kinematics`, :mod:`pam_axis.twin.physics.muscle` and :mod:`pam_axis.twin.physics.valve` (one source for plant and controller); this
-module only composes them into the state equation, its explicit-Euler discretisation at t_s and the exact
-Jacobians A = df_d/dx, B = df_d/du of the discrete map (eq. 21-22).
+:mod:`pam_axis.twin.physics.kinematics`, :mod:`pam_axis.twin.physics.muscle` and
+:mod:`pam_axis.twin.physics.valve` (one source for plant and controller); this module only composes them into
+the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians A = df_d/dx, B = df_d/du
+of the discrete map (eq. 21-22).
 """
 
 from __future__ import annotations
@@ -204,9 +205,12 @@ class NominalModel:
 
     Attributes
     ----------
-    params : the parameter set the model was built from (the nominal one for :meth:`nominal`).
-    conductance_factor : assumed valve sonic conductance relative to ``params.valve`` (0.9: 10 % low).
-    theta : packed float64 parameter vector for the compiled kernels (layout :data:`LAYOUT`).
+    params : PlantParameters
+        The parameter set the model was built from (the nominal one for :meth:`nominal`).
+    conductance_factor : float
+        Assumed valve sonic conductance relative to ``params.valve`` (0.9: 10 % low).
+    theta : numpy.ndarray
+        Packed float64 parameter vector for the compiled kernels (layout :data:`LAYOUT`).
     """
 
     params: PlantParameters
@@ -217,7 +221,7 @@ class NominalModel:
     def from_parameters(
         cls, params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR
     ) -> NominalModel:
-        """A control model for an explicit parameter set."""
+        """Build a control model for an explicit parameter set."""
         if not conductance_factor > 0.0:
             raise ValueError(f"conductance_factor = {conductance_factor!r} must be > 0")
         theta = pack(params, conductance_factor)
@@ -226,7 +230,7 @@ class NominalModel:
 
     @classmethod
     def nominal(cls) -> NominalModel:
-        """The controller's own model: ``PlantParameters()`` defaults, valve conductance assumed 10 % low."""
+        """Build the controller's own model: ``PlantParameters()``, valve conductance assumed 10 % low."""
         return cls.from_parameters(PlantParameters(), NOMINAL_CONDUCTANCE_FACTOR)
 
     @property
@@ -373,7 +377,7 @@ def rhs(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float) -> np.ndarra
 def euler_step(
     th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, out: np.ndarray
 ) -> None:
-    """out = x + t_s f(x, u) (explicit Euler, eq. 8); ``out`` may alias ``x``."""
+    """Advance one explicit Euler step, out = x + t_s f(x, u) (eq. 8); ``out`` may alias ``x``."""
     f0, f1, f2, f3 = rhs_terms(th, x[0], x[1], x[2], x[3], u[0], u[1], tau_u)
     out[0] = x[0] + ts * f0
     out[1] = x[1] + ts * f1
@@ -428,7 +432,7 @@ def euler_step_jac(
 
 @numba.njit(cache=True)
 def valve_flow(th: np.ndarray, c_fill: float, c_vent: float, p: float) -> float:
-    """u = R_L T_0 mdot into a muscle at pressure p through the nominal valve with the given conductances."""
+    """Compute u = R_L T_0 mdot into a muscle at pressure p through the nominal valve's conductances."""
     mdot = muscle_mass_flow(c_fill, c_vent, th[BCRIT], th[RHO0], th[TREF], p, th[PSUP], th[PEXH], th[TEMP])
     return th[RT0] * mdot
 

@@ -7,8 +7,8 @@ Per sample k (eq. 10-19, 23):
    onto what the nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
 3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
-   the Euler map (:func:`pam_axis.control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite differences
-   of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
+   the Euler map (:func:`pam_axis.control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite
+   differences of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
    lower bound of the condition number of S) - the step is solved with Levenberg damping S + lambda I,
@@ -198,7 +198,7 @@ def _cholesky4(s: np.ndarray, el: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: float) -> tuple[bool, float]:
-    """du = -J^T (J J^T)^-1 e (flat, scaled inputs); returns (fallback used, Cholesky condition estimate)."""
+    """Solve du = -J^T (J J^T)^-1 e (flat, scaled inputs); return (fallback used, Cholesky condition)."""
     n2 = jac.shape[1]
     s = np.zeros((4, 4))
     el = np.zeros((4, 4))
@@ -293,20 +293,31 @@ def line_search(
 
 
 class NmpcOptions(NamedTuple):
-    """The NMPC's fixed settings, built once per controller and passed to :func:`nmpc_iterate` and
-    :func:`nmpc_track_step` as one argument (a named tuple the compiled kernels read by field).
+    """The NMPC's fixed settings, built once per controller.
+
+    They are passed to :func:`nmpc_iterate` and :func:`nmpc_track_step` as one argument (a named tuple the
+    compiled kernels read by field).
 
     Attributes
     ----------
-    ts : sample time t_s, s.
-    weights : per-state weights of the end-point error e_M (4,), the inverse error scales.
-    u_scale : input scaling (2,), Pa m^3/s.
-    iterations : Newton iterations per sample.
-    max_halvings : Armijo halvings of eta from 1.
-    sigma : sufficient-decrease constant of the Armijo test.
-    cond_max : bound on the Cholesky condition estimate beyond which the damped fallback is used.
-    project : project the inputs onto what the nominal valve can deliver.
-    jac_mode : :data:`JAC_EXACT` or :data:`JAC_FD`.
+    ts : float
+        Sample time t_s, s.
+    weights : numpy.ndarray
+        Per-state weights of the end-point error e_M (4,), the inverse error scales.
+    u_scale : numpy.ndarray
+        Input scaling (2,), Pa m^3/s.
+    iterations : int
+        Newton iterations per sample.
+    max_halvings : int
+        Armijo halvings of eta from 1.
+    sigma : float
+        Sufficient-decrease constant of the Armijo test.
+    cond_max : float
+        Bound on the Cholesky condition estimate beyond which the damped fallback is used.
+    project : bool
+        Project the inputs onto what the nominal valve can deliver.
+    jac_mode : int
+        :data:`JAC_EXACT` or :data:`JAC_FD`.
     """
 
     ts: float
@@ -449,8 +460,9 @@ def nmpc_track_step(
 ) -> None:
     """One NMPC sample at grid index k.
 
-    End point x_d(t_k + T_P) and u_d by :func:`pam_axis.control.flatness.flat_point` (with tau_U), Newton iteration(s),
-    the first element applied (eq. 19) into ``u_applied``, ``u`` shifted and u_d appended (eq. 18).
+    End point x_d(t_k + T_P) and u_d by :func:`pam_axis.control.flatness.flat_point` (with tau_U), Newton
+    iteration(s), the first element applied (eq. 19) into ``u_applied``, ``u`` shifted and u_d appended
+    (eq. 18).
     """
     m = u.shape[0]
     n = grid.shape[0]

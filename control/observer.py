@@ -59,10 +59,14 @@ class DisturbanceObserver:
 
     Parameters
     ----------
-    theta : packed control-model parameters.
-    sample_time : t_s, s.
-    gain : h_1, N m s (must be negative).
-    enabled : when False the estimate is held at 0 (no compensation).
+    theta : numpy.ndarray
+        Packed control-model parameters.
+    sample_time : float
+        t_s, s.
+    gain : float, optional
+        h_1, N m s (must be negative).
+    enabled : bool, optional
+        When False the estimate is held at 0 (no compensation).
     """
 
     def __init__(

@@ -10,8 +10,8 @@ Both are stored as exact piecewise functions, so the reference and its derivativ
 without numerical differentiation: a ruckig profile has piecewise-constant jerk, and each of its phases is
 kept as the cubic ``p0 + v0 dt + a0 dt^2 / 2 + j dt^3 / 6``. The jerk is right-continuous at phase
 boundaries (the value of the phase that starts there). The flat output of the control model,
-y1 = phi = atan(z / l) (:func:`pam_axis.twin.physics.kinematics.rocker_angle`), and its derivatives up to the third follow by
-the chain rule (:func:`rocker_angle_derivatives`).
+y1 = phi = atan(z / l) (:func:`pam_axis.twin.physics.kinematics.rocker_angle`), and its derivatives up to the
+third follow by the chain rule (:func:`rocker_angle_derivatives`).
 
 Before t = 0 and after :attr:`Reference.duration` the reference holds its end points at rest.
 """
@@ -182,7 +182,7 @@ class _Sinusoid:
 def rocker_angle_derivatives(
     z: np.ndarray, z_dot: np.ndarray, z_ddot: np.ndarray, z_dddot: np.ndarray, lever_length: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """phi = atan(z / l) and its first three time derivatives by the chain rule.
+    """Compute phi = atan(z / l) and its first three time derivatives by the chain rule.
 
     With u = z / l and g = 1 / (1 + u^2):
     phi' = g u',  phi'' = g u'' - 2 g^2 u u'^2,
@@ -366,7 +366,7 @@ class Reference:
 
     # ------------------------------------------------------------------------------------------- evaluation
     def sample(self, t: np.ndarray | Sequence[float] | float) -> dict[str, np.ndarray]:
-        """The reference at the times ``t`` (s), as a dict of arrays with the :class:`RefPoint` field names.
+        """Sample the reference at the times ``t`` (s): a dict of arrays with the :class:`RefPoint` fields.
 
         Vectorised: evaluate a whole control grid (plus horizon padding) at once. Times before 0 and after
         :attr:`duration` give the end points at rest.
@@ -381,7 +381,7 @@ class Reference:
         return dict(zip(FIELDS, values, strict=True))
 
     def at(self, t: float) -> RefPoint:
-        """The reference at time ``t`` (s) as a :class:`RefPoint`."""
+        """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`."""
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t!r}")
@@ -417,7 +417,7 @@ class Reference:
         pressure_rate_limits: tuple[float, float, float] = DEFAULT_PRESSURE_RATE_LIMITS,
         lead_in_s: float = 0.0,
     ) -> Reference:
-        """Synchronous time-optimal jerk-limited moves through waypoints, rest to rest.
+        """Plan synchronous time-optimal jerk-limited moves through waypoints, rest to rest.
 
         The reference rests at ``start_m`` for ``lead_in_s``, then moves to each waypoint in turn and dwells
         ``dwell_s`` after each move. Each move is one ruckig trajectory of the two degrees of freedom
@@ -442,7 +442,8 @@ class Reference:
             l of phi = atan(z / l), m, positive.
         workspace : float
             Half-width of the accepted z range, m, positive.
-        pressure_rate_limits : (float, float, float)
+        pressure_rate_limits : tuple[float, float, float], optional
+            (float, float, float)
             Limits of p_M: rate Pa/s, its derivative Pa/s^2, jerk Pa/s^3, positive
             (default :data:`DEFAULT_PRESSURE_RATE_LIMITS`, 2 bar/s, 20 bar/s^2, 200 bar/s^3).
         lead_in_s : float
@@ -551,7 +552,7 @@ class Reference:
         max_acceleration: float | None = None,
         max_jerk: float | None = None,
     ) -> Reference:
-        """A sinusoid about ``center_m`` that starts and ends at rest, with exact derivatives.
+        """Build a sinusoid about ``center_m`` that starts and ends at rest, with exact derivatives.
 
         z(t) = center + amplitude * e(tau) * sin(2 pi tau / period) for tau = t - lead_in in
         [0, T = cycles * period], where the window e(tau) = S(tau / T_r) S((T - tau) / T_r),

@@ -1,5 +1,7 @@
-"""Make the example bench files in ``examples/bench/``: what a tensile bench, a volume bench and a flow bench
-would record on a rig whose muscle has the measured DMSP force map (fit B of the parameter set).
+"""Make the example bench files in ``examples/bench/``.
+
+They are what a tensile bench, a volume bench and a flow bench would record on a rig whose muscle has the
+measured DMSP force map (fit B of the parameter set).
 
 - ``force.csv``: fit B of eq. (7) (Martens & Boblan, Actuators 2017, 6(4):33), contractions 0..25 % in 1 %
   steps, 0.5..6 bar gauge in 0.5 bar steps, taut points only (force above 20 N); each reading the average of
@@ -126,6 +128,7 @@ def make(out: Path, seed: int = 10) -> list[Path]:
 
 
 def main() -> None:
+    """Write the example bench files (command line: ``--out``, ``--seed``)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=HERE / "bench", help="directory (examples/bench)")
     parser.add_argument("--seed", type=int, default=10, help="seed of the noise (10)")

@@ -1,12 +1,12 @@
-"""pam-axis: a MuJoCo digital twin of a pneumatic-muscle linear axis with its nonlinear model predictive controller.
+"""pam-axis: MuJoCo digital twin of a pneumatic-muscle linear axis and its nonlinear predictive controller.
 
 The distribution installs one namespace; the repository keeps one folder per part:
 
 - :mod:`pam_axis.twin` (``twin/``) - the plant: parameters, the paper's physics formulas and the MuJoCo twin;
 - :mod:`pam_axis.control` (``control/``) - the controller: its own nominal model, the trajectory planner, the
   flatness inverse, the NMPC, the disturbance observer and the valve inverse;
-- :mod:`pam_axis.scenarios` (``scenarios/``) - scenario files, the closed loop, result files, Rerun, sweeps and
-  the ``pam-axis`` command line;
+- :mod:`pam_axis.scenarios` (``scenarios/``) - scenario files, the closed loop, result files, Rerun, sweeps
+  and the ``pam-axis`` command line;
 - :mod:`pam_axis.mjcf` (``mjcf/``) - the MJCF model and scene.
 
 Data path of a run: twin sensors -> controller (estimator, observer, NMPC, valve inverse) -> valve voltages ->

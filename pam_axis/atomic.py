@@ -20,7 +20,7 @@ __all__ = ["PendingFile", "atomic_dir", "atomic_file", "umask", "write_file"]
 
 
 def umask() -> int:
-    """The process's current umask (read without changing it for longer than the call)."""
+    """Read the process's current umask (read without changing it for longer than the call)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -84,7 +84,7 @@ def write_file(path: str | os.PathLike[str], data: str | bytes) -> Path:
 
 @contextlib.contextmanager
 def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """A temporary directory to fill, renamed to ``path`` when the block ends without error.
+    """Give a temporary directory to fill, renamed to ``path`` when the block ends without error.
 
     ``path`` must be absent or an empty directory (POSIX ``rename`` replaces an empty directory). Missing
     parent directories are made; on an error they are removed again with the temporary directory.

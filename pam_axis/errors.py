@@ -29,8 +29,10 @@ class RunError(PamAxisError, RuntimeError):
 
 @contextmanager
 def input_context(prefix: str) -> Iterator[None]:
-    """Prefix the message of an :class:`InputError` raised inside the block with ``prefix: `` (same type),
-    unless it already starts with ``prefix``."""
+    """Prefix the message of an :class:`InputError` raised inside the block with ``prefix: ``.
+
+    The error keeps its type; a message that already starts with ``prefix`` is left as it is.
+    """
     try:
         yield
     except InputError as exc:

@@ -1,7 +1,7 @@
-"""Names that become directory names: a name is a name, never a path.
+r"""Names that become directory names: a name is a name, never a path.
 
 Scenario and sweep names name their default output directories (``runs/<name>-<time>/``). They must not be
-able to climb out of the output root (``x/../../..``), hide (``.x``), carry control characters (``abc\\n``) or
+able to climb out of the output root (``x/../../..``), hide (``.x``), carry control characters (``abc\n``) or
 exceed what a file system takes.
 """
 
@@ -19,7 +19,7 @@ NAME_PATTERN = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_-]{{0,{MAX_NAME_LENGTH - 1}}}
 
 
 def name_rule() -> str:
-    """The rule as the error messages state it."""
+    """State the rule as the error messages give it."""
     return f"1-{MAX_NAME_LENGTH} letters, digits, '_' or '-', starting with a letter or digit"
 
 

@@ -32,7 +32,7 @@ def versions() -> dict[str, str]:
 
 
 def version_line() -> str:
-    """The line ``pam-axis --version`` prints: ``pam-axis 0.1.0 (Python 3.11.7, mujoco 4.0.1, ...)``."""
+    """Format the ``pam-axis --version`` line: ``pam-axis 0.1.0 (Python 3.11.7, mujoco 4.0.1, ...)``."""
     v = dict(versions())
     own = v.pop("pam-axis")
     python = v.pop("python")

@@ -61,7 +61,7 @@ class Table:
     lines: tuple[int, ...] = ()
 
     def __len__(self) -> int:
-        """Number of rows."""
+        """Return the number of rows."""
         return len(next(iter(self.columns.values()))) if self.columns else 0
 
     def where(self, row: int) -> str:

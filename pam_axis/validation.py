@@ -1,5 +1,7 @@
-"""The one validator of declared values: plant parameters, scenario keys, sweep variations, controller
-settings and the trajectory planner all check a value against its declared :class:`Bounds` here.
+"""The one validator of declared values.
+
+Plant parameters, scenario keys, sweep variations, controller settings and the trajectory planner all check
+a value against its declared :class:`Bounds` here.
 
 A bad value raises :class:`pam_axis.errors.InputError` (a :class:`ValueError`) with a one-line message that
 names the value, shows what was given and the accepted range, e.g.
@@ -64,12 +66,12 @@ class Bounds:
         return not (self.hi is not None and (x > self.hi or (self.hi_open and x == self.hi)))
 
     def text(self) -> str:
-        """The accepted values as text (:func:`range_text`)."""
+        """Describe the accepted values as text (:func:`range_text`)."""
         return range_text(self)
 
 
 def range_text(bounds: Bounds) -> str:
-    """The accepted values as the words after "must be".
+    """Describe the accepted values as the words after "must be".
 
     E.g. ``in (0, 500] kg``, ``>= 0 s`` or ``one of 'a', 'b'``.
     """
@@ -90,7 +92,10 @@ def range_text(bounds: Bounds) -> str:
 
 
 def _is_number(value: Any) -> bool:
-    """A real number, not a bool (numpy scalars included: they register as :class:`numbers.Real`)."""
+    """Tell whether ``value`` is a real number, not a bool.
+
+    Numpy scalars are included: they register as :class:`numbers.Real`.
+    """
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 

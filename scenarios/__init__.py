@@ -2,7 +2,8 @@
 
 - :mod:`~pam_axis.scenarios.schema` - scenario files: keys, ranges, events and faults;
 - :mod:`~pam_axis.scenarios.builtin` - the shipped scenario and sweep files, by name;
-- :mod:`~pam_axis.scenarios.closed_loop` - the closed loop (twin -> controller -> twin) and the scenario runner;
+- :mod:`~pam_axis.scenarios.closed_loop` - the closed loop (twin -> controller -> twin) and the scenario
+  runner;
 - :mod:`~pam_axis.scenarios.outputs` - metrics, result files, the run figure;
 - :mod:`~pam_axis.scenarios.rerun` - Rerun recordings and the viewer layout;
 - :mod:`~pam_axis.scenarios.sweeps` - robustness sweeps, their specs, engines, results and summaries;

@@ -91,7 +91,8 @@ def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
             )
     if t[-1] - t[0] > MAX_SIM_TIME_S:
         raise ReplayInputError(
-            f"{table.path}: the recording spans {t[-1] - t[0]:.6g} s; a replay covers at most {MAX_SIM_TIME_S:g} s "
+            f"{table.path}: the recording spans {t[-1] - t[0]:.6g} s; "
+            f"a replay covers at most {MAX_SIM_TIME_S:g} s "
             "(split the recording)"
         )
     return ReplayInput(t=t, valve_left=u_l, valve_right=u_r)
@@ -114,9 +115,12 @@ def replay(
 
     Parameters
     ----------
-    twin : the twin at its initial state (time 0 is the input's first ``t_s``).
-    inputs : the validated voltage recording.
-    progress : called with the fraction done, now and then.
+    twin : Twin
+        The twin at its initial state (time 0 is the input's first ``t_s``).
+    inputs : ReplayInput
+        The validated voltage recording.
+    progress : Callable[[float], None], optional
+        Called with the fraction done, now and then.
     """
     period = twin.params.simulation.control_period
     t0 = float(inputs.t[0])

@@ -66,7 +66,7 @@ def _k_term(params: PlantParameters, phi: float, phi_dot: float) -> float:
 
 @pytest.fixture
 def paper() -> SimpleNamespace:
-    """The paper's mechanical model, eq. (1)-(2), written out independently of the twin."""
+    """Give the paper's mechanical model, eq. (1)-(2), written out independently of the twin."""
     return SimpleNamespace(
         drive_torque=_drive_torque, inertia=_inertia, k_term=_k_term, frictionless=_frictionless
     )
@@ -74,5 +74,5 @@ def paper() -> SimpleNamespace:
 
 @pytest.fixture
 def frictionless_params() -> PlantParameters:
-    """The nominal plant with friction and hysteresis off."""
+    """Return the nominal plant with friction and hysteresis off."""
     return _frictionless()

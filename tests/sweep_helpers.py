@@ -11,7 +11,7 @@ from pam_axis.scenarios.sweeps.run import TIMING_COLUMNS, SampleTask, run_sample
 
 
 def square_in_worker(x: int) -> dict[str, Any]:
-    """x squared, with the worker's pid and whether the twin's MuJoCo callbacks are installed there."""
+    """Square x, with the worker's pid and whether the twin's MuJoCo callbacks are installed there."""
     from pam_axis.twin.model import callbacks
 
     return {"square": x * x, "pid": os.getpid(), "callbacks": callbacks.is_installed()}
@@ -24,7 +24,7 @@ def _log(path: str, index: int) -> None:
 
 
 def counting_run(log_path: str, task: SampleTask) -> dict[str, Any]:
-    """The real sample run, each execution logged (one line with the sample index) to ``log_path``."""
+    """Run the real sample, each execution logged (one line with the sample index) to ``log_path``."""
     _log(log_path, task.sample.index)
     return run_sample(task)
 
@@ -44,7 +44,7 @@ def executions(log_path: str | Path) -> list[int]:
 
 
 def deterministic(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
+    """Return the rows without their wall-clock columns, NaN as a string so that equal rows compare equal."""
     return [
         {
             k: ("nan" if isinstance(v, float) and math.isnan(v) else v)

@@ -59,7 +59,7 @@ def _random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.nda
 
 
 def test_peer_dynamics_equal_the_control_model(model):
-    """The CasADi expressions of eq. (1) + (6) equal pam_axis.control.model.rhs to 1e-9 relative at random states."""
+    """The CasADi expressions of eq. (1) + (6) equal the control model's rhs to 1e-9 at random states."""
     peer_model = _bench_module("peer_model")
     f = peer_model.rhs_function(model)
     rng = np.random.default_rng(20260614)
@@ -177,8 +177,11 @@ def test_peer_controller_rejects_a_different_horizon():
 
 
 def test_common_helpers_summarise_and_refuse_bad_input(tmp_path: Path):
-    """time_summary gives the median / p99 / max of its samples; tables refuse ragged rows; JSON is written
-    atomically with NaN as null."""
+    """Check the helpers: summaries, tables and JSON.
+
+    time_summary gives the median / p99 / max of its samples; tables refuse ragged rows; JSON is written
+    atomically with NaN as null.
+    """
     common = _bench_module("common")
     s = common.time_summary(np.arange(1.0, 101.0))
     assert s["median_s"] == pytest.approx(50.5)

@@ -221,8 +221,11 @@ def test_observer_earns_its_place():
 
 @pytest.mark.slow
 def test_valve_saturation_does_not_destabilise_the_loop():
-    """43 kg with a 4 m/s^2 reference asks for more than the muscles give mid-stroke: the valves saturate, the
-    error stays bounded and the carriage settles at every dwell."""
+    """Saturated valves do not destabilise the loop.
+
+    43 kg with a 4 m/s^2 reference asks for more than the muscles give mid-stroke: the valves saturate, the
+    error stays bounded and the carriage settles at every dwell.
+    """
     m, result, stats = _case("saturation_43kg")
     s = result.series
     assert not result.diverged

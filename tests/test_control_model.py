@@ -79,7 +79,7 @@ def test_mechanics_terms_are_eq1(model):
 
 
 def test_drive_torque_is_eq2_cross_product(model):
-    """tau = e_x . sum_i F_i r_Fi x e_Mi with the mount points of eq. (3), against the virtual-work form."""
+    """Torque tau = e_x . sum_i F_i r_Fi x e_Mi with the mounts of eq. (3), against the virtual-work form."""
     p = PlantParameters()
     m, mu = p.mechanics, p.muscle
     la, b, a, lm = m.mount_height, m.rocker_mount_offset, p.frame_mount_offset, mu.length

@@ -112,8 +112,11 @@ def test_config_validation():
 
 
 def test_velocity_estimate_from_the_quantised_encoder():
-    """Constant carriage speed through the quantiser: the estimate follows phi_dot = (v / l) / (1 + (z / l)^2)
-    and the quantisation noise of the raw difference is attenuated."""
+    """Constant carriage speed through the quantiser.
+
+    The estimate follows phi_dot = (v / l) / (1 + (z / l)^2) and the quantisation noise of the raw difference
+    is attenuated.
+    """
     lever, v = 0.75, 0.5
     for alpha in (0.3, 0.5):
         est = VelocityEstimator(lever, TS, alpha)
@@ -187,9 +190,12 @@ def test_the_run_is_deterministic():
 
 
 def test_saturation_does_not_destabilise_the_loop():
-    """43 kg and the most aggressive reference the jerk limit allows (about 4.9 m/s^2): beyond the valves'
+    """Saturated valves do not destabilise the loop on the model plant.
+
+    43 kg and the most aggressive reference the jerk limit allows (about 4.9 m/s^2): beyond the valves'
     capacity mid-stroke. The projected NMPC saturates the valves, the error stays bounded and the carriage
-    settles at rest."""
+    settles at rest.
+    """
     ref = _stroke(acc=6.0)
     ctrl = Controller(ControllerConfig(), ref)
     plant = ModelPlant(PlantParameters().with_carriage_mass(43.0), -0.33)

@@ -162,8 +162,11 @@ HARSH_FAULTS = {
 
 @pytest.mark.parametrize("fault", sorted(HARSH_FAULTS))
 def test_harsh_faults_stay_finite_or_end_with_a_diagnosis(fault):
-    """Mid-stroke faults far beyond the rig's margins: the loop either stays finite or stops with a message
-    that names the sim time; it never hangs (a fixed number of samples) and never hides a NaN."""
+    """Mid-stroke faults far beyond the rig's margins.
+
+    The loop either stays finite or stops with a message that names the sim time; it never hangs (a fixed
+    number of samples) and never hides a NaN.
+    """
     sc = loads_scenario(
         'name = "harsh"\nduration_s = 2.5\n[trajectory]\nwaypoints_m = [0.33, -0.33]\n'
         f"[[events]]\ntime_s = 0.6\n{HARSH_FAULTS[fault]}\n"

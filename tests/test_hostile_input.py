@@ -1,6 +1,9 @@
-"""Hostile but realistic input: names that are paths, unbounded work, tracebacks. One line, exit 2, nothing written.
+"""Hostile but realistic input: names that are paths, unbounded work, tracebacks.
 
-Every refusal here must happen before any simulation: the twin's step is made to fail the test if it is called.
+One line, exit 2, nothing written.
+
+Every refusal here must happen before any simulation: the twin's step is made to fail the test if it is
+called.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from pam_axis.twin.plant import Twin
 
 @pytest.fixture
 def workdir(tmp_path, monkeypatch):
-    """An empty working directory inside an empty parent, and no simulation allowed."""
+    """Give an empty working directory inside an empty parent, and no simulation allowed."""
     root = tmp_path / "root"
     work = root / "work"
     work.mkdir(parents=True)

@@ -91,8 +91,10 @@ def test_actuator_sign_pulls() -> None:
 
 
 def test_tension_only_clipping() -> None:
-    """At low pressure and high contraction the polynomial goes negative; the tendon goes slack, never
-    pushes."""
+    """At low pressure and high contraction the tendon goes slack, never pushes.
+
+    The force polynomial of eq. (7) goes negative there.
+    """
     twin = Twin(PlantParameters())
     with twin:
         twin.reset(0.33, 1.0e5, 4e5)  # left muscle contracted 16 % at 1 bar: eq. (7) is negative there
@@ -106,9 +108,11 @@ def test_tension_only_clipping() -> None:
 def test_rocker_acceleration_is_eq1(
     paper: SimpleNamespace, frictionless_params: PlantParameters, phi: float, phi_dot: float
 ) -> None:
-    """phi_ddot of the closed chain = (tau - k(phi, phi_dot)) / J(phi) of eq. (1) within 1 % (friction,
-    hysteresis off). Measured: 0.14 % at most away from a near cancellation (the connect constraint's
-    regularisation)."""
+    """The closed chain's phi_ddot = (tau - k(phi, phi_dot)) / J(phi) of eq. (1) within 1 %.
+
+    Friction and hysteresis off. Measured: 0.14 % at most away from a near cancellation (the connect
+    constraint's regularisation).
+    """
     params = frictionless_params
     twin = Twin(params)
     hinge = twin.model.joint("rocker_hinge").dofadr[0]

@@ -1,4 +1,4 @@
-"""Packaging: one import namespace, every subpackage shipped, a light command line, no clash with python-control."""
+"""Packaging: one import namespace, every subpackage shipped, a light CLI, no clash with python-control."""
 
 from __future__ import annotations
 

@@ -27,7 +27,7 @@ LEVER = PARAMS.mechanics.lever_length
 
 
 def synthetic_series(n: int = 500) -> dict[str, np.ndarray]:
-    """A kinematically consistent series with every contract column (z = l tan phi)."""
+    """Build a kinematically consistent series with every contract column (z = l tan phi)."""
     t = np.arange(n) * 2e-3
     phi = 0.4 * np.sin(2.0 * t)
     z = LEVER * np.tan(phi)
@@ -44,7 +44,7 @@ def synthetic_series(n: int = 500) -> dict[str, np.ndarray]:
 
 
 def save_args(path: Path) -> types.SimpleNamespace:
-    """Parsed arguments as :func:`rerun.script_add_args` makes them, asking for ``--save path``."""
+    """Parse arguments as :func:`rerun.script_add_args` makes them, asking for ``--save path``."""
     return types.SimpleNamespace(
         save=str(path), connect=False, serve=False, stdout=False, url=None, headless=True
     )
@@ -253,7 +253,7 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
     views = (*views, bp.NMPC_TIME, bp.ROCKER_ANGLE, bp.FORCES)
     # The layout opened with the file (live-viewer ranges, events log), then the one fitted to the whole run,
     # which leaves the events log out when the run had none.
-    assert sorted(sum(layouts, [])) == sorted((*views, bp.EVENTS, *views)), layouts
+    assert sorted(o for layout in layouts for o in layout) == sorted((*views, bp.EVENTS, *views)), layouts
     np.testing.assert_allclose(scalars(store, f"{bp.FORCES}/left"), series["force_left_n"])
     np.testing.assert_allclose(scalars(store, f"{bp.ROCKER_ANGLE}/phi"), np.degrees(series["phi_rad"]))
     np.testing.assert_allclose(

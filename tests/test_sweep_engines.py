@@ -25,7 +25,7 @@ def test_engine_runs_module_level_functions_in_worker_processes_with_the_callbac
 
 
 def test_local_workers_do_not_inherit_the_callbacks_without_the_initializer() -> None:
-    """forkserver children start clean: this is why the pool needs its initializer."""
+    """Children of a forkserver start clean: this is why the pool needs its initializer."""
     with callbacks.installed(), open_executor("local", workers=1, initializer=None) as ex:
         assert callbacks.is_installed()
         result = ex.submit(sweep_helpers.square_in_worker, 3).result(timeout=120)

@@ -1,4 +1,4 @@
-"""Killing a sweep: no process of it outlives it, no temporary directory stays, a resume runs each sample once."""
+"""Killing a sweep: no process outlives it, no temporary directory stays, a resume runs each sample once."""
 
 from __future__ import annotations
 

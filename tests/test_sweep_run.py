@@ -161,8 +161,11 @@ def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> Non
 def test_dask_sample_that_keeps_killing_its_worker_becomes_an_error_row(
     tmp_path: Path, scenario_file: Path
 ) -> None:
-    """Dask reschedules a task whose worker died; when it has killed workers too often the sample is a row
-    with the scheduler's verdict, and every other sample still has its result."""
+    """A sample that kills its Dask workers becomes a row with the scheduler's verdict.
+
+    Dask reschedules a task whose worker died; when it has killed workers too often the sample is a row with
+    the scheduler's verdict, and every other sample still has its result.
+    """
     spec = mc_spec(scenario_file, samples=3)
     log = tmp_path / "executions.log"
     run = functools.partial(sweep_helpers.dying_run, str(log), 1)

@@ -27,7 +27,7 @@ def paper_reference(**kw) -> Reference:
 
 
 def pressure_reference() -> Reference:
-    """Moves of both degrees of freedom where either one sets the duration."""
+    """Plan moves of both degrees of freedom where either one sets the duration."""
     return Reference.plan(
         start_m=-0.33,
         waypoints_m=[0.33, 0.30, 0.30, -0.1],
@@ -44,7 +44,7 @@ def central_difference(ref: Reference, t: np.ndarray, name: str, h: float) -> np
 
 
 def inside_phases(ref: Reference, t: np.ndarray, h: float) -> np.ndarray:
-    """Times whose stencil t +- h stays between two breakpoints (inside one phase of both outputs)."""
+    """Pick times whose stencil t +- h stays between two breakpoints (inside one phase of both outputs)."""
     gap = np.min(np.abs(t[:, None] - ref.breakpoints[None, :]), axis=1)
     return t[gap > h]
 

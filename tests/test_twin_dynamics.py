@@ -32,7 +32,7 @@ def test_gravity_coefficient_is_the_stated_one() -> None:
 
 
 def test_equal_pressures_at_centre_hold_still(frictionless_params: PlantParameters) -> None:
-    """phi = 0 with equal pressures and closed valves: no net torque; the carriage stays put (1 s)."""
+    """At phi = 0 with equal pressures and closed valves: no net torque; the carriage stays put (1 s)."""
     twin = Twin(frictionless_params)
     with twin:
         twin.reset(0.0, 4e5, 4e5)
@@ -42,9 +42,11 @@ def test_equal_pressures_at_centre_hold_still(frictionless_params: PlantParamete
 
 
 def test_muscles_stabilise_the_inverted_pendulum(frictionless_params: PlantParameters) -> None:
-    """1 mm off centre at equal pressures, valves closed: the muscles' stiffness (elastic and trapped air)
-    beats the unstable gravity term, so the carriage swings back and stays bounded (2 s, no friction) instead
-    of falling as it does with slack muscles (next test)."""
+    """1 mm off centre at equal pressures, valves closed: the carriage swings back.
+
+    The muscles' stiffness (elastic and trapped air) beats the unstable gravity term, so the carriage stays
+    bounded (2 s, no friction) instead of falling as it does with slack muscles (next test).
+    """
     twin = Twin(frictionless_params)
     with twin:
         twin.reset(1e-3, 4e5, 4e5)
@@ -54,9 +56,11 @@ def test_muscles_stabilise_the_inverted_pendulum(frictionless_params: PlantParam
 
 
 def test_slack_muscles_fall_like_the_inverted_pendulum(frictionless_params: PlantParameters) -> None:
-    """Both valves venting (muscles at 1 bar, slack): only the gravity term of eq. (1) acts, and the rocker
-    falls as J(phi) phi_ddot = (m_R / 2 l + m_A l_A) g sin(phi) - 2 m_C l^2 (1 + tan^2)^2 tan phi
-    phi_dot^2."""
+    """Both valves venting (muscles at 1 bar, slack): only the gravity term of eq. (1) acts.
+
+    The rocker falls as J(phi) phi_ddot = (m_R / 2 l + m_A l_A) g sin(phi) - 2 m_C l^2 (1 + tan^2)^2 tan phi
+    phi_dot^2.
+    """
     params = frictionless_params
     twin = Twin(params)
     mech = params.mechanics
@@ -201,8 +205,10 @@ def test_hysteresis_is_dissipative() -> None:
 
 
 def test_friction_damps_the_oscillation(frictionless_params: PlantParameters) -> None:
-    """The free oscillation about the centre (valves closed) keeps its 2 mm swing without friction; with the
-    guideway and pivot friction it dies out."""
+    """Friction damps the free oscillation about the centre (valves closed).
+
+    Without friction it keeps its 2 mm swing; with the guideway and pivot friction it dies out.
+    """
     swing = {}
     for name, params in (("off", frictionless_params), ("on", PlantParameters())):
         twin = Twin(params)

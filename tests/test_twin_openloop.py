@@ -99,7 +99,7 @@ class ReducedModel:
 
 
 def valve_sequence(duration: float = 1.0) -> np.ndarray:
-    """Steps and ramps of both valves (V), one row per 2 ms period, keeping the carriage inside the stops."""
+    """Give steps and ramps of both valves (V), one row per 2 ms period, the carriage inside the stops."""
     t = np.arange(round(duration / PERIOD)) * PERIOD
     u_l = np.full_like(t, 5.0)
     u_r = np.full_like(t, 5.0)

@@ -73,8 +73,10 @@ def test_closed_valve_only_leaks(p: float) -> None:
 
 
 def test_full_open_at_1_bar_is_choked_formula() -> None:
-    """10 V with the muscle at 1 bar: r = 1/7 < b, choked fill C rho_0 p_s sqrt(T_0/T); the vent leak carries
-    nothing at 1 bar against 1 bar. 22.8 g/s (docs/parameters.md)."""
+    """10 V with the muscle at 1 bar: choked fill, 22.8 g/s (docs/parameters.md).
+
+    r = 1/7 < b, so the fill is C rho_0 p_s sqrt(T_0/T); the vent leak carries nothing at 1 bar against 1 bar.
+    """
     mdot = flow(10.0, 1.0e5)
     assert mdot == pytest.approx(choked(V.sonic_conductance, S.supply_pressure), rel=1e-12)
     assert mdot == pytest.approx(22.8e-3, rel=0.01)

@@ -16,7 +16,7 @@ def model() -> NominalModel:
 
 
 def _forward(model: NominalModel, voltage: float, p: float) -> float:
-    """u = R_L T_0 mdot of the controller's nominal valve at the given voltage and pressure."""
+    """Compute u = R_L T_0 mdot of the controller's nominal valve at the given voltage and pressure."""
     v, s = model.valve, model.params.supply
     c_fill, c_vent = conductances(
         voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage

@@ -180,7 +180,7 @@ class Muscle(_Validated):
 
     @classmethod
     def with_force_map(cls, name: str, **kwargs: Any) -> Muscle:
-        """The muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
+        """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
         if name not in FORCE_MAPS:
             raise ValueError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
         fm = FORCE_MAPS[name]
@@ -294,7 +294,7 @@ class PlantParameters(_Validated):
 
     @property
     def frame_mount_offset(self) -> float:
-        """a = b + l_M (1 - kappa_0): frame-side mounts, so that the muscles are horizontal at phi = 0, m."""
+        """Frame-side mount offset a = b + l_M (1 - kappa_0): the muscles are horizontal at phi = 0, m."""
         m = self.mechanics
         return m.rocker_mount_offset + self.muscle.length * (1.0 - m.rest_contraction)
 
@@ -303,11 +303,11 @@ class PlantParameters(_Validated):
             raise ValueError("PlantParameters: frame mounts must lie outside the rocker mounts")
 
     def with_carriage_mass(self, mass: float) -> PlantParameters:
-        """The same plant with another carriage mass, kg."""
+        """Return the same plant with another carriage mass, kg."""
         return dataclasses.replace(self, mechanics=dataclasses.replace(self.mechanics, carriage_mass=mass))
 
     def describe(self) -> dict[str, Any]:
-        """The parameter set as plain data: value (SI), unit, source and description per field."""
+        """Describe the parameter set as plain data: value (SI), unit, source and description per field."""
         return describe(self)
 
 

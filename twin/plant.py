@@ -10,9 +10,9 @@ Usage::
         twin.step((v_left, v_right))             # one control period, voltages held
 
 One control period (2 ms) is ``Simulation.substeps`` plant steps. Before each plant step the twin advances the
-two valve spools exactly over the step (:mod:`pam_axis.twin.physics.spool`), sets the valve conductances at the mid-step spool
-position, writes the Coulomb friction into ``qfrc_applied`` and calls ``mj_step``; the muscles' force and
-pressure dynamics run inside MuJoCo through :mod:`pam_axis.twin.model.callbacks`.
+two valve spools exactly over the step (:mod:`pam_axis.twin.physics.spool`), sets the valve conductances at
+the mid-step spool position, writes the Coulomb friction into ``qfrc_applied`` and calls ``mj_step``; the
+muscles' force and pressure dynamics run inside MuJoCo through :mod:`pam_axis.twin.model.callbacks`.
 """
 
 from __future__ import annotations
@@ -58,9 +58,12 @@ class Twin:
 
     Parameters
     ----------
-    params : the true plant parameters.
-    seed : seed of the sensor noise.
-    filename : MJCF file to build from (``linear_axis.xml`` or ``scene.xml``).
+    params : PlantParameters, optional
+        The true plant parameters.
+    seed : int, optional
+        Seed of the sensor noise.
+    filename : str, optional
+        MJCF file to build from (``linear_axis.xml`` or ``scene.xml``).
     """
 
     def __init__(
@@ -300,7 +303,7 @@ class Twin:
         return math.sqrt((bx - cx) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2)
 
     def sensors(self) -> SensorReading:
-        """What the controller sees at :attr:`time`: quantised encoder, seeded noisy pressures, offset."""
+        """Read what the controller sees at :attr:`time`: quantised encoder, noisy pressures, offset."""
         q, act = self._qpos, self._act
         return self._sensors.read(
             self.time, q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
@@ -317,7 +320,7 @@ class Twin:
         return out[0], out[1]
 
     def state(self) -> TrueState:
-        """The true state at :attr:`time` (for logging and tests; never for the controller)."""
+        """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""
         d = self.data
         lm = self.params.muscle.length
         f_l, f_r = self.muscle_forces()

@@ -11,9 +11,12 @@ class SensorReading:
 
     Attributes
     ----------
-    t : sample time, s.
-    z : carriage position from the incremental encoder (quantised), m.
-    p_left, p_right : measured absolute muscle pressures (noisy), Pa.
+    t : float
+        Sample time, s.
+    z : float
+        Carriage position from the incremental encoder (quantised), m.
+    p_left, p_right : float
+        Measured absolute muscle pressures (noisy), Pa.
     """
 
     t: float
@@ -28,13 +31,20 @@ class TrueState:
 
     Attributes
     ----------
-    t : sim time, s.
-    phi, phi_dot : rocker angle from the plumb line, rad, and its rate, rad/s.
-    z, z_dot : carriage position, m, and velocity, m/s (from the carriage joint).
-    p_left, p_right : absolute muscle pressures, Pa.
-    force_left, force_right : muscle tensions, N (>= 0).
-    contraction_left, contraction_right : contraction lengths dl = l_M - tendon length, m.
-    spool_left, spool_right : spool positions as equivalent voltage, V.
+    t : float
+        Sim time, s.
+    phi, phi_dot : float
+        Rocker angle from the plumb line, rad, and its rate, rad/s.
+    z, z_dot : float
+        Carriage position, m, and velocity, m/s (from the carriage joint).
+    p_left, p_right : float
+        Absolute muscle pressures, Pa.
+    force_left, force_right : float
+        muscle tensions, N (>= 0).
+    contraction_left, contraction_right : float
+        Contraction lengths dl = l_M - tendon length, m.
+    spool_left, spool_right : float
+        Spool positions as equivalent voltage, V.
     """
 
     t: float

@@ -28,8 +28,10 @@ class SensorModel:
 
     Parameters
     ----------
-    sensors : the sensor parameters.
-    seed : seed of the noise generator.
+    sensors : Sensors
+        The sensor parameters.
+    seed : int, optional
+        Seed of the noise generator.
     """
 
     def __init__(self, sensors: Sensors, seed: int = 0) -> None:
@@ -45,7 +47,7 @@ class SensorModel:
         self.offset = float(offset)
 
     def read(self, t: float, z: float, p_left: float, p_right: float) -> SensorReading:
-        """The reading of the true carriage position ``z`` (m) and pressures (Pa) at time ``t``."""
+        """Read the true carriage position ``z`` (m) and pressures (Pa) at time ``t``."""
         if self.noise > 0.0:
             n_left, n_right = self._rng.normal(0.0, self.noise, 2).tolist()
         else:

@@ -34,10 +34,10 @@ def sweep_names() -> list[str]:
 
 
 def scenario_file(name: str) -> Traversable:
-    """The file of the built-in scenario ``name`` (check the name with :func:`scenario_names` first)."""
+    """Return the file of the built-in scenario ``name`` (check it with :func:`scenario_names` first)."""
     return _root() / f"{name}.toml"
 
 
 def sweep_file(name: str) -> Traversable:
-    """The file of the shipped sweep spec ``name`` (check the name with :func:`sweep_names` first)."""
+    """Return the file of the shipped sweep spec ``name`` (check it with :func:`sweep_names` first)."""
     return _root() / "sweeps" / f"{name}.toml"

@@ -20,8 +20,10 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class Subcommand:
-    """A subcommand of ``identify``: the module and the function in it that adds its arguments (and sets
-    ``handler``), and its one-line help."""
+    """A subcommand of ``identify``.
+
+    The module and the function in it that adds its arguments (and sets ``handler``), and its one-line help.
+    """
 
     module: str
     help: str
@@ -55,7 +57,7 @@ OUTPUT_FILES = (TOML_FILE, REPORT_FILE, FIGURE_FILE)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The subcommands of ``pam-axis identify``."""
+    """Declare the subcommands of ``pam-axis identify``."""
     p.description = (
         "Fit characteristics of the plant to measurements; each subcommand writes identified.toml (a partial "
         "plant parameter file), report.md and figure.png into --out DIR (absent or empty). Bad data: exit 2, "
@@ -78,16 +80,18 @@ def add_out_argument(p: argparse.ArgumentParser) -> None:
 
 
 def today() -> str:
-    """The UTC date, as the sources in ``identified.toml`` give it."""
+    """Return the UTC date, as the sources in ``identified.toml`` give it."""
     return _dt.datetime.now(_dt.UTC).date().isoformat()
 
 
 def write_outputs(
     out: str | Path, *, toml_text: str, report_text: str, draw_figure: Callable[[Path], None]
 ) -> Path:
-    """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``, all or
-    nothing: a hidden temporary directory next to it, renamed into place once every file is complete (POSIX
-    rename replaces ``out`` if it is an empty directory)."""
+    """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``.
+
+    All or nothing: a hidden temporary directory next to it, renamed into place once every file is complete
+    (POSIX rename replaces ``out`` if it is an empty directory).
+    """
     from pam_axis.atomic import atomic_dir, write_file
     from pam_axis.scenarios.outputs.results import check_out_dir
 

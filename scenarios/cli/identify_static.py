@@ -47,7 +47,7 @@ def _muscle_length_argument(p: argparse.ArgumentParser) -> None:
 
 
 def add_force_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis identify force``."""
+    """Declare the arguments of ``pam-axis identify force``."""
     p.add_argument("bench", metavar="BENCH.csv", help=f"{_TABLE}: contraction_m, pressure_pa, force_n")
     add_out_argument(p)
     p.add_argument(
@@ -62,7 +62,7 @@ def add_force_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_volume_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis identify volume``."""
+    """Declare the arguments of ``pam-axis identify volume``."""
     p.add_argument("bench", metavar="BENCH.csv", help=f"{_TABLE}: contraction_m, pressure_pa, volume_m3")
     add_out_argument(p)
     _muscle_length_argument(p)
@@ -70,7 +70,7 @@ def add_volume_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_valve_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis identify valve``."""
+    """Declare the arguments of ``pam-axis identify valve``."""
     p.add_argument(
         "bench",
         metavar="FLOW.csv",

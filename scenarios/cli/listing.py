@@ -10,7 +10,7 @@ from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis list``."""
+    """Declare the arguments of ``pam-axis list``."""
     p.set_defaults(handler=run)
 
 

@@ -99,7 +99,7 @@ class BadInput(InputError):
 
 
 def _chosen_command(argv: Sequence[str]) -> str | None:
-    """The subcommand named on the command line (the first word that is not an option), if any."""
+    """Return the subcommand named on the command line (the first word that is not an option), if any."""
     for word in argv:
         if not word.startswith("-"):
             return word if word in COMMANDS else None
@@ -107,7 +107,7 @@ def _chosen_command(argv: Sequence[str]) -> str | None:
 
 
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The argument parser; the full arguments of the command named in ``argv`` (all commands if ``None``)."""
+    """Build the argument parser: the full arguments of the command named in ``argv`` (all if ``None``)."""
     parser = argparse.ArgumentParser(
         prog="pam-axis",
         description="Digital twin of a pneumatic-muscle linear axis with its NMPC.",

@@ -9,7 +9,7 @@ from pam_axis.twin.params import PlantParameters
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis params``."""
+    """Declare the arguments of ``pam-axis params``."""
     p.add_argument("--json", action="store_true", help="machine-readable JSON")
     p.set_defaults(handler=run)
 

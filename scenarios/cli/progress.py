@@ -61,7 +61,7 @@ class ProgressBar:
         )
 
     def __call__(self, done: float, total: float | None = None) -> None:
-        """Same as :meth:`update`."""
+        """Report progress, the same as :meth:`update`."""
         self.update(done, total)
 
     def update(self, done: float, total: float | None = None) -> None:

@@ -29,7 +29,7 @@ from pam_axis.twin.plant import Twin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis replay``."""
+    """Declare the arguments of ``pam-axis replay``."""
     p.description = __doc__.split("\n\n")[1] if __doc__ else None
     p.add_argument("input", metavar="INPUT.csv", help="columns t_s, valve_left_v, valve_right_v")
     p.add_argument("--out", metavar="DIR", required=True, help="result directory (absent or empty)")
@@ -83,8 +83,10 @@ def _twin(args: argparse.Namespace) -> Twin:
 
 
 def _write(out: Path, series: dict) -> None:
-    """``out/timeseries.csv`` and ``out/timeseries.parquet``, all or nothing (a hidden temporary directory
-    renamed into place)."""
+    """Write ``out/timeseries.csv`` and ``out/timeseries.parquet``, all or nothing.
+
+    A hidden temporary directory is renamed into place.
+    """
     with atomic_dir(out) as tmp:
         write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
         write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))

@@ -31,7 +31,7 @@ from pam_axis.scenarios.schema.scenario import Scenario, dump_scenario, resolve_
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis run``."""
+    """Declare the arguments of ``pam-axis run``."""
     p.description = __doc__.split("\n\n")[1].replace("``", "") if __doc__ else None
     p.add_argument(
         "scenario", metavar="SCENARIO|FILE.toml", help="a built-in name (see 'pam-axis list') or a file"
@@ -91,7 +91,7 @@ def _ms(x: Any) -> str:
 
 
 def metrics_table(metrics: dict[str, Any]) -> str:
-    """The short metrics table printed after a run."""
+    """Format the short metrics table printed after a run."""
     m = metrics
     rows = [
         f"scenario {m['scenario']}: {m['sim_time_s']:.3f} s simulated in {m['wall_time_s']:.2f} s "

@@ -1,4 +1,4 @@
-"""``pam-axis sweep SPEC.toml``: run a robustness sweep (:mod:`pam_axis.scenarios.sweeps.run`, :mod:`pam_axis.scenarios.sweeps.spec`).
+"""``pam-axis sweep SPEC.toml``: run a robustness sweep (:mod:`~pam_axis.scenarios.sweeps.run`).
 
 Everything is checked before anything is run or written: a bad spec (unknown variation, negative mass, empty
 grid, ...), a results folder that already holds results (without ``--resume``) or another sweep's results,
@@ -25,7 +25,7 @@ from pam_axis.scenarios.sweeps.spec import load_spec
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis sweep``."""
+    """Declare the arguments of ``pam-axis sweep``."""
     p.description = (
         "Run one base scenario over the plant/controller variations of SPEC.toml, in parallel; "
         "writes DIR/results.csv, DIR/results.parquet, DIR/summary.md and DIR/summary.png."
@@ -87,7 +87,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise BadInput("--resume needs --out DIR (the folder of the sweep to complete)")
     if args.duration_s is not None and not MIN_DURATION_S <= args.duration_s <= MAX_SIM_TIME_S:
         raise BadInput(
-            f"--duration-s = {args.duration_s} is out of range: must be {MIN_DURATION_S:g}..{MAX_SIM_TIME_S:g} s"
+            f"--duration-s = {args.duration_s} is out of range: "
+            f"must be {MIN_DURATION_S:g}..{MAX_SIM_TIME_S:g} s"
         )
 
 

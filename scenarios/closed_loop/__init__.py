@@ -1,1 +1,1 @@
-"""The closed loop of the paper (twin sensors -> controller -> valve voltages -> twin) and the scenario runner."""
+"""The closed loop of the paper (twin sensors -> controller -> valve voltages -> twin) and the runner."""

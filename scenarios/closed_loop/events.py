@@ -36,14 +36,14 @@ VALVE_ACTIONS = ("valve_stuck_v",)
 
 
 def is_plant_event(ev: Event) -> bool:
-    """True if the event acts on the twin itself (rather than on a reading or a command)."""
+    """Tell whether the event acts on the twin itself (rather than on a reading or a command)."""
     if ev.action == "pressure_sensor_offset_bar":
         return ev.side == "both"
     return ev.action in PLANT_ACTIONS
 
 
 def describe_event(ev: Event) -> str:
-    """A short human-readable description, e.g. ``valve_stuck_v = 10 V (left) for 0.2 s``."""
+    """Describe the event in a short human-readable line, e.g. ``valve_stuck_v = 10 V (left) for 0.2 s``."""
     unit = {
         "carriage_mass_kg": " kg",
         "supply_pressure_bar": " bar",
@@ -73,12 +73,15 @@ class EventSchedule(LoopHooks):
 
     Parameters
     ----------
-    events : the scenario's events, in time order.
-    plant : the twin's parameters at the start (for the values a plant event with a duration restores).
+    events : Iterable[Event]
+        The scenario's events, in time order.
+    plant : PlantParameters
+        The twin's parameters at the start (for the values a plant event with a duration restores).
 
     Attributes
     ----------
-    log : list of ``(t_s, text)``: when each event started and, with a duration, ended.
+    log : list[tuple[float, str]]
+        List of ``(t_s, text)``: when each event started and, with a duration, ended.
     """
 
     def __init__(self, events: Iterable[Event], plant: PlantParameters) -> None:

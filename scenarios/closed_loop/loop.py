@@ -34,14 +34,14 @@ class LoopHooks:
     """Plant events and sensor / valve faults; the defaults do nothing. Subclass and override."""
 
     def before_step(self, t: float, twin: Twin) -> None:
-        """Called before sample t is read: change the plant here (twin.set_carriage_mass, ...)."""
+        """Change the plant before sample t is read (twin.set_carriage_mass, ...)."""
 
     def reading(self, t: float, reading: SensorReading) -> SensorReading:
-        """The reading the controller gets at sample t."""
+        """Return the reading the controller gets at sample t."""
         return reading
 
     def voltages(self, t: float, voltages: tuple[float, float]) -> tuple[float, float]:
-        """The voltages the valves get at sample t."""
+        """Return the voltages the valves get at sample t."""
         return voltages
 
 
@@ -51,11 +51,16 @@ class LoopResult:
 
     Attributes
     ----------
-    series : one 1-D array per column of :data:`COLUMNS`, one row per sample.
-    diverged : the twin raised :class:`TwinError`.
-    error : its message (with the sim time), else None.
-    wall_time_s : wall time of the loop, s.
-    controller_stats : ``controller.stats`` at the end.
+    series : dict[str, numpy.ndarray]
+        One 1-D array per column of :data:`COLUMNS`, one row per sample.
+    diverged : bool
+        The twin raised :class:`TwinError`.
+    error : str | None
+        Its message (with the sim time), else None.
+    wall_time_s : float
+        Wall time of the loop, s.
+    controller_stats : dict
+        ``controller.stats`` at the end.
     """
 
     series: dict[str, np.ndarray]
@@ -78,16 +83,22 @@ def simulate(
 
     Parameters
     ----------
-    twin : the plant, already reset (its callbacks installed, e.g. inside ``with twin:``).
+    twin : Twin
+        The plant, already reset (its callbacks installed, e.g. inside ``with twin:``).
     controller : a :class:`pam_axis.control.controller.Controller` (``reset``, ``step``, ``last``, ``stats``,
         ``reference``).
-    duration_s : simulated time, s (> 0); rounded to whole control periods.
-    hooks : plant events and faults (:class:`LoopHooks`).
-    progress : called with the completed fraction 0..1 now and then (about 100 times a run).
-    on_rows : called as ``on_rows(columns, rows)`` every ``rows_every`` samples and once at the end, with the
+    duration_s : float
+        Simulated time, s (> 0); rounded to whole control periods.
+    hooks : LoopHooks, optional
+        Plant events and faults (:class:`LoopHooks`).
+    progress : Callable[[float], None], optional
+        Called with the completed fraction 0..1 now and then (about 100 times a run).
+    on_rows : Callable[[Mapping[str, numpy.ndarray], int], None], optional
+        Called as ``on_rows(columns, rows)`` every ``rows_every`` samples and once at the end, with the
         columns being filled (full length; only the first ``rows`` entries are valid): to stream a run
         while it is computed (a live Rerun viewer).
-    rows_every : samples between ``on_rows`` calls (>= 1).
+    rows_every : int, optional
+        Samples between ``on_rows`` calls (>= 1).
     """
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ValueError(f"duration_s = {duration_s!r} s must be finite and > 0")

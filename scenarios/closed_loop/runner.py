@@ -1,6 +1,7 @@
 """Run a scenario: build twin, reference and controller from it, close the loop, compute the metrics.
 
-No file I/O here: :func:`run_scenario` returns a :class:`RunResult`; :mod:`pam_axis.scenarios.outputs.results` writes it.
+No file I/O here: :func:`run_scenario` returns a :class:`RunResult`; :mod:`pam_axis.scenarios.outputs.results`
+writes it.
 
 The twin gets the scenario's plant (carriage mass, force map, supply pressure, seed) or an explicit
 ``plant`` override (a sweep's plant variation); the controller always uses its own nominal model, whatever the
@@ -30,8 +31,11 @@ from pam_axis.twin.plant import Twin
 
 
 def plant_parameters(scenario: Scenario, nominal: PlantParameters | None = None) -> PlantParameters:
-    """The twin's parameters for a scenario: ``nominal`` (default the parameter set) with the scenario's
-    carriage mass, force map, supply pressure and control period."""
+    """Build the twin's parameters for a scenario.
+
+    ``nominal`` (default the parameter set) with the scenario's carriage mass, force map, supply pressure and
+    control period.
+    """
     base = PlantParameters() if nominal is None else nominal
     spec = scenario.plant
     forces = Muscle.with_force_map(spec.force_map)
@@ -45,13 +49,15 @@ def plant_parameters(scenario: Scenario, nominal: PlantParameters | None = None)
 
 
 def controller_config(scenario: Scenario, **overrides: Any) -> ControllerConfig:
-    """The controller's settings from the scenario's ``[controller]`` table, plus ``ControllerConfig``
-    field overrides."""
+    """Build the controller's settings from the scenario's ``[controller]`` table.
+
+    ``overrides`` are further ``ControllerConfig`` fields.
+    """
     return ControllerConfig.from_file_keys(dataclasses.asdict(scenario.controller), **overrides)
 
 
 def build_reference(scenario: Scenario) -> Reference:
-    """The reference trajectory of a scenario.
+    """Plan the reference trajectory of a scenario.
 
     Raises
     ------
@@ -93,10 +99,14 @@ class Prepared:
 
     Attributes
     ----------
-    scenario : the scenario as resolved (``duration_s`` filled in).
-    plant : the twin's true parameters.
-    config : the controller's settings.
-    reference : the planned trajectory.
+    scenario : Scenario
+        The scenario as resolved (``duration_s`` filled in).
+    plant : PlantParameters
+        The twin's true parameters.
+    config : ControllerConfig
+        The controller's settings.
+    reference : Reference
+        The planned trajectory.
     """
 
     scenario: Scenario
@@ -115,9 +125,13 @@ def prepare(
 
     Parameters
     ----------
-    scenario : the scenario.
-    plant : the twin's parameters instead of :func:`plant_parameters` of the scenario (the caller owns them).
-    controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides, e.g. ``{"horizon": 50}``.
+    scenario : Scenario
+        The scenario.
+    plant : PlantParameters, optional
+        The twin's parameters instead of :func:`plant_parameters` of the scenario (the caller owns them).
+    controller : Mapping[str, Any], optional
+        :class:`~pam_axis.control.controller.ControllerConfig` field overrides, e.g.
+        ``{"horizon": 50}``.
 
     Raises
     ------
@@ -148,15 +162,24 @@ class RunResult:
 
     Attributes
     ----------
-    scenario : the scenario as resolved (what ``scenario.toml`` records).
-    series : the closed loop's series (one row per sample, :data:`pam_axis.scenarios.closed_loop.loop.COLUMNS`).
-    metrics : :func:`pam_axis.scenarios.outputs.metrics.compute_metrics` plus ``scenario``, ``wall_time_s``,
+    scenario : Scenario
+        The scenario as resolved (what ``scenario.toml`` records).
+    series : dict[str, numpy.ndarray]
+        The closed loop's series (one row per sample,
+        :data:`pam_axis.scenarios.closed_loop.loop.COLUMNS`).
+    metrics : dict[str, Any]
+        :func:`pam_axis.scenarios.outputs.metrics.compute_metrics` plus ``scenario``, ``wall_time_s``,
         ``real_time_factor``, ``diverged``, ``error``, ``sim_time_s``, ``events`` and ``controller_stats``.
-    diverged : the twin failed (non-finite, chain apart, end stop); ``error`` says when and why.
-    error : the failure message with the sim time, else None.
-    wall_time_s : wall time of the closed loop, s.
-    events : ``(t_s, text)`` of every event that started or ended.
-    plant : the twin's parameters of the run.
+    diverged : bool
+        The twin failed (non-finite, chain apart, end stop); ``error`` says when and why.
+    error : str | None
+        The failure message with the sim time, else None.
+    wall_time_s : float
+        Wall time of the closed loop, s.
+    events : list[tuple[float, str]]
+        ``(t_s, text)`` of every event that started or ended.
+    plant : PlantParameters
+        The twin's parameters of the run.
     """
 
     scenario: Scenario
@@ -242,11 +265,15 @@ def run_scenario(
 
     Parameters
     ----------
-    scenario : the scenario (``duration_s`` None: end of the trajectory + final dwell).
-    plant : the twin's parameters instead of those the scenario gives (e.g. a sweep's plant variation,
+    scenario : Scenario
+        The scenario (``duration_s`` None: end of the trajectory + final dwell).
+    plant : PlantParameters, optional
+        The twin's parameters instead of those the scenario gives (e.g. a sweep's plant variation,
         starting from :func:`plant_parameters`); used as they are.
-    controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides.
-    progress : called with the completed fraction 0..1 now and then.
+    controller : Mapping[str, Any], optional
+        :class:`~pam_axis.control.controller.ControllerConfig` field overrides.
+    progress : Callable[[float], None], optional
+        Called with the completed fraction 0..1 now and then.
 
     Raises
     ------

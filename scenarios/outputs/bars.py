@@ -35,5 +35,5 @@ PRESSURE_STEADY_BAR_BAR = 0.1
 
 
 def moving_bar_m(mass_kg: float) -> float:
-    """The max moving position error allowed at this carriage mass, m."""
+    """Return the max moving position error allowed at this carriage mass, m."""
     return MOVING_BAR_HEAVY_M if mass_kg >= HEAVY_MASS_KG else MOVING_BAR_M

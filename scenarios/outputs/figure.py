@@ -60,7 +60,7 @@ def _target(path: str | os.PathLike[str]) -> tuple[Path, str]:
 def build_figure(
     series: Mapping[str, Any], title: str | None = None, events: Sequence[tuple[float, str]] = ()
 ) -> Figure:
-    """The run figure as a matplotlib :class:`~matplotlib.figure.Figure` (not written).
+    """Draw the run figure as a matplotlib :class:`~matplotlib.figure.Figure` (not written).
 
     Parameters
     ----------

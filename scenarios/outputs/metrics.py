@@ -71,7 +71,7 @@ def _check_lengths(columns: Mapping[str, np.ndarray]) -> int:
 def _rest_state(
     t_s: np.ndarray, z_ref_m: np.ndarray, p_mean_ref_pa: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(changed, held): whether the reference changed into each sample, and for how long it has held."""
+    """Return (changed, held): whether the reference changed into each sample, how long it has held."""
     cols = {"t_s": np.asarray(t_s, dtype=float), "z_ref_m": np.asarray(z_ref_m, dtype=float)}
     if p_mean_ref_pa is not None:
         cols["p_mean_ref_pa"] = np.asarray(p_mean_ref_pa, dtype=float)
@@ -115,7 +115,7 @@ def classify_samples(
     p_mean_ref_pa: np.ndarray | None = None,
     rest_time_s: float = 0.5,
 ) -> np.ndarray:
-    """The :class:`SampleClass` of each sample (int8 array: 0 moving, 1 settling, 2 steady).
+    """Classify each sample as a :class:`SampleClass` (int8 array: 0 moving, 1 settling, 2 steady).
 
     Parameters
     ----------
@@ -134,7 +134,7 @@ def classify_samples(
 
 
 def class_intervals(t_s: np.ndarray, classes: np.ndarray) -> list[tuple[float, float, SampleClass]]:
-    """Runs of equal class as ``(t_first, t_last, class)``, in time order (for shading figures)."""
+    """Return the runs of equal class as ``(t_first, t_last, class)``, in time order (for shading figures)."""
     t = np.asarray(t_s, dtype=float)
     c = np.asarray(classes)
     if t.shape != c.shape or t.ndim != 1:

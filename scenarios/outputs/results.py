@@ -67,7 +67,7 @@ def _plain_number(x: Any) -> Any:
 
 
 def metrics_to_json(metrics: Mapping[str, Any]) -> str:
-    """The metrics as JSON (numpy scalars as numbers, non-finite values as null)."""
+    """Format the metrics as JSON (numpy scalars as numbers, non-finite values as null)."""
 
     def convert(v: Any) -> Any:
         if isinstance(v, Mapping):
@@ -80,7 +80,7 @@ def metrics_to_json(metrics: Mapping[str, Any]) -> str:
 
 
 def timeseries_to_csv(series: Mapping[str, np.ndarray]) -> str:
-    """The series as CSV text, one row per sample, every value with full (round-trip) precision."""
+    """Format the series as CSV text, one row per sample, every value with full (round-trip) precision."""
     columns = list(series)
     arrays = [np.asarray(series[c], dtype=float) for c in columns]
     n = len(arrays[0]) if arrays else 0
@@ -108,7 +108,7 @@ def default_figure(
     title: str | None = None,
     events: Sequence[tuple[float, str]] = (),
 ) -> None:
-    """``figure.png`` as :func:`pam_axis.scenarios.outputs.figure.plot_run` draws it, with the run's events marked."""
+    """Write ``figure.png`` as :func:`~pam_axis.scenarios.outputs.figure.plot_run` draws it, events marked."""
     from pam_axis.scenarios.outputs.figure import plot_run
 
     plot_run(series, path, title=title, events=events)
@@ -126,15 +126,21 @@ def write_run(
 
     Parameters
     ----------
-    out_dir : the result directory; must be absent or an empty directory (see :func:`check_out_dir`).
-    series : the run's time series (the columns of ``timeseries.csv``).
-    metrics : what goes into ``metrics.json``.
-    scenario_toml : the resolved scenario as TOML text.
-    figure : ``figure(series, path)`` draws ``figure.png`` (not drawn for fewer than 2 samples); None: none.
+    out_dir : str | Path
+        The result directory; must be absent or an empty directory (see :func:`check_out_dir`).
+    series : Mapping[str, numpy.ndarray]
+        The run's time series (the columns of ``timeseries.csv``).
+    metrics : Mapping[str, Any]
+        What goes into ``metrics.json``.
+    scenario_toml : str
+        The resolved scenario as TOML text.
+    figure : Callable[[Mapping[str, numpy.ndarray], Path], None] | None, optional
+        ``figure(series, path)`` draws ``figure.png`` (not drawn for fewer than 2 samples); None: none.
 
     Returns
     -------
-    The result directory.
+    Path
+        The result directory.
     """
     out = check_out_dir(out_dir)
     with atomic_dir(out) as tmp:

@@ -1,9 +1,9 @@
 """Entity paths of a pam-axis recording and the Rerun viewer layout built from them.
 
-One place names every entity that :mod:`pam_axis.scenarios.rerun.log` writes, so that the logger, the blueprint and the
-tests cannot drift apart. The layout: the 3D view of the axis on the left; beside it two columns of time
-series (tracking, pressures) and (valves, disturbance estimate, NMPC compute time), all on the ``sim_time``
-timeline.
+One place names every entity that :mod:`pam_axis.scenarios.rerun.log` writes, so that the logger, the
+blueprint and the tests cannot drift apart. The layout: the 3D view of the axis on the left; beside it two
+columns of time series (tracking, pressures) and (valves, disturbance estimate, NMPC compute time), all on the
+``sim_time`` timeline.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
 
 
 def nice_step(span: float) -> float:
-    """A 1-2-5 step that divides ``span`` into about four ticks."""
+    """Choose a 1-2-5 step that divides ``span`` into about four ticks."""
     raw = max(abs(span), 1e-12) / 4.0
     exponent = math.floor(math.log10(raw))
     for mantissa in (1.0, 2.0, 5.0, 10.0):
@@ -99,7 +99,7 @@ def nice_step(span: float) -> float:
 def readable_range(
     lo: float, hi: float, *, min_span: float, symmetric: bool = False, floor: float | None = None
 ) -> tuple[float, float]:
-    """A y range that holds ``lo..hi`` with a margin and shows several labelled ticks.
+    """Choose a y range that holds ``lo..hi`` with a margin and shows several labelled ticks.
 
     Parameters
     ----------
@@ -152,7 +152,7 @@ def _series_view(
 def make_blueprint(
     ranges: Mapping[str, tuple[float, float]] | None = None, *, events: bool = True
 ) -> rrb.Blueprint:
-    """The viewer layout of a pam-axis recording.
+    """Build the viewer layout of a pam-axis recording.
 
     Parameters
     ----------

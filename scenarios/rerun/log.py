@@ -77,13 +77,13 @@ class AxisGeometry:
 
     @classmethod
     def from_params(cls, params: PlantParameters) -> AxisGeometry:
-        """The geometry of a plant parameter set."""
+        """Compute the geometry of a plant parameter set."""
         m = params.mechanics
         return cls(m.lever_length, m.mount_height, m.rocker_mount_offset, params.frame_mount_offset)
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> AxisGeometry:
-        """The geometry of a compiled twin model, from its named sites and bodies."""
+        """Read the geometry of a compiled twin model, from its named sites and bodies."""
         frame, rocker = model.site("mount_frame_left").pos, model.site("mount_rocker_left").pos
         return cls(float(model.body("carriage").pos[2]), float(frame[2]), float(rocker[0]), float(frame[0]))
 

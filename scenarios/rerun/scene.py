@@ -3,8 +3,8 @@
 Every body of the axis has an entity (:data:`BODY_ENTITIES`); its geoms and sites are logged once, statically,
 in the body's frame under ``<body entity>/<geom or site name>``. Bodies fixed to the world or to their parent
 get a static transform from the model; the moving frames (rocker, head slider, carriage) get their transforms
-per sample from :func:`pam_axis.scenarios.rerun.log.log_series`. The carriage's geoms are drawn once more, as a
-translucent wireframe, under the reference ghost.
+per sample from :func:`pam_axis.scenarios.rerun.log.log_series`. The carriage's geoms are drawn once more, as
+a translucent wireframe, under the reference ghost.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ END_STOP_RGBA = (200, 60, 60, 255)
 
 
 def xyzw(wxyz: Any) -> np.ndarray:
-    """A MuJoCo quaternion (w, x, y, z) in Rerun's order (x, y, z, w)."""
+    """Reorder a MuJoCo quaternion (w, x, y, z) into Rerun's order (x, y, z, w)."""
     w, x, y, z = np.asarray(wxyz, dtype=float)
     return np.array([x, y, z, w])
 
@@ -46,7 +46,7 @@ def _rgba(model: mujoco.MjModel, geom_id: int) -> tuple[int, ...]:
 def geom_archetype(
     model: mujoco.MjModel, geom_id: int, *, rgba: tuple[int, ...] | None = None, wireframe: bool = False
 ) -> Any:
-    """The Rerun primitive of one geom in its body's frame, or ``None`` for planes and meshes (not drawn)."""
+    """Return the Rerun primitive of one geom in its body's frame; ``None`` for planes and meshes."""
     gtype = mujoco.mjtGeom(model.geom_type[geom_id])
     size, pos = model.geom_size[geom_id], model.geom_pos[geom_id]
     quat = xyzw(model.geom_quat[geom_id])
@@ -115,8 +115,8 @@ def log_model_geometry(rec: rr.RecordingStream, model: mujoco.MjModel, end_stop:
     rec
         The run's recording (with a sink set).
     model
-        The twin's compiled model (``twin.model``, or :func:`pam_axis.twin.model.builder.build_model` of the run's
-        parameters).
+        The twin's compiled model (``twin.model``, or :func:`pam_axis.twin.model.builder.build_model` of the
+        run's parameters).
     end_stop
         Carriage end stops at +-end_stop, m (not part of the model: the twin checks them).
 

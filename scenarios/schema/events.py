@@ -3,8 +3,8 @@
 Each ``[[events]]`` table has ``time_s`` and exactly one action key; ``duration_s`` where the action lasts
 (required for ``pressure_sensor_freeze`` and ``valve_stuck_v``, optional for ``supply_pressure_bar``,
 ``pressure_sensor_offset_bar`` and ``encoder_glitch_m``), and ``sensor`` or ``valve`` (``left``, ``right``,
-``both``; default ``both``) where the action acts on one side. :mod:`pam_axis.scenarios.closed_loop.events` turns them into the
-closed loop's hooks.
+``both``; default ``both``) where the action acts on one side. :mod:`pam_axis.scenarios.closed_loop.events`
+turns them into the closed loop's hooks.
 """
 
 from __future__ import annotations
@@ -52,11 +52,16 @@ class Event:
 
     Attributes
     ----------
-    time_s : when it starts, s of sim time.
-    action : one of :data:`ACTIONS`.
-    value : the action's value (SI-suffixed as the key says; ``True`` for a freeze).
-    duration_s : how long it lasts (None = to the end of the run), s.
-    side : which sensor or valve (``left``, ``right``, ``both``) where that applies, else None.
+    time_s : float
+        When it starts, s of sim time.
+    action : str
+        One of :data:`ACTIONS`.
+    value : float | bool
+        The action's value (SI-suffixed as the key says; ``True`` for a freeze).
+    duration_s : float
+        How long it lasts (None = to the end of the run), s.
+    side : str
+        Which sensor or valve (``left``, ``right``, ``both``) where that applies, else None.
     """
 
     time_s: float
@@ -94,7 +99,7 @@ class Event:
         return math.inf if self.duration_s is None else self.time_s + self.duration_s
 
     def to_table(self) -> dict[str, Any]:
-        """The event as it is written in a scenario file."""
+        """Return the event as it is written in a scenario file."""
         out: dict[str, Any] = {"time_s": self.time_s, self.action: self.value}
         if self.duration_s is not None:
             out["duration_s"] = self.duration_s
@@ -104,6 +109,7 @@ class Event:
 
 
 def parse_event(i: int, table: Any) -> Event:
+    """Parse and check the ``i``-th ``[[events]]`` table of a scenario file."""
     path = f"events[{i}]"
     if not isinstance(table, dict):
         raise ScenarioError(f"{path} must be a table, got {table!r}")

@@ -1,5 +1,7 @@
-"""Declared scenario keys: type, unit and accepted range, and the checks that turn a bad value into a
-one-line :class:`ScenarioError` naming the key and the accepted range."""
+"""Declared scenario keys: type, unit and accepted range.
+
+The checks turn a bad value into a one-line :class:`ScenarioError` naming the key and the accepted range.
+"""
 
 from __future__ import annotations
 
@@ -52,7 +54,7 @@ def key(
 
 
 def bounds(meta: Mapping[str, Any]) -> Bounds:
-    """The accepted values of a key declared with :func:`key`."""
+    """Return the accepted values of a key declared with :func:`key`."""
     return Bounds(meta["lo"], meta["hi"], meta["lo_open"], meta["hi_open"], meta["unit"], meta["choices"])
 
 

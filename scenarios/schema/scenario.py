@@ -2,8 +2,8 @@
 
 A scenario is a TOML file (stdlib :mod:`tomllib`) with SI, unit-suffixed keys. Everything but ``name`` is
 optional; the defaults are those of the project's parameter set. Each key is declared once, with its type,
-unit and accepted range, by :func:`pam_axis.scenarios.schema.keys.key` (events: :mod:`pam_axis.scenarios.schema.events`);
-:func:`parse_scenario` rejects unknown keys, wrong types, values out
+unit and accepted range, by :func:`pam_axis.scenarios.schema.keys.key` (events:
+:mod:`pam_axis.scenarios.schema.events`); :func:`parse_scenario` rejects unknown keys, wrong types, values out
 of range, waypoints outside the workspace and events out of time order with a :class:`ScenarioError` whose
 one-line message names the key and the accepted range.
 
@@ -153,7 +153,7 @@ class TrajectorySpec(Section):
             )
 
     def keys_for_kind(self) -> tuple[str, ...]:
-        """The keys that mean something for this kind (what :func:`dump_scenario` writes)."""
+        """Return the keys that mean something for this kind (what :func:`dump_scenario` writes)."""
         common = (
             "kind",
             "lead_in_s",
@@ -279,7 +279,7 @@ class Scenario:
             previous = ev.time_s
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with top-level fields changed (validated again)."""
+        """Return a copy with top-level fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     def with_overrides(
@@ -290,8 +290,10 @@ class Scenario:
         seed: int | None = None,
         observer: bool | None = None,
     ) -> Scenario:
-        """The scenario with the command-line overrides applied (None = keep). Events after a shortened
-        ``duration_s`` are kept: they simply never fire."""
+        """Apply the command-line overrides (None = keep).
+
+        Events after a shortened ``duration_s`` are kept: they simply never fire.
+        """
         plant, controller = self.plant, self.controller
         if carriage_mass_kg is not None:
             plant = dataclasses.replace(plant, carriage_mass_kg=carriage_mass_kg)
@@ -312,7 +314,7 @@ class Scenario:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """The scenario as plain data, as it is written to a file (None values left out)."""
+        """Return the scenario as plain data, as it is written to a file (None values left out)."""
         out: dict[str, Any] = {"name": self.name, "description": self.description}
         if self.duration_s is not None:
             out["duration_s"] = self.duration_s
@@ -436,7 +438,7 @@ def load_builtin(name: str) -> Scenario:
 
 
 def resolve_source(source: str) -> Scenario:
-    """A scenario from a built-in name or a path to a ``.toml`` file."""
+    """Load a scenario from a built-in name or a path to a ``.toml`` file."""
     path = Path(source)
     if source.endswith(".toml") or path.is_file() or "/" in source:
         if not path.is_file():
@@ -467,7 +469,7 @@ def _toml_value(value: Any) -> str:
 
 
 def dump_scenario(scenario: Scenario) -> str:
-    """The scenario as TOML text, every default filled in; :func:`loads_scenario` reads it back equal."""
+    """Write the scenario as TOML text, defaults filled in; :func:`loads_scenario` reads it back equal."""
     data = scenario.to_dict()
     lines = []
     for k in ("name", "description", "duration_s"):

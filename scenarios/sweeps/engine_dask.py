@@ -1,4 +1,7 @@
-"""The Dask distributed engine (imports :mod:`distributed`; use it through :mod:`pam_axis.scenarios.sweeps.engines`)."""
+"""The Dask distributed engine (imports :mod:`distributed`).
+
+Use it through :mod:`~pam_axis.scenarios.sweeps.engines`.
+"""
 
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ class InitializerPlugin(WorkerPlugin):
         self.initializer = initializer
 
     def setup(self, worker: Any) -> None:
+        """Run the initializer in the worker process when the worker starts."""
         self.initializer()
 
 

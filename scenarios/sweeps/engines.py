@@ -75,7 +75,7 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 def _worker_start(parent_pid: int, initializer: Callable[[], None] | None) -> None:
-    """A local worker's initializer: watch the parent, then run the sweep's own initializer."""
+    """Initialise a local worker: watch the parent, then run the sweep's own initializer."""
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="parent-watch", daemon=True).start()
     if initializer is not None:
         initializer()
@@ -107,7 +107,7 @@ def remove_stale_pool_dirs(root: str | None = None) -> list[str]:
 
 
 def _ensure_pool_temp_dir() -> str:
-    """This process's temporary directory for multiprocessing (the forkserver's socket), named after its pid.
+    """Make this process's temporary directory for multiprocessing (the forkserver's socket), by pid.
 
     multiprocessing would otherwise make an anonymous ``pymp-*`` directory that a killed sweep leaves behind;
     this one carries the owner's pid, so that the next sweep recognises and removes it
@@ -144,7 +144,7 @@ def local_executor(
     initializer: Callable[[], None] | None = install_callbacks,
     preload: Sequence[str] = (),
 ) -> Iterator[Executor]:
-    """A process pool of ``workers`` processes (default: one per core), shut down on exit.
+    """Open a process pool of ``workers`` processes (default: one per core), shut down on exit.
 
     ``preload`` names modules the forkserver imports once, before it forks the workers (so that every new
     pool's workers start with them loaded; the forkserver lives as long as this process). On exit the pending
@@ -175,7 +175,7 @@ def dask_executor(
     scheduler: str | None = None,
     initializer: Callable[[], None] | None = install_callbacks,
 ) -> contextlib.AbstractContextManager[Executor]:
-    """A Dask distributed executor (see the module docstring); :class:`EngineError` if it is missing."""
+    """Open a Dask distributed executor (see the module docstring); :class:`EngineError` if it is missing."""
     try:
         engine_dask = importlib.import_module("pam_axis.scenarios.sweeps.engine_dask")
     except ImportError as exc:
@@ -193,7 +193,7 @@ def open_executor(
     initializer: Callable[[], None] | None = install_callbacks,
     preload: Sequence[str] = (),
 ) -> contextlib.AbstractContextManager[Executor]:
-    """A context manager yielding the executor of ``engine`` (``"local"`` or ``"dask"``).
+    """Open the executor of ``engine`` (``"local"`` or ``"dask"``).
 
     Parameters
     ----------

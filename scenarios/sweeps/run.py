@@ -1,11 +1,12 @@
 """Robustness sweeps: one base scenario run over many plant/controller variations, in parallel.
 
-Each sample is an independent closed-loop run (:func:`pam_axis.scenarios.closed_loop.runner.run_scenario`) of the base scenario
-with its varied plant (:mod:`pam_axis.scenarios.sweeps.variations`), its controller overrides and its own seed. Workers return
-only the sample's results row (parameters + metrics + error), never the time series. Rows are written to the
-results folder as they arrive (:mod:`pam_axis.scenarios.sweeps.store`), so a killed sweep keeps every finished row and a
-resumed one runs only the missing samples. A sample that diverges or raises is a row with its error, never a
-lost sweep. When all samples are done, ``summary.md`` and ``summary.png`` are written
+Each sample is an independent closed-loop run (:func:`pam_axis.scenarios.closed_loop.runner.run_scenario`) of
+the base scenario with its varied plant (:mod:`pam_axis.scenarios.sweeps.variations`), its controller
+overrides and its own seed. Workers return only the sample's results row (parameters + metrics + error), never
+the time series. Rows are written to the results folder as they arrive
+(:mod:`pam_axis.scenarios.sweeps.store`), so a killed sweep keeps every finished row and a resumed one runs
+only the missing samples. A sample that diverges or raises is a row with its error, never a lost sweep. When
+all samples are done, ``summary.md`` and ``summary.png`` are written
 (:mod:`pam_axis.scenarios.sweeps.summary`).
 """
 
@@ -84,7 +85,7 @@ class SweepResult:
 
 
 def columns_for(spec: SweepSpec) -> dict[str, str]:
-    """The results columns of a sweep and their kinds, in file order."""
+    """Return the results columns of a sweep and their kinds, in file order."""
     cols = {"sample": "int", "seed": "int"}
     cols.update({name: _KINDS[VARIATIONS[name].kind] for name in spec.columns})
     cols["carriage_mass_kg"] = "float"  # the effective mass at the start of the run, also when not varied
@@ -94,7 +95,7 @@ def columns_for(spec: SweepSpec) -> dict[str, str]:
 
 
 def load_base_scenario(spec: SweepSpec) -> Scenario:
-    """The spec's base scenario: a built-in name, or a file path relative to the spec's folder."""
+    """Load the spec's base scenario: a built-in name, or a file path relative to the spec's folder."""
     source = spec.scenario
     if source.endswith(".toml") or "/" in source:
         path = Path(source)
@@ -174,7 +175,7 @@ def _float(value: Any) -> float:
 
 
 def failure_row(task: SampleTask, error: str) -> dict[str, Any]:
-    """The row of a sample whose worker failed outside the run (e.g. a Dask worker killed repeatedly)."""
+    """Build the row of a sample whose worker failed outside the run (e.g. Dask workers killed repeatedly)."""
     return {**_row(task), "diverged": False, "error": error}
 
 

@@ -21,10 +21,10 @@ A spec (stdlib :mod:`tomllib`)::
     friction_scale = { log_uniform = [0.5, 2.0] }
     force_map = { choice = ["datasheet", "measured"] }
 
-The keys of ``[fixed]``, ``[grid]`` and ``[monte_carlo]`` are the variations of :mod:`pam_axis.scenarios.sweeps.variations`;
-a key may appear in one of the three only. Monte Carlo draw ``j`` comes from its own generator
-``numpy.random.default_rng([monte_carlo.seed, j])``, so a draw does not depend on how many samples there
-are, and every grid point sees the same draws (common random numbers).
+The keys of ``[fixed]``, ``[grid]`` and ``[monte_carlo]`` are the variations of
+:mod:`pam_axis.scenarios.sweeps.variations`; a key may appear in one of the three only. Monte Carlo draw ``j``
+comes from its own generator ``numpy.random.default_rng([monte_carlo.seed, j])``, so a draw does not depend on
+how many samples there are, and every grid point sees the same draws (common random numbers).
 Sample ``i = grid_index * samples + j``.
 
 Every check runs before anything is executed or written: an unknown key, a wrong type, an empty grid, a value
@@ -316,7 +316,7 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
 
 
 def resolve_spec_path(source: str | Path) -> Path:
-    """The file of a sweep spec given as a path, or as the name of a shipped spec (``monte_carlo``)."""
+    """Find the file of a sweep spec given as a path, or as the name of a shipped spec (``monte_carlo``)."""
     path = Path(source)
     text = str(source)
     if not text.endswith(".toml") and "/" not in text and not path.exists() and text in builtin.sweep_names():
@@ -325,7 +325,7 @@ def resolve_spec_path(source: str | Path) -> Path:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec file (or a shipped spec by name); :class:`SpecError` if missing or bad."""
+    """Read and validate a sweep spec file (or a shipped spec by name); :class:`SpecError` if bad."""
     path = resolve_spec_path(path)
     try:
         data = load_toml(path, "sweep spec")

@@ -100,7 +100,7 @@ class ResultsStore:
 
     @classmethod
     def create(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
-        """A new results folder; :class:`StoreError` if ``out_dir`` already holds results."""
+        """Create a new results folder; :class:`StoreError` if ``out_dir`` already holds results."""
         out_dir = Path(out_dir)
         cls.check_new(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -111,7 +111,7 @@ class ResultsStore:
 
     @classmethod
     def open(cls, out_dir: Path, columns: Mapping[str, str], spec: Mapping[str, Any]) -> ResultsStore:
-        """An existing results folder of the same sweep, its finished rows loaded (``--resume``)."""
+        """Open an existing results folder of the same sweep, its finished rows loaded (``--resume``)."""
         out_dir = Path(out_dir)
         store = cls(out_dir, columns)
         try:
@@ -125,7 +125,8 @@ class ResultsStore:
             k: expected[k] for k in ("spec", "columns")
         }:
             raise StoreError(
-                f"{out_dir} holds the results of a different sweep (the spec, its base scenario or a plant or "
+                f"{out_dir} holds the results of a different sweep "
+                "(the spec, its base scenario or a plant or "
                 "controller file changed since): resume with the same inputs, or use another --out"
             )
         store._load_csv()
@@ -153,7 +154,8 @@ class ResultsStore:
         for line, fields in enumerate(reader, start=2):
             if len(fields) != len(self.columns):
                 raise StoreError(
-                    f"{path} line {line}: {len(fields)} fields where the sweep has {len(self.columns)} columns "
+                    f"{path} line {line}: {len(fields)} fields "
+                    f"where the sweep has {len(self.columns)} columns "
                     "(the file was edited or damaged; resume into a fresh --out)"
                 )
             try:
@@ -214,7 +216,7 @@ _ARROW = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": p
 
 
 def to_table(rows: Iterable[Mapping[str, Any]], columns: Mapping[str, str]) -> pa.Table:
-    """The rows as an Arrow table with one typed column per declared column."""
+    """Return the rows as an Arrow table with one typed column per declared column."""
     rows = list(rows)
     schema = pa.schema([(name, _ARROW[kind]) for name, kind in columns.items()])
     return pa.table({name: [r.get(name) for r in rows] for name in columns}, schema=schema)
@@ -226,5 +228,5 @@ def read_rows(path: Path | str) -> list[dict[str, Any]]:
 
 
 def missing(indices: Sequence[int], store: ResultsStore) -> list[int]:
-    """The sample indices of ``indices`` that have no row yet."""
+    """Return the sample indices of ``indices`` that have no row yet."""
     return [i for i in indices if i not in store.rows]

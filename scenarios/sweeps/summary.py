@@ -66,12 +66,12 @@ BARS = (
 
 
 def failed(row: Mapping[str, Any]) -> bool:
-    """True if the run diverged or raised."""
+    """Tell whether the run diverged or raised."""
     return bool(row.get("diverged")) or bool(row.get("error"))
 
 
 def check_bar(row: Mapping[str, Any], bar: Bar) -> bool | None:
-    """True / False against one bar, None if the finished run did not measure it."""
+    """Check one bar: True / False, None if the finished run did not measure it."""
     if failed(row):
         return False
     value = row.get(bar.column)
@@ -81,7 +81,7 @@ def check_bar(row: Mapping[str, Any], bar: Bar) -> bool | None:
 
 
 def passed(row: Mapping[str, Any]) -> bool:
-    """True if the sample fails no bar (and measured at least one)."""
+    """Tell whether the sample fails no bar (and measured at least one)."""
     results = [check_bar(row, bar) for bar in BARS]
     return False not in results and any(r is True for r in results)
 
@@ -120,7 +120,7 @@ def _rate(n: int, d: int) -> str:
 
 
 def render_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], worst: int = 5) -> str:
-    """The summary as Markdown text."""
+    """Render the summary as Markdown text."""
     params = [*spec.columns, *(["carriage_mass_kg"] if "carriage_mass_kg" not in spec.columns else [])]
     n_failed = sum(failed(r) for r in rows)
     lines = [f"# Sweep `{spec.name}`", ""]
@@ -176,8 +176,10 @@ def render_summary(spec: SweepSpec, rows: Sequence[Mapping[str, Any]], worst: in
 
 
 def mass_bands(rows: Sequence[Mapping[str, Any]], width_kg: float = 5.0) -> list[str]:
-    """Markdown lines: pass rate and worst moving error per carriage-mass band (if the mass takes more than
-    five values)."""
+    """Render pass rate and worst moving error per carriage-mass band as Markdown lines.
+
+    Only when the carriage mass takes more than five values.
+    """
     masses = sorted({r["carriage_mass_kg"] for r in rows})
     if len(masses) <= 5:
         return []

@@ -86,7 +86,7 @@ class Variation:
         return Bounds(self.lo, self.hi, self.lo_open, self.hi_open, choices=self.choices)
 
     def check(self, value: Any) -> Value:
-        """The value in this variation's type; ``ValueError`` naming the variation if it is not valid."""
+        """Return the value in this variation's type; ``ValueError`` naming the variation if not valid."""
         if self.kind is bool:
             return check_flag(self.name, value)
         if self.kind is str:
@@ -94,7 +94,7 @@ class Variation:
         return check_number(self.name, value, self.bounds, integer=self.kind is int, whole_floats=True)
 
     def range_text(self) -> str:
-        """The accepted range in words, for error messages."""
+        """Describe the accepted range in words, for error messages."""
         return "true or false" if self.kind is bool else self.bounds.text()
 
 
@@ -166,8 +166,10 @@ def _offset_add(plant: PlantParameters, bar: float) -> PlantParameters:
 
 
 def _controller_variations() -> list[Variation]:
-    """The controller settings that sweeps may vary (declared in :class:`ControllerConfig`), in their order;
-    the ranges are those of the scenario's ``[controller]`` keys."""
+    """Declare the controller settings that sweeps may vary (from :class:`ControllerConfig`), in order.
+
+    The ranges are those of the scenario's ``[controller]`` keys.
+    """
     variations = []
     for k in sorted((k for k in file_keys() if k.sweep), key=lambda k: k.sweep):
         b = k.bounds
@@ -286,7 +288,7 @@ EXCLUSIVE = (("carriage_mass_kg", "carriage_mass_add_kg"),)
 
 
 def lookup(name: str) -> Variation:
-    """The variation called ``name``; ``ValueError`` listing the known names if there is none."""
+    """Return the variation called ``name``; ``ValueError`` listing the known names if there is none."""
     try:
         return VARIATIONS[name]
     except KeyError:
@@ -294,7 +296,10 @@ def lookup(name: str) -> Variation:
 
 
 def check_values(values: Mapping[str, Any]) -> dict[str, Value]:
-    """Validated, typed copy of ``{name: value}``; ``ValueError`` on an unknown name, bad value or clash."""
+    """Return a validated, typed copy of ``{name: value}``.
+
+    ``ValueError`` on an unknown name, a bad value or a clash of exclusive variations.
+    """
     out = {name: lookup(name).check(value) for name, value in values.items()}
     for a, b in EXCLUSIVE:
         if a in out and b in out:
@@ -346,7 +351,7 @@ def apply_variations(values: Mapping[str, Any], nominal: PlantParameters | None 
 
 
 def apply_controller(scenario: Scenario, overrides: Mapping[str, Value]) -> Scenario:
-    """The scenario with its ``[controller]`` keys overridden (checked again by the scenario itself)."""
+    """Override the scenario's ``[controller]`` keys (checked again by the scenario itself)."""
     if not overrides:
         return scenario
     return dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, **overrides))

@@ -45,7 +45,7 @@ class BenchData:
         return len(self.table)
 
     def error(self, message: str) -> BenchDataError:
-        """A :class:`BenchDataError` about this file."""
+        """Make a :class:`BenchDataError` about this file."""
         return BenchDataError(f"{self.path}: {message}")
 
     def require(self, column: str, ok: np.ndarray, what: str) -> None:
@@ -58,7 +58,7 @@ class BenchData:
             raise BenchDataError(f"{self.table.where(i)}: {column} = {value!r} {what}{more}")
 
     def distinct(self, column: str, resolution: float) -> int:
-        """The number of distinct levels of ``column`` (values closer than ``resolution`` count as one)."""
+        """Count the distinct levels of ``column`` (values closer than ``resolution`` count as one)."""
         values = np.sort(self.columns[column])
         return int(1 + np.count_nonzero(np.diff(values) > resolution)) if values.size else 0
 

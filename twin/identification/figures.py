@@ -40,8 +40,11 @@ def _figure(height_ratios: tuple[float, ...], title: str) -> tuple[Figure, np.nd
 
 
 def _levels(p: np.ndarray) -> list[np.ndarray]:
-    """Row masks of the pressure levels: clusters of readings less than 0.1 bar apart, a cluster wider than
-    0.5 bar (a continuous sweep) cut into 0.5 bar bins."""
+    """Return row masks of the pressure levels.
+
+    Clusters of readings less than 0.1 bar apart; a cluster wider than 0.5 bar (a continuous sweep) is cut
+    into 0.5 bar bins.
+    """
     order = np.argsort(p)
     breaks = np.flatnonzero(np.diff(p[order]) > LEVEL_GAP_PA) + 1
     masks = []

@@ -52,7 +52,7 @@ def check_degrees(degrees: tuple[int, int]) -> tuple[int, int]:
 
 
 def n_coefficients(degrees: tuple[int, int]) -> int:
-    """Number of fitted coefficients for polynomial degrees ``(M, N)``."""
+    """Count the fitted coefficients for polynomial degrees ``(M, N)``."""
     return degrees[0] + degrees[1] + 2
 
 

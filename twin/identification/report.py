@@ -27,7 +27,7 @@ def _num(x: float) -> str:
 
 
 def format_report(result: FitResult, date: str) -> str:
-    """The Markdown text of ``report.md``."""
+    """Render the Markdown text of ``report.md``."""
     from pam_axis.provenance import version_line
 
     out = [f"# {result.title}", "", f"{source_text(result.files, date)}; {version_line()}.", ""]

@@ -31,13 +31,20 @@ class Estimate:
 
     Attributes
     ----------
-    table, key, index : the parameter: ``PlantParameters.<table>.<key>[index]`` (index None for a scalar).
-    symbol : the paper's symbol (``alpha_2``, ``C_max``).
-    start : the value before the fit (the parameter set's), in the field's unit.
-    value : the identified value, in the field's unit.
-    std_error : its standard error (0 for a given value, inf where the data do not determine it).
-    kind : one of :data:`KINDS`.
-    note : where the value is not fitted, why (``b_0 = 1 - b_1 * 1 bar``).
+    table, key, index : str, str, int or None
+        The parameter: ``PlantParameters.<table>.<key>[index]`` (index None for a scalar).
+    symbol : str
+        The paper's symbol (``alpha_2``, ``C_max``).
+    start : float
+        The value before the fit (the parameter set's), in the field's unit.
+    value : float
+        The identified value, in the field's unit.
+    std_error : float
+        Its standard error (0 for a given value, inf where the data do not determine it).
+    kind : str
+        One of :data:`KINDS`.
+    note : str
+        Where the value is not fitted, why (``b_0 = 1 - b_1 * 1 bar``).
     """
 
     table: str
@@ -67,15 +74,24 @@ class FitResult:
 
     Attributes
     ----------
-    characteristic : ``"force"``, ``"volume"`` or ``"valve"``.
-    title : what was fitted, with the paper's equation.
-    files : the bench files the fit used.
-    estimates : fitted, derived and given values, fitted ones first in the order of ``covariance``.
-    covariance : covariance of the fitted values, in their units (s^2 (J^T J)^-1).
-    residuals : measured minus fitted, one per data row, in ``residual_unit``.
-    residual_unit : unit of the residuals as reported (``N``, ``cm^3``, ``g/s``).
-    warnings : plain sentences about what the data cannot separate or determine.
-    notes : other facts for the report (data ranges, conditioning, method).
+    characteristic : str
+        ``"force"``, ``"volume"`` or ``"valve"``.
+    title : str
+        What was fitted, with the paper's equation.
+    files : tuple[Path, ...]
+        The bench files the fit used.
+    estimates : tuple[Estimate, ...]
+        Fitted, derived and given values, fitted ones first in the order of ``covariance``.
+    covariance : numpy.ndarray
+        Covariance of the fitted values, in their units (s^2 (J^T J)^-1).
+    residuals : numpy.ndarray
+        Measured minus fitted, one per data row, in ``residual_unit``.
+    residual_unit : str
+        Unit of the residuals as reported (``N``, ``cm^3``, ``g/s``).
+    warnings : tuple[str, ...]
+        Plain sentences about what the data cannot separate or determine.
+    notes : tuple[str, ...]
+        Other facts for the report (data ranges, conditioning, method).
     """
 
     characteristic: str
@@ -114,7 +130,7 @@ class FitResult:
         return float(np.max(np.abs(self.residuals)))
 
     def value(self, table: str, key: str) -> float | tuple[float, ...]:
-        """The identified value of ``table.key``: a float, or a tuple for a tuple field."""
+        """Return the identified value of ``table.key``: a float, or a tuple for a tuple field."""
         found = sorted((e for e in self.estimates if (e.table, e.key) == (table, key)), key=_index)
         if not found:
             raise KeyError(f"{table}.{key} is not part of this result")
@@ -138,7 +154,7 @@ def _index(e: Estimate) -> int:
 
 
 def field_unit(table: str, key: str) -> str:
-    """The declared unit of ``PlantParameters.<table>.<key>``."""
+    """Return the declared unit of ``PlantParameters.<table>.<key>``."""
     tables = {f.name: f for f in dataclasses.fields(PlantParameters)}
     if table not in tables:
         raise KeyError(f"no parameter table {table!r}")
@@ -182,7 +198,8 @@ def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray) -> tuple[np
 
     Returns
     -------
-    (covariance, rank)
+    tuple[numpy.ndarray, int]
+        (covariance, rank)
     """
     n, p = jac.shape
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
@@ -204,7 +221,7 @@ def covariance_from_jacobian(jac: np.ndarray, residuals: np.ndarray) -> tuple[np
 
 
 def with_std_errors(estimates: Sequence[Estimate], covariance: np.ndarray) -> list[Estimate]:
-    """The fitted ``estimates`` (in covariance order) with ``std_error`` from the covariance's diagonal."""
+    """Pair the fitted ``estimates`` (covariance order) with ``std_error`` from the covariance's diagonal."""
     out = []
     for i, e in enumerate(estimates):
         var = covariance[i, i]

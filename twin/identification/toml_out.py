@@ -20,7 +20,7 @@ Value = float | int | str | bool | Sequence[float]
 
 
 def format_value(value: Value) -> str:
-    """A TOML value: floats with full (round-trip) precision, lists inline."""
+    """Format a TOML value: floats with full (round-trip) precision, lists inline."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -39,8 +39,10 @@ def format_partial_toml(tables: Mapping[str, Mapping[str, tuple[Value, str]]], h
 
     Parameters
     ----------
-    tables : table name -> key -> (value, comment); comments are single lines (``# `` is added).
-    header : comment lines put at the top of the file.
+    tables : Mapping[str, Mapping[str, tuple[Value, str]]]
+        Table name -> key -> (value, comment); comments are single lines (``# `` is added).
+    header : str, optional
+        Comment lines put at the top of the file.
     """
     lines = [f"# {line}".rstrip() for line in header.splitlines()] if header else []
     for table, entries in tables.items():
@@ -60,17 +62,17 @@ def format_partial_toml(tables: Mapping[str, Mapping[str, tuple[Value, str]]], h
 
 
 def format_number(x: float) -> str:
-    """A standard error in the comments: 3 significant digits."""
+    """Format a standard error for the comments: 3 significant digits."""
     return "inf" if not math.isfinite(x) else f"{x:.3g}"
 
 
 def source_text(files: Sequence[Path | str], date: str) -> str:
-    """``identified from <files>, <date>``."""
+    """Format ``identified from <files>, <date>``."""
     return f"identified from {' + '.join(str(f) for f in files)}, {date}"
 
 
 def identified_tables(result: FitResult, date: str) -> dict[str, dict[str, tuple[Value, str]]]:
-    """The result as ``{table: {key: (value, comment)}}`` for :func:`format_partial_toml`."""
+    """Return the result as ``{table: {key: (value, comment)}}`` for :func:`format_partial_toml`."""
     groups: dict[tuple[str, str], list[Estimate]] = {}
     for e in result.estimates:
         groups.setdefault((e.table, e.key), []).append(e)
@@ -94,7 +96,7 @@ def identified_tables(result: FitResult, date: str) -> dict[str, dict[str, tuple
 
 
 def identified_toml(result: FitResult, date: str) -> str:
-    """The text of ``identified.toml`` for one fit."""
+    """Render the text of ``identified.toml`` for one fit."""
     from pam_axis.provenance import version_line
 
     header = (

@@ -54,7 +54,7 @@ class PortPressures:
 
     @classmethod
     def nominal(cls, supply: Supply | None = None) -> PortPressures:
-        """The parameter set's supply and exhaust pressures and air temperature."""
+        """Return the parameter set's supply and exhaust pressures and air temperature."""
         supply = supply or Supply()
         return cls(supply.supply_pressure, supply.exhaust_pressure, supply.temperature)
 
@@ -93,7 +93,7 @@ def read_valve_bench(path: str | Path, valve: Valve | None = None) -> BenchData:
 def valve_flow(
     valve: Valve, u: np.ndarray, up: np.ndarray, down: np.ndarray, ports: PortPressures
 ) -> np.ndarray:
-    """The twin's net mass flow into the muscle at each bench row, kg/s."""
+    """Compute the twin's net mass flow into the muscle at each bench row, kg/s."""
     from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 
     out = np.empty(len(u))
@@ -120,7 +120,7 @@ def valve_flow(
 
 
 def _bounds(valve: Valve) -> tuple[np.ndarray, np.ndarray]:
-    """The ranges :class:`Valve` accepts for the fitted fields (open lower ends kept off the bound)."""
+    """Return the ranges :class:`Valve` accepts for the fitted fields (open lower ends kept off the bound)."""
     fields = {f.name: f.metadata for f in dataclasses.fields(Valve)}
     lo, hi = [], []
     for name, _ in FITTED:

@@ -50,7 +50,7 @@ def rocker_inertia_about_com(params: PlantParameters) -> float:
 
 
 def build_spec(params: PlantParameters, filename: str = "linear_axis.xml") -> mujoco.MjSpec:
-    """The MJCF spec with every physical number taken from ``params``."""
+    """Build the MJCF spec with every physical number taken from ``params``."""
     spec = mujoco.MjSpec.from_file(str(mjcf_path(filename)))
     mech, mus = params.mechanics, params.muscle
     lever, la, b = mech.lever_length, mech.mount_height, mech.rocker_mount_offset
@@ -131,5 +131,5 @@ def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
 
 
 def build_model(params: PlantParameters, filename: str = "linear_axis.xml") -> mujoco.MjModel:
-    """The compiled model of the plant described by ``params``."""
+    """Build the compiled model of the plant described by ``params``."""
     return compile_spec(build_spec(params, filename))

@@ -17,8 +17,8 @@ Per muscle (actuator on the spatial tendon, act = ABSOLUTE pressure p in Pa, dl 
   -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of its current spool position
   (set by the twin before each plant step) between the supply (may change during a run) and the exhaust.
 
-The callbacks are scalar Python (the :mod:`pam_axis.twin.physics.muscle` and :mod:`pam_axis.twin.physics.valve` formulas, no numpy scalars):
-they run six times per ``mj_step``.
+The callbacks are scalar Python (the :mod:`pam_axis.twin.physics.muscle` and
+:mod:`pam_axis.twin.physics.valve` formulas, no numpy scalars): they run six times per ``mj_step``.
 """
 
 from __future__ import annotations
@@ -46,8 +46,10 @@ class MusclePhysics:
 
     Parameters
     ----------
-    model : the compiled model (actuators ``muscle_left`` / ``muscle_right`` on their tendons).
-    params : the true plant parameters.
+    model : mujoco.MjModel
+        The compiled model (actuators ``muscle_left`` / ``muscle_right`` on their tendons).
+    params : PlantParameters
+        The true plant parameters.
     """
 
     def __init__(self, model: mujoco.MjModel, params: PlantParameters) -> None:
@@ -171,7 +173,7 @@ def unregister(model: mujoco.MjModel) -> None:
 
 
 def physics_of(model: mujoco.MjModel) -> MusclePhysics:
-    """The registered physics of ``model``."""
+    """Return the registered physics of ``model``."""
     phys = _REGISTRY.get(model)
     if phys is None:
         raise UnregisteredModelError(
@@ -206,7 +208,7 @@ Saved = tuple[Callback, Callback, Callback]
 
 
 def current() -> Saved:
-    """The installed (act_dyn, act_gain, act_bias) callbacks."""
+    """Return the installed (act_dyn, act_gain, act_bias) callbacks."""
     return mujoco.get_mjcb_act_dyn(), mujoco.get_mjcb_act_gain(), mujoco.get_mjcb_act_bias()
 
 
@@ -218,7 +220,7 @@ def _set(saved: Saved) -> None:
 
 
 def is_installed() -> bool:
-    """True if the pam-axis callbacks are the installed ones."""
+    """Tell whether the pam-axis callbacks are the installed ones."""
     return current() == (_act_dyn, _act_gain, _act_bias)
 
 

@@ -26,7 +26,7 @@ def carriage_position(phi: float, lever_length: float) -> float:
 
 @register_jitable
 def rocker_angle(z: float, lever_length: float) -> float:
-    """phi = atan(z_C / l), rad (inverse of :func:`carriage_position`)."""
+    """Rocker angle phi = atan(z_C / l), rad (inverse of :func:`carriage_position`)."""
     return math.atan(z / lever_length)
 
 
@@ -40,7 +40,8 @@ def muscle_length(
 
     Returns
     -------
-    (d, dd/dphi, d2d/dphi2) in m, m/rad, m/rad^2.
+    tuple[float, float, float]
+        (d, dd/dphi, d2d/dphi2) in m, m/rad, m/rad^2.
     """
     s, c = math.sin(phi), math.cos(phi)
     la, a, b = mount_height, frame_offset, rocker_offset

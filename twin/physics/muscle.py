@@ -44,12 +44,13 @@ def poly(c: tuple[float, ...], x: float) -> tuple[float, float, float]:
 def muscle_force(
     fa: tuple[float, ...], fb: tuple[float, ...], dl: float, p: float
 ) -> tuple[float, float, float]:
-    """Static muscle force of eq. (7) and its partial derivatives.
+    """Compute the static muscle force of eq. (7) and its partial derivatives.
 
     Returns
     -------
-    (F, dF/ddl, dF/dp) in N, N/m, N/Pa. The polynomial may go negative; a tendon cannot push, so the plant
-    clips at F >= 0 and the controller must keep both muscles taut.
+    tuple[float, float, float]
+        (F, dF/ddl, dF/dp) in N, N/m, N/Pa. The polynomial may go negative; a tendon cannot push, so the plant
+        clips at F >= 0 and the controller must keep both muscles taut.
     """
     fbar, fbar1, _ = poly(fa, dl)
     f, f1, _ = poly(fb, dl)
@@ -64,7 +65,8 @@ def volume(
 
     Returns
     -------
-    (V, dV/dp, dV/ddl, d2V/ddl2, d2V/(ddl dp)) in m^3, m^3/Pa, m^2, m, m^2/Pa.
+    tuple[float, float, float, float, float]
+        (V, dV/dp, dV/ddl, d2V/ddl2, d2V/(ddl dp)) in m^3, m^3/Pa, m^2, m, m^2/Pa.
     """
     g, g1, g2 = poly(va, dl)
     h = vb0 + vb1 * p

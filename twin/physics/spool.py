@@ -43,8 +43,10 @@ class Spool:
 
     Parameters
     ----------
-    valve : the valve parameters (spool frequency and damping, closed and maximum voltage).
-    dt : the plant step, s.
+    valve : Valve
+        The valve parameters (spool frequency and damping, closed and maximum voltage).
+    dt : float
+        The plant step, s.
     """
 
     def __init__(self, valve: Valve, dt: float) -> None:
