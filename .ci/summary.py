@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 def counts(report: Path) -> dict[str, int]:
-    """Passed, failed (failures and errors) and skipped (skips and xfails) tests of one report."""
+    """Count passed, failed (failures and errors) and skipped (skips and xfails) tests of one report."""
     root = ET.parse(report).getroot()
     suites = [root] if root.tag == "testsuite" else list(root.iter("testsuite"))
     tests = sum(int(s.get("tests", 0)) for s in suites)
@@ -21,10 +21,12 @@ def counts(report: Path) -> dict[str, int]:
 
 
 def line(c: dict[str, int]) -> str:
+    """Format the counts as one line."""
     return f"{c['passed']} passed, {c['failed']} failed, {c['skipped']} skipped"
 
 
 def main(paths: list[str]) -> int:
+    """Print the counts of every report and their total; return the exit code."""
     total = {"passed": 0, "failed": 0, "skipped": 0}
     for path in map(Path, paths):
         if not path.is_file():

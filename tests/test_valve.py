@@ -213,7 +213,7 @@ def test_spool_travel_is_physical() -> None:
 
 
 def _expm_off_by(ulps: int):
-    """scipy's expm with every entry moved by ``ulps`` units in the last place, as another build may round."""
+    """Give scipy's expm with every entry moved by ``ulps`` units in the last place (another build)."""
 
     def off(a: np.ndarray) -> np.ndarray:
         m = expm(a)
@@ -226,8 +226,11 @@ def _expm_off_by(ulps: int):
 
 @pytest.mark.parametrize("ulps", [-4, -1, 0, 1, 4])
 def test_spool_at_rest_is_exact_whatever_the_rounding_of_the_discretisation(monkeypatch, ulps) -> None:
-    """At rest at the end of travel is at the stop with zero velocity, and at rest at a command is there,
-    also when the discretisation's coefficients are a few ulps off (other numpy / scipy builds)."""
+    """At rest at the end of travel is at the stop, at rest at a command is there, also a few ulps off.
+
+    At the end of travel the spool sits at the stop with zero velocity, and at rest at a command it is there,
+    also when the discretisation's coefficients are a few ulps off (other numpy / scipy builds).
+    """
     monkeypatch.setattr(spool_module, "expm", _expm_off_by(ulps))
     valve = Valve()
     for dt in (5e-4, 1e-5):
@@ -244,8 +247,11 @@ def test_spool_at_rest_is_exact_whatever_the_rounding_of_the_discretisation(monk
 
 
 def test_spool_leaves_a_stop_for_a_command_just_inside_the_travel() -> None:
-    """The end-of-travel tolerance holds only a spool that is not moving away: a command 1 uV below the stop
-    moves the spool off it even when one plant step moves it less than the tolerance."""
+    """The end-of-travel tolerance holds only a spool that is not moving away.
+
+    A command 1 uV below the stop moves the spool off it even when one plant step moves it less than the
+    tolerance.
+    """
     valve = Valve()
     target = valve.max_voltage - 1e-6
     for dt in (5e-4, 1e-5):
