@@ -73,13 +73,13 @@ def test_mechanics_terms_are_eq1(model):
         jj, _, kk, _, _ = mechanics_terms(model.theta, phi, w)
         assert jj == pytest.approx(j, rel=1e-12)
         assert kk == pytest.approx(k, rel=1e-12, abs=1e-12)
-    # parameters.md: J(0) = 10.9 kg m^2, J(phi at 0.33 m) = 15.2 kg m^2
+    # docs/parameters.md: J(0) = 10.9 kg m^2, J(phi at 0.33 m) = 15.2 kg m^2
     assert mechanics_terms(model.theta, 0.0, 0.0)[0] == pytest.approx(10.9, abs=0.05)
     assert mechanics_terms(model.theta, math.atan(0.33 / 0.75), 0.0)[0] == pytest.approx(15.2, abs=0.1)
 
 
 def test_drive_torque_is_eq2_cross_product(model):
-    """tau = e_x . sum_i F_i r_Fi x e_Mi with the mount points of eq. (3), against the virtual-work form."""
+    """Torque tau = e_x . sum_i F_i r_Fi x e_Mi with the mounts of eq. (3), against the virtual-work form."""
     p = PlantParameters()
     m, mu = p.mechanics, p.muscle
     la, b, a, lm = m.mount_height, m.rocker_mount_offset, p.frame_mount_offset, mu.length

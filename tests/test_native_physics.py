@@ -46,7 +46,7 @@ PARAMS = {
 
 
 def _random_state(twin: Twin, rng: np.random.Generator) -> None:
-    """A random state over the operating range (positions, rates, spools incl. their stops, pressures)."""
+    """Set a random state over the operating range (positions, rates, spools incl. their stops, pressures)."""
     m, d = twin.model, twin.data
     lever = twin.params.mechanics.lever_length
     z = rng.uniform(-0.38, 0.38)

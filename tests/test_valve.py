@@ -74,8 +74,10 @@ def test_closed_valve_only_leaks(p: float) -> None:
 
 
 def test_full_open_at_1_bar_is_choked_formula() -> None:
-    """10 V with the muscle at 1 bar: r = 1/7 < b, choked fill C rho_0 p_s sqrt(T_0/T); the vent leak carries
-    nothing at 1 bar against 1 bar. 22.8 g/s (parameters.md)."""
+    """10 V with the muscle at 1 bar: choked fill, 22.8 g/s (docs/parameters.md).
+
+    r = 1/7 < b, so the fill is C rho_0 p_s sqrt(T_0/T); the vent leak carries nothing at 1 bar against 1 bar.
+    """
     mdot = flow(10.0, 1.0e5)
     assert mdot == pytest.approx(choked(V.sonic_conductance, S.supply_pressure), rel=1e-12)
     assert mdot == pytest.approx(22.8e-3, rel=0.01)
@@ -101,7 +103,7 @@ def test_twin_pressure_rate_uses_the_valve_flow() -> None:
 
 
 def test_vent_at_4_bar() -> None:
-    """0 V at 4 bar: choked vent, 13.0 g/s (parameters.md), less the (subsonic) fill leak."""
+    """0 V at 4 bar: choked vent, 13.0 g/s (docs/parameters.md), less the (subsonic) fill leak."""
     leak_in = iso6358_flow(
         V.leakage * V.sonic_conductance,
         V.critical_ratio,
@@ -213,7 +215,7 @@ def test_spool_travel_is_physical() -> None:
 
 
 def _expm_off_by(ulps: int):
-    """scipy's expm with every entry moved by ``ulps`` units in the last place, as another build may round."""
+    """Give scipy's expm with every entry moved by ``ulps`` units in the last place (another build)."""
 
     def off(a: np.ndarray) -> np.ndarray:
         m = expm(a)
@@ -226,8 +228,11 @@ def _expm_off_by(ulps: int):
 
 @pytest.mark.parametrize("ulps", [-4, -1, 0, 1, 4])
 def test_spool_at_rest_is_exact_whatever_the_rounding_of_the_discretisation(monkeypatch, ulps) -> None:
-    """At rest at the end of travel is at the stop with zero velocity, and at rest at a command is there,
-    also when the discretisation's coefficients are a few ulps off (other numpy / scipy builds)."""
+    """At rest at the end of travel is at the stop, at rest at a command is there, also a few ulps off.
+
+    At the end of travel the spool sits at the stop with zero velocity, and at rest at a command it is there,
+    also when the discretisation's coefficients are a few ulps off (other numpy / scipy builds).
+    """
     monkeypatch.setattr(spool_module, "expm", _expm_off_by(ulps))
     valve = Valve()
     for dt in (5e-4, 1e-5):
@@ -244,8 +249,11 @@ def test_spool_at_rest_is_exact_whatever_the_rounding_of_the_discretisation(monk
 
 
 def test_spool_leaves_a_stop_for_a_command_just_inside_the_travel() -> None:
-    """The end-of-travel tolerance holds only a spool that is not moving away: a command 1 uV below the stop
-    moves the spool off it even when one plant step moves it less than the tolerance."""
+    """The end-of-travel tolerance holds only a spool that is not moving away.
+
+    A command 1 uV below the stop moves the spool off it even when one plant step moves it less than the
+    tolerance.
+    """
     valve = Valve()
     target = valve.max_voltage - 1e-6
     for dt in (5e-4, 1e-5):

@@ -50,7 +50,7 @@ _FATAL_WARNING_INDEX = tuple((int(w), w.name) for w in _FATAL_WARNINGS)
 
 
 def _forget(model: mujoco.MjModel) -> None:
-    """A twin is gone: its model no longer gets physics (its parameter block is freed with it)."""
+    """Forget a twin's model: it no longer gets physics (its parameter block is freed with it)."""
     callbacks.unregister(model)
     block.detach(model)
 
@@ -312,7 +312,7 @@ class Twin:
         return math.sqrt((bx - cx) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2)
 
     def sensors(self) -> SensorReading:
-        """What the controller sees at :attr:`time`: quantised encoder, seeded noisy pressures, offset."""
+        """Read what the controller sees at :attr:`time`: quantised encoder, noisy pressures, offset."""
         q, act = self._qpos, self._act
         return self._sensors.read(
             self.time, q.item(self._cart_q), act.item(self._p_adr[0]), act.item(self._p_adr[1])
@@ -346,7 +346,7 @@ class Twin:
         return out[0], out[1]
 
     def state(self) -> TrueState:
-        """The true state at :attr:`time` (for logging and tests; never for the controller)."""
+        """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""
         d = self.data
         lm = self.params.muscle.length
         f_l, f_r = self.muscle_forces()
@@ -367,7 +367,7 @@ class Twin:
         )
 
     def physics_state(self) -> np.ndarray:
-        """The full physical state (:data:`STATE_SPEC`: time, joints, spools, pressures) as one vector."""
+        """Return the full physical state (:data:`STATE_SPEC`: time, joints, spools, pressures)."""
         out = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
         mujoco.mj_getState(self.model, self.data, out, STATE_SPEC)
         return out

@@ -90,7 +90,7 @@ MUSCLES = ("muscle_left", "muscle_right")
 
 
 def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
-    """The block of ``model`` (built from ``params``): every number the callbacks need, in :data:`LAYOUT`."""
+    """Pack the block of ``model`` (from ``params``): every number the callbacks need, in :data:`LAYOUT`."""
     if model.nu > MAX_ACTUATORS:
         raise ValueError(f"a twin model has at most {MAX_ACTUATORS} actuators, this one {model.nu}")
     blk = np.zeros(SIZE)

@@ -1,4 +1,4 @@
-"""MuJoCo callbacks of the twin (muscles, valves, spools, friction): process-global, dispatching on the model.
+r"""MuJoCo callbacks of the twin (muscles, valves, spools, friction): process-global, per-model dispatch.
 
 MuJoCo's ``mjcb_act_dyn``, ``mjcb_act_gain``, ``mjcb_act_bias`` and ``mjcb_passive`` are global to the
 process: they fire for every model. Each twin registers its model with its :class:`MusclePhysics`; the
@@ -231,7 +231,7 @@ def unregister(model: mujoco.MjModel) -> None:
 
 
 def physics_of(model: mujoco.MjModel) -> MusclePhysics:
-    """The registered physics of ``model``."""
+    """Return the registered physics of ``model``."""
     phys = _REGISTRY.get(model)
     if phys is None:
         raise UnregisteredModelError(
@@ -275,7 +275,7 @@ _PYTHON: Saved = (_act_dyn, _act_gain, _act_bias, _passive)
 
 
 def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
-    """The (act_dyn, act_gain, act_bias, passive) callbacks of ``physics`` (native: ctypes pointers)."""
+    """Return the (act_dyn, act_gain, act_bias, passive) callbacks of ``physics`` (native: ctypes)."""
     if check_physics(physics) == "python":
         return _PYTHON
     from pam_axis.twin.model import native  # compiled (or loaded from the cache) on first use
@@ -284,7 +284,7 @@ def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
 
 
 def current() -> Saved:
-    """The installed (act_dyn, act_gain, act_bias, passive) callbacks."""
+    """Return the installed (act_dyn, act_gain, act_bias, passive) callbacks."""
     return (
         mujoco.get_mjcb_act_dyn(),
         mujoco.get_mjcb_act_gain(),
@@ -302,7 +302,7 @@ def _set(saved: Saved) -> None:
 
 
 def installed_physics() -> str | None:
-    """The installed implementation (``"native"`` / ``"python"``), or None if no pam-axis one is."""
+    """Return the installed implementation (``"native"`` / ``"python"``), or None."""
     now = current()
     if now == _PYTHON:
         return "python"
@@ -313,7 +313,7 @@ def installed_physics() -> str | None:
 
 
 def is_installed() -> bool:
-    """True if pam-axis callbacks (either implementation) are the installed ones."""
+    """Tell whether pam-axis callbacks (either implementation) are the installed ones."""
     return installed_physics() is not None
 
 

@@ -128,6 +128,6 @@ def offsets() -> dict[str, int]:
 
 
 def fingerprint() -> str:
-    """A string that changes with the offsets and the MuJoCo version (part of the compiled cache's key)."""
+    """Return a string that changes with the offsets and MuJoCo version (part of the compiled cache's key)."""
     items = ",".join(f"{k}={v}" for k, v in sorted(offsets().items()))
     return f"mujoco {mujoco.__version__}; mjNDYN {mujoco.mjNDYN}; {items}"

@@ -1,4 +1,4 @@
-"""The twin's MuJoCo callbacks compiled: numba ``cfunc``\\ s installed as native function pointers.
+r"""The twin's MuJoCo callbacks compiled: numba ``cfunc``\\ s installed as native function pointers.
 
 Same physics, same arithmetic as the readable Python reference (:mod:`pam_axis.twin.model.callbacks`), calling
 the same :mod:`pam_axis.twin.physics` formulas, compiled. Each callback gets raw ``mjModel*`` / ``mjData*``:
@@ -109,7 +109,7 @@ S_P = block.ACT_PRESSURE
 
 @intrinsic
 def _address(typingctx, ptr):
-    """The integer address of a raw pointer."""
+    """Return the integer address of a raw pointer."""
     if not isinstance(ptr, types.RawPointer):
         return None
 
@@ -142,13 +142,13 @@ _JIT = {"error_model": "numpy", "cache": True}
 
 @numba.njit(**_JIT)
 def _array(base: int, offset: int, n: int):
-    """The float64 array whose pointer sits at ``base + offset`` (n entries)."""
+    """Return the float64 array whose pointer sits at ``base + offset`` (n entries)."""
     return numba.carray(_f64_at(numba.carray(_i64_at(base + offset), 1)[0]), n)
 
 
 @numba.njit(**_JIT)
 def _block(m: int, i: int):
-    """The parameter block of model address ``m`` read through actuator ``i``'s dynprm, or an empty array."""
+    """Return the block of model address ``m`` read through actuator ``i``'s dynprm, or an empty array."""
     prm = _array(m, M_DYNPRM, (i + 1) * NDYN)
     if prm[i * NDYN + 1] != TAG:
         return numba.carray(_f64_at(0), 0)
@@ -279,7 +279,7 @@ def _address_of(callback: object) -> int | None:
 
 
 def is_current(saved: tuple[object, object, object, object]) -> bool:
-    """True if ``saved`` (as :func:`pam_axis.twin.model.callbacks.current` returns it) are these callbacks."""
+    """Tell whether ``saved`` (as :func:`pam_axis.twin.model.callbacks.current` gives it) are these."""
     if saved == CALLBACKS:  # MuJoCo hands back the very objects it was given
         return True
     return tuple(_address_of(c) for c in saved) == ADDRESSES
