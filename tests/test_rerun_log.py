@@ -347,7 +347,11 @@ def test_no_sink_asked_means_no_recording() -> None:
 
 @pytest.mark.parametrize(
     ("name", "message"),
-    [("run.txt", "must end in .rrd"), ("adir.rrd", "is a directory"), ("afile/run.rrd", "cannot create")],
+    [
+        ("run.txt", "must end in .rrd"),
+        ("adir.rrd", "is a directory"),
+        ("afile/run.rrd", "afile is a file, not a directory"),
+    ],
 )
 def test_bad_save_path_is_a_clear_error(tmp_path: Path, name: str, message: str) -> None:
     (tmp_path / "adir.rrd").mkdir()

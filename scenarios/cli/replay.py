@@ -14,12 +14,12 @@ import math
 import sys
 from pathlib import Path
 
-from pam_axis.atomic import atomic_dir, write_file
+from pam_axis.atomic import Reservation, write_file
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.outputs.results import (
     TIMESERIES_FILE,
     TIMESERIES_PARQUET_FILE,
-    check_out_dir,
+    reserve_out_dir,
     timeseries_to_csv,
 )
 from pam_axis.scenarios.replay import read_input, replay
@@ -33,6 +33,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.description = __doc__.split("\n\n")[1] if __doc__ else None
     p.add_argument("input", metavar="INPUT.csv", help="columns t_s, valve_left_v, valve_right_v")
     p.add_argument("--out", metavar="DIR", required=True, help="result directory (absent or empty)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous replay result in --out; the old one stays until the new one is complete",
+    )
     p.add_argument("--z0-m", type=float, default=0.0, metavar="Z", help="initial carriage position, m (0)")
     p.add_argument(
         "--p-mean0-bar",
@@ -82,12 +87,16 @@ def _twin(args: argparse.Namespace) -> Twin:
     return twin
 
 
-def _write(out: Path, series: dict) -> None:
+#: What a replay writes: ``--overwrite`` replaces a directory holding only these.
+REPLAY_FILES = (TIMESERIES_FILE, TIMESERIES_PARQUET_FILE)
+
+
+def _write(out: Reservation, series: dict) -> None:
     """Write ``out/timeseries.csv`` and ``out/timeseries.parquet``, all or nothing.
 
     A hidden temporary directory is renamed into place.
     """
-    with atomic_dir(out) as tmp:
+    with out.directory() as tmp:
         write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
         write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
 
@@ -95,12 +104,13 @@ def _write(out: Path, series: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Validate everything, replay, write."""
     _check_options(args, PlantParameters())
-    out = check_out_dir(args.out)
-    inputs = read_input(args.input, PlantParameters().valve.max_voltage)
-    twin = _twin(args)
-    with twin:
-        result = replay(twin, inputs)
-    _write(out, result.series)
+    with reserve_out_dir(args.out, overwrite=args.overwrite, files=REPLAY_FILES) as reservation:
+        inputs = read_input(args.input, PlantParameters().valve.max_voltage)
+        twin = _twin(args)
+        with twin:
+            result = replay(twin, inputs)
+        _write(reservation, result.series)
+    out = Path(args.out)
     n = len(result.series["t_s"])
     if result.error is not None:
         print(

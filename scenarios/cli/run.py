@@ -22,9 +22,9 @@ from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
     FIGURE_FILE,
-    check_out_dir,
     default_figure,
     default_out_dir,
+    reserve_out_dir,
     write_run,
 )
 from pam_axis.scenarios.schema.scenario import Scenario, dump_scenario, resolve_source
@@ -37,6 +37,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "scenario", metavar="SCENARIO|FILE.toml", help="a built-in name (see 'pam-axis list') or a file"
     )
     p.add_argument("--out", metavar="DIR", help="result directory (default runs/<name>-<timestamp>/)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous result in --out (and the --save file); the old one stays until the new one "
+        "is complete",
+    )
     p.add_argument("--mass-kg", type=float, metavar="X", help="carriage mass of the plant, kg")
     p.add_argument(
         "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
@@ -119,8 +125,7 @@ def _serve_until_interrupted(url: str | None, out: TextIO) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; returns the exit code."""
-    from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
-    from pam_axis.scenarios.rerun import log as rerun_log
+    from pam_axis.scenarios.closed_loop.runner import prepare
     from pam_axis.scenarios.rerun import sink as rerun_sink
 
     out_stream = sys.stderr if args.stdout else sys.stdout
@@ -132,11 +137,26 @@ def run(args: argparse.Namespace) -> int:
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario
-    out = check_out_dir(args.out) if args.out is not None else default_out_dir(scenario.name)
-    try:
-        recording = rerun_sink.open_recording(args, name=scenario.name)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
+    out = args.out if args.out is not None else default_out_dir(scenario.name)
+    with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
+        try:
+            recording = rerun_sink.open_recording(args, name=scenario.name)
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
+        return _run(args, prepared, scenario, reservation, recording, out_stream)
+
+
+def _run(
+    args: argparse.Namespace,
+    prepared: Any,
+    scenario: Scenario,
+    out: Any,
+    recording: Any,
+    out_stream: TextIO,
+) -> int:
+    """Simulate, log, write into the reserved ``out``; returns the exit code."""
+    from pam_axis.scenarios.closed_loop.runner import run_prepared
+    from pam_axis.scenarios.rerun import log as rerun_log
 
     def run_and_write() -> tuple[Any, Path]:
         assert scenario.duration_s is not None

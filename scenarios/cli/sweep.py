@@ -15,6 +15,7 @@ import os
 import re
 import time
 from pathlib import Path
+from typing import Any
 
 from pam_axis.errors import input_context
 from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
@@ -54,6 +55,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--resume", action="store_true", help="complete the results in --out DIR: run only missing samples"
     )
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous sweep's results in --out DIR; they stay until the new sweep is complete",
+    )
+    p.add_argument(
         "--duration-s",
         type=float,
         default=None,
@@ -85,6 +91,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise BadInput("--out is empty: name a folder (or leave --out out for runs/sweep-<name>-<time>/)")
     if args.resume and args.out is None:
         raise BadInput("--resume needs --out DIR (the folder of the sweep to complete)")
+    if args.resume and args.overwrite:
+        raise BadInput("--resume and --overwrite: choose one (complete the results, or replace them)")
     if args.duration_s is not None and not MIN_DURATION_S <= args.duration_s <= MAX_SIM_TIME_S:
         raise BadInput(
             f"--duration-s = {args.duration_s} is out of range: "
@@ -94,8 +102,10 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     """Run the sweep; returns the exit code."""
-    from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
-    from pam_axis.scenarios.sweeps.summary import failed, pass_rates
+    from pam_axis.atomic import reserve
+    from pam_axis.scenarios.sweeps.run import SweepInterrupted, build_tasks, run_sweep
+    from pam_axis.scenarios.sweeps.store import CSV_FILE, PARQUET_FILE, SPEC_FILE, ResultsStore
+    from pam_axis.scenarios.sweeps.summary import FIGURE_FILE, SUMMARY_FILE, failed, pass_rates
 
     _check_args(args)
     with input_context(args.spec):
@@ -104,10 +114,29 @@ def handle(args: argparse.Namespace) -> int:
             spec = dataclasses.replace(spec, duration_s=args.duration_s)
         tasks = build_tasks(spec)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    result = run_sweep(
-        spec, out, tasks=tasks, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
-        resume=args.resume,
-    )  # fmt: skip
+    existing = "keep" if args.resume else "replace" if args.overwrite else "refuse"
+    if existing == "refuse" and any(os.path.exists(Path(out) / n) for n in (SPEC_FILE, CSV_FILE)):
+        ResultsStore.check_new(out)  # a previous sweep there: point to --resume and --overwrite
+    files = (SPEC_FILE, CSV_FILE, PARQUET_FILE, SUMMARY_FILE, FIGURE_FILE)
+    with reserve(out, existing=existing, replaceable=files) as reservation:
+
+        def sweep_into(folder: Path) -> Any:
+            return run_sweep(
+                spec, folder, tasks=tasks, engine=args.engine, workers=args.workers,
+                scheduler=args.scheduler, resume=args.resume,
+            )  # fmt: skip
+
+        if not args.overwrite:
+            result = sweep_into(out)
+        else:  # into a hidden folder next to --out that replaces the previous results once complete
+            with reservation.directory() as staging:
+                try:
+                    result = sweep_into(staging)
+                except SweepInterrupted as exc:
+                    why = str(exc).split(";")[0]
+                    raise SweepInterrupted(
+                        f"{why}; nothing of this sweep is kept, the previous results in {out} are unchanged"
+                    ) from None
     rows = result.rows
     n_all, total = pass_rates(rows)["all"]
     rate = result.executed / result.wall_time_s * 60.0 if result.wall_time_s > 0 and result.executed else 0.0

@@ -8,6 +8,7 @@ a crash) leaves either the complete directory or nothing.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -17,8 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from pam_axis.atomic import atomic_dir, write_file
-from pam_axis.errors import InputError
+from pam_axis.atomic import OutputError, Reservation, check_output, reserve, write_file
 from pam_axis.tables import table_bytes
 
 METRICS_FILE = "metrics.json"
@@ -29,9 +29,7 @@ SCENARIO_FILE = "scenario.toml"
 FIGURE_FILE = "figure.png"
 RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, TIMESERIES_PARQUET_FILE, SCENARIO_FILE, FIGURE_FILE)
 
-
-class OutputError(InputError):
-    """The output location cannot be used (exists and is not empty, is a file, ...)."""
+__all__ = ["OutputError", "check_out_dir", "reserve_out_dir", "write_run"]
 
 
 def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | None = None) -> Path:
@@ -45,17 +43,20 @@ def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | No
     return candidate
 
 
-def check_out_dir(path: str | Path) -> Path:
-    """Check before a run that ``path`` can become its result directory (absent or an empty directory)."""
-    if not str(path).strip():
-        raise OutputError("--out is empty: name a directory")
-    path = Path(path)
-    if path.exists():
-        if not path.is_dir():
-            raise OutputError(f"--out {path}: exists and is not a directory")
-        if any(path.iterdir()):
-            raise OutputError(f"--out {path}: directory exists and is not empty (choose a new one)")
-    return path
+def check_out_dir(path: str | Path, *, overwrite: bool = False, files: Sequence[str] = RUN_FILES) -> Path:
+    """Check before a run that ``path`` can become its result directory; returns the path to write.
+
+    Absent or an empty directory, or with ``overwrite`` a previous result (a directory holding only
+    ``files``). See :func:`pam_axis.atomic.check_output` for everything that is checked.
+    """
+    return check_output(path, flag="--out", existing="replace" if overwrite else "refuse", replaceable=files)
+
+
+def reserve_out_dir(
+    path: str | Path, *, overwrite: bool = False, files: Sequence[str] = RUN_FILES
+) -> Reservation:
+    """:func:`check_out_dir`, and the directory locked against other writers until the reservation ends."""
+    return reserve(path, flag="--out", existing="replace" if overwrite else "refuse", replaceable=files)
 
 
 def _plain_number(x: Any) -> Any:
@@ -115,7 +116,7 @@ def default_figure(
 
 
 def write_run(
-    out_dir: str | Path,
+    out_dir: str | Path | Reservation,
     *,
     series: Mapping[str, np.ndarray],
     metrics: Mapping[str, Any],
@@ -126,8 +127,9 @@ def write_run(
 
     Parameters
     ----------
-    out_dir : str | Path
-        The result directory; must be absent or an empty directory (see :func:`check_out_dir`).
+    out_dir : str | Path | pam_axis.atomic.Reservation
+        The result directory (absent or an empty directory, see :func:`check_out_dir`), or a reservation of
+        it (:func:`reserve_out_dir`; with ``overwrite`` it replaces a previous result).
     series : Mapping[str, numpy.ndarray]
         The run's time series (the columns of ``timeseries.csv``).
     metrics : Mapping[str, Any]
@@ -140,14 +142,18 @@ def write_run(
     Returns
     -------
     Path
-        The result directory.
+        The result directory (as given).
     """
-    out = check_out_dir(out_dir)
-    with atomic_dir(out) as tmp:
+    with contextlib.ExitStack() as stack:
+        if isinstance(out_dir, Reservation):
+            reservation = out_dir
+        else:
+            reservation = stack.enter_context(reserve_out_dir(out_dir))
+        tmp = stack.enter_context(reservation.directory())
         write_file(tmp / TIMESERIES_FILE, timeseries_to_csv(series))
         write_file(tmp / TIMESERIES_PARQUET_FILE, table_bytes(series, ".parquet"))
         write_file(tmp / SCENARIO_FILE, scenario_toml)
         if figure is not None and len(next(iter(series.values()), ())) >= 2:
             figure(series, tmp / FIGURE_FILE)
         write_file(tmp / METRICS_FILE, metrics_to_json(metrics))
-    return out
+    return reservation.given

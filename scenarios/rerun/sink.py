@@ -8,7 +8,6 @@ the process-global one.
 
 from __future__ import annotations
 
-import contextlib
 import uuid
 from pathlib import Path
 from types import TracebackType
@@ -17,7 +16,7 @@ from typing import Any
 import rerun as rr
 import rerun.blueprint as rrb
 
-from pam_axis.atomic import PendingFile
+from pam_axis.atomic import PendingFile, Reservation, reserve
 from pam_axis.scenarios.rerun import blueprint as bp
 
 #: Application id of every pam-axis recording.
@@ -56,22 +55,15 @@ class RunRecording:
         self.save_path: Path | None = None
         self.url: str | None = None
         self._pending: PendingFile | None = None
-        self._made_dirs: list[Path] = []
+        self._reservation: Reservation | None = None
         self._closed = False
 
-    def _save(self, path: Path, blueprint: rrb.Blueprint) -> None:
-        parent = path.parent
-        while not parent.exists():
-            self._made_dirs.append(parent)  # innermost first
-            parent = parent.parent
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ValueError(
-                f"--save {path}: cannot create directory {path.parent} ({exc.strerror})"
-            ) from None
+    def _save(self, path: Path, blueprint: rrb.Blueprint, overwrite: bool) -> None:
+        self._reservation = reserve(
+            path, flag="--save", kind="file", existing="replace" if overwrite else "refuse"
+        )
         self.save_path = path
-        self._pending = PendingFile(path)
+        self._pending = self._reservation.pending_file()
         self.rec.save(self._pending.temp, default_blueprint=blueprint)
 
     def close(self, commit: bool = True) -> None:
@@ -79,17 +71,18 @@ class RunRecording:
         if self._closed:
             return
         self._closed = True
-        self.rec.disconnect()
-        if self._pending is None or self.save_path is None:
-            return
-        if commit:
-            self._pending.commit()
-            return
-        self._pending.discard()
-        for directory in self._made_dirs:
-            with contextlib.suppress(OSError):
-                directory.rmdir()
-        self.save_path = None
+        try:
+            self.rec.disconnect()
+            if self._pending is None or self.save_path is None:
+                return
+            if commit:
+                self._pending.commit()
+                return
+            self._pending.discard()
+            self.save_path = None
+        finally:
+            if self._reservation is not None:
+                self._reservation.release()  # also removes a directory made for the file that stayed empty
 
     def __enter__(self) -> RunRecording:
         return self
@@ -115,8 +108,10 @@ def open_recording(
         Parsed arguments with the attributes of :func:`rerun.script_add_args` (``save``, ``serve``,
         ``connect``, ``url``, ``stdout``) and optionally ``spawn``. ``connect`` may be a flag (then ``url`` or
         the default viewer address is used) or the URL itself. One sink is used, in the order stdout, serve,
-        connect, save, spawn. Missing directories of a ``--save`` path are made (and removed again if the run
-        fails). With an ``out`` attribute (the run's ``--out``), the ``--save`` file must lie outside it.
+        connect, save, spawn. A ``--save`` path is checked and reserved like an output directory
+        (:func:`pam_axis.atomic.reserve`): an existing file is replaced only with an ``overwrite`` attribute
+        that is true (``--overwrite``); missing directories are made (and removed again if the run fails).
+        With an ``out`` attribute (the run's ``--out``), the ``--save`` file must lie outside it.
     recording_id
         The run's id (default: a fresh UUID), so that every run is a recording of its own.
     name
@@ -127,8 +122,8 @@ def open_recording(
     Raises
     ------
     ValueError
-        If ``--save`` does not end in ``.rrd``, names a directory, lies inside ``--out``, or its directory
-        cannot be made.
+        If ``--save`` does not end in ``.rrd``, names a directory, lies inside ``--out``, exists (without
+        ``overwrite``), or cannot be written (:class:`pam_axis.atomic.OutputError`, a ``ValueError``).
     """
     if not wants_recording(args):
         return None
@@ -161,7 +156,7 @@ def open_recording(
             url = connect if isinstance(connect, str) else getattr(args, "url", None)
             rec.connect_grpc(url, default_blueprint=layout)
         elif save:
-            run._save(Path(save), layout)
+            run._save(Path(save), layout, overwrite=bool(getattr(args, "overwrite", False)))
         else:
             rec.spawn(default_blueprint=layout)
         if name:

@@ -91,7 +91,8 @@ class ResultsStore:
         out_dir = Path(out_dir)
         if (out_dir / SPEC_FILE).exists() or (out_dir / CSV_FILE).exists():
             raise StoreError(
-                f"{out_dir} already holds sweep results: use --resume to complete them, or another --out"
+                f"{out_dir} already holds sweep results: use --resume to complete them, --overwrite to "
+                "replace them, or another --out"
             )
         if out_dir.exists() and not out_dir.is_dir():
             raise StoreError(f"--out {out_dir}: exists and is not a directory")
