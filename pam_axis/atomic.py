@@ -56,6 +56,7 @@ NAME_MAX = 255
 TEMP_NAME_EXTRA = 1 + 1 + 7 + 1 + 8 + len(".partial")
 _TEMP_NAME = re.compile(r"\.(?P<name>.+)\.(?P<pid>[0-9]+)\.[a-z0-9_]{8}\.partial")
 _LOCK_SUFFIX = ".lock"
+_LOCK_NAME = re.compile(r"\.(?P<name>.+)\.lock")
 
 Kind = Literal["dir", "file"]
 Existing = Literal["refuse", "replace", "keep"]
@@ -87,11 +88,36 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _remove_stale_lock(path: Path) -> bool:
+    """Remove a ``.NAME.lock`` file that no process holds and whose recorded owner is gone."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False  # held: a writer is at work
+        owner = os.read(fd, 32).decode(errors="replace").strip()
+        if not owner.isdigit() or _pid_alive(int(owner)):
+            return False  # not one of ours, or its owner may still come back to it
+        if not os.path.samestat(os.fstat(fd), os.stat(path)):
+            return False
+        os.unlink(path)  # while locked: a process that opened it meanwhile sees another inode and retries
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
 def clean_debris(directory: str | os.PathLike[str]) -> list[Path]:
     """Remove the temporary files and directories that writers which are gone left in ``directory``.
 
-    Only names of the form ``.NAME.PID.XXXXXXXX.partial`` whose process ``PID`` no longer exists are removed;
-    returns what was removed. Errors (a directory that cannot be read, an entry of another user) are ignored.
+    Only names of the form ``.NAME.PID.XXXXXXXX.partial`` whose process ``PID`` no longer exists are removed,
+    and lock files ``.NAME.lock`` that no process holds and whose recorded process is gone; returns what was
+    removed. Errors (a directory that cannot be read, an entry of another user) are ignored.
     """
     removed: list[Path] = []
     try:
@@ -99,6 +125,10 @@ def clean_debris(directory: str | os.PathLike[str]) -> list[Path]:
     except OSError:
         return removed
     for entry in entries:
+        if _LOCK_NAME.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+            if _remove_stale_lock(Path(entry.path)):
+                removed.append(Path(entry.path))
+            continue
         match = _TEMP_NAME.fullmatch(entry.name)
         if match is None or _pid_alive(int(match["pid"])):
             continue

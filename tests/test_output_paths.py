@@ -1,5 +1,6 @@
 """Output paths: problems found before any work (one line, exit 2, nothing written), no debris after a kill,
-one writer per output at a time, and ``--overwrite`` replacing a previous result only once the new one is whole.
+one writer per output at a time, and ``--overwrite`` replacing a previous result only once the new one is
+whole.
 
 The kill and concurrency tests drive a ``replay`` subprocess whose write phase waits on its stdin (a writer
 step is wrapped): the test sees the hidden temporary directory appear, then kills the process or lets it go.
@@ -111,8 +112,8 @@ def test_unwritable_parent_as_an_ordinary_user():
         locked = Path(top) / "locked"
         locked.mkdir(mode=0o555)
         script = (  # imported first: the interpreter's own files need not be readable by nobody
-            "import os, sys; import pam_axis.atomic as a; os.setgid(65534); os.setuid(65534); print('ready'); "
-            "a.check_output(sys.argv[1])"
+            "import os, sys; import pam_axis.atomic as a; os.setgid(65534); os.setuid(65534); "
+            "print('ready'); a.check_output(sys.argv[1])"
         )
         proc = subprocess.run(
             [sys.executable, "-c", script, str(locked / "out")], capture_output=True, text=True, cwd="/"
@@ -174,7 +175,8 @@ sys.exit(main(sys.argv[1:]))
 
 
 def start_held_replay(cwd: Path, *extra: str) -> subprocess.Popen:
-    """A replay into ``cwd/o`` stopped in its write phase; returns once its temporary directory holds a file."""
+    """A replay into ``cwd/o`` stopped in its write phase; returns once its temporary directory holds a
+    file."""
     proc = subprocess.Popen(
         [sys.executable, "-c", HELD, "replay", str(cwd / "in.csv"), "--out", "o", *extra],
         cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -201,8 +203,8 @@ def test_sigkill_in_the_write_phase_leaves_debris_the_next_run_removes(tmp_path,
     assert not (tmp_path / "o").exists()
     # the next run into the same parent (another --out) removes what the dead process left
     assert main(["replay", str(tmp_path / "in.csv"), "--out", str(tmp_path / "other")]) == 0
-    assert hidden(tmp_path) == [".o.lock"] or hidden(tmp_path) == []
-    # and the next run into the same --out takes over its stale lock and leaves nothing hidden
+    assert hidden(tmp_path) == []  # its temporary directory and its lock file
+    # and the next run into the same --out works as if nothing had happened
     assert main(["replay", str(tmp_path / "in.csv"), "--out", str(tmp_path / "o")]) == 0
     assert hidden(tmp_path) == []
     assert sorted(os.listdir(tmp_path / "o")) == ["timeseries.csv", "timeseries.parquet"]
