@@ -1,6 +1,8 @@
-"""Output paths: problems found before any work (one line, exit 2, nothing written), no debris after a kill,
-one writer per output at a time, and ``--overwrite`` replacing a previous result only once the new one is
-whole.
+"""Output paths: checked before any work, no debris after a kill, one writer at a time, ``--overwrite``.
+
+Problems are found before any work (one line, exit 2, nothing written); what a killed writer leaves is removed
+by the next one; a second writer of the same output is refused; ``--overwrite`` replaces a previous result
+only once the new one is whole.
 
 The kill and concurrency tests drive a ``replay`` subprocess whose write phase waits on its stdin (a writer
 step is wrapped): the test sees the hidden temporary directory appear, then kills the process or lets it go.
@@ -42,7 +44,7 @@ def everything_under(path: Path) -> list[str]:
 
 @pytest.fixture
 def workdir(tmp_path, monkeypatch):
-    """An empty working directory inside a parent that holds the inputs; no simulation allowed."""
+    """Give an empty working directory inside a parent that holds the inputs; no simulation allowed."""
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
@@ -175,8 +177,10 @@ sys.exit(main(sys.argv[1:]))
 
 
 def start_held_replay(cwd: Path, *extra: str) -> subprocess.Popen:
-    """A replay into ``cwd/o`` stopped in its write phase; returns once its temporary directory holds a
-    file."""
+    """Start a replay into ``cwd/o`` that stops in its write phase.
+
+    Returns once its temporary directory holds a file.
+    """
     proc = subprocess.Popen(
         [sys.executable, "-c", HELD, "replay", str(cwd / "in.csv"), "--out", "o", *extra],
         cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
