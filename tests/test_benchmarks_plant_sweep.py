@@ -1,8 +1,12 @@
-"""The twin-cost and sweep-throughput benchmarks run in their tiny configurations with consistent figures."""
+"""The twin-cost and sweep-throughput benchmarks run in their tiny configurations with consistent figures.
+
+No timing is asserted here (timings live in the scripts' output only): the machine is shared and noisy.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -14,9 +18,10 @@ def test_twin_step_quick(tmp_path):
     assert twin_step.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
     res = json.loads(out_json.read_text())["results"]
     assert res["substeps_per_period"] * res["plant_timestep_s"] == pytest.approx(2e-3, rel=1e-12)
-    # A period is several callback steps plus the twin's own work: it cannot be cheaper than its plant steps.
-    assert res["period_median_s"] > res["substeps_per_period"] * res["mj_step_bare_median_s"]
-    assert res["mj_step_callbacks_median_s"] > 0.0
+    # Timings are reported, never compared here (the machine is shared and noisy): each one is measured.
+    timings = ("mj_step_bare_median_s", "mj_step_callbacks_median_s", "period_median_s")
+    assert all(math.isfinite(res[k]) and res[k] > 0.0 for k in timings)
+    assert res["twin_real_time_factor"] == pytest.approx(2e-3 / res["period_median_s"])
     assert "Twin.step" in out_md.read_text()
 
 

@@ -9,24 +9,33 @@ module-level cache.
 
 from __future__ import annotations
 
+import json
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
+import robustness_floors
 
 from pam_axis.control.controller import Controller, ControllerConfig
 from pam_axis.control.trajectory import Reference
 from pam_axis.scenarios.closed_loop.loop import COLUMNS, LoopHooks, LoopResult, simulate
 from pam_axis.scenarios.outputs.bars import (
-    MOVING_BAR_HEAVY_M,
-    MOVING_BAR_M,
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,
+    moving_bar_m,
 )
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
 
 WAYPOINTS = [0.33, -0.33, 0.33, -0.33]
+#: A second trajectory, unlike the one the observer gain was tuned on: strokes of different lengths, ending
+#: at rest inside the workspace as well as at its ends.
+SECOND_WAYPOINTS = [0.12, -0.2, 0.33, -0.05, -0.33]
+#: Noise seeds the paper's bars are also checked with (seed 0 is the default case).
+SEEDS = (1, 2, 3, 4)
 
 
 def paper_reference(max_acceleration: float = 3.0, waypoints=WAYPOINTS) -> Reference:
@@ -48,10 +57,11 @@ def run(
     duration: float | None = None,
     hooks: LoopHooks | None = None,
     progress=None,
+    seed: int = 0,
 ) -> tuple[LoopResult, Controller]:
     ref = ref if ref is not None else paper_reference()
     ctrl = Controller(ControllerConfig(observer=observer), ref)
-    twin = Twin(PlantParameters().with_carriage_mass(mass), seed=0)
+    twin = Twin(PlantParameters().with_carriage_mass(mass), seed=seed)
     with twin:
         p_l, p_r = twin.equilibrium_pressures(-0.33, 4.0e5)
         twin.reset(z=-0.33, p_left=p_l, p_right=p_r)
@@ -162,6 +172,10 @@ def _case(name: str) -> tuple[dict, LoopResult, dict]:
             "observer_off": {"observer": False},
             "observer_off_43kg": {"mass": 43.0, "observer": False},
             "saturation_43kg": {"mass": 43.0, "ref": paper_reference(4.0)},
+            **{f"seed{k}": {"seed": k} for k in SEEDS},
+            **{f"seed{k}_43kg": {"mass": 43.0, "seed": k} for k in SEEDS},
+            "second_trajectory": {"ref": paper_reference(waypoints=SECOND_WAYPOINTS)},
+            "second_trajectory_43kg": {"mass": 43.0, "ref": paper_reference(waypoints=SECOND_WAYPOINTS)},
         }[name]
         result, ctrl = run(**kwargs)
         metrics = compute_metrics(result.series)
@@ -169,35 +183,63 @@ def _case(name: str) -> tuple[dict, LoopResult, dict]:
         mm = {k: metrics[f"max_position_error_{k}_m"] * 1e3 for k in ("moving", "steady")}
         bar = {k: metrics[f"max_mean_pressure_error_{k}_bar"] for k in ("moving", "steady")}
         print(
-            f"\n{name}: moving {mm['moving']:.3f} mm, steady {mm['steady']:.3f} mm, p_M moving "
+            f"\n{name}: max {metrics['max_position_error_m'] * 1e3:.3f} mm, moving {mm['moving']:.3f} mm, "
+            f"steady {mm['steady']:.3f} mm, p_M moving "
             f"{bar['moving']:.3f} bar, steady {bar['steady']:.3f} bar, NMPC median "
             f"{metrics['nmpc_step_time_median_s'] * 1e6:.1f} us, fallbacks {ctrl.stats['cholesky_fallbacks']}"
         )
     return _RUNS[name]
 
 
-@pytest.mark.slow
-def test_nominal_meets_the_paper():
-    m, result, stats = _case("nominal")
-    assert not result.diverged
-    assert m["max_position_error_moving_m"] <= MOVING_BAR_M
+def assert_paper_bars(m: dict, result: LoopResult, mass: float) -> None:
+    """The paper's bars for a run at this carriage mass (2 mm below 43 kg, 6 mm from 43 kg)."""
+    assert not result.diverged, result.error
+    bar = moving_bar_m(mass)
+    # the paper's max error bounds the whole run: the 0.5 s of settling after each arrival too
+    assert m["max_position_error_m"] <= bar
+    assert m["max_position_error_moving_m"] <= bar
     assert m["max_position_error_steady_m"] <= STEADY_BAR_M
     assert m["max_mean_pressure_error_moving_bar"] <= PRESSURE_MOVING_BAR_BAR
     assert m["max_mean_pressure_error_steady_bar"] <= PRESSURE_STEADY_BAR_BAR
+
+
+@pytest.mark.slow
+def test_nominal_meets_the_paper():
+    m, result, stats = _case("nominal")
+    assert_paper_bars(m, result, 18.0)
     assert m["samples_steady"] > 1000  # four dwells of 1 s each counted as steady
     assert stats["cholesky_fallbacks"] == 0
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["mass_43kg", "mass_25kg"])
-def test_heavier_carriage_same_controller(case):
-    """Fig. 7: the carriage 25 kg heavier (43 kg), and 25 kg: max error <= 6 mm, steady <= 0.3 mm."""
+@pytest.mark.parametrize(("case", "mass"), [("mass_43kg", 43.0), ("mass_25kg", 25.0)])
+def test_heavier_carriage_same_controller(case, mass):
+    """Fig. 7: the carriage 25 kg heavier (43 kg): max error <= 6 mm, steady <= 0.3 mm; 25 kg: 2 mm."""
     m, result, _ = _case(case)
-    assert not result.diverged
-    assert m["max_position_error_m"] <= MOVING_BAR_HEAVY_M
-    assert m["max_position_error_steady_m"] <= STEADY_BAR_M
-    assert m["max_mean_pressure_error_moving_bar"] <= PRESSURE_MOVING_BAR_BAR
-    assert m["max_mean_pressure_error_steady_bar"] <= PRESSURE_STEADY_BAR_BAR
+    assert_paper_bars(m, result, mass)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("mass", [18.0, 43.0])
+def test_paper_bars_hold_for_other_noise_seeds(seed, mass):
+    m, result, _ = _case(f"seed{seed}" + ("_43kg" if mass == 43.0 else ""))
+    assert_paper_bars(m, result, mass)
+
+
+def _second(case: str):
+    reason = robustness_floors.CLOSED_LOOP_SHORTFALL.get(case)
+    return pytest.param(case, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else case
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [_second("second_trajectory"), _second("second_trajectory_43kg")])
+def test_paper_bars_hold_on_a_second_trajectory(case):
+    """Strokes of 0.45, 0.32, 0.53, 0.38 and 0.28 m, rest inside the workspace: not the tuning trajectory."""
+    mass = 43.0 if case.endswith("_43kg") else 18.0
+    m, result, _ = _case(case)
+    assert m["samples_steady"] > 5 * 400  # five dwells, each steady for 1 s at 2 ms
+    assert_paper_bars(m, result, mass)
 
 
 @pytest.mark.slow
@@ -238,3 +280,84 @@ def test_valve_saturation_does_not_destabilise_the_loop():
         end_of_dwell = (t > seg.t_end + 1.3) & (t <= seg.t_end + 1.5)
         assert end_of_dwell.any()
         assert err[end_of_dwell].max() < STEADY_BAR_M
+
+
+# --------------------------------------------------------------------- slow: the README and the benchmark
+# results say what the runs give
+README = Path(__file__).resolve().parents[1] / "README.md"
+RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+#: README results-table rows (by the start of their first cell) and the case each one reports.
+README_ROWS = {
+    "18 kg (paper": "nominal",
+    "25 kg, same controller": "mass_25kg",
+    "43 kg = 18 + 25": "mass_43kg",
+    "18 kg, observer off": "observer_off",
+    "43 kg, observer off": "observer_off_43kg",
+}
+
+
+def _as_printed(value: float, text: str) -> str:
+    """``value`` formatted with as many decimals as ``text`` shows."""
+    decimals = len(text.split(".", 1)[1]) if "." in text else 0
+    return f"{value:.{decimals}f}"
+
+
+def _readme_results_rows() -> dict[str, list[str]]:
+    lines = README.read_text().split("| case | max position error moving", 1)[1].splitlines()[2:]
+    rows = {}
+    for line in lines:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        label = next(k for k in README_ROWS if cells[0].startswith(k))
+        rows[README_ROWS[label]] = cells[1:]
+    return rows
+
+
+@pytest.mark.slow
+def test_readme_results_table_is_what_the_runs_give():
+    """Every figure of the README's results table, to the printed digit, and the observer ratios below it."""
+    rows = _readme_results_rows()
+    assert sorted(rows) == sorted(README_ROWS.values())
+    for case, (moving, steady, pressures) in rows.items():
+        m = _case(case)[0]
+        moving, steady = moving.removesuffix(" mm"), steady.removesuffix(" mm")
+        p_moving, p_steady = pressures.removesuffix(" bar").split(" / ")
+        assert moving == _as_printed(m["max_position_error_moving_m"] * 1e3, moving), case
+        assert steady == _as_printed(m["max_position_error_steady_m"] * 1e3, steady), case
+        assert p_moving == _as_printed(m["max_mean_pressure_error_moving_bar"], p_moving), case
+        assert p_steady == _as_printed(m["max_mean_pressure_error_steady_bar"], p_steady), case
+    text = " ".join(README.read_text().split())
+    ratio = re.search(
+        r"steady-state error at 18 kg is (\d+\.\d)x and the error while moving at 43 kg (\d+\.\d)x", text
+    )
+    assert ratio is not None
+    steady = (
+        _case("observer_off")[0]["max_position_error_steady_m"]
+        / _case("nominal")[0]["max_position_error_steady_m"]
+    )
+    moving = (
+        _case("observer_off_43kg")[0]["max_position_error_moving_m"]
+        / _case("mass_43kg")[0]["max_position_error_moving_m"]
+    )
+    assert ratio.groups() == (f"{steady:.1f}", f"{moving:.1f}")
+
+
+@pytest.mark.slow
+def test_benchmark_results_hold_the_errors_of_todays_nominal_run():
+    """The benchmark JSONs (and the README table made from them) were measured on today's product: their
+    deterministic figures, the tracking errors of the nominal run, equal a fresh run's."""
+    m = _case("nominal")[0]
+    loop = json.loads((RESULTS / "closed_loop.json").read_text())
+    assert loop["runs"] and all(
+        r["max_position_error_m"] == pytest.approx(m["max_position_error_m"], rel=1e-9) for r in loop["runs"]
+    )
+    peer = json.loads((RESULTS / "peer_ipopt.json").read_text())["project"]["metrics"]
+    for key in (
+        "max_position_error_m",
+        "max_position_error_moving_m",
+        "max_position_error_steady_m",
+        "max_mean_pressure_error_moving_bar",
+        "max_mean_pressure_error_steady_bar",
+    ):
+        assert peer[key] == pytest.approx(m[key], rel=1e-9), key

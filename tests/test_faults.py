@@ -117,7 +117,7 @@ def test_pressure_offset_on_both_sensors_shifts_the_true_mean_pressure_by_the_of
     assert outcome(result) == "stable"
     rest = final_rest(result)
     assert np.max(np.abs(rest["z"])) <= STEADY_BAR_M
-    assert np.mean(rest["p"]) == pytest.approx(-offset_bar, abs=0.05)
+    assert np.mean(rest["p"]) == pytest.approx(-offset_bar, abs=0.004)  # measured 0.0015 bar off
 
 
 def test_single_encoder_glitch_mid_stroke_is_ridden_out() -> None:

@@ -128,7 +128,7 @@ def test_replaying_u_d_open_loop_tracks_the_reference(model, stroke, tau_u):
     # the explicit-Euler map at 2 ms departs from the continuous flow by O(t_s); open loop (no damping in the
     # model, pressures integrate u) the departure persists: about 2 mm over a 0.66 m stroke
     assert np.abs(z_err).max() < 2.5e-3
-    assert np.abs(p_err).max() < 0.05e5
+    assert np.abs(p_err).max() < 0.008e5  # measured 0.0029 bar (0.0026 with tau_U = 8 N m)
     if tau_u:
         # ignoring the disturbance in the inverse would leave a clearly larger error: tau_U earns its place
         xd0, ud0 = flat_inverse(model.theta, s, 0.0)

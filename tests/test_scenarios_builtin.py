@@ -1,7 +1,8 @@
 """Every built-in scenario runs headless and writes its files; the full runs (slow) meet the paper's bars.
 
 Fast: each built-in shortened with ``--duration-s`` (to just past its last event, so that the events fire).
-Slow: each built-in at full length, with the bars of parameters.md checked where the scenario has one.
+Slow: each built-in at full length: it must finish (a diverged run fails the test), and the bars of
+parameters.md hold where the scenario is one of the paper's cases.
 """
 
 from __future__ import annotations
@@ -18,23 +19,38 @@ from pam_axis.scenarios.cli import main as cli
 from pam_axis.scenarios.closed_loop.runner import run_scenario
 from pam_axis.scenarios.outputs.bars import (
     MOVING_BAR_HEAVY_M,
-    MOVING_BAR_M,
     PRESSURE_MOVING_BAR_BAR,
     PRESSURE_STEADY_BAR_BAR,
     STEADY_BAR_M,
+    moving_bar_m,
 )
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.scenarios.outputs.results import RUN_FILES, read_timeseries_csv
 from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin, load_scenario_file
 
-#: The paper's bars per scenario: max error moving, steady error (m), mean-pressure error moving / at rest
-#: (bar); None where no bar applies.
-BARS = {
-    "nominal": (MOVING_BAR_M, STEADY_BAR_M, PRESSURE_MOVING_BAR_BAR, PRESSURE_STEADY_BAR_BAR),
-    "mass_change": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
-    "mass_25kg": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
-    "payload_step": (MOVING_BAR_HEAVY_M, STEADY_BAR_M, None, None),
+#: Built-ins the paper's bars apply to (parameters.md section 7), with the carriage mass whose position bar
+#: applies (:func:`moving_bar_m`: 2 mm below 43 kg, 6 mm from 43 kg; the payload step moves 43 kg after it).
+#: The other built-ins are fault scenarios: they must finish, but no bar of the paper covers them.
+PAPER_CASES = {
+    "nominal": 18.0,
+    "measured_force_map": 18.0,
+    "sine": 18.0,
+    "pressure_move": 18.0,
+    "mass_25kg": 25.0,
+    "mass_change": 43.0,
+    "payload_step": 43.0,
 }
+FAULT_CASES = ("sensor_faults", "supply_drop", "valve_stuck")
+#: Bound on the max position error of a fault scenario shortened to just past its last event: 3x the measured
+#: value (sensor_faults 1.38 mm, supply_drop and valve_stuck 0.43 mm). The paper's cases keep the paper's bar.
+SHORT_FAULT_BOUND_M = {"sensor_faults": 4.0e-3, "supply_drop": 1.3e-3, "valve_stuck": 1.3e-3}
+#: Fault scenarios expected to end diverged, each with the reason; none today (every built-in finishes).
+EXPECTED_DIVERGENCE: dict[str, str] = {}
+
+
+def test_every_builtin_is_a_paper_case_or_a_named_fault() -> None:
+    assert sorted(builtin_names()) == sorted([*PAPER_CASES, *FAULT_CASES])
+    assert set(EXPECTED_DIVERGENCE) <= set(FAULT_CASES)
 
 
 def short_duration(name: str) -> float:
@@ -69,33 +85,39 @@ def test_builtin_runs_shortened(name, tmp_path):
         assert same(metrics[key], value), key
     sc = load_builtin(name)
     assert len(metrics["events"]) >= len(sc.events)  # every event fired
-    assert metrics["max_position_error_m"] < 0.01
+    bound = SHORT_FAULT_BOUND_M[name] if name in FAULT_CASES else moving_bar_m(PAPER_CASES[name])
+    assert metrics["max_position_error_m"] <= bound
+
+
+def _full_length_param(name: str):
+    if name in EXPECTED_DIVERGENCE:
+        return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=EXPECTED_DIVERGENCE[name]))
+    return name
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", builtin_names())
+@pytest.mark.parametrize("name", [_full_length_param(n) for n in builtin_names()])
 def test_builtin_full_length(name, tmp_path):
+    """Every built-in runs to its end (a diverged run fails), and the paper's cases meet the paper's bars."""
     out = tmp_path / name
     code = cli.main(["run", name, "--out", str(out)])
     metrics, series = run_files(out)
     for key, value in compute_metrics(series).items():
         assert same(metrics[key], value), key
-    # a fault either leaves the loop stable or ends the run with a diagnosis naming the sim time
-    if metrics["diverged"]:
-        assert code == 1 and metrics["error"].startswith("t = ")
-    else:
-        assert code == 0 and all(np.all(np.isfinite(series[c])) for c in series)
-        resolved = load_scenario_file(out / "scenario.toml")
-        assert metrics["sim_time_s"] == pytest.approx(resolved.duration_s)
-    bars = BARS.get(name)
-    if bars is None:
+    assert not metrics["diverged"], metrics["error"]
+    assert code == 0 and all(np.all(np.isfinite(series[c])) for c in series)
+    resolved = load_scenario_file(out / "scenario.toml")
+    assert metrics["sim_time_s"] == pytest.approx(resolved.duration_s)
+    assert len(series["t_s"]) == round(resolved.duration_s / resolved.controller.sample_time_s)
+    if name not in PAPER_CASES:
         return
-    moving, steady, p_moving, p_steady = bars
-    assert metrics["max_position_error_moving_m"] <= moving
-    assert metrics["max_position_error_steady_m"] <= steady
-    if p_moving is not None:
-        assert metrics["max_mean_pressure_error_moving_bar"] <= p_moving
-        assert metrics["max_mean_pressure_error_steady_bar"] <= p_steady
+    bar = moving_bar_m(PAPER_CASES[name])
+    # the paper's maximum error bounds the whole run, the settling 0.5 s after each arrival included
+    assert metrics["max_position_error_m"] <= bar
+    assert metrics["max_position_error_moving_m"] <= bar
+    assert metrics["max_position_error_steady_m"] <= STEADY_BAR_M
+    assert metrics["max_mean_pressure_error_moving_bar"] <= PRESSURE_MOVING_BAR_BAR
+    assert metrics["max_mean_pressure_error_steady_bar"] <= PRESSURE_STEADY_BAR_BAR
 
 
 @pytest.mark.slow

@@ -159,18 +159,25 @@ def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
         "1",
     ]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def complete_rows() -> list[str]:
+        """The data rows of results.csv that end with a newline (a row being written is not counted)."""
+        text = (out / CSV_FILE).read_text() if (out / CSV_FILE).exists() else ""
+        return text[: text.rfind("\n") + 1].splitlines()[1:]
+
     try:
+        # the kill is triggered by the first finished row, observed in results.csv; seven samples of a
+        # 1.3 s scenario remain, far more than can run between two polls
         deadline = time.monotonic() + 120.0
-        while time.monotonic() < deadline and proc.poll() is None:
-            if (out / CSV_FILE).exists() and len((out / CSV_FILE).read_text().splitlines()) >= 3:
-                break
-            time.sleep(0.05)
+        while time.monotonic() < deadline and proc.poll() is None and not complete_rows():
+            time.sleep(0.01)
         assert proc.poll() is None, "the sweep ended before it could be killed"
+        assert complete_rows(), "no row appeared in results.csv within 120 s"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its pool and the forkserver
         proc.wait()
-    kept = {int(line.split(",")[0]) for line in (out / CSV_FILE).read_text().splitlines()[1:] if line}
-    assert 2 <= len(kept) < 8 and not (out / SUMMARY_FILE).exists()
+    kept = {int(line.split(",")[0]) for line in complete_rows()}
+    assert 1 <= len(kept) < 8 and not (out / SUMMARY_FILE).exists()
     assert main(["sweep", str(spec), "--out", str(out), "--resume"]) == 0
     assert f"sweep cli_grid: 8 samples ({8 - len(kept)} run now" in capsys.readouterr().out
     assert [r["sample"] for r in read_rows(out / PARQUET_FILE)] == list(range(8))

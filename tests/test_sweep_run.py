@@ -59,8 +59,9 @@ def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_
         assert row["carriage_mass_kg"] == sample.values["carriage_mass_kg"]
         assert row["friction_scale"] == sample.values["friction_scale"]  # exact: floats round-trip
         assert not row["diverged"] and row["error"] is None
-        assert 0.0 < row["max_position_error_moving_m"] < 0.05
-        assert 0.0 <= row["max_position_error_steady_m"] < 0.05
+        # measured over the six samples: moving 0.70 .. 3.08 mm, steady 0.03 .. 0.20 mm
+        assert 0.0 < row["max_position_error_moving_m"] < 8e-3
+        assert 0.0 <= row["max_position_error_steady_m"] < 0.5e-3
         assert row["sim_time_s"] == pytest.approx(1.264, abs=0.01)
         assert "series" not in row and "t_s" not in row  # workers return the row only
     # the heavier carriages track worse: the variations reach the plant
@@ -93,7 +94,7 @@ def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(
     bad, good = result.rows
     assert "Error: " in bad["error"] and "holding z = -0.33 m" in bad["error"]  # the run's own message
     assert math.isnan(bad["max_position_error_moving_m"])
-    assert good["error"] is None and good["max_position_error_moving_m"] < 0.01
+    assert good["error"] is None and good["max_position_error_moving_m"] < 0.9e-3  # measured 0.31 mm
     summary = (tmp_path / "out" / SUMMARY_FILE).read_text()
     assert "1 failed" in summary and "| error: " in summary
     assert "**1 / 2 (50.0 %)**" in summary

@@ -4,7 +4,9 @@ The reduced model is eq. (1) (J(phi), k(phi, phi_dot)), the torque of eq. (2) wi
 out, eq. (6) for the pressures, the ISO 6358 valve and the second-order spool, integrated by scipy's
 ``solve_ivp`` (RK45, tight tolerances) segment by segment over the held voltages. Friction and hysteresis off.
 The same valve-voltage sequence (steps and ramps, 1 s) must give phi within 1e-3 rad and pressures within
-0.05 bar.
+0.02 bar. The reference's pneumatics (eq. 3-7, ISO 6358 valve) come from ``tests/paper_model.py``, written
+from the paper's printed form: it calls none of the product's formula functions, so a wrong formula there
+cannot agree with itself here.
 """
 
 from __future__ import annotations
@@ -13,13 +15,11 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import paper_model as pm
 import pytest
 from scipy.integrate import solve_ivp
 
 from pam_axis.twin.params import PlantParameters
-from pam_axis.twin.physics import kinematics
-from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate
-from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.plant import Twin
 
 PERIOD = 2.0e-3
@@ -31,50 +31,21 @@ class ReducedModel:
     def __init__(self, params: PlantParameters, paper: SimpleNamespace) -> None:
         self.p = params
         self.paper = paper
-        self.fa, self.fb = force_coefficients(params.muscle)
         self.omega = 2.0 * math.pi * params.valve.spool_frequency
 
     def rhs(self, _t: float, y: np.ndarray, u_l: float, u_r: float) -> list[float]:
         prm = self.p
-        mech, mus, val, sup = prm.mechanics, prm.muscle, prm.valve, prm.supply
         phi, phi_dot, p_l, p_r, x_l, v_l, x_r, v_r = (float(v) for v in y)
+        rt0 = prm.supply.gas_constant * prm.supply.temperature
         forces, pdots = [], []
-        for side, p, x in ((kinematics.LEFT, p_l, x_l), (kinematics.RIGHT, p_r, x_r)):
-            dl, dl1, _ = kinematics.contraction(
-                phi, mus.length, mech.mount_height, prm.frame_mount_offset, mech.rocker_mount_offset, side
-            )
-            f = muscle_force(self.fa, self.fb, dl, p)[0]
-            forces.append(min(max(f, 0.0), mus.max_force))
-            c_fill, c_vent = conductances(
-                x, val.sonic_conductance, val.closed_voltage, val.max_voltage, val.overlap, val.leakage
-            )
-            mdot = muscle_mass_flow(
-                c_fill,
-                c_vent,
-                val.critical_ratio,
-                val.reference_density,
-                val.reference_temperature,
-                p,
-                sup.supply_pressure,
-                sup.exhaust_pressure,
-                sup.temperature,
-            )
-            u = sup.gas_constant * sup.temperature * mdot
-            pdots.append(
-                pressure_rate(
-                    mus.volume_a,
-                    mus.volume_b0,
-                    mus.volume_b1,
-                    mus.polytropic_exponent,
-                    dl,
-                    dl1 * phi_dot,
-                    p,
-                    u,
-                )
-            )
+        for left, p, x in ((True, p_l, x_l), (False, p_r, x_r)):
+            f = pm.force(prm, pm.contraction(prm, phi, left), p)
+            forces.append(min(max(f, 0.0), prm.muscle.max_force))
+            u = rt0 * pm.valve_mass_flow(prm, x, p)  # the spool position acts as the valve voltage
+            pdots.append(pm.pressure_rate(prm, phi, phi_dot, p, u, left))
         tau = self.paper.drive_torque(prm, phi, forces[0], forces[1])
         phi_ddot = (tau - self.paper.k_term(prm, phi, phi_dot)) / self.paper.inertia(prm, phi)
-        w, z = self.omega, val.spool_damping
+        w, z = self.omega, prm.valve.spool_damping
         return [
             phi_dot,
             phi_ddot,
@@ -145,7 +116,7 @@ def open_loop(paper: SimpleNamespace, frictionless_params: PlantParameters) -> d
 
 
 def test_open_loop_matches_reduced_model(open_loop: dict[str, np.ndarray]) -> None:
-    """The same 1 s valve sequence: phi within 1e-3 rad, pressures within 0.05 bar of the reduced model."""
+    """The same 1 s valve sequence: phi within 1e-3 rad, pressures within 0.02 bar of the reduced model."""
     twin_rows, ref = open_loop["twin"], open_loop["ref"]
     # the sequence really moves the axis over a large part of the workspace
     z = twin_rows[:, 3]
@@ -153,9 +124,11 @@ def test_open_loop_matches_reduced_model(open_loop: dict[str, np.ndarray]) -> No
     assert np.abs(z).max() < 0.33
     phi_err = np.abs(twin_rows[:, 0] - ref[:, 0]).max()
     p_err = max(np.abs(twin_rows[:, 1] - ref[:, 2]).max(), np.abs(twin_rows[:, 2] - ref[:, 3]).max())
+    # the twin's explicit 0.5 ms steps against RK45: first order in dt (mjcf/README.md); measured 8.6e-4 rad
     assert phi_err < 1e-3, f"max phi error {phi_err:.3g} rad"
-    assert p_err < 0.05e5, f"max pressure error {p_err / 1e5:.3g} bar"
-    # and the chain stayed closed all along: carriage position = l tan(phi) within 0.1 mm
+    # measured 0.0066 bar
+    assert p_err < 0.02e5, f"max pressure error {p_err / 1e5:.3g} bar"
+    # and the chain stayed closed all along: carriage position = l tan(phi); measured 1.5 um
     lever = PlantParameters().mechanics.lever_length
-    assert np.abs(z - lever * np.tan(twin_rows[:, 0])).max() < 1e-4
-    assert twin_rows[:, 4].max() < 1e-4
+    assert np.abs(z - lever * np.tan(twin_rows[:, 0])).max() < 4e-6
+    assert twin_rows[:, 4].max() < 4e-6
