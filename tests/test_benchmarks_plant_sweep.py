@@ -1,8 +1,12 @@
-"""The twin-cost and sweep-throughput benchmarks run in their tiny configurations with consistent figures."""
+"""The twin-cost and sweep-throughput benchmarks run in their tiny configurations with consistent figures.
+
+No timing is asserted here (timings live in the scripts' output only): the machine is shared and noisy.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
@@ -14,12 +18,14 @@ def test_twin_step_quick(tmp_path):
     assert twin_step.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
     res = json.loads(out_json.read_text())["results"]
     assert res["substeps_per_period"] * res["plant_timestep_s"] == pytest.approx(2e-3, rel=1e-12)
-    # A period with the Python callbacks is several slow callback steps: far above its bare plant steps. (With
-    # the native ones a period is within timing noise of its bare steps, so no such comparison is made.)
-    assert res["period_python_median_s"] > res["substeps_per_period"] * res["mj_step_bare_median_s"]
+    # Timings are reported, never compared here (the machine is shared and noisy): each one is measured.
     for physics in ("python", "native"):
-        assert res[f"period_{physics}_median_s"] > 0.0
-        assert res[f"mj_step_{physics}_median_s"] > 0.0
+        assert math.isfinite(res[f"period_{physics}_median_s"]) and res[f"period_{physics}_median_s"] > 0.0
+        assert math.isfinite(res[f"mj_step_{physics}_median_s"]) and res[f"mj_step_{physics}_median_s"] > 0.0
+        assert res[f"twin_real_time_factor_{physics}"] == pytest.approx(
+            2e-3 / res[f"period_{physics}_median_s"]
+        )
+    assert math.isfinite(res["mj_step_bare_median_s"]) and res["mj_step_bare_median_s"] > 0.0
     assert "Twin.step" in out_md.read_text()
 
 
