@@ -192,7 +192,7 @@ def _case(name: str) -> tuple[dict, LoopResult, dict]:
 
 
 def assert_paper_bars(m: dict, result: LoopResult, mass: float) -> None:
-    """The paper's bars for a run at this carriage mass (2 mm below 43 kg, 6 mm from 43 kg)."""
+    """Return the paper's bars for a run at this carriage mass (2 mm below 43 kg, 6 mm from 43 kg)."""
     assert not result.diverged, result.error
     bar = moving_bar_m(mass)
     # the paper's max error bounds the whole run: the 0.5 s of settling after each arrival too
@@ -348,8 +348,10 @@ def test_readme_results_table_is_what_the_runs_give():
 
 @pytest.mark.slow
 def test_benchmark_results_hold_the_errors_of_todays_nominal_run():
-    """The benchmark JSONs (and the README table made from them) were measured on today's product: their
-    deterministic figures, the tracking errors of the nominal run, equal a fresh run's."""
+    """Check that the benchmark JSONs (and the README table made from them) hold today's figures.
+
+    Their deterministic figures, the tracking errors of the nominal run, equal a fresh run's.
+    """
     m = _case("nominal")[0]
     loop = json.loads((RESULTS / "closed_loop.json").read_text())
     assert loop["runs"] and all(

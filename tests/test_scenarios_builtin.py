@@ -28,8 +28,9 @@ from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.scenarios.outputs.results import RUN_FILES, read_timeseries_csv
 from pam_axis.scenarios.schema.scenario import builtin_names, load_builtin, load_scenario_file
 
-#: Built-ins the paper's bars apply to (docs/parameters.md section 11), with the carriage mass whose position bar
-#: applies (:func:`moving_bar_m`: 2 mm below 43 kg, 6 mm from 43 kg; the payload step moves 43 kg after it).
+#: Built-ins the paper's bars apply to (docs/parameters.md section 11), with the carriage mass whose
+#: position bar applies (:func:`moving_bar_m`: 2 mm below 43 kg, 6 mm from 43 kg; the payload step moves
+#: 43 kg after it).
 #: The other built-ins are fault scenarios: they must finish, but no bar of the paper covers them.
 PAPER_CASES = {
     "nominal": 18.0,

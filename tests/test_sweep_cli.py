@@ -161,7 +161,7 @@ def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def complete_rows() -> list[str]:
-        """The data rows of results.csv that end with a newline (a row being written is not counted)."""
+        """Return the data rows of results.csv that end with a newline (a row being written is not one)."""
         text = (out / CSV_FILE).read_text() if (out / CSV_FILE).exists() else ""
         return text[: text.rfind("\n") + 1].splitlines()[1:]
 

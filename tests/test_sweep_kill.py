@@ -89,7 +89,6 @@ def start_sweep(tmp_path: Path, resume: bool = False) -> subprocess.Popen:
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_sweep_leaves_no_process_and_resumes_each_sample_once(sig, tmp_path):
-    before_dirs = {p.name for p in Path(tempfile.gettempdir()).glob(f"{POOL_TEMP_PREFIX}*")}
     proc = start_sweep(tmp_path)
     results = tmp_path / "o" / "results.csv"
     deadline = time.monotonic() + 300
@@ -121,8 +120,9 @@ def test_killed_sweep_leaves_no_process_and_resumes_each_sample_once(sig, tmp_pa
     assert sorted(final) == list(range(SAMPLES))  # each sample exactly once
     kept = {int(r["sample"]): r for r in rows(results) if int(r["sample"]) in first_rows}
     assert kept == first_rows  # the rows finished before the kill are kept as they were
-    remove_stale_pool_dirs()
-    after_dirs = {p.name for p in Path(tempfile.gettempdir()).glob(f"{POOL_TEMP_PREFIX}*")}
-    assert after_dirs <= before_dirs, "a temporary directory of the sweep was left behind"
+    remove_stale_pool_dirs()  # what the next sweep does first: the killed sweep's directory goes
+    # Only this sweep's own directories (other programs on the machine may be running sweeps of their own).
+    ours = [p.name for p in Path(tempfile.gettempdir()).glob(f"{POOL_TEMP_PREFIX}{proc.pid}-*")]
+    assert ours == [], "a temporary directory of the sweep was left behind"
     assert not list(Path(tempfile.gettempdir()).glob(f"pymp-*{proc.pid}*"))
     assert os.listdir(tmp_path / "o")

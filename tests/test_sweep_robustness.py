@@ -61,7 +61,7 @@ MASSES = [10.0, 15.0, 18.0, 20.0, 25.0, 30.0, 35.0, 40.0, 43.0, 45.0]
 
 @pytest.fixture(scope="module")
 def mass_grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[float, dict], str]:
-    """The shipped mass grid, run once for the module: rows by carriage mass and the summary text."""
+    """Run the shipped mass grid once for the module: rows by carriage mass and the summary text."""
     out = tmp_path_factory.mktemp("mass_grid") / "out"
     result = run_sweep(load_spec(SWEEPS / "mass_grid.toml"), out, workers=2, progress=False)
     return {r["carriage_mass_kg"]: r for r in result.rows}, (out / SUMMARY_FILE).read_text()
