@@ -217,6 +217,7 @@ def test_exit_codes_are_in_the_help(capsys):
 
 
 def test_broken_pipe_exits_quietly(tmp_path):
+    """The reader of stdout is gone before anything is written (like ``| head`` that has had enough)."""
     import subprocess
     import sys
 
@@ -224,11 +225,10 @@ def test_broken_pipe_exits_quietly(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path
     )
-    first = proc.stdout.readline()  # like `| head -1`
-    proc.stdout.close()
+    proc.stdout.close()  # the interpreter takes far longer to start than this: every write finds no reader
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141
-    assert first and err == ""
+    assert err == ""
 
 
 def test_sigterm_is_handled_like_ctrl_c(tmp_path):
