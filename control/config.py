@@ -17,7 +17,10 @@ from typing import Any
 from pam_axis.errors import InputError
 from pam_axis.validation import Bounds, check_choice, check_flag, check_number
 
-__all__ = ["ControllerConfig", "FileKey", "file_keys", "setting"]
+__all__ = ["METHODS", "ControllerConfig", "FileKey", "file_keys", "setting"]
+
+#: The NMPC methods: the paper's end-point Newton step and the stage-cost real-time iteration.
+METHODS = ("paper", "rti")
 
 
 def setting(
@@ -78,7 +81,7 @@ class ControllerConfig:
     armijo_sigma : float
         Sufficient-decrease constant of the Armijo test.
     cond_max : float
-        Bound on the Cholesky condition estimate of S beyond which the damped fallback is used.
+        Bound on the Cholesky condition estimate of S beyond which the step is solved by QR/SVD.
     input_scale : float
         u scaling inside the NMPC, Pa m^3/s (inputs of order one).
     error_scales : tuple[float, float, float, float]
@@ -96,6 +99,26 @@ class ControllerConfig:
     jacobian : str
         ``"exact"`` (analytic A_i, B_i) or ``"fd"`` (finite differences, the paper's numerical
         variant).
+    method : str
+        ``"paper"`` (the end-point Newton step, eq. 12-19) or ``"rti"`` (Gauss-Newton real-time iteration on
+        the stage cost over the horizon, :mod:`pam_axis.control.rti`).
+    rti_state_weights : tuple[float, float, float, float]
+        W_x of the RTI stage cost (1/rad, s/rad, 1/Pa, 1/Pa): each error divided by its acceptable size.
+    rti_input_weight, rti_rate_weight : float
+        w_u (u - u_d) and w_r (u_i - u_{i-1}) weights in units of ``input_scale``.
+    rti_qp_tol : float
+        Interior-point tolerance of the RTI's QP.
+    rti_qp_max_iter : int
+        Interior-point iterations per sample at most.
+    observer_phi_gain : bool
+        The paper's h = [h_1, h_1] instead of [0, h_1].
+    mass_estimation : bool
+        Estimate the carriage mass online (:mod:`pam_axis.control.mass_estimator`) and use it in the control
+        model, the flatness inverse and the observer.
+    mass_forgetting, mass_excitation : float
+        Forgetting factor per excited sample; excitation below which the estimate is frozen, m^2 rad/s^2.
+    mass_bounds : tuple[float, float]
+        (lo, hi) of the mass estimate, kg.
     """
 
     sample_time: float = setting(
@@ -131,10 +154,50 @@ class ControllerConfig:
     velocity_filter: float = setting(0.5, "float", Bounds(0.0, 1.0, lo_open=True))
     velocity_prediction: float = setting(1.0, "float", Bounds(0.0, 1.0))
     jacobian: str = setting("exact", "str", Bounds(choices=("exact", "fd")))
+    method: str = setting(
+        "paper",
+        "str",
+        Bounds(choices=METHODS),
+        key="method",
+        sweep=4,
+        doc="paper (end-point Newton step) or rti (stage-cost real-time iteration)",
+    )
+    rti_state_weights: tuple[float, float, float, float] = setting(
+        (5.0e4, 3.0e2, 5.0e-4, 5.0e-4), "floats", Bounds(0.0, lo_open=True), length=4
+    )
+    rti_input_weight: float = setting(0.1, "float", Bounds(0.0, lo_open=True))
+    rti_rate_weight: float = setting(31.6, "float", Bounds(0.0))
+    rti_qp_tol: float = setting(1e-8, "float", Bounds(0.0, 1.0, lo_open=True, hi_open=True))
+    rti_qp_max_iter: int = setting(30, "int", Bounds(1))
+    observer_phi_gain: bool = setting(False, "bool")
+    mass_estimation: bool = setting(
+        False, "bool", key="mass_estimation", sweep=5, doc="online carriage-mass estimate fed to the control model"
+    )
+    mass_forgetting: float = setting(0.99, "float", Bounds(0.0, 1.0, lo_open=True))
+    mass_excitation: float = setting(0.5, "float", Bounds(0.0, lo_open=True))
+    mass_bounds: tuple[float, float] = setting((5.0, 150.0), "floats", Bounds(0.0, lo_open=True, unit="kg"), length=2)
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _check(f"ControllerConfig.{f.name}", getattr(self, f.name), f))
+        if not self.mass_bounds[0] < self.mass_bounds[1]:
+            raise InputError(f"ControllerConfig.mass_bounds = {self.mass_bounds!r} must be (lo, hi) with lo < hi kg")
+
+    @classmethod
+    def paper_literal(cls, **changes: Any) -> ControllerConfig:
+        """Return the paper's exact choices where the defaults deviate.
+
+        The plain low-pass rate estimate (0.3 of the new sample, no model prediction), h = [h_1, h_1] and the
+        unweighted SI end error (the QR/SVD solve then handles the badly conditioned S).
+        """
+        base: dict[str, Any] = {
+            "velocity_filter": 0.3,
+            "velocity_prediction": 0.0,
+            "observer_phi_gain": True,
+            "error_scales": (1.0, 1.0, 1.0, 1.0),
+        }
+        base.update(changes)
+        return cls(**base)
 
     @property
     def prediction_horizon(self) -> float:

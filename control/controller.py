@@ -20,7 +20,8 @@ import numpy as np
 from pam_axis.control.config import ControllerConfig
 from pam_axis.control.estimator import VelocityEstimator
 from pam_axis.control.flatness import REF_COLUMNS, flat_grid, reference_grid
-from pam_axis.control.model import NominalModel, model_acceleration
+from pam_axis.control.mass_estimator import MassEstimator
+from pam_axis.control.model import MC, NominalModel, model_acceleration
 from pam_axis.control.nmpc import (
     INFO_ACTIVE,
     INFO_COST0,
@@ -80,6 +81,8 @@ class StepInfo:
         Wall time of the NMPC kernel (end point, rollout, Jacobian, Cholesky, Armijo, shift).
     step_time_s : float
         Wall time of the whole sample.
+    carriage_mass : float
+        The carriage mass in the control model, kg (the online estimate when it is on).
     """
 
     t: float
@@ -99,6 +102,7 @@ class StepInfo:
     active: int
     nmpc_time_s: float
     step_time_s: float
+    carriage_mass: float = math.nan
 
 
 @dataclass
@@ -131,7 +135,9 @@ class Controller:
         self.config = config
         self.reference = reference
         self.model = model if model is not None else NominalModel.nominal()
-        th = self.model.theta
+        #: The controller's own copy of the model parameters (the online mass estimate writes into it).
+        self.theta = self.model.theta.copy()
+        th = self.theta
         ts, m = config.sample_time, config.horizon
         duration = float(reference.duration)
         if not (math.isfinite(duration) and duration >= 0.0):
@@ -164,7 +170,24 @@ class Controller:
         self.estimator = VelocityEstimator(
             self.model.params.mechanics.lever_length, ts, config.velocity_filter
         )
-        self.observer = DisturbanceObserver(th, ts, config.observer_gain, config.observer)
+        self.observer = DisturbanceObserver(
+            th,
+            ts,
+            config.observer_gain,
+            config.observer,
+            config.observer_gain if config.observer_phi_gain else 0.0,
+        )
+        self.mass_estimator = (
+            MassEstimator(
+                th,
+                ts,
+                forgetting=config.mass_forgetting,
+                excitation=config.mass_excitation,
+                bounds=config.mass_bounds,
+            )
+            if config.mass_estimation
+            else None
+        )
         self._stats = _Stats()
         self.last: StepInfo | None = None
         self._is_reset = False
@@ -173,7 +196,7 @@ class Controller:
 
     def _warm_up(self) -> None:
         """Run every compiled kernel once on scratch copies (compile or load the cache before sample 0)."""
-        th, cfg = self.model.theta, self.config
+        th, cfg = self.theta, self.config
         x0 = self._xd0[0].copy()
         u = np.repeat(self._ud0[:1], cfg.horizon, axis=0)
         nmpc_track_step(
@@ -192,6 +215,8 @@ class Controller:
         DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
             float(x0[0]), 0.0, float(x0[2]), float(x0[3])
         )
+        if cfg.mass_estimation:
+            MassEstimator(th.copy(), cfg.sample_time).update(float(x0[0]), 0.0, float(x0[2]), float(x0[3]))
 
     @property
     def grid(self) -> np.ndarray:
@@ -231,12 +256,15 @@ class Controller:
         n, m = self._grid.shape[0], self.config.horizon
         rows = np.minimum(np.arange(k, k + m), n - 1)
         xd = np.empty((m, 4))
-        flat_grid(self.model.theta, self._grid[rows], tau_u, xd, self._u)
+        flat_grid(self.theta, self._grid[rows], tau_u, xd, self._u)
 
     def reset(self, reading: SensorReading) -> None:
         """Start at a reading (plant at rest): estimator, observer, and u_{k,M} from the flatness inverse."""
         self.estimator.reset(reading.z)
         phi = self.estimator.phi
+        if self.mass_estimator is not None:
+            self.mass_estimator.reset(phi, 0.0, reading.p_left, reading.p_right)
+            self.theta[MC] = self.mass_estimator.mass
         self.observer.reset(phi, 0.0, reading.p_left, reading.p_right)
         self._restart_sequence(self._index(reading.t), self.observer.tau_hat)
         self._stats = _Stats()
@@ -251,6 +279,8 @@ class Controller:
         may replace it to close the same estimator, observer and valve inverse around another NMPC (the
         extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
         """
+        cfg = self.config
+        th = self.theta
         nmpc_track_step(
             self.model.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
             self._u_applied,
@@ -265,9 +295,11 @@ class Controller:
         if not all(math.isfinite(v) for v in (reading.z, reading.p_left, reading.p_right)):
             raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
         cfg = self.config
-        th = self.model.theta
+        th = self.theta
         phi, w = self.estimator.update(reading.z, self._acc)
         tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
+        if self.mass_estimator is not None:
+            self.theta[MC] = self.mass_estimator.update(phi, w, reading.p_left, reading.p_right)
         x0 = self._x0
         x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
         k = self._index(reading.t)
@@ -310,6 +342,7 @@ class Controller:
             active=int(info[INFO_ACTIVE]),
             nmpc_time_s=nmpc_time,
             step_time_s=time.perf_counter() - t_start,
+            carriage_mass=float(th[MC]),
         )
         return vl, vr
 

@@ -38,7 +38,17 @@ from pam_axis.twin.physics.valve import muscle_mass_flow
 
 #: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call: the
 #: cache of every kernel is keyed on all of them (:mod:`pam_axis._kernel_cache`).
-_KERNEL_SOURCES = ("model.py", "flatness.py", "nmpc.py", "observer.py", "valve_inverse.py")
+_KERNEL_SOURCES = (
+    "model.py",
+    "flatness.py",
+    "nmpc.py",
+    "observer.py",
+    "valve_inverse.py",
+    "mass_estimator.py",
+    "rti/riccati.py",
+    "rti/qp.py",
+    "rti/kernel.py",
+)
 _PHYSICS_MODULES = (
     pam_axis.twin.physics.kinematics,
     pam_axis.twin.physics.muscle,

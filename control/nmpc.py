@@ -11,17 +11,22 @@ Per sample k (eq. 10-19, 23):
    differences of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
-   lower bound of the condition number of S) - the step is solved with Levenberg damping S + lambda I,
-   lambda = 1e-9 trace(S) (counted in ``info[INFO_FALLBACK]``);
+   lower bound of the condition number of S) - the step is solved, as the paper advises for badly conditioned
+   problems, by the QR factorisation J^T = Q R (Householder) and the SVD of the 4x4 R = U Sigma V^T:
+   du = -Q U Sigma^+ V^T e, singular values below 1e-13 sigma_max dropped (counted in ``info[INFO_FALLBACK]``).
+   QR works on J itself, so its accuracy depends on cond(J), not cond(S) = cond(J)^2, and it gives the exact
+   minimum-norm step whatever the error weights are: unlike a damping lambda I it adds no bias that depends
+   on the scale of the weights;
 5. the step width by the Armijo rule: eta = 1, 1/2, ... (at most ``max_halvings`` halvings), accepted when
    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2 (Gauss-Newton descent rate);
 6. apply the first element (eq. 19), shift by one sample and append u_d at the end (eq. 18).
 
 Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled
-inputs u / ``u_scale`` (default 1000 Pa m^3/s, i.e. order one), which is what sets the minimum-norm solution
-and keeps S well conditioned. The end-point error is weighted per state by ``weights`` = 1 / (1 mrad,
+inputs u / ``u_scale`` (default 1000 Pa m^3/s for both inputs, i.e. order one). A uniform input scale changes
+neither the step nor cond(S). The end-point error is weighted per state by ``weights`` = 1 / (1 mrad,
 10 mrad/s, 0.1 bar, 0.1 bar) by default; the minimum-norm step is invariant to that diagonal weighting, so
-it only shapes the Armijo test and the conditioning of S.
+it only shapes the Armijo test - and the conditioning of S: with these weights cond(S) stays at about 10,
+with unweighted SI errors it reaches about 1e13, where the QR/SVD solve takes over.
 
 Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every rollout (initial and each
 line-search candidate) u_i is clipped to [u_min(p_i), u_max(p_i)], the mass flow of the fully venting / fully
@@ -48,7 +53,7 @@ INFO_COST0 = 0  # weighted end-point cost before the step
 INFO_COST1 = 1  # after the step
 INFO_ETA = 2  # accepted step width (0 when no candidate improved)
 INFO_HALVINGS = 3  # halvings of the last line search
-INFO_FALLBACK = 4  # number of damped (fallback) solves in this step
+INFO_FALLBACK = 4  # number of QR/SVD (fallback) solves in this step
 INFO_ACTIVE = 5  # inputs removed from the step because they sit at a bound
 INFO_COND = 6  # (max L_ii / min L_ii)^2 of the last factorisation
 INFO_SIZE = 7
@@ -197,6 +202,79 @@ def _cholesky4(s: np.ndarray, el: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
+def qr_svd_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, rcond: float = 1e-13) -> None:
+    """du = -J^+ e by Householder QR of J^T (2M x 4) and the SVD of its 4x4 triangle (scale-free fallback).
+
+    J^T = Q R, R = U Sigma V^T, so J = V Sigma U^T Q^T and J^+ = Q U Sigma^+ V^T; singular values below
+    ``rcond`` sigma_max are dropped (rank-deficient J: the minimum-norm least-squares step).
+    """
+    n2 = jac.shape[1]
+    a = np.empty((n2, 4))
+    for k in range(n2):
+        for j in range(4):
+            a[k, j] = jac[j, k]
+    vs = np.zeros((4, n2))
+    beta = np.zeros(4)
+    for j in range(4):
+        norm = 0.0
+        for k in range(j, n2):
+            norm += a[k, j] * a[k, j]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = -norm if a[j, j] >= 0.0 else norm
+        for k in range(j, n2):
+            vs[j, k] = a[k, j]
+        vs[j, j] -= alpha
+        vnorm2 = 0.0
+        for k in range(j, n2):
+            vnorm2 += vs[j, k] * vs[j, k]
+        if vnorm2 == 0.0:
+            continue
+        beta[j] = 2.0 / vnorm2
+        for c in range(j, 4):
+            dot = 0.0
+            for k in range(j, n2):
+                dot += vs[j, k] * a[k, c]
+            dot *= beta[j]
+            for k in range(j, n2):
+                a[k, c] -= dot * vs[j, k]
+    r = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(i, 4):
+            r[i, j] = a[i, j]
+            if not np.isfinite(a[i, j]):
+                for k in range(n2):
+                    du[k] = np.nan  # a non-finite Jacobian: the caller restarts the sequence
+                return
+    uu, sig, vt = np.linalg.svd(r)
+    tol = rcond * sig[0]
+    t = np.zeros(4)
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += vt[i, j] * e[j]
+        t[i] = acc / sig[i] if sig[i] > tol else 0.0
+    y = np.zeros(n2)
+    for i in range(4):
+        acc = 0.0
+        for j in range(4):
+            acc += uu[i, j] * t[j]
+        y[i] = acc
+    for j in range(3, -1, -1):  # y <- H_j y, Q = H_0 H_1 H_2 H_3
+        if beta[j] == 0.0:
+            continue
+        dot = 0.0
+        for k in range(j, n2):
+            dot += vs[j, k] * y[k]
+        dot *= beta[j]
+        for k in range(j, n2):
+            y[k] -= dot * vs[j, k]
+    for k in range(n2):
+        du[k] = -y[k]
+
+
+@numba.njit(cache=True)
 def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: float) -> tuple[bool, float]:
     """Solve du = -J^T (J J^T)^-1 e (flat, scaled inputs); return (fallback used, Cholesky condition)."""
     n2 = jac.shape[1]
@@ -217,13 +295,8 @@ def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: floa
         cond = (dmax / dmin) ** 2
     fallback = (not ok) or cond > cond_max
     if fallback:
-        lam = 1e-9 * (s[0, 0] + s[1, 1] + s[2, 2] + s[3, 3]) + 1e-300
-        for j in range(4):
-            s[j, j] += lam
-        if not _cholesky4(s, el):
-            for k in range(n2):
-                du[k] = 0.0
-            return True, cond
+        qr_svd_step(jac, e, du)
+        return True, cond
     y = np.empty(4)
     for i in range(4):  # forward: L y = e
         v = e[i]

@@ -30,13 +30,24 @@ from pam_axis.control.model import drive_torque, mechanics_terms
 
 @numba.njit(cache=True)
 def observer_update(
-    th: np.ndarray, ts: float, gain: float, z: float, phi: float, w: float, pl: float, pr: float
+    th: np.ndarray,
+    ts: float,
+    gain: float,
+    z: float,
+    phi: float,
+    w: float,
+    pl: float,
+    pr: float,
+    gain_phi: float = 0.0,
 ) -> tuple[float, float]:
-    """One observer sample: returns (tau_U_hat at this sample, z of the next sample)."""
+    """One observer sample: returns (tau_U_hat at this sample, z of the next sample).
+
+    ``gain_phi`` is the phi entry h_0 of h (0 by default, see the module docstring; the paper: h_0 = h_1).
+    """
     jj, _, k, _, _ = mechanics_terms(th, phi, w)
     tau, _, _, _ = drive_torque(th, phi, pl, pr)
-    tau_hat = gain * w + z
-    z_dot = -gain * (tau - tau_hat - k) / jj
+    tau_hat = gain_phi * phi + gain * w + z
+    z_dot = -gain_phi * w - gain * (tau - tau_hat - k) / jj
     return tau_hat, z + ts * z_dot
 
 
@@ -67,10 +78,17 @@ class DisturbanceObserver:
         h_1, N m s (must be negative).
     enabled : bool, optional
         When False the estimate is held at 0 (no compensation).
+    gain_phi : float, optional
+        The phi entry h_0 of h, N m (0: see the module docstring; the paper's h = [h_1, h_1]).
     """
 
     def __init__(
-        self, theta: np.ndarray, sample_time: float, gain: float = -500.0, enabled: bool = True
+        self,
+        theta: np.ndarray,
+        sample_time: float,
+        gain: float = -500.0,
+        enabled: bool = True,
+        gain_phi: float = 0.0,
     ) -> None:
         if not gain < 0.0:
             raise ValueError(f"observer gain h_1 = {gain!r} N m s must be negative (error pole h_1 / J)")
@@ -80,6 +98,7 @@ class DisturbanceObserver:
         self.sample_time = float(sample_time)
         self.gain = float(gain)
         self.enabled = bool(enabled)
+        self.gain_phi = float(gain_phi)
         self.z = 0.0
         self.tau_hat = 0.0
 
@@ -89,7 +108,7 @@ class DisturbanceObserver:
         """Start the estimate from the static torque balance at the current reading (or from 0)."""
         tau0 = static_disturbance(self.theta, phi, p_left, p_right) if (static_init and self.enabled) else 0.0
         self.tau_hat = tau0
-        self.z = tau0 - self.gain * phi_dot
+        self.z = tau0 - self.gain * phi_dot - self.gain_phi * phi
 
     def update(self, phi: float, phi_dot: float, p_left: float, p_right: float) -> float:
         """Estimate at this sample from the measured angle, rate and pressures; advances the state."""
@@ -97,6 +116,6 @@ class DisturbanceObserver:
             self.tau_hat = 0.0
             return 0.0
         self.tau_hat, self.z = observer_update(
-            self.theta, self.sample_time, self.gain, self.z, phi, phi_dot, p_left, p_right
+            self.theta, self.sample_time, self.gain, self.z, phi, phi_dot, p_left, p_right, self.gain_phi
         )
         return self.tau_hat

@@ -97,7 +97,8 @@ def test_min_norm_step_is_the_pseudo_inverse(model):
     np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
 
 
-def test_badly_conditioned_s_uses_the_damped_fallback():
+def test_badly_conditioned_s_uses_the_qr_svd_solve():
+    """Rank-deficient or badly conditioned S: the QR/SVD fallback gives the exact minimum-norm step J^+ e."""
     rng = np.random.default_rng(3)
     jac = rng.normal(size=(4, 20))
     jac[3] = jac[2]  # rank 3: S singular
@@ -105,12 +106,32 @@ def test_badly_conditioned_s_uses_the_damped_fallback():
     du = np.empty(20)
     fallback, _ = min_norm_step(jac, e, du, 1e12)
     assert fallback
-    assert np.all(np.isfinite(du))
-    # the damped step still solves the consistent part: J du = -e in the range of J
-    np.testing.assert_allclose(jac @ du, -e, atol=1e-5)
+    np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-9, atol=1e-12)
+    # the consistent part is solved: J du = -e in the range of J
+    np.testing.assert_allclose(jac @ du, -e, atol=1e-10)
     jac2 = rng.normal(size=(4, 20))
-    jac2[0] *= 1e-8  # full rank but condition ~1e16
-    assert min_norm_step(jac2, e, du, 1e12)[0]
+    jac2[0] *= 1e-6  # full rank, cond(S) ~ 1e12+: Cholesky is unreliable, QR is not
+    fallback, cond = min_norm_step(jac2, e, du, 1e10)
+    assert fallback and cond > 1e10
+    np.testing.assert_allclose(du, -np.linalg.lstsq(jac2, e, rcond=None)[0], rtol=1e-8)
+
+
+def test_qr_svd_step_is_scale_free(model):
+    """Unweighted SI end error (cond(S) ~ 1e13): the fallback gives the same step as with the weights."""
+    x0, u = _setup(model)
+    x, _, _, _ = _roll(model, x0, u)
+    xd = x[-1] + np.array([2e-3, 0.01, 3e3, -2e3])
+    steps, flags = [], []
+    for w in (W, np.ones(4)):
+        jac = np.empty((4, 2 * M))
+        horizon_jacobian(model.theta, TS, x, u, 0.0, w, US, jac, JAC_EXACT)
+        e = np.empty(4)
+        end_cost(x, xd, w, e)
+        du = np.empty(2 * M)
+        flags.append(min_norm_step(jac, e, du, 1e12)[0])
+        steps.append(du)
+    assert flags == [False, True]
+    np.testing.assert_allclose(steps[1], steps[0], rtol=1e-6, atol=1e-9 * np.abs(steps[0]).max())
 
 
 def test_step_is_invariant_to_the_error_weights(model):

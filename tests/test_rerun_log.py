@@ -250,7 +250,7 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
                 origins += [o[0] for o in batch.column("ViewBlueprint:space_origin").to_pylist()]
         layouts.append(sorted(origins))
     views = (bp.AXIS, bp.POSITION, bp.POSITION_ERROR, bp.MEAN_PRESSURE, bp.PRESSURES, bp.VALVES, bp.TAU_U)
-    views = (*views, bp.NMPC_TIME, bp.ROCKER_ANGLE, bp.FORCES)
+    views = (*views, bp.NMPC_TIME, bp.ROCKER_ANGLE, bp.FORCES, bp.MASS)
     # The layout opened with the file (live-viewer ranges, events log), then the one fitted to the whole run,
     # which leaves the events log out when the run had none.
     assert sorted(o for layout in layouts for o in layout) == sorted((*views, bp.EVENTS, *views)), layouts
@@ -414,3 +414,14 @@ def test_cli_run_saves_a_recording_that_matches_its_timeseries(tmp_path: Path) -
     props = store["/__properties/scenario"]["static"]
     assert props["name"] == [["nominal"]] and props["duration_s"] == [[0.4]]
     assert ["nominal"] in store["/__properties"]["static"]["RecordingInfo:name"]
+
+
+def test_mass_estimate_is_logged_when_the_series_has_it(tmp_path: Path) -> None:
+    series = synthetic_series(300)
+    series["carriage_mass_hat_kg"] = np.linspace(18.0, 43.0, 300)
+    path = tmp_path / "run.rrd"
+    with rl.open_recording(save_args(path), recording_id="test-mass", name="nominal") as run:
+        assert rl.log_run(run.rec, series, PARAMS) == 300
+    store = read_rrd(path)
+    (entity,) = bp.OPTIONAL_SERIES_ENTITIES
+    np.testing.assert_allclose(scalars(store, entity), series["carriage_mass_hat_kg"])

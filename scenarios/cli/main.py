@@ -50,6 +50,10 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.sweep",
         "run a scenario over a grid / Monte Carlo sample of plant and controller variations",
     ),
+    "compare": Command(
+        "pam_axis.scenarios.cli.compare",
+        "overlay several runs of one scenario in one figure with a table of their metrics",
+    ),
     "replay": Command(
         "pam_axis.scenarios.cli.replay",
         "drive the twin open loop with recorded valve voltages (CSV) and write its time series",

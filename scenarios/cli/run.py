@@ -18,6 +18,7 @@ from typing import Any, TextIO
 import rerun as rr
 
 from pam_axis.errors import input_context
+from pam_axis.control.config import METHODS
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
@@ -49,6 +50,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
     p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        help="NMPC method: paper (end-point Newton step, default) or rti (stage-cost real-time iteration)",
+    )
+    p.add_argument(
+        "--mass-estimation",
+        action="store_true",
+        help="estimate the carriage mass online and feed it to the control model",
+    )
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
@@ -69,6 +80,8 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         ("--duration-s", "duration_s", args.duration_s),
         ("--seed", "seed", args.seed),
         ("--no-observer", "observer", False if args.no_observer else None),
+        ("--method", "method", args.method),
+        ("--mass-estimation", "mass_estimation", True if args.mass_estimation else None),
     )
     for flag, name, value in options:
         if value is None:

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.controller import ControllerConfig
+from pam_axis.control.methods import make_controller
 from pam_axis.control.trajectory import Reference
 from pam_axis.provenance import versions
 from pam_axis.scenarios.closed_loop.events import EventSchedule
@@ -216,7 +217,7 @@ def run_prepared(
     """
     scenario = prepared.scenario
     assert scenario.duration_s is not None
-    controller = Controller(prepared.config, prepared.reference)
+    controller = make_controller(prepared.config, prepared.reference)
     schedule = EventSchedule(scenario.events, prepared.plant)
     twin = Twin(prepared.plant, seed=scenario.plant.seed, physics=physics)
     start = prepared.reference.at(0.0)

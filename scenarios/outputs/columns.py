@@ -28,6 +28,7 @@ CONTRACTION_LEFT = "contraction_left_m"
 CONTRACTION_RIGHT = "contraction_right_m"
 TAU_U_HAT = "tau_u_hat_nm"
 NMPC_TIME = "nmpc_time_s"
+MASS_HAT = "carriage_mass_hat_kg"
 Z_SENSOR = "z_sensor_m"
 P_LEFT_SENSOR = "p_left_sensor_pa"
 P_RIGHT_SENSOR = "p_right_sensor_pa"
@@ -48,6 +49,7 @@ SERIES = (
     FORCE_LEFT,
     FORCE_RIGHT,
     TAU_U_HAT,
+    MASS_HAT,
     NMPC_TIME,
 )
 #: What the tracking metrics read.

@@ -162,8 +162,13 @@ def plot_run(
     FileNotFoundError
         The directory of ``path`` does not exist.
     """
+    return plot_figure_atomic(build_figure(series, title, events), path)
+
+
+def plot_figure_atomic(fig: Figure, path: str | os.PathLike[str]) -> Path:
+    """Write a figure atomically (temporary file in the same directory, then rename); the suffix of ``path``
+    picks the format."""
     target, fmt = _target(path)
-    fig = build_figure(series, title, events)
     with atomic_file(target) as fh:
         fig.savefig(fh, format=fmt)
     return target

@@ -44,6 +44,7 @@ PRESSURES = f"{PLOTS}/pressure_bar"
 VALVES = f"{PLOTS}/valve_v"
 TAU_U = f"{PLOTS}/tau_u_hat_nm"
 NMPC_TIME = f"{PLOTS}/nmpc_time_ms"
+MASS = f"{PLOTS}/carriage_mass_kg"
 ROCKER_ANGLE = f"{PLOTS}/rocker_angle_deg"
 FORCES = f"{PLOTS}/muscle_force_n"
 #: Scenario events (payload steps, supply drops, faults) as text entries on the timeline.
@@ -137,6 +138,8 @@ def readable_range(
     return lo - margin, hi + margin
 
 
+#: Temporal scalar entities logged when the series has their column (the mass estimate of newer runs).
+OPTIONAL_SERIES_ENTITIES = (f"{MASS}/estimate",)
 #: Every temporal 3D entity (one row per sample).
 MOTION_ENTITIES = (ROCKER, HEAD_SLIDER, CARRIAGE, CARRIAGE_REF, MUSCLE_LEFT, MUSCLE_RIGHT)
 
@@ -165,8 +168,8 @@ def make_blueprint(
     -------
     rerun.blueprint.Blueprint
         A 3D view of the axis beside the time series z vs z_ref, position error, mean pressure vs reference,
-        muscle pressures, rocker angle, muscle forces, valve voltages, disturbance estimate tau_U and NMPC
-        compute time per step against the 2 ms budget.
+        muscle pressures, rocker angle, muscle forces, valve voltages, disturbance estimate tau_U, NMPC
+        compute time per step against the 2 ms budget and the carriage mass of the control model.
 
     Notes
     -----
@@ -198,10 +201,11 @@ def make_blueprint(
         _series_view(VALVES, "Valve voltages u_l, u_r [V]"),
         _series_view(TAU_U, "Disturbance estimate tau_U [N m]"),
         _series_view(NMPC_TIME, "NMPC compute time per step [ms], 2 ms budget", ranges),
+        _series_view(MASS, "Carriage mass in the control model [kg]"),
     ]
     if events:
         controller.append(rrb.TextLogView(origin=EVENTS, name="Scenario events"))
-    inputs = rrb.Vertical(*controller, row_shares=[3] * 3 + [1] * events, name="Controller")
+    inputs = rrb.Vertical(*controller, row_shares=[3] * 3 + [2] + [1] * events, name="Controller")
     return rrb.Blueprint(
         rrb.Horizontal(scene, tracking, muscles, inputs, column_shares=[5, 3, 3, 3]),
         rrb.BlueprintPanel(state="collapsed"),

@@ -117,7 +117,10 @@ _SERIES_STYLE = {
     f"{bp.TAU_U}/estimate": ("tau_U estimate", (255, 127, 14), 1.5),
     f"{bp.NMPC_TIME}/step": ("NMPC step", (140, 86, 75), 1.0),
     f"{bp.NMPC_TIME}/budget": ("sample time (budget)", (214, 39, 40), 2.0),
+    f"{bp.MASS}/estimate": ("m_C in the control model", (23, 190, 207), 1.5),
 }
+#: Optional series column -> its entity (logged when the series has it).
+_OPTIONAL_SCALARS = {"carriage_mass_hat_kg": f"{bp.MASS}/estimate"}
 
 
 def muscle_style(
@@ -263,6 +266,9 @@ def log_series(
         f"{bp.FORCES}/left": col["force_left_n"],
         f"{bp.FORCES}/right": col["force_right_n"],
     }
+    for column, path in _OPTIONAL_SCALARS.items():
+        if column in series:
+            scalars[path] = np.asarray(series[column], dtype=float)[:n]
     for path, values in scalars.items():
         rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
     return n
@@ -443,8 +449,9 @@ class LiveLogger:
         self.flush()
         n = _require(series, LOGGED_COLUMNS) if count is None else count
         if n > self.sent:
+            cols = (*LOGGED_COLUMNS, *(c for c in _OPTIONAL_SCALARS if c in series))
             self.sent += log_series(
-                self.rec, {c: np.asarray(series[c])[self.sent : n] for c in LOGGED_COLUMNS}, self.params
+                self.rec, {c: np.asarray(series[c])[self.sent : n] for c in cols}, self.params
             )
 
     def flush(self) -> None:

@@ -202,7 +202,7 @@ def _controller_check(self: Section) -> None:
         )
 
 
-_KEY_TYPES = {"float": float, "int": int, "bool": bool}
+_KEY_TYPES = {"float": float, "int": int, "bool": bool, "str": str}
 
 ControllerSpec = dataclasses.make_dataclass(
     "ControllerSpec",
@@ -210,7 +210,10 @@ ControllerSpec = dataclasses.make_dataclass(
         (
             k.key,
             _KEY_TYPES[k.kind],
-            key(k.default, k.kind, k.bounds.unit, k.bounds.lo, k.bounds.hi, doc=k.doc),
+            key(
+                k.default, k.kind, k.bounds.unit, k.bounds.lo, k.bounds.hi, choices=tuple(k.bounds.choices),
+                doc=k.doc,
+            ),
         )
         for k in file_keys()
     ],
@@ -289,6 +292,8 @@ class Scenario:
         duration_s: float | None = None,
         seed: int | None = None,
         observer: bool | None = None,
+        method: str | None = None,
+        mass_estimation: bool | None = None,
     ) -> Scenario:
         """Apply the command-line overrides (None = keep).
 
@@ -301,6 +306,10 @@ class Scenario:
             plant = dataclasses.replace(plant, seed=seed)
         if observer is not None:
             controller = dataclasses.replace(controller, observer=observer)
+        if method is not None:
+            controller = dataclasses.replace(controller, method=method)
+        if mass_estimation is not None:
+            controller = dataclasses.replace(controller, mass_estimation=mass_estimation)
         events = self.events
         if duration_s is not None:
             check_value("duration_s", duration_s, _TOP_META["duration_s"])

@@ -26,6 +26,8 @@ name                                    target      operation
 ``observer``                            controller  disturbance observer on/off
 ``observer_gain_n_m_s``                 controller  observer gain h_1, N m s
 ``horizon_steps``                       controller  prediction horizon M, samples
+``method``                              controller  ``"paper"`` or ``"rti"`` (the NMPC method)
+``mass_estimation``                     controller  online carriage-mass estimate on/off
 ======================================  ==========  ====================================================
 """
 
@@ -174,8 +176,10 @@ def _controller_variations() -> list[Variation]:
     for k in sorted((k for k in file_keys() if k.sweep), key=lambda k: k.sweep):
         b = k.bounds
         doc = f"controller.{k.key}: {k.doc}" + (f", {b.unit}" if b.unit else "")
-        kind = {"float": float, "int": int, "bool": bool}[k.kind]
-        variations.append(Variation(k.key, kind, "controller", doc, b.lo, b.hi, field=k.key))
+        kind = {"float": float, "int": int, "bool": bool, "str": str}[k.kind]
+        variations.append(
+            Variation(k.key, kind, "controller", doc, b.lo, b.hi, choices=tuple(b.choices or ()), field=k.key)
+        )
     return variations
 
 

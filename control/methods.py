@@ -1,0 +1,20 @@
+"""The controller for a configuration: ``config.method`` picks the NMPC around the shared estimator, observer
+and valve inverse."""
+
+from __future__ import annotations
+
+from pam_axis.control.config import ControllerConfig
+from pam_axis.control.controller import Controller, ReferenceLike
+from pam_axis.control.model import NominalModel
+
+
+def make_controller(
+    config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
+) -> Controller:
+    """``Controller`` for ``method = "paper"``, :class:`~pam_axis.control.rti.controller.RtiController` for
+    ``"rti"``."""
+    if config.method == "rti":
+        from pam_axis.control.rti.controller import RtiController
+
+        return RtiController(config, reference, model)
+    return Controller(config, reference, model)

@@ -1,0 +1,90 @@
+"""The RTI controller: the paper's estimator, observer and valve inverse around a stage-cost RTI.
+
+Only the NMPC part of a sample differs from :class:`pam_axis.control.controller.Controller`: instead of the
+minimum-norm Newton step on the end-point error (eq. 12-17), one Gauss-Newton QP on the stage cost over the
+whole horizon (:mod:`pam_axis.control.rti.kernel`), warm-started by the shifted solution of the previous
+sample.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pam_axis.control.config import ControllerConfig
+from pam_axis.control.controller import Controller, ReferenceLike
+from pam_axis.control.model import NominalModel
+from pam_axis.control.rti.kernel import INFO_QP_ITER, INFO_QP_STATUS, INFO_SIZE, RtiWorkspace, rti_step
+from pam_axis.control.rti.qp import QP_MAX_ITER
+
+
+class RtiController(Controller):
+    """``method = "rti"``: stage-cost Gauss-Newton real-time iteration, one box-constrained QP per sample.
+
+    Parameters are those of :class:`pam_axis.control.controller.Controller`; the weights come from
+    ``config.rti_*``.
+    """
+
+    def __init__(
+        self, config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
+    ) -> None:
+        self._ws = RtiWorkspace(config.horizon)
+        self._wx = np.asarray(config.rti_state_weights, dtype=float)
+        self._u_prev = np.zeros(2)
+        self._qp_iterations = 0
+        self._qp_max_iter_hits = 0
+        super().__init__(config, reference, model)
+        self._info = np.zeros(INFO_SIZE)
+
+    def _rti(
+        self, x0: np.ndarray, tau_hat: float, k: int, u: np.ndarray, ws: RtiWorkspace, info, out
+    ) -> None:
+        cfg = self.config
+        rti_step(
+            self.theta,
+            cfg.sample_time,
+            x0,
+            tau_hat,
+            u,
+            self._u_prev,
+            self._grid,
+            k,
+            self._wx,
+            cfg.rti_input_weight,
+            cfg.rti_rate_weight,
+            cfg.input_scale,
+            cfg.rti_qp_tol,
+            cfg.rti_qp_max_iter,
+            *ws.args(),
+            info,
+            out,
+        )
+
+    def _warm_up(self) -> None:
+        super()._warm_up()
+        x0 = self._xd0[0].copy()
+        u = np.repeat(self._ud0[:1], self.config.horizon, axis=0)
+        self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
+
+    def reset(self, reading) -> None:
+        super().reset(reading)
+        self._u_prev[:] = self._u[0]
+        self._qp_iterations = 0
+        self._qp_max_iter_hits = 0
+
+    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+        self._rti(x0, tau_hat, k, self._u, self._ws, self._info, self._u_applied)
+        self._u_prev[:] = self._u_applied
+        self._qp_iterations += int(self._info[INFO_QP_ITER])
+        self._qp_max_iter_hits += int(self._info[INFO_QP_STATUS] == QP_MAX_ITER)
+        return float(self._u_applied[0]), float(self._u_applied[1])
+
+    @property
+    def stats(self) -> dict:
+        """As :attr:`Controller.stats`, plus ``mean_qp_iterations`` (interior-point iterations per sample, 0
+        when
+        the unconstrained optimum was feasible) and ``qp_iteration_limit_hits``."""
+        out = super().stats
+        steps = out["steps"]
+        out["mean_qp_iterations"] = self._qp_iterations / steps if steps else 0.0
+        out["qp_iteration_limit_hits"] = self._qp_max_iter_hits
+        return out

@@ -1,0 +1,238 @@
+"""One Gauss-Newton real-time iteration of the stage-cost NMPC, compiled: linearise, QP, solve, shift.
+
+Problem at sample k (x_i = predicted state at t_{k+i}, u_i = input applied over [t_{k+i}, t_{k+i+1}]):
+
+    min  0.5 sum_{i=1..M} |W_x (x_i - x_d(t_{k+i}))|^2
+       + 0.5 sum_{i=0..M-1} ( |w_u (u_i - u_d(t_{k+i})) / u_s|^2 + |w_r (u_i - u_{i-1}) / u_s|^2 )
+    s.t. x_0 = x_hat,  x_{i+1} = x_i + t_s f(x_i, u_i, tau_U_hat)            (explicit Euler, eq. 8)
+         u_min(p_i) <= u_i <= u_max(p_i)                                       (what the valves deliver)
+
+with u_{-1} the input applied at the previous sample, x_d and u_d from the flatness inverse (eq. 24-29) with
+the current disturbance estimate, and u_s the input scale. The real-time iteration linearises once per sample
+along
+the rollout of the shifted input sequence (x_bar, u_bar; single shooting, so the linearised dynamics have no
+defects) with the exact Jacobians A_i, B_i (eq. 21-22), evaluates the input bounds at the predicted pressures
+and holds them over the step, and takes the full Gauss-Newton step of the resulting QP in (dx, du):
+
+    dx_{i+1} = A_i dx_i + B_i du_i,  dx_0 = 0,   lb_i <= du_i <= ub_i.
+
+The rate term couples u_i and u_{i-1}: the QP's state is augmented by the previous input deviation,
+z_i = [D^-1 dx_i; du_{i-1} / u_s] (D: a fixed state scaling for conditioning), so the problem keeps the
+stage structure that :func:`pam_axis.control.rti.qp.solve_box_qp` exploits. After the solve the first input is
+applied and the sequence is shifted by one sample with u_d appended (eq. 18-19).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pam_axis.control.flatness import flat_point
+from pam_axis.control.model import euler_step_jac, input_bounds
+from pam_axis.control.rti.qp import QP_NOT_CONVEX, qp_work_size, solve_box_qp
+
+#: Fixed state scaling D of the QP (rad, rad/s, Pa, Pa): the scaled states are of order one.
+STATE_SCALE = np.array([0.1, 1.0, 1.0e5, 1.0e5])
+NX = 6  # 4 states + the previous input (2)
+NU = 2
+
+# Layout of the info vector (the first entries as in pam_axis.control.nmpc).
+INFO_COST0 = 0  # stage cost along the linearisation (x_bar, u_bar)
+INFO_COST1 = 1  # stage cost predicted by the linearised model after the step
+INFO_ETA = 2  # 1: full Gauss-Newton step (0: the QP failed, inputs kept)
+INFO_HALVINGS = 3  # always 0
+INFO_FALLBACK = 4  # always 0 (no factorisation fallback)
+INFO_ACTIVE = 5  # inputs at a bound in the solution
+INFO_COND = 6  # unused (0)
+INFO_QP_ITER = 7  # interior-point iterations (0: the unconstrained optimum was feasible)
+INFO_QP_STATUS = 8  # pam_axis.control.rti.qp status
+INFO_SIZE = 9
+
+
+class RtiWorkspace:
+    """Preallocated arrays of one RTI controller (horizon M): the QP and the linearisation."""
+
+    def __init__(self, horizon: int) -> None:
+        m = int(horizon)
+        self.a = np.zeros((m, NX, NX))
+        self.b = np.zeros((m, NX, NU))
+        self.bvec = np.zeros((m, NX))
+        self.q = np.zeros((m + 1, NX, NX))
+        self.s = np.zeros((m, NU, NX))
+        self.r = np.zeros((m, NU, NU))
+        self.qvec = np.zeros((m + 1, NX))
+        self.rvec = np.zeros((m, NU))
+        self.lb = np.zeros((m, NU))
+        self.ub = np.zeros((m, NU))
+        self.z0 = np.zeros(NX)
+        self.z = np.zeros((m + 1, NX))
+        self.du = np.zeros((m, NU))
+        self.work = np.zeros(qp_work_size(m, NX, NU))
+        self.xbar = np.zeros((m + 1, 4))
+        self.xd = np.zeros((m + 1, 4))
+        self.ud = np.zeros((m + 1, 2))
+        self.lo = np.zeros((m, 2))
+        self.hi = np.zeros((m, 2))
+        self.jac_a = np.zeros((4, 4))
+        self.jac_b = np.zeros((4, 2))
+
+    def args(self) -> tuple[np.ndarray, ...]:
+        """The arrays in the order :func:`rti_step` takes them."""
+        return (
+            self.a, self.b, self.bvec, self.q, self.s, self.r, self.qvec, self.rvec, self.lb, self.ub,
+            self.z0, self.z, self.du, self.work, self.xbar, self.xd, self.ud, self.lo, self.hi, self.jac_a,
+            self.jac_b,
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def rti_step(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    u_prev: np.ndarray,
+    grid: np.ndarray,
+    k: int,
+    wx: np.ndarray,
+    wu: float,
+    wr: float,
+    u_scale: float,
+    tol: float,
+    max_iter: int,
+    a: np.ndarray,
+    b: np.ndarray,
+    bvec: np.ndarray,
+    q: np.ndarray,
+    s: np.ndarray,
+    r: np.ndarray,
+    qvec: np.ndarray,
+    rvec: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    z0: np.ndarray,
+    z: np.ndarray,
+    du: np.ndarray,
+    work: np.ndarray,
+    xbar: np.ndarray,
+    xd: np.ndarray,
+    ud: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    ja: np.ndarray,
+    jb: np.ndarray,
+    info: np.ndarray,
+    u_applied: np.ndarray,
+) -> None:
+    """One RTI sample at grid index k: ``u`` (M, 2) is the shifted guess on entry and the next sample's guess
+    on return; the applied input goes into ``u_applied``; statistics into ``info`` (``INFO_*``).
+
+    ``wx`` (4,) are the state weights W_x (SI: 1/rad, s/rad, 1/Pa, 1/Pa), ``wu``, ``wr`` the input and rate
+    weights per ``u_scale`` (Pa m^3/s).
+    """
+    m = u.shape[0]
+    n = grid.shape[0]
+    for i in range(m + 1):
+        j = min(k + i, n - 1)
+        rr = flat_point(th, grid[j, 0], grid[j, 1], grid[j, 2], grid[j, 3], grid[j, 4], grid[j, 5], tau_u)
+        xd[i, 0], xd[i, 1], xd[i, 2], xd[i, 3] = rr[0], rr[1], rr[2], rr[3]
+        ud[i, 0], ud[i, 1] = rr[4], rr[5]
+    d0, d1, d2, d3 = STATE_SCALE[0], STATE_SCALE[1], STATE_SCALE[2], STATE_SCALE[3]
+    dsc = (d0, d1, d2, d3)
+    for c in range(4):
+        xbar[0, c] = x0[c]
+    cost0 = 0.0
+    wu2 = wu * wu
+    wr2 = wr * wr
+    for i in range(m):
+        lol, hil = input_bounds(th, xbar[i, 2])
+        lor, hir = input_bounds(th, xbar[i, 3])
+        lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1] = lol, hil, lor, hir
+        for c in range(2):
+            u[i, c] = min(max(u[i, c], lo[i, c]), hi[i, c])
+        euler_step_jac(th, xbar[i], u[i], tau_u, ts, xbar[i + 1], ja, jb)
+        ai = a[i]
+        bi = b[i]
+        for rrow in range(4):
+            for c in range(4):
+                ai[rrow, c] = ja[rrow, c] * dsc[c] / dsc[rrow]
+            for c in range(2):
+                bi[rrow, c] = jb[rrow, c] * u_scale / dsc[rrow]
+        for rrow in range(4, 6):
+            for c in range(6):
+                ai[rrow, c] = 0.0
+            bi[rrow, 0] = 1.0 if rrow == 4 else 0.0
+            bi[rrow, 1] = 1.0 if rrow == 5 else 0.0
+        for c in range(2):
+            lb[i, c] = (lo[i, c] - u[i, c]) / u_scale
+            ub[i, c] = (hi[i, c] - u[i, c]) / u_scale
+    # stage costs
+    for i in range(m + 1):
+        qi = q[i]
+        for rrow in range(6):
+            for c in range(6):
+                qi[rrow, c] = 0.0
+            qvec[i, rrow] = 0.0
+        if i >= 1:
+            for c in range(4):
+                w = wx[c] * dsc[c]
+                e = wx[c] * (xbar[i, c] - xd[i, c])
+                qi[c, c] = w * w
+                qvec[i, c] = w * e
+                cost0 += 0.5 * e * e
+        if i < m:
+            for c in range(2):
+                prev = u_prev[c] if i == 0 else u[i - 1, c]
+                dc = (u[i, c] - prev) / u_scale
+                eu = (u[i, c] - ud[i, c]) / u_scale
+                cost0 += 0.5 * (wu2 * eu * eu + wr2 * dc * dc)
+                qi[4 + c, 4 + c] = wr2
+                qvec[i, 4 + c] = -wr2 * dc
+                for cc in range(6):
+                    s[i, c, cc] = 0.0
+                s[i, c, 4 + c] = -wr2
+                r[i, c, 0] = 0.0
+                r[i, c, 1] = 0.0
+                r[i, c, c] = wu2 + wr2
+                rvec[i, c] = wu2 * eu + wr2 * dc
+    for c in range(6):
+        z0[c] = 0.0
+    status, iters = solve_box_qp(a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, tol, max_iter)
+    info[INFO_COST0] = cost0
+    info[INFO_HALVINGS] = 0.0
+    info[INFO_FALLBACK] = 0.0
+    info[INFO_COND] = 0.0
+    info[INFO_QP_ITER] = iters
+    info[INFO_QP_STATUS] = status
+    if status == QP_NOT_CONVEX:
+        info[INFO_ETA] = 0.0
+        info[INFO_COST1] = cost0
+        info[INFO_ACTIVE] = 0.0
+    else:
+        info[INFO_ETA] = 1.0
+        n_act = 0
+        for i in range(m):
+            for c in range(2):
+                v = u[i, c] + u_scale * du[i, c]
+                tol_b = 1e-9 * (hi[i, c] - lo[i, c])
+                if v <= lo[i, c] + tol_b or v >= hi[i, c] - tol_b:
+                    n_act += 1
+                u[i, c] = min(max(v, lo[i, c]), hi[i, c])
+        info[INFO_ACTIVE] = n_act
+        cost1 = 0.0
+        for i in range(1, m + 1):
+            for c in range(4):
+                e = wx[c] * (xbar[i, c] + dsc[c] * z[i, c] - xd[i, c])
+                cost1 += 0.5 * e * e
+        for i in range(m):
+            for c in range(2):
+                prev = u_prev[c] if i == 0 else u[i - 1, c]
+                dc = (u[i, c] - prev) / u_scale
+                eu = (u[i, c] - ud[i, c]) / u_scale
+                cost1 += 0.5 * (wu2 * eu * eu + wr2 * dc * dc)
+        info[INFO_COST1] = cost1
+    u_applied[0], u_applied[1] = u[0, 0], u[0, 1]
+    for i in range(m - 1):
+        u[i, 0], u[i, 1] = u[i + 1, 0], u[i + 1, 1]
+    u[m - 1, 0], u[m - 1, 1] = ud[m, 0], ud[m, 1]

@@ -1,0 +1,257 @@
+"""Riccati recursion for the equality-constrained linear-quadratic optimal control problem (LQ).
+
+The stage-structured problem, stages k = 0 .. N-1 and the terminal stage N,
+
+    min  sum_k  0.5 [x_k; u_k]^T [[Q_k, S_k^T], [S_k, R_k]] [x_k; u_k] + q_k^T x_k + r_k^T u_k
+         + 0.5 x_N^T Q_N x_N + q_N^T x_N
+    s.t. x_{k+1} = A_k x_k + B_k u_k + b_k,   x_0 given,
+
+is solved in O(N) by the backward recursion (P_N = Q_N)
+
+    Rt_k = R_k + B_k^T P_{k+1} B_k,   St_k = S_k + B_k^T P_{k+1} A_k,   Qt_k = Q_k + A_k^T P_{k+1} A_k,
+    K_k  = -Rt_k^{-1} St_k,           P_k  = Qt_k + St_k^T K_k,
+
+with Rt_k factorised by Cholesky (:func:`riccati_factor`), and for the vectors (:func:`riccati_solve`)
+
+    v = P_{k+1} b_k + p_{k+1},  rt_k = r_k + B_k^T v,  qt_k = q_k + A_k^T v,
+    k_k = -Rt_k^{-1} rt_k,       p_k = qt_k + K_k^T rt_k,
+
+followed by the forward pass u_k = K_k x_k + k_k, x_{k+1} = A_k x_k + B_k u_k + b_k. The factorisation depends
+only on the matrices, so an interior-point method (:mod:`pam_axis.control.rti.qp`) that changes R_k and the
+vectors factorises once per iteration and solves twice (predictor and corrector). Everything is compiled with
+numba; no allocation inside the kernels beyond the caller's work arrays.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+import pam_axis.control.model  # noqa: F401  (refreshes the kernel cache when any kernel source changed)
+
+
+@numba.njit(cache=True)
+def _cholesky(a: np.ndarray, el: np.ndarray) -> bool:
+    """Lower Cholesky factor of the SPD matrix ``a`` into ``el``; False when a pivot is not positive."""
+    n = a.shape[0]
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d -= el[j, k] * el[j, k]
+        if not d > 0.0:
+            return False
+        el[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            v = a[i, j]
+            for k in range(j):
+                v -= el[i, k] * el[j, k]
+            el[i, j] = v / el[j, j]
+        for i in range(j):
+            el[i, j] = 0.0
+    return True
+
+
+@numba.njit(cache=True)
+def _chol_solve(el: np.ndarray, rhs: np.ndarray) -> None:
+    """Solve (L L^T) y = rhs in place."""
+    n = el.shape[0]
+    for i in range(n):
+        v = rhs[i]
+        for k in range(i):
+            v -= el[i, k] * rhs[k]
+        rhs[i] = v / el[i, i]
+    for i in range(n - 1, -1, -1):
+        v = rhs[i]
+        for k in range(i + 1, n):
+            v -= el[k, i] * rhs[k]
+        rhs[i] = v / el[i, i]
+
+
+@numba.njit(cache=True)
+def riccati_factor(
+    a: np.ndarray,
+    b: np.ndarray,
+    q: np.ndarray,
+    s: np.ndarray,
+    r: np.ndarray,
+    p: np.ndarray,
+    gain: np.ndarray,
+    lfac: np.ndarray,
+    pa: np.ndarray,
+    pb: np.ndarray,
+    rt: np.ndarray,
+    st: np.ndarray,
+    na: int,
+) -> bool:
+    """Backward Riccati factorisation.
+
+    Parameters
+    ----------
+    a (N, nx, nx), b (N, nx, nu), q (N+1, nx, nx), s (N, nu, nx), r (N, nu, nu) : the problem's matrices.
+    p (N+1, nx, nx) : out, cost-to-go Hessians P_k.
+    gain (N, nu, nx) : out, feedback gains K_k.
+    lfac (N, nu, nu) : out, Cholesky factors of Rt_k.
+    pa (nx, nx), pb (nx, nu), rt (nu, nu), st (nu, nx) : scratch.
+    na : every A_k is zero outside its leading na x na block (:func:`leading_block`; na = nx in general).
+
+    Returns
+    -------
+    False when some Rt_k is not positive definite (the problem is not strictly convex in u).
+    """
+    n = a.shape[0]
+    nx = a.shape[1]
+    nu = b.shape[2]
+    for i in range(nx):
+        for j in range(nx):
+            p[n, i, j] = q[n, i, j]
+    for k in range(n - 1, -1, -1):
+        pk1 = p[k + 1]
+        ak = a[k]
+        bk = b[k]
+        for i in range(nx):
+            for j in range(na):
+                acc = 0.0
+                for m in range(na):
+                    acc += pk1[i, m] * ak[m, j]
+                pa[i, j] = acc
+            for j in range(na, nx):
+                pa[i, j] = 0.0
+            for j in range(nu):
+                acc = 0.0
+                for m in range(nx):
+                    acc += pk1[i, m] * bk[m, j]
+                pb[i, j] = acc
+        for i in range(nu):
+            for j in range(nu):
+                acc = r[k, i, j]
+                for m in range(nx):
+                    acc += bk[m, i] * pb[m, j]
+                rt[i, j] = acc
+            for j in range(nx):
+                acc = s[k, i, j]
+                for m in range(nx):
+                    acc += bk[m, i] * pa[m, j]
+                st[i, j] = acc
+        if not _cholesky(rt, lfac[k]):
+            return False
+        lk = lfac[k]
+        gk = gain[k]
+        # K = -Rt^{-1} St, column by column through the factor
+        for j in range(nx):
+            for i in range(nu):
+                v = -st[i, j]
+                for m in range(i):
+                    v -= lk[i, m] * gk[m, j]
+                gk[i, j] = v / lk[i, i]
+            for i in range(nu - 1, -1, -1):
+                v = gk[i, j]
+                for m in range(i + 1, nu):
+                    v -= lk[m, i] * gk[m, j]
+                gk[i, j] = v / lk[i, i]
+        pk = p[k]
+        for i in range(nx):
+            for j in range(i, nx):
+                acc = q[k, i, j]
+                if i < na and j < na:
+                    for m in range(na):
+                        acc += ak[m, i] * pa[m, j]
+                for m in range(nu):
+                    acc += st[m, i] * gk[m, j]
+                pk[i, j] = acc
+        for i in range(nx):
+            for j in range(i):
+                pk[i, j] = pk[j, i]
+    return True
+
+
+@numba.njit(cache=True)
+def riccati_solve(
+    a: np.ndarray,
+    b: np.ndarray,
+    bvec: np.ndarray,
+    qvec: np.ndarray,
+    rvec: np.ndarray,
+    x0: np.ndarray,
+    p: np.ndarray,
+    gain: np.ndarray,
+    lfac: np.ndarray,
+    x: np.ndarray,
+    u: np.ndarray,
+    pvec: np.ndarray,
+    kff: np.ndarray,
+    v: np.ndarray,
+    na: int,
+) -> None:
+    """Backward vector pass and forward simulation with the factorisation of :func:`riccati_factor`.
+
+    Parameters
+    ----------
+    a, b : dynamics matrices (as for :func:`riccati_factor`); bvec (N, nx) : affine terms b_k.
+    qvec (N+1, nx), rvec (N, nu) : linear cost terms.
+    x0 (nx,) : initial state.
+    p, gain, lfac : the factorisation.
+    x (N+1, nx), u (N, nu) : out, the optimal trajectory.
+    pvec (N+1, nx) : out, p_k (the costate is P_k x_k + p_k).
+    kff (N, nu) : out, feed-forward terms k_k.
+    v (nx,) : scratch.
+    na : as for :func:`riccati_factor`.
+    """
+    n = a.shape[0]
+    nx = a.shape[1]
+    nu = b.shape[2]
+    for i in range(nx):
+        pvec[n, i] = qvec[n, i]
+    for k in range(n - 1, -1, -1):
+        pk1 = p[k + 1]
+        for i in range(nx):
+            acc = pvec[k + 1, i]
+            for m in range(nx):
+                acc += pk1[i, m] * bvec[k, m]
+            v[i] = acc
+        rk = kff[k]
+        for i in range(nu):
+            acc = rvec[k, i]
+            for m in range(nx):
+                acc += b[k, m, i] * v[m]
+            rk[i] = acc
+        for i in range(nx):
+            acc = qvec[k, i]
+            if i < na:
+                for m in range(na):
+                    acc += a[k, m, i] * v[m]
+            for m in range(nu):
+                acc += gain[k, m, i] * rk[m]
+            pvec[k, i] = acc
+        # k_k = -Rt^{-1} rt
+        _chol_solve(lfac[k], rk)
+        for i in range(nu):
+            rk[i] = -rk[i]
+    for i in range(nx):
+        x[0, i] = x0[i]
+    for k in range(n):
+        for i in range(nu):
+            acc = kff[k, i]
+            for m in range(nx):
+                acc += gain[k, i, m] * x[k, m]
+            u[k, i] = acc
+        for i in range(nx):
+            acc = bvec[k, i]
+            if i < na:
+                for m in range(na):
+                    acc += a[k, i, m] * x[k, m]
+            for m in range(nu):
+                acc += b[k, i, m] * u[k, m]
+            x[k + 1, i] = acc
+
+
+@numba.njit(cache=True)
+def leading_block(a: np.ndarray) -> int:
+    """Smallest na such that every A_k (N, nx, nx) is zero outside its leading na x na block."""
+    nx = a.shape[1]
+    na = 0
+    for k in range(a.shape[0]):
+        for i in range(nx):
+            for j in range(nx):
+                if a[k, i, j] != 0.0:
+                    na = max(na, i + 1, j + 1)
+    return na

@@ -1,0 +1,63 @@
+"""``pam-axis compare RUN_DIR RUN_DIR ... [--out DIR]``: several runs of one scenario side by side.
+
+Writes ``compare.png`` (position error, mean-pressure error, valve voltages and - where a run estimated it -
+the carriage-mass estimate, overlaid) and ``metrics.md`` (a markdown table of the runs' metrics, also printed)
+into
+``--out`` (default ``runs/compare-<UTC timestamp>/``), all or nothing. Exit codes: 0 ok, 2 bad input (a
+directory that is not a run, runs of different references; one line, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+
+COMPARE_FIGURE = "compare.png"
+COMPARE_TABLE = "metrics.md"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``pam-axis compare``."""
+    p.description = __doc__.split("\n\n")[1] if __doc__ else None
+    p.add_argument(
+        "runs", nargs="+", metavar="RUN_DIR", help="result directories of 'pam-axis run' (two or more)"
+    )
+    p.add_argument("--out", metavar="DIR", help="output directory (default runs/compare-<timestamp>/)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``pam-axis compare``."""
+    from pam_axis.scenarios.outputs.compare import CompareError, load_runs, metrics_table, plot_compare
+    from pam_axis.scenarios.outputs.results import OutputError, check_out_dir, default_out_dir
+
+    try:
+        runs = load_runs(args.runs)
+        out = check_out_dir(args.out) if args.out else default_out_dir("compare")
+    except (CompareError, OutputError) as exc:
+        raise BadInput(str(exc)) from None
+    table = metrics_table(runs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    try:
+        plot_compare(runs, tmp / COMPARE_FIGURE, title=f"{len(runs)} runs of {runs[0].label.split(',')[0]}")
+        (tmp / COMPARE_TABLE).write_text(table, encoding="utf-8")
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)
+        with contextlib.suppress(FileNotFoundError):
+            out.rmdir()  # an empty --out directory is replaced
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    sys.stdout.write(table)
+    print(f"wrote {out / COMPARE_FIGURE} and {out / COMPARE_TABLE}")
+    return EXIT_OK

@@ -1,0 +1,140 @@
+"""The RTI controller (method = "rti") and the online mass estimate in the closed loop.
+
+Fast: configuration, dispatch, one RTI sample against its own QP. Slow: the nominal scenario at the peer's
+level, the 43 kg carriage, the payload step and the sensor faults with the mass estimate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pam_axis.control.config import ControllerConfig
+from pam_axis.control.controller import Controller
+from pam_axis.control.methods import make_controller
+from pam_axis.control.rti.controller import RtiController
+from pam_axis.control.rti.kernel import INFO_COST0, INFO_COST1, INFO_QP_STATUS, INFO_SIZE, RtiWorkspace
+from pam_axis.control.rti.qp import QP_OK
+from pam_axis.scenarios.closed_loop.runner import build_reference, run_scenario
+from pam_axis.scenarios.schema.scenario import ScenarioError, load_builtin, loads_scenario
+from pam_axis.scenarios.sweeps.variations import VARIATIONS
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return build_reference(load_builtin("nominal").with_overrides(duration_s=2.0))
+
+
+def test_method_picks_the_controller(reference) -> None:
+    assert type(make_controller(ControllerConfig(horizon=10), reference)) is Controller
+    assert isinstance(make_controller(ControllerConfig(horizon=10, method="rti"), reference), RtiController)
+    with pytest.raises(ValueError, match="method"):
+        ControllerConfig(method="ipopt")
+    with pytest.raises(ValueError, match="rti_state_weights"):
+        ControllerConfig(rti_state_weights=(1.0, 1.0, 0.0, 1.0))
+
+
+def test_method_is_a_scenario_key_and_a_sweep_variation() -> None:
+    sc = loads_scenario('name = "x"\n[controller]\nmethod = "rti"\nmass_estimation = true\n')
+    assert sc.controller.method == "rti" and sc.controller.mass_estimation
+    with pytest.raises(ScenarioError, match="method"):
+        loads_scenario('name = "x"\n[controller]\nmethod = "fast"\n')
+    assert VARIATIONS["method"].check("rti") == "rti"
+    with pytest.raises(ValueError, match="method"):
+        VARIATIONS["method"].check("fast")
+    assert VARIATIONS["mass_estimation"].check(True) is True
+
+
+def test_one_sample_solves_its_qp_and_lowers_the_stage_cost(reference) -> None:
+    """From a state off the reference, the Gauss-Newton step lowers the (linearised) stage cost."""
+    cfg = ControllerConfig(method="rti")
+    ctrl = RtiController(cfg, reference)
+    k = 300  # accelerating
+    x0 = ctrl._xd0[k] + np.array([2e-3, 0.02, 0.1e5, -0.1e5])
+    u = ctrl._ud0[k : k + cfg.horizon].copy()
+    info = np.zeros(INFO_SIZE)
+    out = np.zeros(2)
+    ctrl._u_prev[:] = u[0]
+    ctrl._rti(x0, 0.0, k, u, RtiWorkspace(cfg.horizon), info, out)
+    assert info[INFO_QP_STATUS] == QP_OK
+    assert info[INFO_COST1] < 0.5 * info[INFO_COST0]
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(out))
+
+
+def _run(name: str, mass: float | None = None, **controller):
+    sc = load_builtin(name)
+    if mass is not None:
+        sc = sc.with_overrides(carriage_mass_kg=mass)
+    return run_scenario(sc, controller=controller)
+
+
+@pytest.mark.slow
+def test_rti_nominal_reaches_the_peer_level() -> None:
+    r = _run("nominal", method="rti")
+    m = r.metrics
+    assert not r.diverged
+    assert m["max_position_error_moving_m"] <= 0.15e-3
+    assert m["max_position_error_steady_m"] <= 0.02e-3
+    assert m["controller_stats"]["qp_iteration_limit_hits"] == 0
+
+
+@pytest.mark.slow
+def test_mass_estimate_43_kg_with_the_paper_method() -> None:
+    """43 kg from the start: the estimate is within 5 % after the first stroke; from then on the moving error
+    is <= 1 mm and the steady error <= 0.15 mm. (The first acceleration runs on the nominal 18 kg before the
+    estimate has data: its error is not changed by the estimate, see the README.)"""
+    r = _run("nominal", mass=43.0, mass_estimation=True)
+    s = r.series
+    t, e, mh = s["t_s"], np.abs(s["z_m"] - s["z_ref_m"]), s["carriage_mass_hat_kg"]
+    after = t >= 1.5
+    assert np.all(np.abs(mh[after] - 43.0) <= 0.05 * 43.0)
+    assert e[after].max() <= 1.0e-3
+    assert r.metrics["max_position_error_steady_m"] <= 0.15e-3
+
+
+@pytest.mark.slow
+def test_payload_step_estimate_converges_within_1_5_s_of_motion() -> None:
+    r = _run("payload_step", method="rti", mass_estimation=True)
+    s = r.series
+    t, mh, zr = s["t_s"], s["carriage_mass_hat_kg"], s["z_ref_m"]
+    assert np.all(np.abs(mh[t < 4.5] - 18.0) <= 0.05 * 18.0)
+    moving = np.r_[False, np.abs(np.diff(zr)) > 1e-9]
+    t_move = t[np.nonzero(moving & (t > 4.5))[0][0]]
+    assert np.all(np.abs(mh[t >= t_move + 1.5] - 43.0) <= 0.05 * 43.0)
+    assert r.metrics["max_position_error_steady_m"] <= 0.15e-3
+
+
+@pytest.mark.slow
+def test_mass_estimate_does_not_drift_under_sensor_faults() -> None:
+    """Pressure offset, frozen sensor, encoder glitch: the estimate of the 18 kg carriage stays within 5 %."""
+    r = _run("sensor_faults", mass_estimation=True)
+    mh = r.series["carriage_mass_hat_kg"]
+    assert not r.diverged
+    assert np.all(np.abs(mh - 18.0) <= 0.05 * 18.0)
+
+
+def test_default_config_is_the_paper_method() -> None:
+    cfg = ControllerConfig()
+    assert cfg.method == "paper" and not cfg.mass_estimation and not cfg.observer_phi_gain
+    lit = ControllerConfig.paper_literal()
+    changed = {f.name for f in dataclasses.fields(cfg) if getattr(cfg, f.name) != getattr(lit, f.name)}
+    assert changed == {"velocity_filter", "velocity_prediction", "observer_phi_gain", "error_scales"}
+
+
+@pytest.mark.slow
+def test_paper_literal_preset_runs_nominal_without_divergence() -> None:
+    """The paper's exact choices: unweighted SI end error, QR/SVD solve in every sample, no divergence."""
+    lit, dflt = ControllerConfig.paper_literal(), ControllerConfig()
+    over = {
+        f.name: getattr(lit, f.name)
+        for f in dataclasses.fields(lit)
+        if getattr(lit, f.name) != getattr(dflt, f.name)
+    }
+    r = _run("nominal", **over)
+    stats = r.metrics["controller_stats"]
+    assert not r.diverged
+    assert stats["cholesky_fallbacks"] == stats["steps"]  # cond(S) ~ 1e13 with W = I: QR/SVD every sample
+    assert r.metrics["max_position_error_moving_m"] <= 2.0e-3  # the paper's bar (measured: 1.74 mm)
+    assert r.metrics["max_position_error_steady_m"] <= 0.3e-3

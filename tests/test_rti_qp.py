@@ -1,0 +1,160 @@
+"""The stage-structured QP solver (Riccati + interior point) against a dense reference (scipy BVLS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import cholesky, solve_triangular
+from scipy.optimize import lsq_linear
+
+from pam_axis.control.rti.qp import QP_OK, multipliers, qp_work_size, solve_box_qp
+
+
+def random_problem(rng: np.random.Generator, n: int, nx: int, nu: int, cond: float) -> dict[str, np.ndarray]:
+    """A random strictly convex OCP-QP; ``cond`` spreads the eigenvalues of every stage Hessian."""
+
+    def spd(dim: int) -> np.ndarray:
+        qm, _ = np.linalg.qr(rng.standard_normal((dim, dim)))
+        eig = np.logspace(0.0, -np.log10(cond), dim)
+        return qm @ np.diag(eig) @ qm.T
+
+    a = np.array([np.eye(nx) + 0.3 * rng.standard_normal((nx, nx)) / np.sqrt(nx) for _ in range(n)])
+    b = rng.standard_normal((n, nx, nu))
+    bvec = 0.1 * rng.standard_normal((n, nx))
+    q = np.empty((n + 1, nx, nx))
+    s = np.empty((n, nu, nx))
+    r = np.empty((n, nu, nu))
+    for k in range(n):
+        h = spd(nx + nu)
+        q[k], s[k], r[k] = h[:nx, :nx], h[nx:, :nx], h[nx:, nx:]
+    q[n] = spd(nx)
+    qvec = rng.standard_normal((n + 1, nx))
+    rvec = rng.standard_normal((n, nu))
+    x0 = rng.standard_normal(nx)
+    return dict(a=a, b=b, bvec=bvec, q=q, s=s, r=r, qvec=qvec, rvec=rvec, x0=x0)
+
+
+def condensed(pr: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Dense Hessian H and gradient g of the cost in u alone (x eliminated by the dynamics)."""
+    a, b, bvec, x0 = pr["a"], pr["b"], pr["bvec"], pr["x0"]
+    n, nx, nu = b.shape
+    # x = c + G u, stacked x_0 .. x_N
+    c = np.zeros(((n + 1) * nx,))
+    g = np.zeros(((n + 1) * nx, n * nu))
+    c[:nx] = x0
+    for k in range(n):
+        xs, xn = slice(k * nx, (k + 1) * nx), slice((k + 1) * nx, (k + 2) * nx)
+        c[xn] = a[k] @ c[xs] + bvec[k]
+        g[xn] = a[k] @ g[xs]
+        g[xn, k * nu : (k + 1) * nu] += b[k]
+    hxx = np.zeros(((n + 1) * nx, (n + 1) * nx))
+    hux = np.zeros((n * nu, (n + 1) * nx))
+    huu = np.zeros((n * nu, n * nu))
+    for k in range(n + 1):
+        hxx[k * nx : (k + 1) * nx, k * nx : (k + 1) * nx] = pr["q"][k]
+    for k in range(n):
+        hux[k * nu : (k + 1) * nu, k * nx : (k + 1) * nx] = pr["s"][k]
+        huu[k * nu : (k + 1) * nu, k * nu : (k + 1) * nu] = pr["r"][k]
+    h = g.T @ hxx @ g + hux @ g + g.T @ hux.T + huu
+    grad = g.T @ (hxx @ c + pr["qvec"].reshape(-1)) + hux @ c + pr["rvec"].reshape(-1)
+    return 0.5 * (h + h.T), grad
+
+
+def dense_reference(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """min 0.5 u^T H u + g^T u on the box as bounded least squares |L^T u + L^-1 g|^2 (BVLS, active set)."""
+    h, g = condensed(pr)
+    el = cholesky(h, lower=True)
+    d = -solve_triangular(el, g, lower=True)
+    res = lsq_linear(el.T, d, bounds=(lb.reshape(-1), ub.reshape(-1)), method="bvls", tol=1e-15)
+    return res.x.reshape(lb.shape)
+
+
+def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float = 1e-8):
+    n, nx, nu = pr["b"].shape
+    x = np.empty((n + 1, nx))
+    u = np.empty((n, nu))
+    work = np.zeros(qp_work_size(n, nx, nu))
+    status, iters = solve_box_qp(
+        pr["a"],
+        pr["b"],
+        pr["bvec"],
+        pr["q"],
+        pr["s"],
+        pr["r"],
+        pr["qvec"],
+        pr["rvec"],
+        lb,
+        ub,
+        pr["x0"],
+        x,
+        u,
+        work,
+        tol,
+        100,
+    )
+    return status, iters, x, u, work
+
+
+@pytest.mark.parametrize("cond", [1.0e1, 1.0e6, 1.0e10])
+@pytest.mark.parametrize("seed", range(6))
+def test_matches_dense_reference_with_active_bounds(seed: int, cond: float) -> None:
+    rng = np.random.default_rng(seed)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, cond)
+    # bounds cutting through the unconstrained optimum: some active, some not
+    status, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
+    assert status == QP_OK
+    spread = np.abs(u_free).max()
+    lb = u_free - spread * rng.uniform(-0.3, 1.0, (n, nu))
+    ub = lb + spread * rng.uniform(0.2, 1.0, (n, nu))
+    ref = dense_reference(pr, lb, ub)
+    active = np.isclose(ref, lb, rtol=0, atol=1e-9 * spread) | np.isclose(ref, ub, rtol=0, atol=1e-9 * spread)
+    assert active.sum() >= 3, "the test problem must have active bounds"
+    status, iters, x, u, work = solve(pr, lb, ub)
+    assert status == QP_OK
+    assert iters >= 1
+    scale = max(1.0, np.abs(ref).max())
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * scale)
+    # the states are the dynamics' response to u
+    for k in range(n):
+        np.testing.assert_allclose(
+            x[k + 1], pr["a"][k] @ x[k] + pr["b"][k] @ u[k] + pr["bvec"][k], atol=1e-12 * scale
+        )
+    # multipliers: non-negative, zero off the bounds, and the dense gradient balances them
+    zl, zu = multipliers(work, n, nx, nu)
+    assert zl.min() >= 0.0 and zu.min() >= 0.0
+    h, g = condensed(pr)
+    grad = (h @ u.reshape(-1) + g).reshape(n, nu)
+    np.testing.assert_allclose(grad - zl + zu, 0.0, atol=1e-8 * max(1.0, np.abs(grad).max()))
+    assert np.all((zl == 0.0) | (u == lb)) and np.all((zu == 0.0) | (u == ub))
+
+
+def test_unconstrained_matches_dense_solve() -> None:
+    rng = np.random.default_rng(11)
+    n, nx, nu = 20, 4, 2
+    pr = random_problem(rng, n, nx, nu, 1e4)
+    big = np.full((n, nu), 1e30)
+    status, iters, _, u, _ = solve(pr, -big, big)
+    h, g = condensed(pr)
+    ref = np.linalg.solve(h, -g).reshape(n, nu)
+    assert status == QP_OK and iters == 0
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-9 * max(1.0, np.abs(ref).max()))
+
+
+def test_structured_dynamics_match_dense_reference() -> None:
+    """A_k zero outside a leading block (the RTI's state augmented by the previous input): the recursion that
+    skips the zero block gives the dense solution too."""
+    rng = np.random.default_rng(21)
+    n, nx, nu = 15, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e3)
+    pr["a"][:, 4:, :] = 0.0
+    pr["a"][:, :, 4:] = 0.0
+    pr["b"][:, 4:, :] = np.eye(2)
+    _, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
+    lb = u_free - 0.2 * np.abs(u_free).max()
+    ub = u_free + rng.uniform(-0.1, 0.3, (n, nu)) * np.abs(u_free).max()
+    ub = np.maximum(ub, lb + 0.05)
+    ref = dense_reference(pr, lb, ub)
+    status, _, _, u, _ = solve(pr, lb, ub)
+    assert status == QP_OK
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
