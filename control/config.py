@@ -171,17 +171,25 @@ class ControllerConfig:
     rti_qp_max_iter: int = setting(30, "int", Bounds(1))
     observer_phi_gain: bool = setting(False, "bool")
     mass_estimation: bool = setting(
-        False, "bool", key="mass_estimation", sweep=5, doc="online carriage-mass estimate fed to the control model"
+        False,
+        "bool",
+        key="mass_estimation",
+        sweep=5,
+        doc="online carriage-mass estimate fed to the control model",
     )
     mass_forgetting: float = setting(0.99, "float", Bounds(0.0, 1.0, lo_open=True))
     mass_excitation: float = setting(0.5, "float", Bounds(0.0, lo_open=True))
-    mass_bounds: tuple[float, float] = setting((5.0, 150.0), "floats", Bounds(0.0, lo_open=True, unit="kg"), length=2)
+    mass_bounds: tuple[float, float] = setting(
+        (5.0, 150.0), "floats", Bounds(0.0, lo_open=True, unit="kg"), length=2
+    )
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _check(f"ControllerConfig.{f.name}", getattr(self, f.name), f))
         if not self.mass_bounds[0] < self.mass_bounds[1]:
-            raise InputError(f"ControllerConfig.mass_bounds = {self.mass_bounds!r} must be (lo, hi) with lo < hi kg")
+            raise InputError(
+                f"ControllerConfig.mass_bounds = {self.mass_bounds!r} must be (lo, hi) with lo < hi kg"
+            )
 
     @classmethod
     def paper_literal(cls, **changes: Any) -> ControllerConfig:

@@ -203,7 +203,7 @@ def _cholesky4(s: np.ndarray, el: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def qr_svd_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, rcond: float = 1e-13) -> None:
-    """du = -J^+ e by Householder QR of J^T (2M x 4) and the SVD of its 4x4 triangle (scale-free fallback).
+    """Du = -J^+ e by Householder QR of J^T (2M x 4) and the SVD of its 4x4 triangle (scale-free fallback).
 
     J^T = Q R, R = U Sigma V^T, so J = V Sigma U^T Q^T and J^+ = Q U Sigma^+ V^T; singular values below
     ``rcond`` sigma_max are dropped (rank-deficient J: the minimum-norm least-squares step).

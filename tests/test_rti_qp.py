@@ -61,7 +61,7 @@ def condensed(pr: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def dense_reference(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
-    """min 0.5 u^T H u + g^T u on the box as bounded least squares |L^T u + L^-1 g|^2 (BVLS, active set)."""
+    """Min 0.5 u^T H u + g^T u on the box as bounded least squares |L^T u + L^-1 g|^2 (BVLS, active set)."""
     h, g = condensed(pr)
     el = cholesky(h, lower=True)
     d = -solve_triangular(el, g, lower=True)
@@ -143,7 +143,8 @@ def test_unconstrained_matches_dense_solve() -> None:
 
 def test_structured_dynamics_match_dense_reference() -> None:
     """A_k zero outside a leading block (the RTI's state augmented by the previous input): the recursion that
-    skips the zero block gives the dense solution too."""
+    skips the zero block gives the dense solution too.
+    """
     rng = np.random.default_rng(21)
     n, nx, nu = 15, 6, 2
     pr = random_problem(rng, n, nx, nu, 1e3)

@@ -82,7 +82,8 @@ class RtiController(Controller):
     def stats(self) -> dict:
         """As :attr:`Controller.stats`, plus ``mean_qp_iterations`` (interior-point iterations per sample, 0
         when
-        the unconstrained optimum was feasible) and ``qp_iteration_limit_hits``."""
+        the unconstrained optimum was feasible) and ``qp_iteration_limit_hits``.
+        """
         out = super().stats
         steps = out["steps"]
         out["mean_qp_iterations"] = self._qp_iterations / steps if steps else 0.0

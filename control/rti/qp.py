@@ -352,7 +352,8 @@ def _polish(
     the bound and solve the remaining equality-constrained LQ problem exactly (same Riccati recursion, each
     fixed input decoupled: its column of B, row of S and row / column of R moved into the vectors). Accepted
     when the result lies in the box and the multipliers recovered from the costates have the right signs
-    (all within ``tol`` relative); then x, u and z_l, z_u are replaced. Returns whether it was accepted."""
+    (all within ``tol`` relative); then x, u and z_l, z_u are replaced. Returns whether it was accepted.
+    """
     n = a.shape[0]
     nx = a.shape[1]
     nu = b.shape[2]

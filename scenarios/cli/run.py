@@ -17,8 +17,8 @@ from typing import Any, TextIO
 
 import rerun as rr
 
-from pam_axis.errors import input_context
 from pam_axis.control.config import METHODS
+from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (

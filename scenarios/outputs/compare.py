@@ -146,7 +146,8 @@ def metrics_table(runs: Sequence[Run]) -> str:
 
 def plot_compare(runs: Sequence[Run], path: str | Path, title: str | None = None) -> Path:
     """Overlay the runs: position error (mm), mean-pressure error (bar), valve voltages (V) and, where a run
-    estimated it, the carriage-mass estimate (kg). Written atomically."""
+    estimated it, the carriage-mass estimate (kg). Written atomically.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -167,7 +167,8 @@ def plot_run(
 
 def plot_figure_atomic(fig: Figure, path: str | os.PathLike[str]) -> Path:
     """Write a figure atomically (temporary file in the same directory, then rename); the suffix of ``path``
-    picks the format."""
+    picks the format.
+    """
     target, fmt = _target(path)
     with atomic_file(target) as fh:
         fig.savefig(fh, format=fmt)

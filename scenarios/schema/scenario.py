@@ -211,7 +211,12 @@ ControllerSpec = dataclasses.make_dataclass(
             k.key,
             _KEY_TYPES[k.kind],
             key(
-                k.default, k.kind, k.bounds.unit, k.bounds.lo, k.bounds.hi, choices=tuple(k.bounds.choices),
+                k.default,
+                k.kind,
+                k.bounds.unit,
+                k.bounds.lo,
+                k.bounds.hi,
+                choices=tuple(k.bounds.choices),
                 doc=k.doc,
             ),
         )
