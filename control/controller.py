@@ -279,10 +279,8 @@ class Controller:
         may replace it to close the same estimator, observer and valve inverse around another NMPC (the
         extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
         """
-        cfg = self.config
-        th = self.theta
         nmpc_track_step(
-            self.model.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
+            self.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
             self._u_applied,
         )  # fmt: skip
         return float(self._u_applied[0]), float(self._u_applied[1])

@@ -71,7 +71,8 @@ class RtiController(Controller):
         self._qp_iterations = 0
         self._qp_max_iter_hits = 0
 
-    def _nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+    def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
+        """Compute the NMPC part of a sample by one RTI QP (see :class:`Controller`)."""
         self._rti(x0, tau_hat, k, self._u, self._ws, self._info, self._u_applied)
         self._u_prev[:] = self._u_applied
         self._qp_iterations += int(self._info[INFO_QP_ITER])
