@@ -47,6 +47,7 @@ _ROW = (
     "force_right_n",
     "tau_u_hat_nm",
     "nmpc_time_s",
+    "carriage_mass_hat_kg",
 )
 if sorted(_ROW) != sorted(COLUMNS):  # pragma: no cover - a column added to COLUMNS must be recorded here
     raise RuntimeError("the closed loop's row layout does not cover COLUMNS")
@@ -163,7 +164,7 @@ def simulate(
             last = controller.last
             table[k] = (  # in the order of _ROW
                 t, z, nan, phi, phi_dot, p_left, p_right, nan, nan, v[0], v[1], f_left, f_right,
-                last.tau_u_hat, last.nmpc_time_s,
+                last.tau_u_hat, last.nmpc_time_s, last.carriage_mass,
             )  # fmt: skip
             rows = k + 1
             twin.step(v)
