@@ -72,7 +72,13 @@ def test_controller_settings_are_declared_once() -> None:
     for k in keys.values():
         assert getattr(spec, k.key) == getattr(ControllerConfig(), k.name)
     controller_variations = [v for v in VARIATIONS.values() if v.target == "controller"]
-    assert [v.name for v in controller_variations] == ["observer", "observer_gain_n_m_s", "horizon_steps"]
+    assert [v.name for v in controller_variations] == [
+        "observer",
+        "observer_gain_n_m_s",
+        "horizon_steps",
+        "method",
+        "mass_estimation",
+    ]
     for v in controller_variations:
         assert (v.lo, v.hi) == (keys[v.name].bounds.lo, keys[v.name].bounds.hi)
     with pytest.raises(InputError, match=r"ControllerConfig\.horizon = 1 is out of range: must be >= 2"):
