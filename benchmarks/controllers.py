@@ -1,6 +1,7 @@
-"""One table of the controllers: paper-literal, paper, paper + mass estimate, rti, rti + mass estimate
-(and the CasADi + IPOPT peer from ``benchmarks/results/peer_ipopt.json``) on nominal, 43 kg and the payload
-step.
+"""One table of the controllers on nominal, 43 kg and the payload step.
+
+Paper-literal, paper, paper + mass estimate, rti, rti + mass estimate (and the CasADi + IPOPT peer from
+``benchmarks/results/peer_ipopt.json``).
 
 Run from the repository root::
 
@@ -111,6 +112,7 @@ def run_case(job: tuple[str, dict[str, Any], str, str, float | None, float | Non
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the comparison and write its tables; returns the exit code."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="0.6 s of each run")
     p.add_argument("--workers", type=int, default=2)

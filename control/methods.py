@@ -1,5 +1,6 @@
-"""The controller for a configuration: ``config.method`` picks the NMPC around the shared estimator, observer
-and valve inverse.
+"""The controller for a configuration.
+
+``config.method`` picks the NMPC around the shared estimator, observer and valve inverse.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from pam_axis.control.model import NominalModel
 def make_controller(
     config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
 ) -> Controller:
-    """``Controller`` for ``method = "paper"``, :class:`~pam_axis.control.rti.controller.RtiController` for
+    """Build the controller of ``config.method``.
+
+    ``Controller`` for ``method = "paper"``, :class:`~pam_axis.control.rti.controller.RtiController` for
     ``"rti"``.
     """
     if config.method == "rti":

@@ -13,7 +13,8 @@ Per sample k (eq. 10-19, 23):
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
    lower bound of the condition number of S) - the step is solved, as the paper advises for badly conditioned
    problems, by the QR factorisation J^T = Q R (Householder) and the SVD of the 4x4 R = U Sigma V^T:
-   du = -Q U Sigma^+ V^T e, singular values below 1e-13 sigma_max dropped (counted in ``info[INFO_FALLBACK]``).
+   du = -Q U Sigma^+ V^T e, singular values below 1e-13 sigma_max dropped (counted in
+   ``info[INFO_FALLBACK]``).
    QR works on J itself, so its accuracy depends on cond(J), not cond(S) = cond(J)^2, and it gives the exact
    minimum-norm step whatever the error weights are: unlike a damping lambda I it adds no bias that depends
    on the scale of the weights;

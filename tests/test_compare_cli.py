@@ -17,7 +17,7 @@ from pam_axis.scenarios.outputs.results import timeseries_to_csv
 
 def make_run(root: Path, name: str, *, method: str = "paper", mass_est: bool = False, shift: float = 0.0,
              n: int = 200) -> Path:  # fmt: skip
-    """A small run directory as ``pam-axis run`` writes it."""
+    """Write a small run directory as ``pam-axis run`` writes it."""
     d = root / name
     d.mkdir()
     t = np.arange(n) * 0.002

@@ -16,8 +16,10 @@ TS = 0.002
 
 
 def model_motion(mass: float, seconds: float, tau_u: float = 5.0) -> np.ndarray:
-    """(phi, phi_dot, p_l, p_r) rows of the control model with carriage ``mass`` driven by antagonistic
-    sinusoidal inflows (an exciting motion of about +-0.2 m), integrated by small Euler steps.
+    """Return (phi, phi_dot, p_l, p_r) rows of the control model with carriage ``mass``.
+
+    Driven by antagonistic sinusoidal inflows (an exciting motion of about +-0.2 m), integrated by small Euler
+    steps.
     """
     params = PlantParameters().with_carriage_mass(mass)
     model = NominalModel.from_parameters(params)
@@ -48,8 +50,10 @@ def test_converges_to_the_true_mass_of_the_motion() -> None:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_frozen_over_a_60_s_dwell_with_sensor_noise(seed: int) -> None:
-    """At rest with encoder quantisation (10 um) and 5 mbar pressure noise the estimate does not move at all
-    in 60 s: the motion never excites it, so it is frozen (bound tested: 0 kg).
+    """Check that the estimate does not drift at rest.
+
+    With encoder quantisation (10 um) and 5 mbar pressure noise the estimate does not move at all in 60 s: the
+    motion never excites it, so it is frozen (bound tested: 0 kg).
     """
     rng = np.random.default_rng(seed)
     theta = NominalModel.nominal().theta.copy()
@@ -70,8 +74,9 @@ def test_frozen_over_a_60_s_dwell_with_sensor_noise(seed: int) -> None:
 
 
 def test_bounded_and_clipped_under_garbage() -> None:
-    """Wild readings (rates and pressures jumping every sample) keep the estimate inside its bounds, and one
-    glitch moves it by a bounded amount.
+    """Check that wild readings keep the estimate inside its bounds.
+
+    Rates and pressures jumping every sample keep it bounded, and one glitch moves it by a bounded amount.
     """
     rng = np.random.default_rng(3)
     theta = NominalModel.nominal().theta.copy()

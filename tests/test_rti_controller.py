@@ -82,9 +82,10 @@ def test_rti_nominal_reaches_the_peer_level() -> None:
 
 @pytest.mark.slow
 def test_mass_estimate_43_kg_with_the_paper_method() -> None:
-    """43 kg from the start: after the first stroke the moving error
-    is <= 1 mm and the steady error <= 0.15 mm. (The first acceleration runs on the nominal 18 kg before the
-    estimate has data: its error is not changed by the estimate, see the README.)
+    """Check 43 kg from the start: after the first stroke <= 1 mm moving and <= 0.15 mm steady.
+
+    The first acceleration runs on the nominal 18 kg before the estimate has data: its error is not changed
+    by the estimate (see the README).
     """
     r = _run("nominal", mass=43.0, mass_estimation=True)
     s = r.series

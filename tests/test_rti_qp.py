@@ -11,7 +11,7 @@ from pam_axis.control.rti.qp import QP_OK, multipliers, qp_work_size, solve_box_
 
 
 def random_problem(rng: np.random.Generator, n: int, nx: int, nu: int, cond: float) -> dict[str, np.ndarray]:
-    """A random strictly convex OCP-QP; ``cond`` spreads the eigenvalues of every stage Hessian."""
+    """Return a random strictly convex OCP-QP; ``cond`` spreads the eigenvalues of every stage Hessian."""
 
     def spd(dim: int) -> np.ndarray:
         qm, _ = np.linalg.qr(rng.standard_normal((dim, dim)))
@@ -142,8 +142,9 @@ def test_unconstrained_matches_dense_solve() -> None:
 
 
 def test_structured_dynamics_match_dense_reference() -> None:
-    """A_k zero outside a leading block (the RTI's state augmented by the previous input): the recursion that
-    skips the zero block gives the dense solution too.
+    """Check the recursion that skips a zero block of A_k against the dense solution.
+
+    A_k is zero outside a leading block (the RTI's state augmented by the previous input).
     """
     rng = np.random.default_rng(21)
     n, nx, nu = 15, 6, 2

@@ -77,7 +77,7 @@ class RtiWorkspace:
         self.jac_b = np.zeros((4, 2))
 
     def args(self) -> tuple[np.ndarray, ...]:
-        """The arrays in the order :func:`rti_step` takes them."""
+        """Return the arrays in the order :func:`rti_step` takes them."""
         return (
             self.a, self.b, self.bvec, self.q, self.s, self.r, self.qvec, self.rvec, self.lb, self.ub,
             self.z0, self.z, self.du, self.work, self.xbar, self.xd, self.ud, self.lo, self.hi, self.jac_a,
@@ -125,8 +125,10 @@ def rti_step(
     info: np.ndarray,
     u_applied: np.ndarray,
 ) -> None:
-    """One RTI sample at grid index k: ``u`` (M, 2) is the shifted guess on entry and the next sample's guess
-    on return; the applied input goes into ``u_applied``; statistics into ``info`` (``INFO_*``).
+    """Run one RTI sample at grid index k.
+
+    ``u`` (M, 2) is the shifted guess on entry and the next sample's guess on return; the applied input goes
+    into ``u_applied``; statistics into ``info`` (``INFO_*``).
 
     ``wx`` (4,) are the state weights W_x (SI: 1/rad, s/rad, 1/Pa, 1/Pa), ``wu``, ``wr`` the input and rate
     weights per ``u_scale`` (Pa m^3/s).

@@ -348,8 +348,9 @@ def _polish(
     work: np.ndarray,
     tol: float,
 ) -> bool:
-    """Active-set polish of an interior-point iterate: fix the inputs whose multiplier exceeds their slack at
-    the bound and solve the remaining equality-constrained LQ problem exactly (same Riccati recursion, each
+    """Polish an interior-point iterate by an active-set step.
+
+    Fix the inputs whose multiplier exceeds their slack at the bound and solve the remaining equality-constrained LQ problem exactly (same Riccati recursion, each
     fixed input decoupled: its column of B, row of S and row / column of R moved into the vectors). Accepted
     when the result lies in the box and the multipliers recovered from the costates have the right signs
     (all within ``tol`` relative); then x, u and z_l, z_u are replaced. Returns whether it was accepted.
@@ -462,7 +463,7 @@ def _polish(
 
 
 def multipliers(work: np.ndarray, n: int, nx: int, nu: int) -> tuple[np.ndarray, np.ndarray]:
-    """Copies of the bound multipliers (z_l, z_u), each (N, nu), left in ``work`` by :func:`solve_box_qp`."""
+    """Return copies of the bound multipliers (z_l, z_u), each (N, nu), left in ``work`` by the solver."""
     o = (n + 1) * nx * nx + n * nu * nx + 2 * n * nu * nu + nx * nx + nx * nu + nu * nu + nu * nx
     o += 2 * (n + 1) * nx + 4 * n * nu
     zl = work[o : o + n * nu].reshape((n, nu)).copy()

@@ -24,7 +24,7 @@ COMPARE_TABLE = "metrics.md"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis compare``."""
+    """Add the arguments of ``pam-axis compare``."""
     p.description = __doc__.split("\n\n")[1] if __doc__ else None
     p.add_argument(
         "runs", nargs="+", metavar="RUN_DIR", help="result directories of 'pam-axis run' (two or more)"
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``pam-axis compare``."""
+    """Compare the runs; returns the exit code."""
     from pam_axis.scenarios.outputs.compare import CompareError, load_runs, metrics_table, plot_compare
     from pam_axis.scenarios.outputs.results import OutputError, check_out_dir, default_out_dir
 

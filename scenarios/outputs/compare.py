@@ -131,7 +131,7 @@ def load_runs(paths: Sequence[str | Path]) -> list[Run]:
 
 
 def metrics_table(runs: Sequence[Run]) -> str:
-    """The runs' metrics as a GitHub-flavoured markdown table."""
+    """Return the runs' metrics as a GitHub-flavoured markdown table."""
     headers = ["run", *(h for _, h, _, _ in TABLE_METRICS), "diverged"]
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     for r in runs:
@@ -145,8 +145,10 @@ def metrics_table(runs: Sequence[Run]) -> str:
 
 
 def plot_compare(runs: Sequence[Run], path: str | Path, title: str | None = None) -> Path:
-    """Overlay the runs: position error (mm), mean-pressure error (bar), valve voltages (V) and, where a run
-    estimated it, the carriage-mass estimate (kg). Written atomically.
+    """Overlay the runs in one figure, written atomically.
+
+    Position error (mm), mean-pressure error (bar), valve voltages (V) and, where a run estimated it, the
+    carriage-mass estimate (kg).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

@@ -166,8 +166,9 @@ def plot_run(
 
 
 def plot_figure_atomic(fig: Figure, path: str | os.PathLike[str]) -> Path:
-    """Write a figure atomically (temporary file in the same directory, then rename); the suffix of ``path``
-    picks the format.
+    """Write a figure atomically (temporary file in the same directory, then rename).
+
+    The suffix of ``path`` picks the format.
     """
     target, fmt = _target(path)
     with atomic_file(target) as fh:
