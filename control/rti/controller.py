@@ -66,7 +66,7 @@ class RtiController(Controller):
         self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
 
     def reset(self, reading) -> None:
-        """Start from a reading, as :meth:`Controller.reset`, with the input-rate memory at the first input."""
+        """Start from a reading as :meth:`Controller.reset` does; the input-rate memory takes the first input."""
         super().reset(reading)
         self._u_prev[:] = self._u[0]
         self._qp_iterations = 0
@@ -84,8 +84,8 @@ class RtiController(Controller):
     def stats(self) -> dict:
         """Return the statistics of :attr:`Controller.stats` and those of the QP.
 
-        Added: ``mean_qp_iterations`` (interior-point iterations per sample, 0 when the unconstrained optimum was
-        feasible) and ``qp_iteration_limit_hits``.
+        Added: ``mean_qp_iterations`` (interior-point iterations per sample, 0 when the unconstrained optimum
+        was feasible) and ``qp_iteration_limit_hits``.
         """
         out = super().stats
         steps = out["steps"]
