@@ -66,7 +66,7 @@ class RtiController(Controller):
         self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
 
     def reset(self, reading) -> None:
-        """Start from a reading as :meth:`Controller.reset` does; the input-rate memory takes the first input."""
+        """Start from a reading as :meth:`Controller.reset` does; the input-rate memory starts there too."""
         super().reset(reading)
         self._u_prev[:] = self._u[0]
         self._qp_iterations = 0
