@@ -352,9 +352,9 @@ def _polish(
 
     Fix the inputs whose multiplier exceeds their slack at the bound and solve the remaining
     equality-constrained LQ problem exactly (same Riccati recursion, each fixed input decoupled: its column of
-    B, row of S and row / column of R moved into the vectors). Accepted when the result lies in the box and the
-    multipliers recovered from the costates have the right signs (all within ``tol`` relative); then x, u and
-    z_l, z_u are replaced. Returns whether it was accepted.
+    B, row of S and row / column of R moved into the vectors). Accepted when the result lies in the box and
+    the multipliers recovered from the costates have the right signs (all within ``tol`` relative); then x, u
+    and z_l, z_u are replaced. Returns whether it was accepted.
     """
     n = a.shape[0]
     nx = a.shape[1]
