@@ -21,12 +21,14 @@ from pathlib import Path
 
 import numba
 from numba.core import caching, config
-from numba.core.caching import (
-    InTreeCacheLocator,
-    UserProvidedCacheLocator,
-    UserWideCacheLocator,
-    _CacheLocator,
+from numba.core.caching import _CacheLocator
+
+# numba made its locators public (without the underscore) after 0.59; the declared lower bound has the old names.
+InTreeCacheLocator = getattr(caching, "InTreeCacheLocator", None) or caching._InTreeCacheLocator
+UserProvidedCacheLocator = (
+    getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
 )
+UserWideCacheLocator = getattr(caching, "UserWideCacheLocator", None) or caching._UserWideCacheLocator
 
 #: Real path of a source file -> (its group's files, extra key).
 _GROUPS: dict[str, tuple[tuple[Path, ...], str]] = {}
