@@ -23,7 +23,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import pathlib
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -31,6 +33,7 @@ import numpy as np
 import pam_axis.twin.physics.kinematics
 import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.valve
+from pam_axis.twin.param_files import apply_tables, read_tables
 from pam_axis.twin.params import PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
@@ -227,6 +230,24 @@ class NominalModel:
         theta = pack(params, conductance_factor)
         theta.setflags(write=False)
         return cls(params=params, conductance_factor=conductance_factor, theta=theta)
+
+    @classmethod
+    def from_tables(cls, tables: Mapping[str, Mapping[str, Any]], source: str = "") -> NominalModel:
+        """The controller's model from parameter-file tables (:mod:`pam_axis.twin.param_files`).
+
+        The values the tables give replace the nominal assumptions (force map and its scale, volume, valve
+        characteristic - used by the valve inverse too -, polytropic exponent, masses, geometry); for the
+        rest the nominal assumptions stay, including the valve conductance 10 % low unless the tables give
+        ``valve.sonic_conductance`` (then it is taken as it is).
+        """
+        params = apply_tables(PlantParameters(), tables, source)
+        given = "sonic_conductance" in tables.get("valve", {})
+        return cls.from_parameters(params, 1.0 if given else NOMINAL_CONDUCTANCE_FACTOR)
+
+    @classmethod
+    def from_file(cls, path: str | pathlib.Path) -> NominalModel:
+        """:meth:`from_tables` of a parameter file (validated)."""
+        return cls.from_tables(read_tables(path), str(path))
 
     @classmethod
     def nominal(cls) -> NominalModel:

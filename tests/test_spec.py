@@ -113,8 +113,10 @@ def test_dump_round_trip(name):
     text = dump_scenario(sc)
     assert loads_scenario(text) == sc
     data = tomllib.loads(text)  # every key written, defaults filled in
-    assert set(data["plant"]) == {f.name for f in dataclasses.fields(PlantSpec)}
-    assert set(data["controller"]) == {f.name for f in dataclasses.fields(ControllerSpec)}
+    given = {f.name for f in dataclasses.fields(PlantSpec) if getattr(sc.plant, f.name) is not None}
+    assert set(data["plant"]) == given  # the parameter file's tables only where there is one
+    given = {f.name for f in dataclasses.fields(ControllerSpec) if getattr(sc.controller, f.name) is not None}
+    assert set(data["controller"]) == given
     assert set(data["trajectory"]) == set(sc.trajectory.keys_for_kind())
 
 

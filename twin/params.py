@@ -42,11 +42,13 @@ def param(
     return field(default=default, metadata=metadata)
 
 
+def field_bounds(meta: Any) -> Bounds:
+    """The accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
+    return Bounds(meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", ""))
+
+
 def _check_number(owner: str, name: str, value: float, meta: dict[str, Any]) -> None:
-    bounds = Bounds(
-        meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
-    )
-    check_number(f"{owner}.{name}", value, bounds, show_unit=True)
+    check_number(f"{owner}.{name}", value, field_bounds(meta), show_unit=True)
 
 
 class _Validated:
@@ -152,6 +154,14 @@ class Muscle(_Validated):
     )
     force_beta: tuple[float, ...] = param(
         FORCE_MAP_DATASHEET["beta"], "N", "fit A, FESTO datasheet", doc="beta_n in kappa"
+    )
+    force_scale: float = param(
+        1.0,
+        "1",
+        "nominal: the map as fitted",
+        0.5,
+        1.5,
+        doc="s_F: eq. (7) force times s_F (a rig's muscles against the map)",
     )
     volume_a: tuple[float, ...] = param(
         (2.7080e-4, 2.5903e-3, -4.5457e-3, -1.3762e-3),

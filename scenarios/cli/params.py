@@ -1,16 +1,26 @@
-"""``pam-axis params``: print the plant parameter set."""
+"""``pam-axis params``: print the plant parameter set, or write it as a parameter file (``--toml``)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
+from pam_axis.scenarios.cli.main import BadInput
+from pam_axis.twin.param_files import ParameterFileError, dump_parameters, load_parameter_file
 from pam_axis.twin.params import PlantParameters
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Declare the arguments of ``pam-axis params``."""
     p.add_argument("--json", action="store_true", help="machine-readable JSON")
+    p.add_argument(
+        "--toml",
+        action="store_true",
+        help="a plant parameter file (TOML, one table per parameter class, unit and source per key)",
+    )
+    p.add_argument("--out", metavar="FILE", help="with --toml: write the file here (must not exist)")
+    p.add_argument("--plant", metavar="FILE.toml", help="the parameter set of this (partial) parameter file")
     p.set_defaults(handler=run)
 
 
@@ -25,8 +35,34 @@ def _flatten(tree: dict, prefix: str = "") -> list[tuple[str, dict]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print the parameters as JSON or as a table."""
-    tree = PlantParameters().describe()
+    """Print the parameters as JSON, TOML or a table, or write the TOML file."""
+    from pam_axis.scenarios.outputs.results import atomic_write
+
+    if args.out and not args.toml:
+        raise BadInput("--out goes with --toml")
+    if args.json and args.toml:
+        raise BadInput("--json and --toml: choose one")
+    params = PlantParameters()
+    if args.plant:
+        try:
+            params = load_parameter_file(args.plant)
+        except ParameterFileError as exc:
+            raise BadInput(str(exc)) from None
+    if args.toml:
+        header = f"from {Path(args.plant).name} on top of the defaults" if args.plant else ""
+        text = dump_parameters(params, header=header)
+        if args.out:
+            out = Path(args.out)
+            if out.exists():
+                raise BadInput(f"--out {out}: exists (choose another name or remove it)")
+            if not out.parent.is_dir():
+                raise BadInput(f"--out {out}: no such directory {out.parent}")
+            atomic_write(out, text)
+            print(f"wrote {out}")
+        else:
+            print(text, end="")
+        return 0
+    tree = params.describe()
     if args.json:
         print(json.dumps(tree, indent=2))
         return 0

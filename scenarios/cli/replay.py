@@ -24,6 +24,7 @@ from pam_axis.scenarios.outputs.results import (
 )
 from pam_axis.scenarios.replay import read_input, replay
 from pam_axis.tables import table_bytes
+from pam_axis.twin.param_files import load_parameter_file
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -43,6 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--p-left0-bar", type=float, metavar="P", help="initial left pressure, bar absolute")
     p.add_argument("--p-right0-bar", type=float, metavar="P", help="initial right pressure, bar absolute")
+    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
     p.add_argument("--mass-kg", type=float, metavar="M", help="carriage mass of the plant, kg (18)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the sensor noise (0)")
     p.set_defaults(handler=run)
@@ -64,8 +66,11 @@ def _check_options(args: argparse.Namespace, params: PlantParameters) -> None:
         raise BadInput(f"--z0-m = {args.z0_m} is not finite")
 
 
-def _twin(args: argparse.Namespace) -> Twin:
-    params = PlantParameters()
+def _plant(args: argparse.Namespace) -> PlantParameters:
+    return PlantParameters() if args.plant is None else load_parameter_file(args.plant)
+
+
+def _twin(args: argparse.Namespace, params: PlantParameters) -> Twin:
     try:
         if args.mass_kg is not None:
             params = params.with_carriage_mass(args.mass_kg)
@@ -94,10 +99,11 @@ def _write(out: Path, series: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate everything, replay, write."""
-    _check_options(args, PlantParameters())
+    params = _plant(args)
+    _check_options(args, params)
     out = check_out_dir(args.out)
-    inputs = read_input(args.input, PlantParameters().valve.max_voltage)
-    twin = _twin(args)
+    inputs = read_input(args.input, params.valve.max_voltage)
+    twin = _twin(args, params)
     with twin:
         result = replay(twin, inputs)
     _write(out, result.series)

@@ -1,7 +1,11 @@
 """``pam-axis run SCENARIO|FILE.toml``: run one scenario headless, write its result files, print its metrics.
 
 Writes ``metrics.json``, ``timeseries.csv``, ``scenario.toml`` (resolved) and ``figure.png`` into ``--out``
-(default ``runs/<name>-<UTC timestamp>/``), all or nothing. Rerun is used only when one of its flags is given:
+(default ``runs/<name>-<UTC timestamp>/``), all or nothing; ``--recording FILE.csv`` also writes what the
+rig's logger would have (commanded voltages and sensor readings, :mod:`pam_axis.scenarios.outputs.recording`).
+``--plant FILE.toml`` runs the twin on a plant parameter file, ``--controller-model FILE.toml`` gives the
+controller's nominal model from one (each replaces the scenario's ``[plant] parameters`` / ``[controller]
+model``). Rerun is used only when one of its flags is given:
 ``--save RUN.rrd`` (a file), ``--spawn`` (a new viewer), ``--serve`` (a web viewer), ``--connect [--url URL]``
 (a running viewer). Exit codes: 0 ok, 2 bad input (nothing written), 1 the run failed (diverged; the files are
 written for the diagnosis and the message names the sim time).
@@ -17,6 +21,7 @@ from typing import Any, TextIO
 
 import rerun as rr
 
+from pam_axis.atomic import write_file
 from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
@@ -27,7 +32,7 @@ from pam_axis.scenarios.outputs.results import (
     default_out_dir,
     write_run,
 )
-from pam_axis.scenarios.schema.scenario import Scenario, dump_scenario, resolve_source
+from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, dump_scenario, resolve_source
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,6 +48,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
     p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
+    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
+    p.add_argument(
+        "--controller-model",
+        metavar="FILE.toml",
+        help="parameter file of the controller's nominal model (e.g. identified.toml)",
+    )
+    p.add_argument(
+        "--recording",
+        metavar="FILE.csv",
+        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings",
+    )
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
@@ -70,6 +86,20 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         with input_context(flag):
             scenario = scenario.with_overrides(**{name: value})
     return scenario
+
+
+def _check_recording_path(value: str | None) -> Path | None:
+    """``--recording FILE.csv``: a new file in an existing folder."""
+    if value is None:
+        return None
+    path = Path(value)
+    if path.suffix != ".csv":
+        raise BadInput(f"--recording {value}: must name a .csv file")
+    if path.exists():
+        raise BadInput(f"--recording {value}: exists (choose another name or remove it)")
+    if not path.parent.is_dir():
+        raise BadInput(f"--recording {value}: no such directory {path.parent}")
+    return path
 
 
 def _rerun_modes(args: argparse.Namespace) -> list[str]:
@@ -124,7 +154,12 @@ def run(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.rerun import sink as rerun_sink
 
     out_stream = sys.stderr if args.stdout else sys.stdout
-    scenario = resolve_source(args.scenario)
+    for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
+        if value is not None and not Path(value).is_file():
+            raise BadInput(f"{flag} {value}: no such parameter file")
+    files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
+    scenario = resolve_source(args.scenario, files)
+    recording_path = _check_recording_path(args.recording)
     scenario = _apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
@@ -174,11 +209,17 @@ def run(args: argparse.Namespace) -> int:
                 events=result.events,
             ),
         )
+        if recording_path is not None:
+            from pam_axis.scenarios.outputs.recording import recording_columns, recording_to_csv
+
+            write_file(recording_path, recording_to_csv(recording_columns(result.series)))
         return result, written
 
     def report(result: Any, written: Path) -> None:
         print(metrics_table(result.metrics), file=out_stream)
         print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+        if recording_path is not None:
+            print(f"recording: {recording_path}", file=out_stream)
 
     if recording is None:
         result, written = run_and_write()

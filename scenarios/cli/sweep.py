@@ -19,7 +19,7 @@ from pathlib import Path
 from pam_axis.errors import input_context
 from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
 from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
-from pam_axis.scenarios.schema.scenario import MIN_DURATION_S
+from pam_axis.scenarios.schema.scenario import MIN_DURATION_S, ParameterFiles
 from pam_axis.scenarios.sweeps.engines import ENGINES
 from pam_axis.scenarios.sweeps.spec import load_spec
 
@@ -60,6 +60,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="T",
         help="override the run duration of every sample, s",
     )
+    p.add_argument(
+        "--plant", metavar="FILE.toml", help="plant parameter file of the base scenario's twin (partial ok)"
+    )
+    p.add_argument(
+        "--controller-model", metavar="FILE.toml", help="parameter file of the controller's nominal model"
+    )
     p.set_defaults(handler=handle)
 
 
@@ -68,6 +74,9 @@ SCHEDULER_PATTERN = re.compile(r"(tcp|tls|ws|wss|ucx|inproc)://[A-Za-z0-9_.:\[\]
 
 
 def _check_args(args: argparse.Namespace) -> None:
+    for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
+        if value is not None and not Path(value).is_file():
+            raise BadInput(f"{flag} {value}: no such parameter file")
     if args.workers is not None and args.workers < 1:
         raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
     cores = os.cpu_count() or 1
@@ -102,7 +111,8 @@ def handle(args: argparse.Namespace) -> int:
         spec = load_spec(args.spec)
         if args.duration_s is not None:
             spec = dataclasses.replace(spec, duration_s=args.duration_s)
-        tasks = build_tasks(spec)
+        files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
+        tasks = build_tasks(spec, files=files)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     result = run_sweep(
         spec, out, tasks=tasks, engine=args.engine, workers=args.workers, scheduler=args.scheduler,

@@ -132,6 +132,9 @@ def simulate(
             cols["p_mean_ref_pa"][k] = rp.p_mean
             cols["force_left_n"][k] = st.force_left
             cols["force_right_n"][k] = st.force_right
+            cols["z_sensor_m"][k] = reading.z
+            cols["p_left_sensor_pa"][k] = reading.p_left
+            cols["p_right_sensor_pa"][k] = reading.p_right
             v = controller.step(reading)
             v = hooks.voltages(t, (float(v[0]), float(v[1])))
             last = controller.last

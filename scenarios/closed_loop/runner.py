@@ -3,9 +3,10 @@
 No file I/O here: :func:`run_scenario` returns a :class:`RunResult`; :mod:`pam_axis.scenarios.outputs.results`
 writes it.
 
-The twin gets the scenario's plant (carriage mass, force map, supply pressure, seed) or an explicit
-``plant`` override (a sweep's plant variation); the controller always uses its own nominal model, whatever the
-plant is, and never sees the event list: events act on the twin, on the readings and on the valve commands
+The twin gets the scenario's plant (its parameter file, then carriage mass, force map, supply pressure, seed)
+or an explicit ``plant`` override (a sweep's plant variation); the controller always uses its own nominal
+model (today's assumptions, or the scenario's ``[controller] model`` file), whatever the plant is, and never
+sees the event list: events act on the twin, on the readings and on the valve commands
 through :class:`pam_axis.scenarios.closed_loop.events.EventSchedule`.
 """
 
@@ -20,12 +21,14 @@ from typing import Any
 import numpy as np
 
 from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.model import NominalModel
 from pam_axis.control.trajectory import Reference
 from pam_axis.provenance import versions
 from pam_axis.scenarios.closed_loop.events import EventSchedule
 from pam_axis.scenarios.closed_loop.loop import simulate
 from pam_axis.scenarios.outputs.metrics import compute_metrics
-from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError
+from pam_axis.scenarios.schema.scenario import FORCE_MAP_FROM_FILE, Scenario, ScenarioError
+from pam_axis.twin.param_files import ParameterFileError, apply_tables
 from pam_axis.twin.params import BAR, Muscle, PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -33,16 +36,21 @@ from pam_axis.twin.plant import Twin
 def plant_parameters(scenario: Scenario, nominal: PlantParameters | None = None) -> PlantParameters:
     """Build the twin's parameters for a scenario.
 
-    ``nominal`` (default the parameter set) with the scenario's carriage mass, force map, supply pressure and
-    control period.
+    ``nominal`` (default the parameter set) with the scenario's parameter file on top, then its carriage mass,
+    force map, supply pressure and control period.
     """
     base = PlantParameters() if nominal is None else nominal
     spec = scenario.plant
-    forces = Muscle.with_force_map(spec.force_map)
+    if spec.parameters:
+        base = apply_tables(base, spec.parameters, "plant.parameters")
+    muscle = base.muscle
+    if spec.force_map != FORCE_MAP_FROM_FILE:
+        forces = Muscle.with_force_map(spec.force_map)
+        muscle = dataclasses.replace(muscle, force_alpha=forces.force_alpha, force_beta=forces.force_beta)
     return dataclasses.replace(
         base,
         mechanics=dataclasses.replace(base.mechanics, carriage_mass=spec.carriage_mass_kg),
-        muscle=dataclasses.replace(base.muscle, force_alpha=forces.force_alpha, force_beta=forces.force_beta),
+        muscle=muscle,
         supply=dataclasses.replace(base.supply, supply_pressure=spec.supply_pressure_bar * BAR),
         simulation=dataclasses.replace(base.simulation, control_period=scenario.controller.sample_time_s),
     )
@@ -107,12 +115,26 @@ class Prepared:
         The controller's settings.
     reference : Reference
         The planned trajectory.
+    model : NominalModel
+        The controller's nominal model (never the plant's parameters).
     """
 
     scenario: Scenario
     plant: PlantParameters
     config: ControllerConfig
     reference: Reference
+    model: NominalModel = field(default_factory=NominalModel.nominal)
+
+
+def controller_model(scenario: Scenario) -> NominalModel:
+    """The controller's model: today's nominal assumptions, or those of the ``[controller] model`` file."""
+    tables = scenario.controller.model
+    if not tables:
+        return NominalModel.nominal()
+    try:
+        return NominalModel.from_tables(tables, "controller.model")
+    except ParameterFileError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def prepare(
@@ -147,13 +169,18 @@ def prepare(
         config = controller_config(scenario, **dict(controller or {}))
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"controller: {exc}") from None
-    params = plant_parameters(scenario) if plant is None else plant
+    try:
+        params = plant_parameters(scenario) if plant is None else plant
+    except ParameterFileError as exc:
+        raise ScenarioError(str(exc)) from None
     if not math.isclose(params.simulation.control_period, config.sample_time, rel_tol=1e-12):
         raise ScenarioError(
             f"controller.sample_time_s = {config.sample_time!r} must equal the plant's control period "
             f"({params.simulation.control_period!r} s)"
         )
-    return Prepared(scenario=scenario, plant=params, config=config, reference=reference)
+    return Prepared(
+        scenario=scenario, plant=params, config=config, reference=reference, model=controller_model(scenario)
+    )
 
 
 @dataclass
@@ -211,7 +238,7 @@ def run_prepared(
     """
     scenario = prepared.scenario
     assert scenario.duration_s is not None
-    controller = Controller(prepared.config, prepared.reference)
+    controller = Controller(prepared.config, prepared.reference, prepared.model)
     schedule = EventSchedule(scenario.events, prepared.plant)
     twin = Twin(prepared.plant, seed=scenario.plant.seed)
     start = prepared.reference.at(0.0)

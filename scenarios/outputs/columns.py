@@ -47,9 +47,14 @@ SERIES = (
     VALVE_RIGHT,
     FORCE_LEFT,
     FORCE_RIGHT,
+    Z_SENSOR,
+    P_LEFT_SENSOR,
+    P_RIGHT_SENSOR,
     TAU_U_HAT,
     NMPC_TIME,
 )
+#: The series columns that are not the true plant: the readings the controller was given (after faults).
+SENSOR = (Z_SENSOR, P_LEFT_SENSOR, P_RIGHT_SENSOR)
 #: What the tracking metrics read.
 METRICS = (T, Z, Z_REF, P_MEAN, P_MEAN_REF, NMPC_TIME)
 #: What the run figure reads.

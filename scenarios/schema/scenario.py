@@ -20,8 +20,10 @@ Example::
     carriage_mass_kg = 18.0
     force_map = "datasheet"           # or "measured" (fit B)
     seed = 0
+    parameters = "rig.toml"           # a plant parameter file, relative to this file (optional)
     [controller]
     horizon_steps = 75
+    model = "identified.toml"         # the controller's nominal model from a parameter file (optional)
     [[events]]
     time_s = 5.0
     carriage_mass_kg = 43.0           # payload step; see pam_axis.scenarios.schema.events for the faults
@@ -29,13 +31,19 @@ Example::
 Built-in scenarios are the ``*.toml`` files of :mod:`pam_axis.scenarios.builtin` (:func:`builtin_names`).
 :func:`dump_scenario` writes a scenario back as TOML with every default filled in, so that a run can be
 repeated exactly from its ``scenario.toml``.
+
+Parameter files (:mod:`pam_axis.twin.param_files`): ``[plant] parameters = "rig.toml"`` makes the twin's
+parameter set that file on top of the defaults; the other ``[plant]`` keys act on top of it, and those the
+scenario does not give take the file's values (carriage mass, supply pressure, force map).
+``[controller] model = "identified.toml"`` gives the controller's nominal model from a file
+(:meth:`pam_axis.control.model.NominalModel.from_tables`); the plant never sees it, nor the controller the
+plant's file. Both are embedded as tables (``[plant.parameters.valve]``, ``[controller.model.muscle]``) in the
+resolved ``scenario.toml``, so that it repeats the run without the original files.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,6 +60,14 @@ from pam_axis.scenarios.schema.events import (
 )
 from pam_axis.scenarios.schema.keys import ScenarioError, Section, check_keys, check_value, key, optional
 from pam_axis.toml_files import TomlFileError, load_toml, loads_toml
+from pam_axis.twin.param_files import (
+    ParameterFileError,
+    Tables,
+    parse_tables,
+    read_tables,
+    table_lines,
+    toml_value,
+)
 from pam_axis.twin.params import BAR, FORCE_MAPS, Mechanics, Simulation, Supply
 
 #: Scenario names become directory names: letters, digits, ``_`` and ``-`` only.
@@ -66,6 +82,8 @@ WORKSPACE_M = _NOMINAL_MECHANICS.workspace
 TRAJECTORY_KINDS = ("waypoints", "sine")
 #: Shortest run, s: two control periods of 2 ms.
 MIN_DURATION_S = 0.004
+#: ``[plant] force_map`` value for "the force map of the plant's parameter file".
+FORCE_MAP_FROM_FILE = "parameters"
 TOP_KEYS = ("name", "description", "duration_s", "trajectory", "plant", "controller", "events")
 
 
@@ -180,7 +198,12 @@ class PlantSpec(Section):
     carriage_mass_kg: float = key(
         _NOMINAL_MECHANICS.carriage_mass, "float", "kg", 0.0, 500.0, lo_open=True, doc="m_C"
     )
-    force_map: str = key("datasheet", "str", choices=tuple(sorted(FORCE_MAPS)), doc="fit A or fit B")
+    force_map: str = key(
+        "datasheet",
+        "str",
+        choices=(*sorted(FORCE_MAPS), FORCE_MAP_FROM_FILE),
+        doc="fit A, fit B, or the map of the parameter file",
+    )
     supply_pressure_bar: float = key(
         _NOMINAL_SUPPLY.supply_pressure / BAR,
         "float",
@@ -191,6 +214,8 @@ class PlantSpec(Section):
         doc="absolute supply pressure",
     )
     seed: int = key(0, "int", "", 0, 2**32 - 1, doc="seed of the sensor noise")
+    #: The plant parameter file's tables (:mod:`pam_axis.twin.param_files`), None: the defaults.
+    parameters: Tables | None = field(default=None, metadata={"doc": "plant parameter file"})
 
 
 def _controller_check(self: Section) -> None:
@@ -213,7 +238,8 @@ ControllerSpec = dataclasses.make_dataclass(
             key(k.default, k.kind, k.bounds.unit, k.bounds.lo, k.bounds.hi, doc=k.doc),
         )
         for k in file_keys()
-    ],
+    ]
+    + [("model", "Tables | None", field(default=None, metadata={"doc": "controller model parameter file"}))],
     bases=(Section,),
     frozen=True,
     namespace={
@@ -319,13 +345,23 @@ class Scenario:
         if self.duration_s is not None:
             out["duration_s"] = self.duration_s
         out["trajectory"] = {k: _plain(getattr(self.trajectory, k)) for k in self.trajectory.keys_for_kind()}
-        out["plant"] = {f.name: getattr(self.plant, f.name) for f in dataclasses.fields(self.plant)}
-        out["controller"] = {
-            f.name: getattr(self.controller, f.name) for f in dataclasses.fields(self.controller)
-        }
+        out["plant"] = _section_dict(self.plant)
+        out["controller"] = _section_dict(self.controller)
         if self.events:
             out["events"] = [ev.to_table() for ev in self.events]
         return out
+
+
+def _section_dict(section: Any) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(section):
+        value = getattr(section, f.name)
+        if value is None:
+            continue
+        if isinstance(value, dict):
+            value = {t: {k: _plain(v) for k, v in e.items()} for t, e in value.items()}
+        out[f.name] = value
+    return out
 
 
 def _plain(value: Any) -> Any:
@@ -346,14 +382,81 @@ def _parse_section(cls: type, name: str, table: Any) -> Any:
     return cls(**table)
 
 
-def parse_scenario(data: dict[str, Any]) -> Scenario:
+def _parameter_tables(path: str, value: Any, base_dir: Path | None) -> Tables:
+    """The tables of ``[plant] parameters`` / ``[controller] model``: a file (relative to the scenario's
+    folder) or embedded tables (a resolved ``scenario.toml``)."""
+    if isinstance(value, str):
+        file = Path(value)
+        if not file.is_absolute() and base_dir is not None:
+            file = base_dir / file
+        if not file.is_file():
+            raise ScenarioError(f"{path} = {value!r}: no such parameter file ({file})")
+        try:
+            return read_tables(file)
+        except ParameterFileError as exc:
+            raise ScenarioError(f"{path}: {exc}") from None
+    if isinstance(value, dict):
+        try:
+            return parse_tables(value, path)
+        except ParameterFileError as exc:
+            raise ScenarioError(str(exc)) from None
+    raise ScenarioError(f"{path} must be a parameter file name (string), got {value!r}")
+
+
+#: ``[plant]`` keys that a parameter file also gives: key -> (the file's values it stands for).
+_PLANT_FILE_KEYS = {
+    "carriage_mass_kg": ("mechanics.carriage_mass",),
+    "supply_pressure_bar": ("supply.supply_pressure",),
+    "force_map": ("muscle.force_alpha", "muscle.force_beta"),
+}
+
+
+def _file_gives(tables: Tables, plant_key: str) -> bool:
+    return any(
+        name in tables.get(table, {})
+        for table, _, name in (p.partition(".") for p in _PLANT_FILE_KEYS[plant_key])
+    )
+
+
+def _parse_plant(table: Any, base_dir: Path | None) -> PlantSpec:
+    """``[plant]``: with a parameter file, the keys the scenario does not give take the file's values."""
+    table = dict(check_keys("plant", table, _section_keys(PlantSpec)))
+    if "parameters" in table:
+        tables = _parameter_tables("plant.parameters", table["parameters"], base_dir)
+        table["parameters"] = tables
+        mech, sup = tables.get("mechanics", {}), tables.get("supply", {})
+        if "carriage_mass_kg" not in table and "carriage_mass" in mech:
+            table["carriage_mass_kg"] = mech["carriage_mass"]
+        if "supply_pressure_bar" not in table and "supply_pressure" in sup:
+            table["supply_pressure_bar"] = sup["supply_pressure"] / BAR
+        if "force_map" not in table and _file_gives(tables, "force_map"):
+            table["force_map"] = FORCE_MAP_FROM_FILE
+    return PlantSpec(**table)
+
+
+def _parse_controller(table: Any, plant: PlantSpec, base_dir: Path | None) -> ControllerSpec:
+    table = dict(check_keys("controller", table, _section_keys(ControllerSpec)))
+    if "model" in table:
+        table["model"] = _parameter_tables("controller.model", table["model"], base_dir)
+    period = (plant.parameters or {}).get("simulation", {}).get("control_period")
+    if "sample_time_s" not in table and period is not None:
+        table["sample_time_s"] = period
+    return ControllerSpec(**table)
+
+
+def parse_scenario(data: dict[str, Any], base_dir: str | Path | None = None) -> Scenario:
     """Build a validated :class:`Scenario` from the tables of a TOML file.
+
+    ``base_dir`` is the folder that parameter file names (``[plant] parameters``, ``[controller] model``)
+    are relative to (the scenario file's folder); default the working directory.
 
     Raises
     ------
     ScenarioError
-        Unknown key, wrong type, value out of range, waypoint outside the workspace, event out of order.
+        Unknown key, wrong type, value out of range, waypoint outside the workspace, event out of order, a
+        bad parameter file.
     """
+    base = None if base_dir is None else Path(base_dir)
     check_keys("", data, list(TOP_KEYS))
     if "name" not in data:
         raise ScenarioError("name is missing: every scenario needs a name (letters, digits, '_' or '-')")
@@ -372,8 +475,8 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
                 f"trajectory.{k} is not used with kind = {trajectory.kind!r}: accepted keys are "
                 f"{', '.join(allowed)}"
             )
-    plant = _parse_section(PlantSpec, "plant", data.get("plant", {}))
-    controller = _parse_section(ControllerSpec, "controller", data.get("controller", {}))
+    plant = _parse_plant(data.get("plant", {}), base)
+    controller = _parse_controller(data.get("controller", {}), plant, base)
     raw_events = data.get("events", [])
     if not isinstance(raw_events, list):
         raise ScenarioError(f"events must be an array of tables ([[events]]), got {raw_events!r}")
@@ -389,27 +492,70 @@ def parse_scenario(data: dict[str, Any]) -> Scenario:
     )
 
 
-def load_scenario_file(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; errors are prefixed with the file name."""
+def load_scenario_file(path: str | Path, files: ParameterFiles | None = None) -> Scenario:
+    """Read and validate a scenario file; errors are prefixed with the file name. Parameter file names in
+    it are relative to its folder."""
     try:
         data = load_toml(path, "scenario file")
     except TomlFileError as exc:
         raise ScenarioError(str(exc)) from None
-    return _parse(data, str(path))
+    if files is not None:
+        data = files.inject(data)
+    return _parse(data, str(path), Path(path).parent)
 
 
-def loads_scenario(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse and validate scenario TOML text."""
+@dataclass(frozen=True)
+class ParameterFiles:
+    """Parameter files given on the command line (``--plant``, ``--controller-model``): they replace the
+    scenario's ``[plant] parameters`` / ``[controller] model``. The command line has the last word: the
+    scenario's own ``[plant]`` carriage mass, supply pressure and force map count only where the ``--plant``
+    file does not give them."""
+
+    plant: str | None = None
+    controller_model: str | None = None
+
+    def inject(self, data: dict[str, Any]) -> dict[str, Any]:
+        """The scenario's TOML tables with the files put in (absolute paths)."""
+        data = dict(data)
+        for section, name, value in (
+            ("plant", "parameters", self.plant),
+            ("controller", "model", self.controller_model),
+        ):
+            if value is None:
+                continue
+            table = data.get(section, {})
+            table = dict(table) if isinstance(table, dict) else table
+            if isinstance(table, dict):
+                path = Path(value).resolve()
+                table[name] = str(path)
+                if section == "plant":
+                    tables = _parameter_tables("--plant", str(path), None)
+                    for k in _PLANT_FILE_KEYS:
+                        if _file_gives(tables, k):
+                            table.pop(k, None)
+                data[section] = table
+        return data
+
+
+def loads_scenario(
+    text: str,
+    source: str = "<scenario>",
+    base_dir: str | Path | None = None,
+    files: ParameterFiles | None = None,
+) -> Scenario:
+    """Parse and validate scenario TOML text (``base_dir``: see :func:`parse_scenario`)."""
     try:
         data = loads_toml(text, source)
     except TomlFileError as exc:
         raise ScenarioError(str(exc)) from None
-    return _parse(data, source)
+    if files is not None:
+        data = files.inject(data)
+    return _parse(data, source, base_dir)
 
 
-def _parse(data: dict[str, Any], source: str) -> Scenario:
+def _parse(data: dict[str, Any], source: str, base_dir: str | Path | None = None) -> Scenario:
     try:
-        return parse_scenario(data)
+        return parse_scenario(data, base_dir)
     except ScenarioError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     except ValueError as exc:  # a range check of a shared parameter class
@@ -426,7 +572,7 @@ def builtin_names() -> list[str]:
     return builtin.scenario_names()
 
 
-def load_builtin(name: str) -> Scenario:
+def load_builtin(name: str, files: ParameterFiles | None = None) -> Scenario:
     """Load a built-in scenario by name."""
     if name not in builtin_names():
         raise ScenarioError(
@@ -434,17 +580,20 @@ def load_builtin(name: str) -> Scenario:
             f"(one of {', '.join(builtin_names())})"
         )
     res = builtin.scenario_file(name)
-    return loads_scenario(res.read_text(encoding="utf-8"), source=f"{name}.toml")
+    return loads_scenario(res.read_text(encoding="utf-8"), source=f"{name}.toml", files=files)
 
 
-def resolve_source(source: str) -> Scenario:
-    """Load a scenario from a built-in name or a path to a ``.toml`` file."""
+def resolve_source(source: str, files: ParameterFiles | None = None) -> Scenario:
+    """Load a scenario from a built-in name or a path to a ``.toml`` file.
+
+    ``files``: command-line parameter files that replace the scenario's.
+    """
     path = Path(source)
     if source.endswith(".toml") or path.is_file() or "/" in source:
         if not path.is_file():
             raise ScenarioError(f"{source}: no such scenario file")
-        return load_scenario_file(path)
-    return load_builtin(source)
+        return load_scenario_file(path, files)
+    return load_builtin(source, files)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -452,20 +601,7 @@ def resolve_source(source: str) -> Scenario:
 # ----------------------------------------------------------------------------------------------------------
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise ValueError(f"cannot write a non-finite value {value!r} to TOML")
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r} to TOML")
+_toml_value = toml_value
 
 
 def dump_scenario(scenario: Scenario) -> str:
@@ -478,7 +614,10 @@ def dump_scenario(scenario: Scenario) -> str:
     for section in ("trajectory", "plant", "controller"):
         lines.append("")
         lines.append(f"[{section}]")
-        lines.extend(f"{k} = {_toml_value(v)}" for k, v in data[section].items())
+        nested = {k: v for k, v in data[section].items() if isinstance(v, dict)}
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in data[section].items() if k not in nested)
+        for k, tables in nested.items():
+            lines.extend(table_lines(tables, prefix=f"{section}.{k}."))
     for ev in data.get("events", []):
         lines.append("")
         lines.append("[[events]]")

@@ -26,7 +26,7 @@ from typing import Any
 from pam_axis.errors import RunError
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.closed_loop.runner import prepare, run_scenario
-from pam_axis.scenarios.schema.scenario import Scenario, ScenarioError, resolve_source
+from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, ScenarioError, resolve_source
 from pam_axis.scenarios.sweeps.engines import install_callbacks, open_executor
 from pam_axis.scenarios.sweeps.spec import Sample, SpecError, SweepSpec
 from pam_axis.scenarios.sweeps.store import ResultsStore, StoreError
@@ -94,24 +94,29 @@ def columns_for(spec: SweepSpec) -> dict[str, str]:
     return cols
 
 
-def load_base_scenario(spec: SweepSpec) -> Scenario:
-    """Load the spec's base scenario: a built-in name, or a file path relative to the spec's folder."""
+def load_base_scenario(spec: SweepSpec, files: ParameterFiles | None = None) -> Scenario:
+    """Load the spec's base scenario: a built-in name, or a file path relative to the spec's folder.
+
+    ``files``: command-line parameter files that replace the scenario's.
+    """
     source = spec.scenario
     if source.endswith(".toml") or "/" in source:
         path = Path(source)
         source = str(path if path.is_absolute() else Path(spec.base_dir) / path)
     try:
-        return resolve_source(source)
+        return resolve_source(source, files)
     except ScenarioError as exc:
         raise SpecError(f"scenario: {exc}") from None
 
 
-def build_tasks(spec: SweepSpec, scenario: Scenario | None = None) -> list[SampleTask]:
+def build_tasks(
+    spec: SweepSpec, scenario: Scenario | None = None, files: ParameterFiles | None = None
+) -> list[SampleTask]:
     """Every sample of ``spec`` as a task, each checked: :class:`SpecError` before anything runs.
 
     The spec's ``duration_s`` (if given) overrides the scenario's.
     """
-    scenario = load_base_scenario(spec) if scenario is None else scenario
+    scenario = load_base_scenario(spec, files) if scenario is None else scenario
     if spec.duration_s is not None:
         scenario = scenario.with_overrides(duration_s=spec.duration_s)
     try:

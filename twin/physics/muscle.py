@@ -17,11 +17,12 @@ from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle
 def force_coefficients(muscle: Muscle) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """SI coefficients of eq. (7), F = Fbar(dl) p - f(dl), with dl in m and p ABSOLUTE in Pa.
 
-    a_m = alpha_m / (l_M^m 1e5), b_n = beta_n / l_M^n + a_n p_atm (n <= 3): the gauge-to-absolute shift.
+    a_m = s_F alpha_m / (l_M^m 1e5), b_n = s_F beta_n / l_M^n + a_n p_atm (n <= 3): the gauge-to-absolute
+    shift, with the force-map scale s_F (``Muscle.force_scale``, 1 for the map as fitted).
     """
-    lm = muscle.length
-    a = tuple(alpha / (lm**m * BAR) for m, alpha in enumerate(muscle.force_alpha))
-    b = [beta / lm**n for n, beta in enumerate(muscle.force_beta)]
+    lm, scale = muscle.length, muscle.force_scale
+    a = tuple(scale * alpha / (lm**m * BAR) for m, alpha in enumerate(muscle.force_alpha))
+    b = [scale * beta / lm**n for n, beta in enumerate(muscle.force_beta)]
     for n, an in enumerate(a):
         b[n] += an * ATMOSPHERE_PA
     return a, tuple(b)
