@@ -122,24 +122,24 @@ def read_recording(path: str | Path, max_voltage: float = 10.0) -> Recording:
     dt = np.diff(t)
     if not np.all(dt > 0.0):
         i = int(np.argmax(dt <= 0.0))
-        raise RecordingError(f"{path}:{i + 3}: t_s = {t[i + 1]!r} does not increase (previous {t[i]!r})")
+        raise RecordingError(f"{path}:{i + 3}: t_s = {float(t[i + 1])!r} does not increase (previous {float(t[i])!r})")
     period = float(np.median(dt))
     if np.max(np.abs(dt - period)) > 1e-6 + 1e-3 * period:
         i = int(np.argmax(np.abs(dt - period)))
         raise RecordingError(
-            f"{path}:{i + 3}: t_s = {t[i + 1]!r} is off the recording's sample grid ({period:g} s)"
+            f"{path}:{i + 3}: t_s = {float(t[i + 1])!r} is off the recording's sample grid ({period:g} s)"
         )
     for j, c in ((1, "valve_left_v"), (2, "valve_right_v")):
         bad = np.flatnonzero((data[:, j] < 0.0) | (data[:, j] > max_voltage))
         if bad.size:
             raise RecordingError(
-                f"{path}:{bad[0] + 2}: {c} = {data[bad[0], j]!r} is outside 0..{max_voltage:g} V"
+                f"{path}:{bad[0] + 2}: {c} = {float(data[bad[0], j])!r} is outside 0..{max_voltage:g} V"
             )
     for j, c in ((4, "p_left_pa"), (5, "p_right_pa")):
         bad = np.flatnonzero(data[:, j] <= 0.0)
         if bad.size:
             raise RecordingError(
-                f"{path}:{bad[0] + 2}: {c} = {data[bad[0], j]!r} must be an absolute pressure > 0 Pa"
+                f"{path}:{bad[0] + 2}: {c} = {float(data[bad[0], j])!r} must be an absolute pressure > 0 Pa"
             )
     return Recording(
         source=str(path),
