@@ -1,4 +1,4 @@
-"""Plant parameter files: round trip, partial override, bad files refused, scenarios and the controller model."""
+"""Plant parameter files: round trip, partial override, bad files refused, scenarios, controller model."""
 
 from __future__ import annotations
 

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from pam_axis.scenarios.cli import main as cli
-from pam_axis.scenarios.outputs.recording import (
+from pam_axis.scenarios.outputs.results import read_timeseries_csv
+from pam_axis.scenarios.schema.scenario import load_builtin
+from pam_axis.twin.recording import (
     MIN_ROWS,
     RECORDING_COLUMNS,
     RecordingError,
     read_recording,
 )
-from pam_axis.scenarios.outputs.results import read_timeseries_csv
-from pam_axis.scenarios.schema.scenario import load_builtin
 
 
 def test_identification_scenario_is_rich() -> None:

@@ -44,7 +44,9 @@ def param(
 
 def field_bounds(meta: Any) -> Bounds:
     """The accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
-    return Bounds(meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", ""))
+    return Bounds(
+        meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
+    )
 
 
 def _check_number(owner: str, name: str, value: float, meta: dict[str, Any]) -> None:

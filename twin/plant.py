@@ -194,11 +194,19 @@ class Twin:
                 raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
         return p_l, p_r
 
-    def reset(self, z: float = 0.0, p_left: float = 4.0e5, p_right: float = 4.0e5) -> None:
-        """Put the plant at rest at carriage position ``z`` with the given absolute muscle pressures.
+    def reset(
+        self,
+        z: float = 0.0,
+        p_left: float = 4.0e5,
+        p_right: float = 4.0e5,
+        z_dot: float = 0.0,
+        spools: tuple[float, float] | None = None,
+    ) -> None:
+        """Put the plant at carriage position ``z`` with the given absolute muscle pressures.
 
-        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), velocities
-        zero, spools at the closed voltage, time zero; the chain is checked closed.
+        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), their rates
+        from the carriage velocity ``z_dot`` (default 0: at rest; phi_dot = z_dot cos^2(phi) / l), spools at
+        rest at ``spools`` (V; default the closed voltage), time zero; the chain is checked closed.
         """
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
@@ -211,13 +219,22 @@ class Twin:
         d.qpos[self._hinge_q] = phi
         d.qpos[self._slide_q] = lever / math.cos(phi) - lever
         d.qpos[self._cart_q] = z
+        if z_dot != 0.0:
+            if not math.isfinite(z_dot):
+                raise ValueError(f"z_dot = {z_dot!r} m/s must be finite")
+            c = math.cos(phi)
+            phi_dot = z_dot * c * c / lever
+            d.qvel[self._hinge_v] = phi_dot
+            d.qvel[self._slide_v] = lever * math.sin(phi) / (c * c) * phi_dot
+            d.qvel[self._cart_v] = z_dot
         d.act[self._act_ids[0]] = p_left
         d.act[self._act_ids[1]] = p_right
         closed = self.params.valve.closed_voltage
         d.ctrl[:] = closed
-        for spool, act_id in zip(self.spools, self._act_ids, strict=True):
-            spool.reset(closed)
-            self.physics.set_spool(act_id, closed)
+        positions = (closed, closed) if spools is None else spools
+        for spool, act_id, position in zip(self.spools, self._act_ids, positions, strict=True):
+            spool.reset(float(position))
+            self.physics.set_spool(act_id, spool.position)
         mujoco.mj_forward(m, d)
         err = self.chain_error()
         if err > 1e-9:
@@ -318,6 +335,12 @@ class Twin:
             dl = self.params.muscle.length - d.ten_length.item(ten_id)
             out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(act_id), fmax))
         return out[0], out[1]
+
+    def measured_state(self) -> tuple[float, float, float]:
+        """The true (z, p_left, p_right) at :attr:`time`: what the rig's sensors measure, without their noise
+        (cheaper than :meth:`state`; for the identification windows)."""
+        q, act = self._qpos, self._act
+        return q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
 
     def state(self) -> TrueState:
         """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""

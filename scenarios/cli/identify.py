@@ -48,6 +48,11 @@ SUBCOMMANDS: dict[str, Subcommand] = {
         "valve characteristic (ISO 6358: C_max, b, overlap, leakage) from flow-bench data",
         "add_valve_arguments",
     ),
+    "dynamics": Subcommand(
+        "pam_axis.scenarios.cli.identify_dynamics",
+        "plant parameters from rig recordings (prediction error over short windows)",
+        "add_dynamics_arguments",
+    ),
 }
 
 TOML_FILE = "identified.toml"

@@ -50,6 +50,10 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.sweep",
         "run a scenario over a grid / Monte Carlo sample of plant and controller variations",
     ),
+    "identify": Command(
+        "pam_axis.scenarios.cli.identify",
+        "fit plant characteristics to measurements (identify dynamics: rig recordings)",
+    ),
     "replay": Command(
         "pam_axis.scenarios.cli.replay",
         "drive the twin open loop with recorded valve voltages (CSV) and write its time series",

@@ -2,7 +2,7 @@
 
 Writes ``metrics.json``, ``timeseries.csv``, ``scenario.toml`` (resolved) and ``figure.png`` into ``--out``
 (default ``runs/<name>-<UTC timestamp>/``), all or nothing; ``--recording FILE.csv`` also writes what the
-rig's logger would have (commanded voltages and sensor readings, :mod:`pam_axis.scenarios.outputs.recording`).
+rig's logger would have (commanded voltages and sensor readings, :mod:`pam_axis.twin.recording`).
 ``--plant FILE.toml`` runs the twin on a plant parameter file, ``--controller-model FILE.toml`` gives the
 controller's nominal model from one (each replaces the scenario's ``[plant] parameters`` / ``[controller]
 model``). Rerun is used only when one of its flags is given:
@@ -210,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
             ),
         )
         if recording_path is not None:
-            from pam_axis.scenarios.outputs.recording import recording_columns, recording_to_csv
+            from pam_axis.twin.recording import recording_columns, recording_to_csv
 
             write_file(recording_path, recording_to_csv(recording_columns(result.series)))
         return result, written

@@ -1,4 +1,4 @@
-"""Identification of the plant's characteristics from bench measurements, as the paper did on its rig.
+"""Identification of the plant's characteristics from bench measurements and rig recordings.
 
 - :mod:`~pam_axis.twin.identification.bench` - reading and validating bench CSV files;
 - :mod:`~pam_axis.twin.identification.force` - force characteristic, eq. (7), by linear least squares;
@@ -6,7 +6,11 @@
 - :mod:`~pam_axis.twin.identification.valve` - the twin's ISO 6358 valve model (C_max, b, overlap, leakage);
 - :mod:`~pam_axis.twin.identification.result` - estimates, standard errors, correlations, warnings;
 - :mod:`~pam_axis.twin.identification.report`, :mod:`~pam_axis.twin.identification.toml_out`,
-  :mod:`~pam_axis.twin.identification.figures` - ``report.md``, ``identified.toml``, ``figure.png``.
+  :mod:`~pam_axis.twin.identification.figures` - ``report.md``, ``identified.toml``, ``figure.png``;
+- :mod:`~pam_axis.twin.identification.windows` - the twin over short windows started from measured states
+  (the one function a batched rollout can replace);
+- :mod:`~pam_axis.twin.identification.dynamics` - prediction-error fit of plant parameters to rig recordings
+  (``pam-axis identify dynamics``), :mod:`~pam_axis.twin.identification.dynamics_report` its outputs.
 
 Examples
 --------

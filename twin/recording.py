@@ -122,7 +122,9 @@ def read_recording(path: str | Path, max_voltage: float = 10.0) -> Recording:
     dt = np.diff(t)
     if not np.all(dt > 0.0):
         i = int(np.argmax(dt <= 0.0))
-        raise RecordingError(f"{path}:{i + 3}: t_s = {float(t[i + 1])!r} does not increase (previous {float(t[i])!r})")
+        raise RecordingError(
+            f"{path}:{i + 3}: t_s = {float(t[i + 1])!r} does not increase (previous {float(t[i])!r})"
+        )
     period = float(np.median(dt))
     if np.max(np.abs(dt - period)) > 1e-6 + 1e-3 * period:
         i = int(np.argmax(np.abs(dt - period)))

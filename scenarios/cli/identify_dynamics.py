@@ -1,0 +1,134 @@
+"""``pam-axis identify dynamics REC.csv [REC.csv ...]``: plant parameters from rig recordings.
+
+Fits plant parameters to rig recordings (``t_s, valve_left_v, valve_right_v, z_m, p_left_pa, p_right_pa``, as
+``pam-axis run ... --recording`` writes them) by the prediction error over short windows started from the
+measured state (:mod:`pam_axis.twin.identification.dynamics`). Writes ``identified.toml`` (a partial plant
+parameter file: use it with ``--plant`` or ``--controller-model``), ``report.md`` and ``figure.png`` into
+``--out DIR``, all or nothing (:func:`pam_axis.scenarios.cli.identify.write_outputs`). Everything is checked
+before anything is simulated: bad data (missing column, NaN, time not increasing, too few rows, no
+excitation) exits 2 with one line and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from pam_axis.scenarios.cli.identify import add_out_argument
+from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+
+
+def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``pam-axis identify dynamics``."""
+    from pam_axis.scenarios.sweeps.engines import ENGINES
+
+    p.add_argument(
+        "recordings", nargs="+", metavar="REC.csv", help="rig recordings (the fit uses all of them)"
+    )
+    add_out_argument(p)
+    p.add_argument(
+        "--fit",
+        metavar="table.key,...",
+        help="parameters to fit (default: polytropic exponent, valve conductance and critical ratio, "
+        "carriage Coulomb and viscous friction, pivot friction, carriage mass, force-map scale)",
+    )
+    p.add_argument(
+        "--validate", metavar="REC.csv", help="a held-out recording replayed with start and result"
+    )
+    p.add_argument(
+        "--plant", metavar="FILE.toml", help="start values: a plant parameter file (default: defaults)"
+    )
+    p.add_argument("--window-s", type=float, default=0.2, metavar="T", help="window length, s (0.2)")
+    p.add_argument(
+        "--stride-s", type=float, metavar="T", help="time between window starts, s (the window length)"
+    )
+    p.add_argument(
+        "--position-scale-m",
+        type=float,
+        default=1e-4,
+        metavar="X",
+        help="residual unit of the position, m (1e-4)",
+    )
+    p.add_argument(
+        "--max-evaluations", type=int, default=40, metavar="N", help="bound on residual evaluations (40)"
+    )
+    p.add_argument("--engine", choices=ENGINES, default="local", help="where the windows run (local)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (with --engine dask)")
+    p.set_defaults(handler=run_dynamics)
+
+
+def run_dynamics(args: argparse.Namespace) -> int:
+    """Check everything, fit, write the three files; returns the exit code."""
+    from pam_axis.scenarios.outputs.results import check_out_dir
+    from pam_axis.scenarios.sweeps.engines import EngineError, open_executor
+    from pam_axis.twin.identification import dynamics as dyn
+    from pam_axis.twin.identification import dynamics_report as report
+    from pam_axis.twin.param_files import ParameterFileError, load_parameter_file
+    from pam_axis.twin.params import PlantParameters
+    from pam_axis.twin.recording import RecordingError, read_recording
+
+    if args.workers is not None and args.workers < 1:
+        raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
+    if args.scheduler is not None and args.engine != "dask":
+        raise BadInput("--scheduler needs --engine dask")
+    try:
+        out = check_out_dir(args.out)
+        base = load_parameter_file(args.plant) if args.plant else PlantParameters()
+        vmax = base.valve.max_voltage
+        recordings = [read_recording(f, vmax) for f in args.recordings]
+        held_out = read_recording(args.validate, vmax) if args.validate else None
+        settings = dyn.DynamicsSettings(
+            window_s=args.window_s,
+            stride_s=args.stride_s,
+            position_scale_m=args.position_scale_m,
+            max_evaluations=args.max_evaluations,
+        )
+        paths = [k.strip() for k in args.fit.split(",") if k.strip()] if args.fit else list(dyn.DEFAULT_FIT)
+        dyn.fit_parameters(base, paths)
+        dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
+        if held_out is not None:
+            dyn.recording_windows([held_out], base, settings)
+    except (ParameterFileError, RecordingError, dyn.IdentificationError) as exc:
+        raise BadInput(str(exc)) from None
+
+    def progress(text: str) -> None:
+        print(f"identify dynamics: {text}", file=sys.stderr, flush=True)
+
+    try:
+        with open_executor(args.engine, args.workers, args.scheduler) as executor:
+            fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
+            validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
+    except EngineError as exc:
+        raise BadInput(str(exc)) from None
+    date = report.today()
+    written = write_outputs(
+        out,
+        toml_text=report.identified_toml(fit, args.recordings, date),
+        report_text=report.report_md(fit, args.recordings, date, settings, validation, args.engine),
+        draw_figure=lambda path: report.plot_fit(fit, path, validation),
+    )
+    print(summary(fit, validation))
+    print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")
+    return EXIT_OK
+
+
+def summary(fit, validation) -> str:
+    """The short table printed after a fit."""
+    rows = [f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}  unit"]
+    for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
+        rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g}  {p.unit}")
+    e0, e1 = fit.start_errors, fit.final_errors
+    rows.append(
+        f"window errors: position rms {1e3 * e0.position_rms_m:.3g} -> {1e3 * e1.position_rms_m:.3g} mm, "
+        f"pressure rms {e0.pressure_rms_pa / 100:.3g} -> {e1.pressure_rms_pa / 100:.3g} mbar"
+    )
+    if validation is not None:
+        v0, v1 = validation.start, validation.identified
+        rows.append(
+            f"held-out {validation.source}: position rms {1e3 * v0.position_rms_m:.3g} -> "
+            f"{1e3 * v1.position_rms_m:.3g} mm, pressure rms {v0.pressure_rms_pa / 100:.3g} -> "
+            f"{v1.pressure_rms_pa / 100:.3g} mbar, scaled {validation.improvement:.3g}x smaller"
+        )
+    rows += [f"warning: {w}" for w in fit.warnings]
+    return "\n".join(rows)

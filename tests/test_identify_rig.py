@@ -1,0 +1,134 @@
+"""``identify dynamics`` on a "rig": the twin with a perturbed parameter file and sensor noise.
+
+The rig differs from the defaults in the polytropic exponent (1.20 for 1.26), the valve's sonic conductance
+(-12 %) and critical ratio (0.36 for 0.30), the friction (x2), the carriage (24 kg for 18 kg) and the force
+map (x0.95). It is recorded with the ``identification`` scenario (what a user runs on a rig), the fit starts
+from the defaults, a held-out recording of the ``nominal`` scenario (another trajectory, another noise seed)
+is replayed in windows, and the nominal scenario is run on the rig with the controller's model from
+``identified.toml`` and with the default model.
+
+Tolerances (relative to the truth): n, conductance and force scale 3 %, carriage mass 5 %, critical ratio
+10 %, carriage Coulomb friction 25 %, viscous friction 50 %; the pivot friction (0.2 N m next to the
+carriage's 20 N x 0.75 m) is only reported.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pam_axis.scenarios.cli import main as cli
+from pam_axis.twin.identification.dynamics import (
+    DEFAULT_FIT,
+    ChannelErrors,
+    DynamicsSettings,
+    WindowEvaluator,
+    recording_windows,
+)
+from pam_axis.twin.param_files import apply_tables, get_value, load_parameter_file, read_tables
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.recording import read_recording
+
+pytestmark = pytest.mark.slow
+
+RIG = """# the "rig": defaults with these changes
+[muscle]
+polytropic_exponent = 1.20
+force_scale = 0.95
+[valve]
+sonic_conductance = 2.42e-8
+critical_ratio = 0.36
+[friction]
+carriage_coulomb = 20.0
+carriage_viscous = 40.0
+pivot_coulomb = 0.2
+[mechanics]
+carriage_mass = 24.0
+"""
+
+TOLERANCE = {
+    "muscle.polytropic_exponent": 0.03,
+    "valve.sonic_conductance": 0.03,
+    "muscle.force_scale": 0.03,
+    "mechanics.carriage_mass": 0.05,
+    "valve.critical_ratio": 0.10,
+    "friction.carriage_coulomb": 0.25,
+    "friction.carriage_viscous": 0.50,
+}
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory) -> dict:
+    root = tmp_path_factory.mktemp("rig")
+    rig_file = root / "rig.toml"
+    rig_file.write_text(RIG)
+    rec, val = root / "rec.csv", root / "val.csv"
+    assert cli.main(["run", "identification", "--plant", str(rig_file), "--out", str(root / "exp"),
+                     "--recording", str(rec)]) == 0  # fmt: skip
+    assert cli.main(["run", "nominal", "--plant", str(rig_file), "--seed", "7", "--out", str(root / "held"),
+                     "--recording", str(val)]) == 0  # fmt: skip
+    out = root / "ident"
+    code = cli.main(
+        ["identify", "dynamics", str(rec), "--validate", str(val), "--workers", "2", "--out", str(out)]
+    )
+    assert code == 0
+    return {"root": root, "rig_file": rig_file, "rec": rec, "val": val, "out": out}
+
+
+def test_identified_values_within_tolerance(rig: dict) -> None:
+    truth = load_parameter_file(rig["rig_file"])
+    tables = read_tables(rig["out"] / "identified.toml")
+    found = {f"{t}.{k}": v for t, e in tables.items() for k, v in e.items()}
+    assert sorted(found) == sorted(DEFAULT_FIT)
+    text = (rig["out"] / "identified.toml").read_text()
+    assert "identified from rec.csv" in text and "+-" in text
+    rows = []
+    for path, value in found.items():
+        true = get_value(truth, path)
+        rel = (value - true) / true
+        rows.append(f"{path}: {value:.5g} (truth {true:.5g}, {100 * rel:+.2f} %)")
+        if path in TOLERANCE:
+            assert abs(rel) <= TOLERANCE[path], "\n".join(rows)
+    print("\n".join(rows))
+    report = (rig["out"] / "report.md").read_text()
+    assert "| parameter | start | identified | standard error | unit |" in report
+    assert "## Correlation matrix" in report and "optimistic" in report
+    assert (rig["out"] / "figure.png").stat().st_size > 10_000
+
+
+def test_held_out_replay_error_three_times_smaller(rig: dict) -> None:
+    identified = apply_tables(PlantParameters(), read_tables(rig["out"] / "identified.toml"))
+    settings = DynamicsSettings()
+    data = recording_windows([read_recording(rig["val"])], PlantParameters(), settings)
+    pred = WindowEvaluator(data).predict([PlantParameters(), identified])
+    scales = (settings.position_scale_m, PlantParameters().sensors.pressure_noise)
+    before = ChannelErrors.of(pred[0], data.measured, scales)
+    after = ChannelErrors.of(pred[1], data.measured, scales)
+    print(f"held-out: before {before}\nafter {after}")
+    assert before.scaled_rms >= 3.0 * after.scaled_rms
+    assert before.position_rms_m >= 3.0 * after.position_rms_m
+    assert before.pressure_rms_pa >= 3.0 * after.pressure_rms_pa
+    assert "## Held-out recording: val.csv" in (rig["out"] / "report.md").read_text()
+
+
+def test_identified_controller_model_tracks_at_least_as_well(rig: dict) -> None:
+    results = {}
+    for label, extra in (
+        ("default", []),
+        ("identified", ["--controller-model", str(rig["out"] / "identified.toml")]),
+    ):
+        out = rig["root"] / f"closed-{label}"
+        assert cli.main(["run", "nominal", "--plant", str(rig["rig_file"]), "--out", str(out), *extra]) == 0
+        results[label] = json.loads((out / "metrics.json").read_text())
+    d, i = results["default"], results["identified"]
+    mm = {
+        k: {m: 1e3 * r[m] for m in ("rms_position_error_m", "max_position_error_moving_m")}
+        for k, r in results.items()
+    }
+    print(f"nominal on the rig, position error [mm]: {mm}")
+    assert not d["diverged"] and not i["diverged"]
+    assert i["rms_position_error_m"] <= d["rms_position_error_m"]
+    assert i["max_position_error_moving_m"] <= d["max_position_error_moving_m"]
+    assert np.isfinite(i["max_position_error_steady_m"])

@@ -1,0 +1,191 @@
+"""What ``pam-axis identify dynamics`` writes: ``identified.toml``, ``report.md`` and ``figure.png``."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pam_axis.twin.identification.dynamics import DynamicsFit, DynamicsSettings, Validation
+from pam_axis.twin.param_files import dump_parameters
+
+IDENTIFIED_FILE = "identified.toml"
+REPORT_FILE = "report.md"
+FIGURE_FILE = "figure.png"
+
+SE_NOTE = (
+    "Standard errors and correlations are from the Jacobian at the solution, s^2 (J^T J)^-1. They assume "
+    "white residuals; the residuals of a window are correlated in time (an error of its start state persists "
+    "through it), so they are optimistic: read them as lower bounds."
+)
+
+
+ERRORS_HEADER = (
+    "| parameters | position rms [mm] | position max [mm] | pressure rms [mbar] | pressure max [mbar] "
+    "| scaled rms |"
+)
+
+
+def today() -> str:
+    """The UTC date, ISO format."""
+    return _dt.datetime.now(_dt.UTC).date().isoformat()
+
+
+def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
+    """The partial parameter file of the fitted values; each source says where it comes from."""
+    names = ", ".join(Path(f).name for f in files)
+    sources = {
+        p.path: f"identified from {names}, {date}, +-{se:.3g}"
+        for p, se in zip(fit.parameters, fit.standard_error.tolist(), strict=True)
+    }
+    header = (
+        f"Identified by pam-axis identify dynamics from {names} ({date}).\n"
+        "Use it as the twin's plant (--plant, [plant] parameters) or as the controller's model\n"
+        "(--controller-model, [controller] model)."
+    )
+    return dump_parameters(fit.plant, keys=fit.paths, sources=sources, header=header)
+
+
+def _g(x: float) -> str:
+    return f"{x:.5g}" if math.isfinite(x) else "n/a"
+
+
+def _errors_rows(label: str, e) -> str:
+    return (
+        f"| {label} | {1e3 * e.position_rms_m:.4g} | {1e3 * e.position_max_m:.4g} | "
+        f"{1e-5 * e.pressure_rms_pa * 1e3:.4g} | {1e-5 * e.pressure_max_pa * 1e3:.4g} | {e.scaled_rms:.4g} |"
+    )
+
+
+def report_md(
+    fit: DynamicsFit,
+    files: Sequence[str],
+    date: str,
+    settings: DynamicsSettings,
+    validation: Validation | None = None,
+    engine: str = "",
+) -> str:
+    """The fit's report (Markdown)."""
+    names = ", ".join(Path(f).name for f in files)
+    lines = [
+        "# Identified plant dynamics",
+        "",
+        f"From {names} ({date}): {fit.windows} windows of {fit.steps} control periods "
+        f"({settings.window_s:g} s), each started from the measured state (encoder position, its rate by a "
+        "centred Savitzky-Golay derivative, the two pressure sensors). Residual units: position "
+        f"{1e3 * fit.scales[0]:g} mm, pressures {fit.scales[1]:g} Pa.",
+        "",
+        f"Optimiser: scipy least_squares (trf, bounds, x_scale='jac'), {fit.evaluations} residual "
+        f"evaluations, {fit.simulated_windows} windows simulated, {fit.wall_time_s:.1f} s wall time"
+        f"{f' on the {engine} engine' if engine else ''}; {fit.status}",
+        "",
+        "| parameter | start | identified | standard error | unit |",
+        "|---|---|---|---|---|",
+    ]
+    for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
+        lines.append(f"| {p.path} | {_g(p.start)} | {_g(x)} | {_g(se)} | {p.unit} |")
+    lines += [
+        "",
+        SE_NOTE,
+        "",
+        "## Prediction errors over the windows",
+        "",
+        ERRORS_HEADER,
+        "|---|---|---|---|---|---|",
+        _errors_rows("start", fit.start_errors),
+        _errors_rows("identified", fit.final_errors),
+    ]
+    if validation is not None:
+        lines += [
+            "",
+            f"## Held-out recording: {Path(validation.source).name}",
+            "",
+            f"{validation.windows} windows replayed with the start and the identified parameters; the scaled "
+            f"rms error is {validation.improvement:.3g} times smaller with the identified ones.",
+            "",
+            ERRORS_HEADER,
+            "|---|---|---|---|---|---|",
+            _errors_rows("start", validation.start),
+            _errors_rows("identified", validation.identified),
+        ]
+    if len(fit.parameters) > 1:
+        short = [p.path.split(".", 1)[1] for p in fit.parameters]
+        lines += ["", "## Correlation matrix", "", "| | " + " | ".join(short) + " |"]
+        lines.append("|---" * (len(short) + 1) + "|")
+        for name, row in zip(short, fit.correlation.tolist(), strict=True):
+            lines.append(f"| {name} | " + " | ".join(f"{r:+.2f}" for r in row) + " |")
+    lines += ["", "## Warnings", ""]
+    lines += [f"- {w}" for w in fit.warnings] or ["- none"]
+    lines += ["", f"![windows]({FIGURE_FILE})", ""]
+    return "\n".join(lines)
+
+
+def plot_fit(
+    fit: DynamicsFit, path: Path, validation: Validation | None = None, max_seconds: float = 6.0
+) -> None:
+    """``figure.png``: measured position and pressures with the windows' predictions (start and identified
+    values) over the first ``max_seconds`` of the first recording, and the prediction error per window."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = fit.data
+    assert data is not None and fit.start_prediction is not None and fit.final_prediction is not None
+    period = data.period
+    steps = np.arange(1, data.batch.steps + 1) * period
+    fig, axes = plt.subplots(4, 1, figsize=(10, 11), sharex=False, constrained_layout=True)
+    first = data.source == 0
+    t0 = data.t_start[first][0]
+    shown = np.flatnonzero(first & (data.t_start <= t0 + max_seconds))
+    start, final, meas = fit.start_prediction, fit.final_prediction, data.measured
+    panels = [
+        ("z error [mm]", lambda pred, w: 1e3 * (pred[w, :, 0] - meas[w, :, 0]), None),
+        ("p_left [bar]", lambda pred, w: 1e-5 * pred[w, :, 1], lambda w: 1e-5 * meas[w, :, 1]),
+        ("p_left error [mbar]", lambda pred, w: 1e-2 * (pred[w, :, 1] - meas[w, :, 1]), None),
+    ]
+    for ax, (ylabel, value, measured) in zip(axes[:3], panels, strict=True):
+        for n, w in enumerate(shown):
+            t = data.t_start[w] + steps
+            if measured is not None:
+                ax.plot(t, measured(w), color="0.55", lw=2.4, label="measured" if n == 0 else None)
+            ax.plot(t, value(start, w), color="tab:red", lw=1.0, label="start values" if n == 0 else None)
+            ax.plot(t, value(final, w), color="tab:blue", lw=1.0, label="identified" if n == 0 else None)
+        if measured is None:
+            ax.axhline(0.0, color="0.55", lw=1.0)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("t [s]")
+    axes[0].set_title(
+        f"Windows of {data.batch.steps * period:g} s from the measured state (first {max_seconds:g} s)"
+    )
+    axes[0].legend(loc="upper right", ncols=3, fontsize=8)
+    axes[1].legend(loc="upper right", ncols=3, fontsize=8)
+    ax = axes[3]
+    scales = np.array([fit.scales[0], fit.scales[1], fit.scales[1]])
+    for pred, color, label in (
+        (fit.start_prediction, "tab:red", "start values"),
+        (fit.final_prediction, "tab:blue", "identified"),
+    ):
+        rms = np.sqrt(np.mean(((pred - meas) / scales) ** 2, axis=(1, 2)))
+        ax.semilogy(
+            np.arange(len(rms)),
+            rms,
+            ".",
+            color=color,
+            ms=4,
+            label=f"{label}: rms {np.sqrt(np.mean(rms**2)):.3g}",
+        )
+    ax.set_xlabel("window")
+    ax.set_ylabel("scaled rms error per window")
+    title = "Prediction error per window (all recordings)"
+    if validation is not None:
+        title += f"; held-out {Path(validation.source).name}: {validation.improvement:.3g}x smaller"
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
