@@ -128,7 +128,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
     assert max(ctrl.stats.iterations[5:]) < cfg.max_iter
 
 
-@pytest.mark.parametrize("script", ["nmpc_step", "peer_ipopt", "peer_tuning", "closed_loop"])
+@pytest.mark.parametrize("script", ["nmpc_step", "peer_ipopt", "peer_tuning", "closed_loop", "identify"])
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):
     """Each benchmark script runs end to end with --quick, exits 0 and writes its JSON and markdown."""
     json_out = tmp_path / f"{script}.json"

@@ -70,10 +70,9 @@ def rig(tmp_path_factory) -> dict:
     assert cli.main(["run", "nominal", "--plant", str(rig_file), "--seed", "7", "--out", str(root / "held"),
                      "--recording", str(val)]) == 0  # fmt: skip
     out = root / "ident"
-    code = cli.main(
-        ["identify", "dynamics", str(rec), "--validate", str(val), "--workers", "2", "--out", str(out)]
-    )
-    assert code == 0
+    # windows of 0.2 s every 0.4 s: half the recording's windows, half the time
+    argv = ["identify", "dynamics", str(rec), "--validate", str(val), "--workers", "2", "--stride-s", "0.4"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
     return {"root": root, "rig_file": rig_file, "rec": rec, "val": val, "out": out}
 
 

@@ -380,6 +380,20 @@ def _scales(base: PlantParameters, settings: DynamicsSettings) -> tuple[float, f
     return settings.position_scale_m, p_scale
 
 
+def covariance(jac: np.ndarray, s2: float) -> np.ndarray:
+    """s^2 (J^T J)^-1, computed from the singular values of J with its columns normalised (the parameters'
+    units differ by ten orders of magnitude); a direction the data do not see gets an infinite variance."""
+    norms = np.linalg.norm(jac, axis=0)
+    scale = np.where(norms > 0.0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
+    seen = sv > max(sv[0], 1e-300) * 1e-10 if sv.size else sv.astype(bool)
+    cov = (vt[seen].T / sv[seen] ** 2) @ vt[seen]
+    blind = (np.abs(vt[~seen]).max(axis=0) > 1e-6) if (~seen).any() else np.zeros(len(norms), bool)
+    blind |= norms == 0.0
+    cov[np.ix_(blind, blind)] = np.inf
+    return s2 * cov / np.outer(scale, scale)
+
+
 def fit_warnings(
     parameters: Sequence[FitParameter], value: np.ndarray, se: np.ndarray, corr: np.ndarray
 ) -> list[str]:
@@ -489,7 +503,7 @@ def identify_dynamics(
     jm = jac(x)
     dof = max(r.size - len(x), 1)
     s2 = float(np.sum(r**2)) / dof
-    cov = s2 * np.linalg.pinv(jm.T @ jm)
+    cov = covariance(jm, s2)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
