@@ -15,6 +15,7 @@ from pam_axis.twin.recording import (
     RECORDING_COLUMNS,
     RecordingError,
     read_recording,
+    recording_bytes,
 )
 
 
@@ -62,7 +63,7 @@ def _rows(n: int = MIN_ROWS) -> list[list[float]]:
         ("nan", "p_left_pa = nan is not finite"),
         ("not increasing", "does not increase"),
         ("off grid", "off the recording's sample grid"),
-        ("too few", f"a recording needs at least {MIN_ROWS}"),
+        ("too few", f"needs at least {MIN_ROWS} rows"),
         ("voltage", "valve_left_v = 12.0 is outside 0..10 V"),
         ("text", "not a number"),
     ],
@@ -89,3 +90,14 @@ def test_bad_recordings_are_refused(tmp_path: Path, case: str, needle: str) -> N
         read_recording(path)
     assert needle in str(info.value) and "r.csv" in str(info.value)
     assert len(str(info.value).splitlines()) == 1
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".mat"])
+def test_recording_formats_round_trip(tmp_path: Path, suffix: str) -> None:
+    rows = np.array(_rows(60), float)
+    rows[:, 3] = np.linspace(0.0, 0.01, 60)
+    cols = {c: rows[:, i] for i, c in enumerate(RECORDING_COLUMNS)}
+    path = tmp_path / f"r{suffix}"
+    path.write_bytes(recording_bytes(cols, suffix))
+    rec = read_recording(path)
+    assert np.array_equal(rec.z, cols["z_m"]) and np.array_equal(rec.t, cols["t_s"])

@@ -57,7 +57,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--recording",
         metavar="FILE.csv",
-        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings",
+        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings "
+        "(.csv, .parquet or .mat)",
     )
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
@@ -93,8 +94,10 @@ def _check_recording_path(value: str | None) -> Path | None:
     if value is None:
         return None
     path = Path(value)
-    if path.suffix != ".csv":
-        raise BadInput(f"--recording {value}: must name a .csv file")
+    from pam_axis.twin.recording import SUFFIXES
+
+    if path.suffix.lower() not in SUFFIXES:
+        raise BadInput(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
     if path.exists():
         raise BadInput(f"--recording {value}: exists (choose another name or remove it)")
     if not path.parent.is_dir():
@@ -210,9 +213,11 @@ def run(args: argparse.Namespace) -> int:
             ),
         )
         if recording_path is not None:
-            from pam_axis.twin.recording import recording_columns, recording_to_csv
+            from pam_axis.twin.recording import recording_bytes, recording_columns
 
-            write_file(recording_path, recording_to_csv(recording_columns(result.series)))
+            write_file(
+                recording_path, recording_bytes(recording_columns(result.series), recording_path.suffix)
+            )
         return result, written
 
     def report(result: Any, written: Path) -> None:
