@@ -406,7 +406,7 @@ def fit_warnings(
             if math.isfinite(r) and abs(r) > CORRELATION_WARNING:
                 out.append(
                     f"{parameters[i].path} and {parameters[j].path} are strongly correlated (r = {r:+.3f}): "
-                    "the data separate them poorly; their sum effect is well determined, each one less so"
+                    "the data separate them poorly (their combined effect is well determined, each one less so)"
                 )
     for p, x, s in zip(parameters, value.tolist(), se.tolist(), strict=True):
         if not math.isfinite(s) or (x != 0.0 and s / abs(x) > RELATIVE_SE_WARNING) or (x == 0.0 and s > 0.0):
