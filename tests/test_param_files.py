@@ -82,11 +82,11 @@ BAD_FILES = {
     "number for a list": ("[muscle]\nforce_alpha = 1.0\n", ["muscle.force_alpha must be a list"]),
     "out of range": (
         "[muscle]\npolytropic_exponent = 1.6\n",
-        ["muscle.polytropic_exponent = 1.6", "out of range", "accepted [1, 1.4]"],
+        ["muscle.polytropic_exponent = 1.6", "out of range", "must be in [1, 1.4]"],
     ),
     "out of range, open bound": (
         "[mechanics]\ncarriage_mass = 0.0\n",
-        ["mechanics.carriage_mass = 0.0 kg", "accepted (0, 500] kg"],
+        ["mechanics.carriage_mass = 0.0 kg", "must be in (0, 500] kg"],
     ),
     "inconsistent": ("[mechanics]\nworkspace = 0.5\n", ["workspace", "end stops"]),
     "not TOML": ("[valve\n", ["not valid TOML"]),

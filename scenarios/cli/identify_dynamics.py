@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pam_axis.scenarios.cli.identify import add_out_argument
+from pam_axis.scenarios.cli.identify import add_out_argument, write_outputs
 from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
 
 

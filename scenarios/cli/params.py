@@ -36,7 +36,7 @@ def _flatten(tree: dict, prefix: str = "") -> list[tuple[str, dict]]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the parameters as JSON, TOML or a table, or write the TOML file."""
-    from pam_axis.scenarios.outputs.results import atomic_write
+    from pam_axis.atomic import write_file
 
     if args.out and not args.toml:
         raise BadInput("--out goes with --toml")
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
                 raise BadInput(f"--out {out}: exists (choose another name or remove it)")
             if not out.parent.is_dir():
                 raise BadInput(f"--out {out}: no such directory {out.parent}")
-            atomic_write(out, text)
+            write_file(out, text)
             print(f"wrote {out}")
         else:
             print(text, end="")

@@ -61,7 +61,9 @@ def controller_config(scenario: Scenario, **overrides: Any) -> ControllerConfig:
 
     ``overrides`` are further ``ControllerConfig`` fields.
     """
-    return ControllerConfig.from_file_keys(dataclasses.asdict(scenario.controller), **overrides)
+    settings = dataclasses.asdict(scenario.controller)
+    settings.pop("model", None)  # the controller's model file: see controller_model()
+    return ControllerConfig.from_file_keys(settings, **overrides)
 
 
 def build_reference(scenario: Scenario) -> Reference:
