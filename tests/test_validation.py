@@ -65,9 +65,11 @@ def test_values_are_normalised() -> None:
 def test_controller_settings_are_declared_once() -> None:
     """The scenario keys and the sweep variations of the controller come from ControllerConfig."""
     keys = {k.key: k for k in file_keys()}
-    assert list(keys) == [f.name for f in dataclasses.fields(ControllerSpec)]
+    # every [controller] key but ``model`` (the nominal model's parameter file, not a setting)
+    assert list(keys) == [f.name for f in dataclasses.fields(ControllerSpec) if f.name != "model"]
     spec = ControllerSpec()
-    cfg = ControllerConfig.from_file_keys(dataclasses.asdict(spec))
+    assert spec.model is None
+    cfg = ControllerConfig.from_file_keys({k: v for k, v in dataclasses.asdict(spec).items() if k != "model"})
     assert cfg == ControllerConfig()
     for k in keys.values():
         assert getattr(spec, k.key) == getattr(ControllerConfig(), k.name)
