@@ -58,7 +58,7 @@ CASES = (("local", 2), ("dask", 2))
 
 
 def record(folder: Path, duration_s: float | None) -> tuple[Path, Path]:
-    """The rig file and a recording of the identification scenario on it."""
+    """Write the rig file and a recording of the identification scenario on it."""
     rig = folder / "rig.toml"
     rig.write_text(RIG)
     scenario = load_builtin("identification", ParameterFiles(plant=str(rig)))

@@ -233,7 +233,7 @@ class NominalModel:
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Mapping[str, Any]], source: str = "") -> NominalModel:
-        """The controller's model from parameter-file tables (:mod:`pam_axis.twin.param_files`).
+        """Build the controller's model from parameter-file tables (:mod:`pam_axis.twin.param_files`).
 
         The values the tables give replace the nominal assumptions (force map and its scale, volume, valve
         characteristic - used by the valve inverse too -, polytropic exponent, masses, geometry); for the

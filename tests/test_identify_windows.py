@@ -1,5 +1,7 @@
-"""Windows of ``identify dynamics``: started from a true state they continue the twin's own run; the fit
-machinery (keys, bounds, bad data) refuses what it cannot use."""
+"""Windows of ``identify dynamics`` and the checks of the fit machinery.
+
+Started from a true state, windows continue the twin's own run; keys, bounds and bad data are refused.
+"""
 
 from __future__ import annotations
 

@@ -82,7 +82,7 @@ def numeric_keys() -> list[str]:
 
 
 def field_meta(path: str) -> dict[str, Any]:
-    """The declared metadata (unit, source, range) of ``table.key``; :class:`KeyError` if there is none."""
+    """Return the declared metadata (unit, source, range) of ``table.key``; :class:`KeyError` if none."""
     table, _, name = path.partition(".")
     if table not in TABLES or name not in _fields(table):
         raise KeyError(path)
@@ -90,7 +90,7 @@ def field_meta(path: str) -> dict[str, Any]:
 
 
 def get_value(params: PlantParameters, path: str) -> Any:
-    """The value of ``table.key`` in a parameter set."""
+    """Return the value of ``table.key`` in a parameter set."""
     table, _, name = path.partition(".")
     return getattr(getattr(params, table), name)
 
@@ -155,7 +155,7 @@ def parse_tables(data: Any, source: str) -> Tables:
 def apply_tables(
     base: PlantParameters, tables: Mapping[str, Mapping[str, Any]], source: str = ""
 ) -> PlantParameters:
-    """``base`` with the values of ``tables`` on top (validated by the dataclasses).
+    """Return ``base`` with the values of ``tables`` on top (validated by the dataclasses).
 
     Raises
     ------
@@ -188,13 +188,13 @@ def read_tables(path: str | Path) -> Tables:
 
 
 def load_parameter_file(path: str | Path, base: PlantParameters | None = None) -> PlantParameters:
-    """The parameter set of a (possibly partial) file: ``base`` (default the nominal set) with its keys."""
+    """Load a (possibly partial) parameter file: ``base`` (default the nominal set) with its keys."""
     tables = read_tables(path)
     return apply_tables(PlantParameters() if base is None else base, tables, str(path))
 
 
 def tables_of(params: PlantParameters, keys: Iterable[str] | None = None) -> Tables:
-    """The values of ``params`` as tables: every field, or only the ``table.key`` paths in ``keys``."""
+    """Return the values of ``params`` as tables: every field, or only the ``table.key`` paths in ``keys``."""
     wanted = None if keys is None else set(keys)
     out: Tables = {}
     for table in TABLES:
@@ -212,7 +212,7 @@ def tables_of(params: PlantParameters, keys: Iterable[str] | None = None) -> Tab
 
 
 def toml_value(value: Any) -> str:
-    """A number, string, bool or list as TOML (floats exactly, by :func:`repr`)."""
+    """Format a number, string, bool or list as TOML (floats exactly, by :func:`repr`)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -253,9 +253,11 @@ def dump_parameters(
     sources: Mapping[str, str] | None = None,
     header: str = "",
 ) -> str:
-    """A parameter file: every field of ``params`` (or the ``table.key`` paths in ``keys``), each with a
-    comment ``# <unit>; <source>``; ``sources`` replaces the declared source of some paths (an identified
-    value says where it comes from)."""
+    """Write a parameter file of ``params``.
+
+    Every field (or the ``table.key`` paths in ``keys``), each with a comment ``# <unit>; <source>``;
+    ``sources`` replaces the declared source of some paths (an identified value says where it comes from).
+    """
     sources = dict(sources or {})
     tables = tables_of(params, keys)
     lines = [HEADER.rstrip("\n")]

@@ -43,7 +43,7 @@ def param(
 
 
 def field_bounds(meta: Any) -> Bounds:
-    """The accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
+    """Return the accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
     return Bounds(
         meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
     )

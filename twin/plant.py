@@ -337,8 +337,10 @@ class Twin:
         return out[0], out[1]
 
     def measured_state(self) -> tuple[float, float, float]:
-        """The true (z, p_left, p_right) at :attr:`time`: what the rig's sensors measure, without their noise
-        (cheaper than :meth:`state`; for the identification windows)."""
+        """Return the true (z, p_left, p_right) at :attr:`time`: what the sensors measure, without noise.
+
+        Cheaper than :meth:`state`; for the identification windows.
+        """
         q, act = self._qpos, self._act
         return q.item(self._cart_q), act.item(self._act_ids[0]), act.item(self._act_ids[1])
 

@@ -41,8 +41,10 @@ class RecordingError(ValueError):
 
 @dataclass(frozen=True)
 class Recording:
-    """A validated recording: one array per column of :data:`RECORDING_COLUMNS`, time strictly increasing on
-    a uniform grid (period :attr:`period`)."""
+    """A validated recording: one array per column of :data:`RECORDING_COLUMNS`.
+
+    Time strictly increasing on a uniform grid (period :attr:`period`).
+    """
 
     source: str
     t: np.ndarray
@@ -67,18 +69,20 @@ class Recording:
 
 
 def recording_columns(series: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The recording of a closed-loop run's series (the readings and the commanded voltages)."""
+    """Return the recording of a closed-loop run's series (the readings and the commanded voltages)."""
     return {c: np.asarray(series[FROM_SERIES[c]], float) for c in RECORDING_COLUMNS}
 
 
 def recording_bytes(columns: Mapping[str, np.ndarray], suffix: str = ".csv") -> bytes:
-    """The recording as a file of the format of ``suffix``: ``.csv``, ``.parquet`` or ``.mat``
-    (:func:`pam_axis.tables.table_bytes`; floats exactly)."""
+    """Encode the recording in the format of ``suffix``: ``.csv``, ``.parquet`` or ``.mat``.
+
+    Through :func:`pam_axis.tables.table_bytes`; floats exactly.
+    """
     return table_bytes({c: np.asarray(columns[c], float) for c in RECORDING_COLUMNS}, suffix)
 
 
 def recording_to_csv(columns: Mapping[str, np.ndarray]) -> str:
-    """The recording as CSV text (header :data:`RECORDING_COLUMNS`)."""
+    """Format the recording as CSV text (header :data:`RECORDING_COLUMNS`)."""
     return recording_bytes(columns, ".csv").decode("utf-8")
 
 

@@ -19,7 +19,7 @@ from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
 
 
 def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
-    """The arguments of ``pam-axis identify dynamics``."""
+    """Add the arguments of ``pam-axis identify dynamics``."""
     from pam_axis.scenarios.sweeps.engines import ENGINES
 
     p.add_argument(
@@ -114,7 +114,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
 
 
 def summary(fit, validation) -> str:
-    """The short table printed after a fit."""
+    """Format the short table printed after a fit."""
     rows = [f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}  unit"]
     for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
         rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g}  {p.unit}")

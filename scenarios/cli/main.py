@@ -50,17 +50,14 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.sweep",
         "run a scenario over a grid / Monte Carlo sample of plant and controller variations",
     ),
-    "identify": Command(
-        "pam_axis.scenarios.cli.identify",
-        "fit plant characteristics to measurements (identify dynamics: rig recordings)",
-    ),
     "replay": Command(
         "pam_axis.scenarios.cli.replay",
         "drive the twin open loop with recorded valve voltages (CSV) and write its time series",
     ),
     "identify": Command(
         "pam_axis.scenarios.cli.identify",
-        "fit the plant's characteristics to bench data: identified.toml, report.md, figure.png",
+        "fit the plant's characteristics to bench data or rig recordings (identified.toml, report.md, "
+        "figure.png)",
     ),
 }
 

@@ -90,7 +90,7 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
 
 
 def _check_recording_path(value: str | None) -> Path | None:
-    """``--recording FILE.csv``: a new file in an existing folder."""
+    """Check ``--recording FILE.csv``: a new file in an existing folder."""
     if value is None:
         return None
     path = Path(value)

@@ -129,7 +129,7 @@ class Prepared:
 
 
 def controller_model(scenario: Scenario) -> NominalModel:
-    """The controller's model: today's nominal assumptions, or those of the ``[controller] model`` file."""
+    """Build the controller's model: today's nominal assumptions, or the ``[controller] model`` file's."""
     tables = scenario.controller.model
     if not tables:
         return NominalModel.nominal()

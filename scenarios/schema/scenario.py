@@ -383,8 +383,10 @@ def _parse_section(cls: type, name: str, table: Any) -> Any:
 
 
 def _parameter_tables(path: str, value: Any, base_dir: Path | None) -> Tables:
-    """The tables of ``[plant] parameters`` / ``[controller] model``: a file (relative to the scenario's
-    folder) or embedded tables (a resolved ``scenario.toml``)."""
+    """Read the tables of ``[plant] parameters`` / ``[controller] model``.
+
+    A file (relative to the scenario's folder) or embedded tables (a resolved ``scenario.toml``).
+    """
     if isinstance(value, str):
         file = Path(value)
         if not file.is_absolute() and base_dir is not None:
@@ -493,8 +495,10 @@ def parse_scenario(data: dict[str, Any], base_dir: str | Path | None = None) -> 
 
 
 def load_scenario_file(path: str | Path, files: ParameterFiles | None = None) -> Scenario:
-    """Read and validate a scenario file; errors are prefixed with the file name. Parameter file names in
-    it are relative to its folder."""
+    """Read and validate a scenario file; errors are prefixed with the file name.
+
+    Parameter file names in it are relative to its folder.
+    """
     try:
         data = load_toml(path, "scenario file")
     except TomlFileError as exc:
@@ -506,16 +510,18 @@ def load_scenario_file(path: str | Path, files: ParameterFiles | None = None) ->
 
 @dataclass(frozen=True)
 class ParameterFiles:
-    """Parameter files given on the command line (``--plant``, ``--controller-model``): they replace the
-    scenario's ``[plant] parameters`` / ``[controller] model``. The command line has the last word: the
-    scenario's own ``[plant]`` carriage mass, supply pressure and force map count only where the ``--plant``
-    file does not give them."""
+    """Parameter files given on the command line (``--plant``, ``--controller-model``).
+
+    They replace the scenario's ``[plant] parameters`` / ``[controller] model``. The command line has the
+    last word: the scenario's own ``[plant]`` carriage mass, supply pressure and force map count only where
+    the ``--plant`` file does not give them.
+    """
 
     plant: str | None = None
     controller_model: str | None = None
 
     def inject(self, data: dict[str, Any]) -> dict[str, Any]:
-        """The scenario's TOML tables with the files put in (absolute paths)."""
+        """Return the scenario's TOML tables with the files put in (absolute paths)."""
         data = dict(data)
         for section, name, value in (
             ("plant", "parameters", self.plant),

@@ -118,7 +118,7 @@ class FitParameter:
 
 
 def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParameter]:
-    """The fitted parameters with their start values (from ``base``) and bounds.
+    """Declare the fitted parameters with their start values (from ``base``) and bounds.
 
     The bounds are the declared range of the key, narrowed to 1/4 .. 4 times the start value (a rig is not
     an order of magnitude off its components' data); a key with a 0 start keeps its declared range.
@@ -154,7 +154,7 @@ def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParam
 
 
 def with_values(base: PlantParameters, parameters: Sequence[FitParameter], x: np.ndarray) -> PlantParameters:
-    """``base`` with the fitted parameters set to ``x`` (validated by the dataclasses)."""
+    """Return ``base`` with the fitted parameters set to ``x`` (validated by the dataclasses)."""
     tables: dict[str, dict[str, float]] = {}
     for p, value in zip(parameters, np.asarray(x, float).tolist(), strict=True):
         table, _, name = p.path.partition(".")
@@ -307,6 +307,7 @@ class ChannelErrors:
 
     @classmethod
     def of(cls, prediction: np.ndarray, measured: np.ndarray, scales: tuple[float, float]) -> ChannelErrors:
+        """Compute the errors of predictions (W, N, 3) against measurements, in the residual ``scales``."""
         err = prediction - measured
         ez, ep = err[..., 0], err[..., 1:]
         return cls(
@@ -381,8 +382,11 @@ def _scales(base: PlantParameters, settings: DynamicsSettings) -> tuple[float, f
 
 
 def covariance(jac: np.ndarray, s2: float) -> np.ndarray:
-    """s^2 (J^T J)^-1, computed from the singular values of J with its columns normalised (the parameters'
-    units differ by ten orders of magnitude); a direction the data do not see gets an infinite variance."""
+    """Compute s^2 (J^T J)^-1 from the singular values of J with its columns normalised.
+
+    The parameters' units differ by ten orders of magnitude; a direction the data do not see gets an infinite
+    variance.
+    """
     norms = np.linalg.norm(jac, axis=0)
     scale = np.where(norms > 0.0, norms, 1.0)
     _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
@@ -406,7 +410,8 @@ def fit_warnings(
             if math.isfinite(r) and abs(r) > CORRELATION_WARNING:
                 out.append(
                     f"{parameters[i].path} and {parameters[j].path} are strongly correlated (r = {r:+.3f}): "
-                    "the data separate them poorly (their combined effect is well determined, each one less so)"
+                    "the data separate them poorly (their combined effect is well determined, each one "
+                    "less so)"
                 )
     for p, x, s in zip(parameters, value.tolist(), se.tolist(), strict=True):
         if not math.isfinite(s) or (x != 0.0 and s / abs(x) > RELATIVE_SE_WARNING) or (x == 0.0 and s > 0.0):

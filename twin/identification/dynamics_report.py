@@ -30,12 +30,12 @@ ERRORS_HEADER = (
 
 
 def today() -> str:
-    """The UTC date, ISO format."""
+    """Return the UTC date, ISO format."""
     return _dt.datetime.now(_dt.UTC).date().isoformat()
 
 
 def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
-    """The partial parameter file of the fitted values; each source says where it comes from."""
+    """Write the partial parameter file of the fitted values; each source says where it comes from."""
     names = ", ".join(Path(f).name for f in files)
     sources = {
         p.path: f"identified from {names}, {date}, +-{se:.3g}"
@@ -68,7 +68,7 @@ def report_md(
     validation: Validation | None = None,
     engine: str = "",
 ) -> str:
-    """The fit's report (Markdown)."""
+    """Write the fit's report (Markdown)."""
     names = ", ".join(Path(f).name for f in files)
     lines = [
         "# Identified plant dynamics",
@@ -126,8 +126,11 @@ def report_md(
 def plot_fit(
     fit: DynamicsFit, path: Path, validation: Validation | None = None, max_seconds: float = 6.0
 ) -> None:
-    """``figure.png``: measured position and pressures with the windows' predictions (start and identified
-    values) over the first ``max_seconds`` of the first recording, and the prediction error per window."""
+    """Draw ``figure.png``: the windows' predictions against the measurements, and the error per window.
+
+    Position error, left pressure and its error over the first ``max_seconds`` of the first recording (start
+    and identified values), and the scaled rms error of every window.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -61,7 +61,7 @@ class WindowBatch:
         return self.voltages.shape[1]
 
     def split(self, parts: int) -> list[WindowBatch]:
-        """The batch in up to ``parts`` contiguous pieces of nearly equal size."""
+        """Split the batch into up to ``parts`` contiguous pieces of nearly equal size."""
         bounds = np.linspace(0, len(self), min(parts, len(self)) + 1).round().astype(int)
         return [
             WindowBatch(self.starts[a:b], self.history[a:b], self.voltages[a:b])
