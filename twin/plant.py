@@ -209,11 +209,20 @@ class Twin:
                 raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
         return p_l, p_r
 
-    def reset(self, z: float = 0.0, p_left: float = 4.0e5, p_right: float = 4.0e5) -> None:
-        """Put the plant at rest at carriage position ``z`` with the given absolute muscle pressures.
+    def reset(
+        self,
+        z: float = 0.0,
+        p_left: float = 4.0e5,
+        p_right: float = 4.0e5,
+        z_dot: float = 0.0,
+        spools: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    ) -> None:
+        """Put the plant at carriage position ``z`` with the given absolute muscle pressures.
 
-        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), velocities
-        zero, spools at the closed voltage, time zero; the chain is checked closed.
+        All three joints are set consistently (phi = atan(z / l), head slider at l / cos(phi)), their rates
+        from the carriage velocity ``z_dot`` (default 0: at rest; phi_dot = z_dot cos^2(phi) / l), the spools
+        (left, right) at ``spools`` = ((position, rate), (position, rate)) in V and V/s (default at rest at
+        the closed voltage), time zero; the chain is checked closed.
         """
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
@@ -226,11 +235,25 @@ class Twin:
         d.qpos[self._hinge_q] = phi
         d.qpos[self._slide_q] = lever / math.cos(phi) - lever
         d.qpos[self._cart_q] = z
+        if z_dot != 0.0:
+            if not math.isfinite(z_dot):
+                raise ValueError(f"z_dot = {z_dot!r} m/s must be finite")
+            c = math.cos(phi)
+            phi_dot = z_dot * c * c / lever
+            d.qvel[self._hinge_v] = phi_dot
+            d.qvel[self._slide_v] = lever * math.sin(phi) / (c * c) * phi_dot
+            d.qvel[self._cart_v] = z_dot
         closed = self.params.valve.closed_voltage
+        if spools is None:
+            spools = ((closed, 0.0), (closed, 0.0))
+        vmax = self.params.valve.max_voltage
         for i in range(2):
+            position, rate = (float(x) for x in spools[i])
+            if not (math.isfinite(position) and math.isfinite(rate)):
+                raise ValueError(f"spool state {spools[i]!r} (V, V/s) must be finite")
             d.act[self._p_adr[i]] = (p_left, p_right)[i]
-            d.act[self._spool_adr[i]] = closed
-            d.act[self._spool_rate_adr[i]] = 0.0
+            d.act[self._spool_adr[i]] = min(max(position, 0.0), vmax)
+            d.act[self._spool_rate_adr[i]] = rate
         d.ctrl[:] = closed
         mujoco.mj_forward(m, d)
         err = self.chain_error()
@@ -344,6 +367,14 @@ class Twin:
             dl = self.params.muscle.length - d.ten_length.item(ten_id)
             out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(p_adr), fmax))
         return out[0], out[1]
+
+    def measured_state(self) -> tuple[float, float, float]:
+        """Return the true (z, p_left, p_right) at :attr:`time`: what the sensors measure, without noise.
+
+        Cheaper than :meth:`state`; for the identification windows.
+        """
+        q, act = self._qpos, self._act
+        return q.item(self._cart_q), act.item(self._p_adr[0]), act.item(self._p_adr[1])
 
     def state(self) -> TrueState:
         """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""

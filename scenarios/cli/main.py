@@ -56,7 +56,8 @@ COMMANDS: dict[str, Command] = {
     ),
     "identify": Command(
         "pam_axis.scenarios.cli.identify",
-        "fit the plant's characteristics to bench data: identified.toml, report.md, figure.png",
+        "fit the plant's characteristics to bench data or rig recordings (identified.toml, report.md, "
+        "figure.png)",
     ),
 }
 

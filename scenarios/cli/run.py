@@ -1,7 +1,11 @@
 """``pam-axis run SCENARIO|FILE.toml``: run one scenario headless, write its result files, print its metrics.
 
 Writes ``metrics.json``, ``timeseries.csv``, ``scenario.toml`` (resolved) and ``figure.png`` into ``--out``
-(default ``runs/<name>-<UTC timestamp>/``), all or nothing. Rerun is used only when one of its flags is given:
+(default ``runs/<name>-<UTC timestamp>/``), all or nothing; ``--recording FILE.csv`` also writes what the
+rig's logger would have (commanded voltages and sensor readings, :mod:`pam_axis.twin.recording`).
+``--plant FILE.toml`` runs the twin on a plant parameter file, ``--controller-model FILE.toml`` gives the
+controller's nominal model from one (each replaces the scenario's ``[plant] parameters`` / ``[controller]
+model``). Rerun is used only when one of its flags is given:
 ``--save RUN.rrd`` (a file), ``--spawn`` (a new viewer), ``--serve`` (a web viewer), ``--connect [--url URL]``
 (a running viewer). Exit codes: 0 ok, 2 bad input (nothing written), 1 the run failed (diverged; the files are
 written for the diagnosis and the message names the sim time).
@@ -17,6 +21,7 @@ from typing import Any, TextIO
 
 import rerun as rr
 
+from pam_axis.atomic import write_file
 from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
@@ -27,7 +32,7 @@ from pam_axis.scenarios.outputs.results import (
     reserve_out_dir,
     write_run,
 )
-from pam_axis.scenarios.schema.scenario import Scenario, dump_scenario, resolve_source
+from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, dump_scenario, resolve_source
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -49,6 +54,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
     p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
+    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
+    p.add_argument(
+        "--controller-model",
+        metavar="FILE.toml",
+        help="parameter file of the controller's nominal model (e.g. identified.toml)",
+    )
+    p.add_argument(
+        "--recording",
+        metavar="FILE.csv",
+        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings "
+        "(.csv, .parquet or .mat)",
+    )
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
@@ -76,6 +93,23 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         with input_context(flag):
             scenario = scenario.with_overrides(**{name: value})
     return scenario
+
+
+def _check_recording_path(value: str | None, overwrite: bool) -> Path | None:
+    """Check ``--recording FILE.csv``: a recording format, a file that may be written (or replaced)."""
+    if value is None:
+        return None
+    from pam_axis.atomic import OutputError, check_output
+    from pam_axis.twin.recording import SUFFIXES
+
+    if Path(value).suffix.lower() not in SUFFIXES:
+        raise BadInput(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
+    try:
+        return check_output(
+            value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse"
+        )
+    except OutputError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def _rerun_modes(args: argparse.Namespace) -> list[str]:
@@ -129,7 +163,12 @@ def run(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.rerun import sink as rerun_sink
 
     out_stream = sys.stderr if args.stdout else sys.stdout
-    scenario = resolve_source(args.scenario)
+    for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
+        if value is not None and not Path(value).is_file():
+            raise BadInput(f"{flag} {value}: no such parameter file")
+    files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
+    scenario = resolve_source(args.scenario, files)
+    recording_path = _check_recording_path(args.recording, args.overwrite)
     scenario = _apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
@@ -143,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
             recording = rerun_sink.open_recording(args, name=scenario.name)
         except ValueError as exc:
             raise BadInput(str(exc)) from None
-        return _run(args, prepared, scenario, reservation, recording, out_stream)
+        return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
 
 
 def _run(
@@ -153,8 +192,9 @@ def _run(
     out: Any,
     recording: Any,
     out_stream: TextIO,
+    recording_path: Path | None = None,
 ) -> int:
-    """Simulate, log, write into the reserved ``out``; returns the exit code."""
+    """Simulate, log, write into the reserved ``out`` (and the logger's recording); returns the exit code."""
     from pam_axis.scenarios.closed_loop.runner import run_prepared
     from pam_axis.scenarios.rerun import log as rerun_log
 
@@ -194,11 +234,19 @@ def _run(
                 events=result.events,
             ),
         )
+        if recording_path is not None:
+            from pam_axis.twin.recording import recording_bytes, recording_columns
+
+            write_file(
+                recording_path, recording_bytes(recording_columns(result.series), recording_path.suffix)
+            )
         return result, written
 
     def report(result: Any, written: Path) -> None:
         print(metrics_table(result.metrics), file=out_stream)
         print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+        if recording_path is not None:
+            print(f"recording: {recording_path}", file=out_stream)
 
     if recording is None:
         result, written = run_and_write()
