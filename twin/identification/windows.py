@@ -20,7 +20,8 @@ import numpy as np
 
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.spool import Spool
-from pam_axis.twin.plant import Twin, TwinError
+from pam_axis.twin.plant import Twin
+from pam_axis.twin.rollout import rollout
 
 #: The outputs of a window, per step (SI).
 WINDOW_OUTPUTS = ("z_m", "p_left_pa", "p_right_pa")
@@ -71,46 +72,53 @@ class WindowBatch:
         ]
 
 
-def simulate_windows(params: PlantParameters, batch: WindowBatch) -> np.ndarray:
-    """Predictions (W, N, 3) of the twin with ``params`` over every window of ``batch``.
+def start_states(twin: Twin, batch: WindowBatch) -> np.ndarray:
+    """Return the twin's physical states (W, nstate) at the starts of the windows of ``batch``.
 
-    Column order :data:`WINDOW_OUTPUTS`. A window in which the twin fails (past an end stop, non-finite)
-    holds its last state from then on: a large but finite prediction error.
+    Carriage position and rate and the muscle pressures as measured; the spools where the H commands before
+    the window put them (from rest at the first of them, advanced plant step by plant step with the twin's
+    spool model; no plant motion is needed for that).
     """
-    twin = Twin(params)
-    out = np.empty((len(batch), batch.steps, len(WINDOW_OUTPUTS)))
-    substeps = twin.substeps
+    params = twin.params
     spools = (
         Spool(params.valve, params.simulation.timestep),
         Spool(params.valve, params.simulation.timestep),
     )
-    with twin:
-        for w in range(len(batch)):
-            z, z_dot, p_l, p_r = batch.starts[w].tolist()
-            hist = batch.history[w]
-            for spool, position in zip(spools, hist[0].tolist(), strict=True):
-                spool.reset(position)
-            for v_l, v_r in hist[1:].tolist():  # the spools' recent past (no plant motion needed)
-                for _ in range(substeps):
-                    spools[0].advance(v_l)
-                    spools[1].advance(v_r)
-            twin.reset(
-                z,
-                p_l,
-                p_r,
-                z_dot=z_dot,
-                spools=tuple((s.position, s.velocity) for s in spools),  # type: ignore[arg-type]
-            )
-            row = out[w]
-            last = (z, p_l, p_r)
-            for j, (v_l, v_r) in enumerate(batch.voltages[w].tolist()):
-                try:
-                    twin.step((v_l, v_r))
-                except TwinError:
-                    row[j:] = last
-                    break
-                last = twin.measured_state()
-                row[j] = last
+    substeps = twin.substeps
+    states = []
+    for w in range(len(batch)):
+        z, z_dot, p_l, p_r = batch.starts[w].tolist()
+        hist = batch.history[w]
+        for spool, position in zip(spools, hist[0].tolist(), strict=True):
+            spool.reset(position)
+        for v_l, v_r in hist[1:].tolist():
+            for _ in range(substeps):
+                spools[0].advance(v_l)
+                spools[1].advance(v_r)
+        (x_l, r_l), (x_r, r_r) = ((s.position, s.velocity) for s in spools)
+        twin.reset(z, p_l, p_r, z_dot=z_dot, spools=((x_l, r_l), (x_r, r_r)))
+        states.append(twin.physics_state())
+    return np.stack(states)
+
+
+def simulate_windows(params: PlantParameters, batch: WindowBatch) -> np.ndarray:
+    """Predictions (W, N, 3) of the twin with ``params`` over every window of ``batch``.
+
+    Column order :data:`WINDOW_OUTPUTS`. All windows run as one batched rollout
+    (:func:`pam_axis.twin.rollout.rollout`, on the calling thread: the sweep engines parallelise over
+    pieces of the batch). A window whose carriage reaches an end stop or whose state becomes non-finite
+    holds its last state before that from then on (as :meth:`Twin.step` would have stopped there): a large
+    but finite prediction error.
+    """
+    twin = Twin(params)
+    x0 = start_states(twin, batch)
+    result = rollout(twin, x0, batch.voltages, nthread=1)
+    out = np.stack([result.z, result.p_left, result.p_right], axis=-1)
+    stop = params.mechanics.end_stop
+    bad = ~np.isfinite(out).all(axis=-1) | ~(np.abs(result.z) < stop)
+    for w in np.flatnonzero(bad.any(axis=1)).tolist():
+        j = int(np.argmax(bad[w]))
+        out[w, j:] = out[w, j - 1] if j > 0 else batch.starts[w, [0, 2, 3]]
     return out
 
 
