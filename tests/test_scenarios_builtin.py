@@ -42,6 +42,9 @@ PAPER_CASES = {
     "payload_step": 43.0,
 }
 FAULT_CASES = ("sensor_faults", "supply_drop", "valve_stuck")
+#: Experiments (the recording for ``identify dynamics``), with their carriage mass: they must finish at full
+#: length (no bar of the paper covers their excitation); shortened (the first stroke) the paper's bar holds.
+EXPERIMENT_CASES = {"identification": 18.0}
 #: Bound on the max position error of a fault scenario shortened to just past its last event: 3x the measured
 #: value (sensor_faults 1.38 mm, supply_drop and valve_stuck 0.43 mm). The paper's cases keep the paper's bar.
 SHORT_FAULT_BOUND_M = {"sensor_faults": 4.0e-3, "supply_drop": 1.3e-3, "valve_stuck": 1.3e-3}
@@ -50,7 +53,7 @@ EXPECTED_DIVERGENCE: dict[str, str] = {}
 
 
 def test_every_builtin_is_a_paper_case_or_a_named_fault() -> None:
-    assert sorted(builtin_names()) == sorted([*PAPER_CASES, *FAULT_CASES])
+    assert sorted(builtin_names()) == sorted([*PAPER_CASES, *FAULT_CASES, *EXPERIMENT_CASES])
     assert set(EXPECTED_DIVERGENCE) <= set(FAULT_CASES)
 
 
@@ -86,7 +89,10 @@ def test_builtin_runs_shortened(name, tmp_path):
         assert same(metrics[key], value), key
     sc = load_builtin(name)
     assert len(metrics["events"]) >= len(sc.events)  # every event fired
-    bound = SHORT_FAULT_BOUND_M[name] if name in FAULT_CASES else moving_bar_m(PAPER_CASES[name])
+    if name in FAULT_CASES:
+        bound = SHORT_FAULT_BOUND_M[name]
+    else:
+        bound = moving_bar_m({**PAPER_CASES, **EXPERIMENT_CASES}[name])
     assert metrics["max_position_error_m"] <= bound
 
 
