@@ -22,6 +22,7 @@ from typing import Any, TextIO
 import rerun as rr
 
 from pam_axis.atomic import write_file
+from pam_axis.control.config import METHODS
 from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
 from pam_axis.scenarios.cli.progress import ProgressBar
@@ -66,6 +67,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings "
         "(.csv, .parquet or .mat)",
     )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        help="NMPC method: paper (end-point Newton step, default) or rti (stage-cost real-time iteration)",
+    )
+    p.add_argument(
+        "--mass-estimation",
+        action="store_true",
+        help="estimate the carriage mass online and feed it to the control model",
+    )
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
@@ -86,6 +97,8 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         ("--duration-s", "duration_s", args.duration_s),
         ("--seed", "seed", args.seed),
         ("--no-observer", "observer", False if args.no_observer else None),
+        ("--method", "method", args.method),
+        ("--mass-estimation", "mass_estimation", True if args.mass_estimation else None),
     )
     for flag, name, value in options:
         if value is None:

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from pam_axis.control.controller import Controller, ControllerConfig
+from pam_axis.control.controller import ControllerConfig
+from pam_axis.control.methods import make_controller
 from pam_axis.control.model import NominalModel
 from pam_axis.control.trajectory import Reference
 from pam_axis.provenance import versions
@@ -245,7 +246,7 @@ def run_prepared(
     """
     scenario = prepared.scenario
     assert scenario.duration_s is not None
-    controller = Controller(prepared.config, prepared.reference, prepared.model)
+    controller = make_controller(prepared.config, prepared.reference, prepared.model)
     schedule = EventSchedule(scenario.events, prepared.plant)
     twin = Twin(prepared.plant, seed=scenario.plant.seed, physics=physics)
     start = prepared.reference.at(0.0)

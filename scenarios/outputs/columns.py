@@ -28,6 +28,7 @@ CONTRACTION_LEFT = "contraction_left_m"
 CONTRACTION_RIGHT = "contraction_right_m"
 TAU_U_HAT = "tau_u_hat_nm"
 NMPC_TIME = "nmpc_time_s"
+MASS_HAT = "carriage_mass_hat_kg"
 Z_SENSOR = "z_sensor_m"
 P_LEFT_SENSOR = "p_left_sensor_pa"
 P_RIGHT_SENSOR = "p_right_sensor_pa"
@@ -51,6 +52,7 @@ SERIES = (
     P_LEFT_SENSOR,
     P_RIGHT_SENSOR,
     TAU_U_HAT,
+    MASS_HAT,
     NMPC_TIME,
 )
 #: The series columns that are not the true plant: the readings the controller was given (after faults).
