@@ -368,14 +368,6 @@ class Twin:
             out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(p_adr), fmax))
         return out[0], out[1]
 
-    def measured_state(self) -> tuple[float, float, float]:
-        """Return the true (z, p_left, p_right) at :attr:`time`: what the sensors measure, without noise.
-
-        Cheaper than :meth:`state`; for the identification windows.
-        """
-        q, act = self._qpos, self._act
-        return q.item(self._cart_q), act.item(self._p_adr[0]), act.item(self._p_adr[1])
-
     def state(self) -> TrueState:
         """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""
         d = self.data
