@@ -16,6 +16,10 @@ import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pam_axis.atomic import Reservation
 
 
 @dataclass(frozen=True)
@@ -47,6 +51,11 @@ SUBCOMMANDS: dict[str, Subcommand] = {
         "pam_axis.scenarios.cli.identify_static",
         "valve characteristic (ISO 6358: C_max, b, overlap, leakage) from flow-bench data",
         "add_valve_arguments",
+    ),
+    "dynamics": Subcommand(
+        "pam_axis.scenarios.cli.identify_dynamics",
+        "plant parameters from rig recordings (prediction error over short windows)",
+        "add_dynamics_arguments",
     ),
 }
 
@@ -85,18 +94,29 @@ def today() -> str:
 
 
 def write_outputs(
-    out: str | Path, *, toml_text: str, report_text: str, draw_figure: Callable[[Path], None]
+    out: str | Path,
+    *,
+    toml_text: str,
+    report_text: str,
+    draw_figure: Callable[[Path], None],
+    reservation: Reservation | None = None,
 ) -> Path:
     """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``.
 
     All or nothing: a hidden temporary directory next to it, renamed into place once every file is complete
-    (POSIX rename replaces ``out`` if it is an empty directory).
+    (POSIX rename replaces ``out`` if it is an empty directory). A command that holds ``out`` reserved
+    while it works (:func:`pam_axis.scenarios.outputs.results.reserve_out_dir`) passes its ``reservation``.
     """
     from pam_axis.atomic import atomic_dir, write_file
     from pam_axis.scenarios.outputs.results import check_out_dir
 
-    out = check_out_dir(out)
-    with atomic_dir(out) as tmp:
+    if reservation is not None:
+        target = reservation.directory()
+        out = reservation.path
+    else:
+        out = check_out_dir(out)
+        target = atomic_dir(out)
+    with target as tmp:
         write_file(tmp / TOML_FILE, toml_text)
         write_file(tmp / REPORT_FILE, report_text)
         draw_figure(tmp / FIGURE_FILE)

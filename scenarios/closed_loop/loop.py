@@ -45,6 +45,9 @@ _ROW = (
     "valve_right_v",
     "force_left_n",
     "force_right_n",
+    "z_sensor_m",
+    "p_left_sensor_pa",
+    "p_right_sensor_pa",
     "tau_u_hat_nm",
     "nmpc_time_s",
     "carriage_mass_hat_kg",
@@ -164,7 +167,8 @@ def simulate(
             last = controller.last
             table[k] = (  # in the order of _ROW
                 t, z, nan, phi, phi_dot, p_left, p_right, nan, nan, v[0], v[1], f_left, f_right,
-                last.tau_u_hat, last.nmpc_time_s, last.carriage_mass,
+                reading.z, reading.p_left, reading.p_right, last.tau_u_hat, last.nmpc_time_s,
+                last.carriage_mass,
             )  # fmt: skip
             rows = k + 1
             twin.step(v)
