@@ -23,7 +23,7 @@ import numba
 from numba.core import caching, config
 from numba.core.caching import _CacheLocator
 
-# numba made its locators public (without the underscore) after 0.59; the declared lower bound has the old names.
+# numba made its locators public (no underscore) after 0.59; the declared lower bound has the old names.
 InTreeCacheLocator = getattr(caching, "InTreeCacheLocator", None) or caching._InTreeCacheLocator
 UserProvidedCacheLocator = (
     getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
