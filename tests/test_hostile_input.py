@@ -233,8 +233,8 @@ def test_broken_pipe_exits_quietly(tmp_path):
 
 @pytest.mark.xfail(
     strict=False,
-    reason="known race: a SIGTERM that lands while the --save sink is being opened can leave its .partial "
-    "file and lock behind (seen once in CI with the native twin); the next writer into the folder removes them",
+    reason="known race: a SIGTERM that lands while the --save sink is being opened can leave its "
+    ".partial file and lock behind (seen once in CI with the native twin); the next writer removes them",
 )
 def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     """SIGTERM once the run is under way (its .rrd sink is open): a message, exit 143, nothing left."""
