@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from types import SimpleNamespace
 
 import pytest
 
 from pam_axis.twin.params import Friction, PlantParameters
+
+# A command-line run the tests start that crashes in native code (a MuJoCo callback, numba, Rerun) prints the
+# Python stack of every thread to its stderr, which the failing test shows.
+os.environ.setdefault("PYTHONFAULTHANDLER", "1")
 
 
 def _frictionless(params: PlantParameters | None = None) -> PlantParameters:
