@@ -16,6 +16,13 @@ the compiled kernels read it through the offsets derived from that declaration. 
 :mod:`pam_axis.twin.physics.valve` (one source for plant and controller); this module only composes them into
 the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians A = df_d/dx, B = df_d/du
 of the discrete map (eq. 21-22).
+
+Friction. The paper's model has none: the disturbance observer (eq. 30-35) finds it as part of tau_U, and the
+nominal model keeps it that way (:data:`NO_FRICTION`). A controller model from a parameter file that gives
+``[friction]`` keys (an identified rig, :meth:`NominalModel.from_tables`) adds that known friction to k(phi,
+phi_dot) - the carriage's smoothed Coulomb and viscous force through dz/dphi = l (1 + tan^2 phi), the pivot's
+smoothed Coulomb torque, the same formulas as the plant's (:func:`pam_axis.twin.physics.friction.coulomb`) -
+so that the observer only has to find what the file does not know.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.valve
 from pam_axis import _kernel_cache
 from pam_axis.twin.param_files import apply_tables, read_tables
-from pam_axis.twin.params import PlantParameters, Valve
+from pam_axis.twin.params import Friction, PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
 from pam_axis.twin.physics.valve import muscle_mass_flow
@@ -98,6 +105,11 @@ LAYOUT = (
     ("max_voltage", 1),
     ("overlap", 1),
     ("leakage", 1),
+    ("carriage_coulomb", 1),
+    ("carriage_viscous", 1),
+    ("carriage_smoothing", 1),
+    ("pivot_coulomb", 1),
+    ("pivot_smoothing", 1),
 )
 
 
@@ -137,6 +149,11 @@ TREF = OFFSET["reference_temperature"]
 TEMP = OFFSET["temperature"]
 PSUP = OFFSET["supply_pressure"]
 PEXH = OFFSET["exhaust_pressure"]
+FCC = OFFSET["carriage_coulomb"]
+FCV = OFFSET["carriage_viscous"]
+FCS = OFFSET["carriage_smoothing"]
+FPC = OFFSET["pivot_coulomb"]
+FPS = OFFSET["pivot_smoothing"]
 VCLOSED = OFFSET["closed_voltage"]
 VMAX = OFFSET["max_voltage"]
 OVERLAP = OFFSET["overlap"]
@@ -144,10 +161,19 @@ LEAK = OFFSET["leakage"]
 
 #: The controller's assumption about the valve: sonic conductance 10 % below the nominal value.
 NOMINAL_CONDUCTANCE_FACTOR = 0.9
+#: The paper's model: no friction (the observer finds it).
+NO_FRICTION = Friction(carriage_coulomb=0.0, carriage_viscous=0.0, pivot_coulomb=0.0)
 
 
-def pack(params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR) -> np.ndarray:
-    """Pack a parameter set into the model's parameter vector ``theta`` (layout :data:`LAYOUT`)."""
+def pack(
+    params: PlantParameters,
+    conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR,
+    friction: Friction = NO_FRICTION,
+) -> np.ndarray:
+    """Pack a parameter set into the model's parameter vector ``theta`` (layout :data:`LAYOUT`).
+
+    ``friction`` is the friction the model knows (``params.friction`` is the plant's and is not used).
+    """
     m, mu, s, v = params.mechanics, params.muscle, params.supply, params.valve
     fa, fb = force_coefficients(mu)
     values = {
@@ -179,6 +205,11 @@ def pack(params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANC
         "max_voltage": v.max_voltage,
         "overlap": v.overlap,
         "leakage": v.leakage,
+        "carriage_coulomb": friction.carriage_coulomb,
+        "carriage_viscous": friction.carriage_viscous,
+        "carriage_smoothing": friction.carriage_smoothing,
+        "pivot_coulomb": friction.pivot_coulomb,
+        "pivot_smoothing": friction.pivot_smoothing,
     }
     theta = np.empty(THETA_SIZE)
     for name, size in LAYOUT:
@@ -196,37 +227,47 @@ class NominalModel:
         The parameter set the model was built from (the nominal one for :meth:`nominal`).
     conductance_factor : float
         Assumed valve sonic conductance relative to ``params.valve`` (0.9: 10 % low).
+    friction : Friction
+        The friction the model knows (:data:`NO_FRICTION` for the paper's model; ``params.friction`` is not
+        used).
     theta : numpy.ndarray
         Packed float64 parameter vector for the compiled kernels (layout :data:`LAYOUT`).
     """
 
     params: PlantParameters
     conductance_factor: float
+    friction: Friction
     theta: np.ndarray = dataclasses.field(repr=False, compare=False)
 
     @classmethod
     def from_parameters(
-        cls, params: PlantParameters, conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR
+        cls,
+        params: PlantParameters,
+        conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR,
+        friction: Friction = NO_FRICTION,
     ) -> NominalModel:
-        """Build a control model for an explicit parameter set."""
+        """Build a control model for an explicit parameter set (and the friction it knows)."""
         if not conductance_factor > 0.0:
             raise ValueError(f"conductance_factor = {conductance_factor!r} must be > 0")
-        theta = pack(params, conductance_factor)
+        theta = pack(params, conductance_factor, friction)
         theta.setflags(write=False)
-        return cls(params=params, conductance_factor=conductance_factor, theta=theta)
+        return cls(params=params, conductance_factor=conductance_factor, friction=friction, theta=theta)
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Mapping[str, Any]], source: str = "") -> NominalModel:
         """Build the controller's model from parameter-file tables (:mod:`pam_axis.twin.param_files`).
 
         The values the tables give replace the nominal assumptions (force map and its scale, volume, valve
-        characteristic - used by the valve inverse too -, polytropic exponent, masses, geometry); for the
-        rest the nominal assumptions stay, including the valve conductance 10 % low unless the tables give
-        ``valve.sonic_conductance`` (then it is taken as it is).
+        characteristic - used by the valve inverse too -, polytropic exponent, masses, geometry, friction);
+        for the rest the nominal assumptions stay: the valve conductance 10 % low unless the tables give
+        ``valve.sonic_conductance`` (then it is taken as it is), and no friction but the ``[friction]`` keys
+        the tables give.
         """
         params = apply_tables(PlantParameters(), tables, source)
         given = "sonic_conductance" in tables.get("valve", {})
-        return cls.from_parameters(params, 1.0 if given else NOMINAL_CONDUCTANCE_FACTOR)
+        known = {key: getattr(params.friction, key) for key in tables.get("friction", {})}
+        friction = dataclasses.replace(NO_FRICTION, **known)
+        return cls.from_parameters(params, 1.0 if given else NOMINAL_CONDUCTANCE_FACTOR, friction)
 
     @classmethod
     def from_file(cls, path: str | pathlib.Path) -> NominalModel:
@@ -282,7 +323,10 @@ def mechanics_terms(th: np.ndarray, phi: float, w: float) -> tuple[float, float,
     """J(phi), dJ/dphi, k(phi, phi_dot), dk/dphi, dk/dphi_dot of eq. (1).
 
     J = m_C l^2 (1 + tan^2 phi)^2 + J_R + m_A l_A^2,
-    k = 2 m_C l^2 (1 + tan^2 phi)^2 tan(phi) phi_dot^2 - (m_R / 2 l + m_A l_A) g sin(phi).
+    k = 2 m_C l^2 (1 + tan^2 phi)^2 tan(phi) phi_dot^2 - (m_R / 2 l + m_A l_A) g sin(phi) + k_F,
+
+    with the friction the model knows (zero for the paper's model, see the module docstring):
+    k_F = (F_C tanh(z_dot / v_C) + c z_dot) dz/dphi + T_P tanh(phi_dot / w_P), z_dot = dz/dphi phi_dot.
     """
     t = np.tan(phi)
     s = 1.0 + t * t
@@ -293,6 +337,23 @@ def mechanics_terms(th: np.ndarray, phi: float, w: float) -> tuple[float, float,
     k = 2.0 * ml2 * s * s * t * w * w - grav * np.sin(phi)
     dk_dphi = 2.0 * ml2 * w * w * (4.0 * t * t * s * s + s * s * s) - grav * np.cos(phi)
     dk_dw = 4.0 * ml2 * s * s * t * w
+    # carriage friction through dz/dphi = l s (d/dphi: 2 l t s), pivot friction directly
+    zp = th[LEV] * s
+    zpp = 2.0 * th[LEV] * t * s
+    zd = zp * w
+    g = th[FCV] * zd
+    dg = th[FCV]
+    if th[FCC] != 0.0:
+        h = np.tanh(zd / th[FCS])
+        g += th[FCC] * h
+        dg += th[FCC] * (1.0 - h * h) / th[FCS]
+    k += g * zp
+    dk_dphi += dg * zpp * w * zp + g * zpp
+    dk_dw += dg * zp * zp
+    if th[FPC] != 0.0:
+        h = np.tanh(w / th[FPS])
+        k += th[FPC] * h
+        dk_dw += th[FPC] * (1.0 - h * h) / th[FPS]
     return jj, djj, k, dk_dphi, dk_dw
 
 

@@ -11,16 +11,28 @@ from pam_axis.control.model import (
     LAYOUT,
     N_INPUT,
     N_STATE,
+    NO_FRICTION,
     OFFSET,
     THETA_SIZE,
     NominalModel,
     drive_torque,
     mechanics_terms,
 )
-from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.params import Friction, PlantParameters
+from pam_axis.twin.physics.friction import coulomb
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
 
 TS = 0.002
+
+
+#: A friction the model knows (an identified rig): every term on, smoothing different from the defaults.
+KNOWN_FRICTION = Friction(
+    carriage_coulomb=19.5,
+    carriage_viscous=39.7,
+    carriage_smoothing=0.004,
+    pivot_coulomb=0.3,
+    pivot_smoothing=0.006,
+)
 
 
 @pytest.fixture(scope="module")
@@ -28,11 +40,20 @@ def model() -> NominalModel:
     return NominalModel.nominal()
 
 
-def _states(rng: np.random.Generator, n: int):
+@pytest.fixture(scope="module", params=["paper", "known friction"])
+def any_model(request) -> NominalModel:
+    """Give the paper's model and one that knows a friction (the Jacobians must hold for both)."""
+    if request.param == "paper":
+        return NominalModel.nominal()
+    return NominalModel.from_parameters(PlantParameters(), friction=KNOWN_FRICTION)
+
+
+def _states(rng: np.random.Generator, n: int, slow: bool = False):
+    """Random states, inputs and disturbances; ``slow``: rates inside the friction's tanh smoothing."""
     x = np.column_stack(
         [
             rng.uniform(-0.45, 0.45, n),
-            rng.uniform(-2.5, 2.5, n),
+            rng.uniform(-0.01, 0.01, n) if slow else rng.uniform(-2.5, 2.5, n),
             rng.uniform(1.5e5, 6.8e5, n),
             rng.uniform(1.5e5, 6.8e5, n),
         ]
@@ -101,7 +122,45 @@ def test_drive_torque_is_eq2_cross_product(model):
     assert drive_torque(model.theta, 0.0, 5e5, 3e5)[0] > 0.0
 
 
-def test_rhs_is_eq1_and_eq6(model):
+def test_paper_model_knows_no_friction(model):
+    assert model.friction == NO_FRICTION
+    for name in ("carriage_coulomb", "carriage_viscous", "pivot_coulomb"):
+        assert model.theta[OFFSET[name]] == 0.0
+
+
+def test_known_friction_is_the_plants_friction_through_the_lever():
+    """The model's k gains -(F(z_dot) dz/dphi + T(phi_dot)): the plant's friction formulas, z = l tan(phi)."""
+    paper = NominalModel.nominal()
+    known = NominalModel.from_parameters(PlantParameters(), friction=KNOWN_FRICTION)
+    lever, f = PlantParameters().mechanics.lever_length, KNOWN_FRICTION
+    for phi, w in [(0.0, 0.0), (0.3, 1.2), (-0.41, -2.0), (0.1, 0.003), (-0.2, -0.002)]:
+        dz_dphi = lever / math.cos(phi) ** 2
+        z_dot = dz_dphi * w
+        carriage = coulomb(z_dot, f.carriage_coulomb, f.carriage_smoothing) - f.carriage_viscous * z_dot
+        pivot = coulomb(w, f.pivot_coulomb, f.pivot_smoothing)
+        k_known = mechanics_terms(known.theta, phi, w)[2]
+        k_paper = mechanics_terms(paper.theta, phi, w)[2]
+        assert k_known - k_paper == pytest.approx(-(carriage * dz_dphi + pivot), rel=1e-10, abs=1e-12)
+        assert mechanics_terms(known.theta, phi, w)[0] == mechanics_terms(paper.theta, phi, w)[0]
+
+
+def test_model_friction_derivatives_match_finite_differences():
+    known = NominalModel.from_parameters(PlantParameters(), friction=KNOWN_FRICTION)
+    for phi, w in [(0.3, 1.2), (-0.41, -2.0), (0.1, 0.003), (-0.2, -0.002), (0.25, 0.0)]:
+        _, _, _, dk_dphi, dk_dw = mechanics_terms(known.theta, phi, w)
+        hp, hw = 1e-7, 1e-8
+        fd_phi = (
+            mechanics_terms(known.theta, phi + hp, w)[2] - mechanics_terms(known.theta, phi - hp, w)[2]
+        ) / (2 * hp)
+        fd_w = (
+            mechanics_terms(known.theta, phi, w + hw)[2] - mechanics_terms(known.theta, phi, w - hw)[2]
+        ) / (2 * hw)
+        assert dk_dphi == pytest.approx(fd_phi, rel=1e-5, abs=1e-6)
+        assert dk_dw == pytest.approx(fd_w, rel=1e-5, abs=1e-6)
+
+
+def test_rhs_is_eq1_and_eq6(any_model):
+    model = any_model
     rng = np.random.default_rng(1)
     x, u, tau_u = _states(rng, 20)
     for xi, ui, ti in zip(x, u, tau_u, strict=True):
@@ -113,10 +172,12 @@ def test_rhs_is_eq1_and_eq6(model):
         np.testing.assert_allclose(model.step(xi, ui, ti, TS), xi + TS * f, rtol=1e-14)
 
 
-def test_exact_jacobians_match_finite_differences(model):
+@pytest.mark.parametrize("slow", [False, True], ids=["fast", "slow"])
+def test_exact_jacobians_match_finite_differences(any_model, slow):
+    model = any_model
     rng = np.random.default_rng(2)
-    x, u, tau_u = _states(rng, 40)
-    hx = np.array([1e-6, 1e-5, 1.0, 1.0])
+    x, u, tau_u = _states(rng, 40, slow)
+    hx = np.array([1e-6, 1e-7 if slow else 1e-5, 1.0, 1.0])
     for xi, ui, ti in zip(x, u, tau_u, strict=True):
         a, b = model.jacobians(xi, ui, ti, TS)
         assert a.shape == (N_STATE, N_STATE) and b.shape == (N_STATE, N_INPUT)

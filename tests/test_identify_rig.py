@@ -5,7 +5,7 @@ The rig differs from the defaults in the polytropic exponent (1.20 for 1.26), th
 map (x0.95). It is recorded with the ``identification`` scenario (what a user runs on a rig), the fit starts
 from the defaults, a held-out recording of the ``nominal`` scenario (another trajectory, another noise seed)
 is replayed in windows, and the nominal scenario is run on the rig with the controller's model from
-``identified.toml`` and with the default model.
+``identified.toml`` (which includes the identified friction) and with the default model.
 
 Tolerances (relative to the truth): n, conductance and force scale 3 %, carriage mass 5 %, critical ratio
 10 %, carriage Coulomb friction 25 %, viscous friction 50 %; the pivot friction (0.2 N m next to the
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from pam_axis.scenarios.cli import main as cli
@@ -122,12 +121,10 @@ def test_identified_controller_model_tracks_at_least_as_well(rig: dict) -> None:
         assert cli.main(["run", "nominal", "--plant", str(rig["rig_file"]), "--out", str(out), *extra]) == 0
         results[label] = json.loads((out / "metrics.json").read_text())
     d, i = results["default"], results["identified"]
-    mm = {
-        k: {m: 1e3 * r[m] for m in ("rms_position_error_m", "max_position_error_moving_m")}
-        for k, r in results.items()
-    }
-    print(f"nominal on the rig, position error [mm]: {mm}")
+    position = ("rms_position_error_m", "max_position_error_moving_m", "max_position_error_steady_m")
+    pressure = ("max_mean_pressure_error_moving_bar", "max_mean_pressure_error_steady_bar")
+    shown = {k: {m: 1e3 * r[m] for m in position} | {m: r[m] for m in pressure} for k, r in results.items()}
+    print(f"nominal on the rig, position error [mm], mean-pressure error [bar]: {shown}")
     assert not d["diverged"] and not i["diverged"]
-    assert i["rms_position_error_m"] <= d["rms_position_error_m"]
-    assert i["max_position_error_moving_m"] <= d["max_position_error_moving_m"]
-    assert np.isfinite(i["max_position_error_steady_m"])
+    for metric in (*position, "max_mean_pressure_error_moving_bar"):
+        assert i[metric] <= d[metric], (metric, shown)

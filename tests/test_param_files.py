@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pam_axis.control.model import CMAX, MC, NominalModel
+from pam_axis.control.model import CMAX, MC, NO_FRICTION, NominalModel
 from pam_axis.scenarios.cli import main as cli
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import (
@@ -214,6 +214,12 @@ def test_model_without_conductance_keeps_the_nominal_assumption() -> None:
     model = NominalModel.from_tables({"muscle": {"polytropic_exponent": 1.2}})
     assert model.conductance_factor == NominalModel.nominal().conductance_factor
     assert model.params.muscle.polytropic_exponent == 1.2
+
+
+def test_model_file_friction_gives_the_model_only_the_keys_it_names() -> None:
+    model = NominalModel.from_tables({"friction": {"carriage_coulomb": 15.0, "carriage_smoothing": 0.002}})
+    assert model.friction == dataclasses.replace(NO_FRICTION, carriage_coulomb=15.0, carriage_smoothing=0.002)
+    assert NominalModel.from_tables({"muscle": {"polytropic_exponent": 1.2}}).friction == NO_FRICTION
 
 
 def test_bad_parameter_file_in_a_scenario_names_both(tmp_path: Path) -> None:

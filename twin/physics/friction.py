@@ -1,4 +1,4 @@
-"""Friction of the carriage guideways and the rocker pivot (plant only: the controller's observer finds it).
+"""Friction of the carriage guideways and the rocker pivot (the plant's; the paper's controller has none).
 
 - carriage: Coulomb, tanh-smoothed, F = -F_c tanh(v / v_eps), plus viscous -c v. The viscous part is exactly
   linear, so the builder puts it into the joint damping of ``carriage_slide`` (integrated implicitly by
