@@ -12,8 +12,9 @@
 
   <!-- 0.5 ms plant step: see mjcf/README.md for the accuracy and cost figures behind it. -->
   <option timestep="0.0005" integrator="Euler" gravity="0 0 -9.81">
-    <!-- No silent reset on a diverging state: the twin raises an error that names the sim time instead. -->
-    <flag autoreset="disable"/>
+    <!-- No silent reset on a diverging state: the twin raises an error that names the sim time instead.
+         No collision stage: the axis has no contacts (every geom is visual only, see below). -->
+    <flag autoreset="disable" contact="disable"/>
   </option>
 
   <default>

@@ -111,6 +111,10 @@ class Twin:
         self._slider_body = m.body("head_slider").id
         self._bearing_site = m.site("head_bearing").id
         self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl
+        # Views into the data the per-period check reads (the data lives as long as the twin).
+        self._bearing_xpos = d.site_xpos[self._bearing_site]
+        self._carriage_xpos = d.xpos[self._carriage_body]
+        self._warning_counts = d.warning.number
 
         sim = self.params.simulation
         self.substeps = sim.substeps
@@ -295,25 +299,38 @@ class Twin:
         self._ctrl[id_l] = v_left
         self._ctrl[id_r] = v_right
         mujoco.mj_step(m, d, self.substeps)
-        # mj_step leaves the derived quantities (tendon lengths and velocities, site positions, actuator
-        # forces) at the start of its last plant step: bring them to the new state for state(), observables(),
-        # the chain check and any reader of the data (no acceleration stage: the state is not advanced).
-        mujoco.mj_fwdPosition(m, d)
-        mujoco.mj_fwdVelocity(m, d)
-        mujoco.mj_fwdActuation(m, d)
+        self._refresh(m, d)
         self._check()
 
+    @staticmethod
+    def _refresh(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """Bring the derived quantities to the state ``mj_step`` arrived at.
+
+        ``mj_step`` leaves them (body and site poses, tendon lengths and velocities, actuator lengths,
+        velocities and forces) at the start of its last plant step. These are the stages of
+        ``mj_fwdPosition`` that compute them - without the mass matrix, collision and constraint stages,
+        which only the next step needs and computes itself - then velocity and actuation; no acceleration
+        stage: the state is not advanced. state(), observables(), the chain check and any reader of the data
+        (the Rerun scene) see the new state.
+        """
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_tendon(m, d)
+        mujoco.mj_transmission(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        mujoco.mj_fwdActuation(m, d)
+
     def _check(self) -> None:
-        d = self.data
         total = (
             sum(self._qpos.tolist()) + sum(self._qvel.tolist()) + sum(self._act.tolist())
         )  # nan/inf propagate
         if not math.isfinite(total):
             raise TwinError(f"t = {self.time:.4f} s: non-finite plant state")
-        counts = d.warning.number.tolist()
-        for index, name in _FATAL_WARNING_INDEX:
-            if counts[index]:
-                raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {name} (unstable step)")
+        if any(self._warning_counts.tolist()):
+            counts = self._warning_counts.tolist()
+            for index, name in _FATAL_WARNING_INDEX:
+                if counts[index]:
+                    raise TwinError(f"t = {self.time:.4f} s: MuJoCo warning {name} (unstable step)")
         err = self.chain_error()
         if err > CHAIN_LIMIT:
             raise TwinError(
@@ -329,9 +346,8 @@ class Twin:
     # ------------------------------------------------------------------ outputs
     def chain_error(self) -> float:
         """Distance between the head bearing point and the carriage's bearing point, m."""
-        d = self.data
-        bx, by, bz = d.site_xpos[self._bearing_site].tolist()
-        cx, cy, cz = d.xpos[self._carriage_body].tolist()
+        bx, by, bz = self._bearing_xpos.tolist()
+        cx, cy, cz = self._carriage_xpos.tolist()
         return math.sqrt((bx - cx) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2)
 
     def sensors(self) -> SensorReading:
