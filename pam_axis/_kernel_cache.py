@@ -10,13 +10,22 @@ old entry. Nothing is deleted at import, and a group whose sources did not chang
 
 The cache sits where numba puts it by default: ``__pycache__`` beside the source, or ``NUMBA_CACHE_DIR`` when
 set, or numba's user-wide cache directory when the source tree is read-only.
+
+Processes that start on a cold cache at once (a sweep's workers, two runs started together) would compile the
+same kernels at the same time and write their cache entries over each other, which numba does not guard
+against (entries of one kernel and of the kernels it calls can then come from different processes). The code
+that compiles the kernels - building a controller, loading the native twin callbacks - does so inside
+:func:`compile_lock`, an inter-process lock: one process compiles and writes the cache, the others wait and
+load it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
-from collections.abc import Iterable
+import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numba
@@ -92,6 +101,55 @@ class SourceGroupLocator(_CacheLocator):
                 continue
             return self
         return None
+
+
+#: Name of the lock file of :func:`compile_lock` (in the cache directory).
+LOCK_NAME = "pam-axis-compile.lock"
+_held = 0
+
+
+def _lock_dirs() -> list[Path]:
+    dirs = [Path(config.CACHE_DIR)] if config.CACHE_DIR else []
+    return [*dirs, Path(__file__).resolve().parent / "__pycache__", Path(tempfile.gettempdir())]
+
+
+@contextlib.contextmanager
+def compile_lock() -> Iterator[None]:
+    """Hold the project's inter-process compile lock (re-entrant within a process; see the module docstring).
+
+    Where no lock file can be made (no writable directory, no ``fcntl``), the block runs without it.
+    """
+    global _held
+    if _held:
+        _held += 1
+        try:
+            yield
+        finally:
+            _held -= 1
+        return
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - platforms without fcntl
+        yield
+        return
+    handle = None
+    for folder in _lock_dirs():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            handle = open(folder / LOCK_NAME, "a")  # held across the yield
+            break
+        except OSError:
+            continue
+    if handle is None:
+        yield
+        return
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        _held = 1
+        yield
+    finally:
+        _held = 0
+        handle.close()  # releases the lock
 
 
 _IMPL = getattr(caching, "CacheImpl", None) or caching._CacheImpl

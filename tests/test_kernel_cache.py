@@ -65,3 +65,40 @@ def test_editing_a_called_helper_recompiles_and_an_unchanged_group_loads(tmp_pat
     assert _run(tmp_path) == (11.0, 1)  # the helper changed: compiled afresh, not the stale 2.0
     assert _run(tmp_path) == (11.0, 0)
     assert list((tmp_path / "__pycache__").glob("kern.kernel-*.nbi"))  # the cache sits beside the source
+
+
+PROBE = """
+import fcntl, sys
+with open(sys.argv[1], "a") as fh:
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        print("held")
+    else:
+        print("free")
+"""
+
+
+def _probe(lock_file: Path) -> str:
+    """Whether another process could take the compile lock right now."""
+    proc = subprocess.run(
+        [sys.executable, "-c", PROBE, str(lock_file)], capture_output=True, text=True, timeout=60, check=True
+    )
+    return proc.stdout.strip()
+
+
+def test_compile_lock_keeps_other_processes_out_until_released(tmp_path: Path, monkeypatch) -> None:
+    """Building a controller or loading the native callbacks compiles under this lock (POSIX ``flock``)."""
+    from numba.core import config
+
+    from pam_axis import _kernel_cache
+
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path))
+    lock_file = tmp_path / _kernel_cache.LOCK_NAME
+    with _kernel_cache.compile_lock():
+        assert lock_file.exists()
+        assert _probe(lock_file) == "held"
+        with _kernel_cache.compile_lock():  # re-entrant in one process
+            assert _probe(lock_file) == "held"
+        assert _probe(lock_file) == "held"
+    assert _probe(lock_file) == "free"

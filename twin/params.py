@@ -246,7 +246,7 @@ class Valve(_Validated):
 
 @dataclass(frozen=True)
 class Friction(_Validated):
-    """Friction of carriage and rocker pivot. The paper's controller model has none (its observer finds it)."""
+    """Friction of carriage and rocker pivot. The paper's controller model has none: the observer finds it."""
 
     carriage_coulomb: float = param(10.0, "N", "EST: roller guideways", 0.0, 1e4)
     carriage_viscous: float = param(20.0, "N s/m", "EST", 0.0, 1e5)

@@ -278,7 +278,10 @@ def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
     """Return the (act_dyn, act_gain, act_bias, passive) callbacks of ``physics`` (native: ctypes)."""
     if check_physics(physics) == "python":
         return _PYTHON
-    from pam_axis.twin.model import native  # compiled (or loaded from the cache) on first use
+    from pam_axis import _kernel_cache
+
+    with _kernel_cache.compile_lock():
+        from pam_axis.twin.model import native  # compiled (or loaded from the cache) on first use
 
     return native.CALLBACKS
 
