@@ -231,11 +231,6 @@ def test_broken_pipe_exits_quietly(tmp_path):
     assert err == ""
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known race: a SIGTERM that lands while the --save sink is being opened can leave its "
-    ".partial file and lock behind (seen once in CI with the native twin); the next writer removes them",
-)
 def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     """SIGTERM once the run is under way (its .rrd sink is open): a message, exit 143, nothing left."""
     import signal
@@ -256,3 +251,33 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path):
     assert proc.wait(timeout=60) == 143
     assert "terminated" in proc.stderr.read().decode()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_sigterm_inside_a_native_callback_is_not_lost():
+    """A SIGTERM whose handler runs inside a ctypes callback is raised again once the callback returned.
+
+    numba's compiler calls back into Python while a command runs; an exception raised there is only reported.
+    """
+    import ctypes
+    import signal
+    import time
+
+    from pam_axis.scenarios.cli import main as cli
+
+    callback_type = ctypes.CFUNCTYPE(None)
+
+    @callback_type
+    def interrupted() -> None:  # what llvmlite's object-cache callback does when SIGTERM lands in it
+        raise cli.Terminated
+
+    previous = cli._install_sigterm()
+    try:
+        with pytest.raises(cli.Terminated):
+            interrupted()  # ctypes reports the exception and returns; the signal follows
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                time.sleep(0.001)
+        assert signal.getsignal(signal.SIGTERM) is cli._on_sigterm
+    finally:
+        cli._restore_sigterm(previous)
+    assert signal.getsignal(signal.SIGTERM) is not cli._on_sigterm

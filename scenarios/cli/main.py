@@ -19,6 +19,7 @@ import threading
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from pam_axis.errors import InputError, RunError
 
@@ -87,12 +88,34 @@ EXIT_CODES = {
 TRACEBACK_ENV = "PAM_AXIS_TRACEBACK"
 
 
+#: Delay before a signal that landed inside a native callback is sent again, s.
+REDELIVER_S = 0.005
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so that it unwinds (and cleans up) exactly like Ctrl-C."""
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
+
+
+def _redeliver_interrupts(unraisable: Any) -> None:
+    """``sys.unraisablehook`` while a command runs: a Ctrl-C or SIGTERM is never lost.
+
+    A signal whose handler runs inside a callback from native code (numba's compiler calls back into Python
+    through ctypes) raises where Python can only report the exception and go on. The signal is sent again a
+    moment later (from a timer thread: raised here, its handler would run inside this hook, still in the
+    callback), so that its handler runs once the callback has returned and the command unwinds as it should.
+    """
+    exc = unraisable.exc_value
+    if isinstance(exc, KeyboardInterrupt):
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        timer = threading.Timer(REDELIVER_S, signal.raise_signal, (signum,))
+        timer.daemon = True
+        timer.start()
+        return
+    sys.__unraisablehook__(unraisable)
 
 
 class BadInput(InputError):
@@ -190,15 +213,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _install_sigterm() -> object:
-    """Handle SIGTERM like Ctrl-C while a command runs (main thread only); returns the previous handler."""
+    """Handle SIGTERM like Ctrl-C while a command runs (main thread only); returns the previous handlers."""
     if threading.current_thread() is not threading.main_thread():
         return None
-    return signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = (signal.signal(signal.SIGTERM, _on_sigterm), sys.unraisablehook)
+    sys.unraisablehook = _redeliver_interrupts
+    return previous
 
 
 def _restore_sigterm(previous: object) -> None:
     if previous is not None:
-        signal.signal(signal.SIGTERM, previous)  # type: ignore[arg-type]
+        handler, hook = previous  # type: ignore[misc]
+        signal.signal(signal.SIGTERM, handler)
+        sys.unraisablehook = hook
 
 
 def _silence_stdout() -> None:

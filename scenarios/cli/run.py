@@ -195,7 +195,12 @@ def run(args: argparse.Namespace) -> int:
             recording = rerun_sink.open_recording(args, name=scenario.name)
         except ValueError as exc:
             raise BadInput(str(exc)) from None
-        return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
+        try:
+            return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
+        except BaseException:  # also Ctrl-C / SIGTERM before _run's 'with recording:': no partial file left
+            if recording is not None:
+                recording.close(commit=False)  # a no-op once _run closed it
+            raise
 
 
 def _run(
