@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import math
 import tomllib
 from pathlib import Path
 
@@ -19,7 +18,8 @@ import pytest
 from pam_axis.twin.identification import force, valve, volume
 from pam_axis.twin.identification.bench import BenchDataError, read_bench
 from pam_axis.twin.identification.report import format_report
-from pam_axis.twin.identification.toml_out import format_partial_toml, identified_toml
+from pam_axis.twin.identification.toml_out import identified_toml
+from pam_axis.twin.param_files import load_parameter_file
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle, PlantParameters, Supply, Valve
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
 from pam_axis.twin.physics.muscle import volume as twin_volume
@@ -204,30 +204,6 @@ def test_valve_warns_when_the_bench_never_leaves_the_choked_region(make_bench, t
 # --------------------------------------------------------------------------------------------------------
 
 
-def test_format_partial_toml_round_trips_and_refuses_what_toml_cannot_hold():
-    tables = {
-        "valve": {
-            "sonic_conductance": (2.4000000000000003e-08, "m^3/(s Pa); identified"),
-            "overlap": (0.1, ""),
-        },
-        "muscle": {"force_alpha": ((276.1, -1.0e3, 0.0, 1e-300), "N/bar"), "length": (1, "m")},
-    }
-    text = format_partial_toml(tables, header="two\nlines")
-    assert text.startswith("# two\n# lines\n")
-    back = tomllib.loads(text)
-    assert back["valve"]["sonic_conductance"] == 2.4000000000000003e-08
-    assert back["muscle"]["force_alpha"] == [276.1, -1.0e3, 0.0, 1e-300]
-    assert list(back) == ["valve", "muscle"]
-    for bad in (
-        {"bad table": {"k": (1.0, "")}},
-        {"t": {"bad.key": (1.0, "")}},
-        {"t": {"k": (1.0, "two\nlines")}},
-        {"t": {"k": (math.nan, "")}},
-    ):
-        with pytest.raises(ValueError):
-            format_partial_toml(bad)
-
-
 @pytest.mark.parametrize("characteristic", ["force", "volume", "valve"])
 def test_identified_toml_is_a_valid_partial_parameter_file(make_bench, tmp_path, characteristic):
     make_bench(tmp_path, 5)
@@ -248,6 +224,9 @@ def test_identified_toml_is_a_valid_partial_parameter_file(make_bench, tmp_path,
         )
         params = dataclasses.replace(params, **{table: group})
     assert params == result.parameters()
+    path = tmp_path / "identified.toml"
+    path.write_text(text)
+    assert load_parameter_file(path) == result.parameters()  # through the validating loader too
     # Every fitted key says where it came from, with its unit and standard error(s).
     for e in result.fitted:
         line = next(x for x in text.splitlines() if x.startswith(f"{e.key} = "))

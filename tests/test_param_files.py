@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from pathlib import Path
 
@@ -21,9 +22,12 @@ from pam_axis.scenarios.schema.scenario import (
     loads_scenario,
 )
 from pam_axis.twin.param_files import (
+    HEADER,
     TABLES,
     ParameterFileError,
     dump_parameters,
+    format_tables,
+    identified_source,
     load_parameter_file,
     read_tables,
 )
@@ -48,6 +52,59 @@ def test_round_trip_is_identical(tmp_path: Path, params: PlantParameters) -> Non
     data = tomllib.loads(path.read_text())
     assert list(data) == list(TABLES)  # one table per dataclass, in order
     assert "# kg; paper" in path.read_text()  # unit and source per key
+
+
+def test_format_tables_round_trips_and_refuses_what_toml_cannot_hold():
+    tables = {
+        "valve": {
+            "sonic_conductance": (2.4000000000000003e-08, "m^3/(s Pa); identified"),
+            "overlap": (0.1, ""),
+        },
+        "muscle": {"force_alpha": ((276.1, -1.0e3, 0.0, 1e-300), "N/bar"), "length": (1, "m")},
+    }
+    text = format_tables(tables, header="two\nlines")
+    assert text.startswith("# two\n# lines\n")
+    back = tomllib.loads(text)
+    assert back["valve"]["sonic_conductance"] == 2.4000000000000003e-08
+    assert back["muscle"]["force_alpha"] == [276.1, -1.0e3, 0.0, 1e-300]
+    assert list(back) == ["valve", "muscle"]
+    for bad in (
+        {"bad table": {"k": (1.0, "")}},
+        {"t": {"bad.key": (1.0, "")}},
+        {"t": {"k": (1.0, "two\nlines")}},
+        {"t": {"k": (math.nan, "")}},
+    ):
+        with pytest.raises(ValueError):
+            format_tables(bad)
+
+
+def test_identified_source_names_files_date_and_standard_errors() -> None:
+    assert identified_source(["a.csv", "b.csv"], "2026-01-02") == "identified from a.csv + b.csv, 2026-01-02"
+    assert identified_source([Path("r/a.csv")], "d", 1.23456e-10) == "identified from r/a.csv, d, +-1.23e-10"
+    assert identified_source(["a"], "d", [0.5, math.inf]) == "identified from a, d, +-[0.5, inf]"
+
+
+def test_a_partial_file_keeps_the_layout_of_the_whole_set() -> None:
+    """Identified files and ``params --toml`` come out of one writer: the same header, comments and values."""
+    params = perturbed()
+    whole = dump_parameters(params).splitlines()
+    source = identified_source(["rig.csv"], "2026-01-02", 1.1e-10)
+    part = dump_parameters(
+        params, keys=["valve.sonic_conductance", "mechanics.carriage_mass"],
+        sources={"valve.sonic_conductance": source}, header="identified",
+    ).splitlines()  # fmt: skip
+    assert part[: len(HEADER.splitlines())] == whole[: len(HEADER.splitlines())]
+    assert "# identified" in part
+    mass = next(x for x in whole if x.startswith("carriage_mass = "))
+    assert mass in part  # untouched source: the line as in the whole set
+    cmax = next(x for x in part if x.startswith("sonic_conductance = "))
+    assert cmax.startswith(f"sonic_conductance = {params.valve.sonic_conductance!r}  # m^3/(s Pa); {source}")
+    for table in ("[mechanics]", "[valve]"):  # each table with its class's description, as in the whole set
+        assert part[part.index(table) + 1] == whole[whole.index(table) + 1]
+    assert tomllib.loads("\n".join(part)) == {
+        "mechanics": {"carriage_mass": 24.000000000000004},
+        "valve": {"sonic_conductance": params.valve.sonic_conductance},
+    }
 
 
 def test_cli_writes_the_whole_set_and_refuses_to_overwrite(tmp_path: Path, capsys) -> None:

@@ -14,6 +14,11 @@ type or an out-of-range value raises :class:`ParameterFileError` with one line n
 ``table.key`` and the accepted range. ``dump_parameters`` -> ``load_parameter_file`` gives an identical
 parameter set (floats are written with :func:`repr`, which round-trips exactly).
 
+Every parameter-file text is written here: :func:`dump_parameters` (``pam-axis params --toml`` and the
+``identified.toml`` of every ``identify`` command, whose sources are :func:`identified_source`) through the
+one formatter :func:`format_tables`; :func:`table_lines` embeds parameter tables in a resolved
+``scenario.toml``.
+
 The validated content of a file is kept as plain *tables* (``{"valve": {"sonic_conductance": 2.42e-8}}``,
 lists as tuples): that is what a scenario embeds in its resolved ``scenario.toml`` and what
 :func:`apply_tables` puts on top of a parameter set.
@@ -24,8 +29,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +62,7 @@ TABLES: dict[str, type] = {
 
 #: Parsed, validated file content: table -> key -> value (float, or tuple of floats).
 Tables = dict[str, dict[str, Any]]
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
 
 class ParameterFileError(InputError):
@@ -228,22 +235,100 @@ def toml_value(value: Any) -> str:
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
+#: A value of a parameter file with its comment (one line, ``""`` for none).
+Entry = tuple[Any, str]
+
+
+def _table_block(name: str, entries: Mapping[str, Entry], comment: str = "") -> list[str]:
+    """``[name]``, an optional comment line, then ``key = value  # comment`` per entry."""
+    if not all(_BARE_KEY.match(part) for part in name.split(".")):
+        raise ValueError(f"table name {name!r} is not a (dotted) bare TOML key")
+    lines = [f"[{name}]"]
+    if comment:
+        lines.append(f"# {_one_line(comment, name)}")
+    for key, (value, note) in entries.items():
+        if not _BARE_KEY.match(key):
+            raise ValueError(f"key {name}.{key!r} is not a bare TOML key")
+        text = f"{key} = {toml_value(value)}"
+        lines.append(f"{text}  # {_one_line(note, f'{name}.{key}')}" if note else text)
+    return lines
+
+
+def _one_line(comment: str, where: str) -> str:
+    if "\n" in comment or "\r" in comment:
+        raise ValueError(f"comment of {where} spans lines")
+    return comment
+
+
+def format_tables(
+    tables: Mapping[str, Mapping[str, Entry]],
+    *,
+    header: str = "",
+    table_comments: Mapping[str, str] | None = None,
+) -> str:
+    """Return the TOML text of a parameter file: the one formatter every parameter file goes through.
+
+    Parameters
+    ----------
+    tables : Mapping[str, Mapping[str, Entry]]
+        Table -> key -> (value, comment), written in the given order; values by :func:`toml_value`
+        (floats exactly), comments after ``#`` on the value's line (``""`` for none).
+    header : str, optional
+        Comment lines at the top of the file (``# `` is added).
+    table_comments : Mapping[str, str], optional
+        A comment line put under a table's header.
+
+    Raises
+    ------
+    ValueError
+        A name that is not a bare TOML key, a comment of several lines, a non-finite value.
+    """
+    table_comments = table_comments or {}
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    for table, entries in tables.items():
+        if lines:
+            lines.append("")
+        lines += _table_block(table, entries, table_comments.get(table, ""))
+    return "\n".join(lines) + "\n"
+
+
 def table_lines(tables: Mapping[str, Mapping[str, Any]], prefix: str = "") -> list[str]:
-    """TOML lines of parameter tables (``[prefix.table]`` headers), without comments."""
+    """TOML lines of parameter tables (``[prefix.table]`` headers), without comments, each after a blank line.
+
+    For a parameter set embedded in another file (a resolved ``scenario.toml``).
+    """
     lines: list[str] = []
     for table in TABLES:
         entries = tables.get(table)
-        if not entries:
-            continue
-        lines += ["", f"[{prefix}{table}]"]
-        lines += [f"{k} = {toml_value(v)}" for k, v in entries.items()]
+        if entries:
+            lines += ["", *_table_block(f"{prefix}{table}", {k: (v, "") for k, v in entries.items()})]
     return lines
 
 
 HEADER = (
-    "# pam-axis plant parameters: one table per parameter class, SI units.\n"
-    "# A file may give only some keys: those override the defaults, every other value is kept.\n"
+    "pam-axis plant parameters: one table per parameter class, SI units.\n"
+    "A file may give only some keys: those override the defaults, every other value is kept."
 )
+
+
+def identified_source(
+    files: Sequence[str | Path], date: str, std_error: float | Sequence[float] | None = None
+) -> str:
+    """Return the source of an identified value: ``identified from <files>, <date>, +-<standard error>``.
+
+    ``files`` as they should be named (joined by `` + ``); the standard error (3 significant digits, a list
+    for a tuple field) is left out where ``std_error`` is None.
+    """
+    text = f"identified from {' + '.join(str(f) for f in files)}, {date}"
+    if std_error is None:
+        return text
+    if isinstance(std_error, int | float):
+        return f"{text}, +-{_se(float(std_error))}"
+    return f"{text}, +-[{', '.join(_se(float(x)) for x in std_error)}]"
+
+
+def _se(x: float) -> str:
+    return f"{x:.3g}" if math.isfinite(x) else "inf"
 
 
 def dump_parameters(
@@ -253,35 +338,27 @@ def dump_parameters(
     sources: Mapping[str, str] | None = None,
     header: str = "",
 ) -> str:
-    """Write a parameter file of ``params``.
+    """Write a parameter file of ``params`` (through :func:`format_tables`).
 
-    Every field (or the ``table.key`` paths in ``keys``), each with a comment ``# <unit>; <source>``;
-    ``sources`` replaces the declared source of some paths (an identified value says where it comes from).
+    Every field (or the ``table.key`` paths in ``keys``), in the order of the parameter classes, each with a
+    comment ``<unit>; <source> (<description>)``; ``sources`` replaces the declared source of some paths (an
+    identified value says where it comes from: :func:`identified_source`). The file starts with
+    :data:`HEADER` and ``header``; each table with the first line of its class's description.
     """
     sources = dict(sources or {})
-    tables = tables_of(params, keys)
-    lines = [HEADER.rstrip("\n")]
-    if header:
-        lines += [f"# {line}" if line else "#" for line in header.splitlines()]
-    for table in TABLES:
-        entries = tables.get(table)
-        if not entries:
-            continue
-        cls = TABLES[table]
-        lines += ["", f"[{table}]"]
-        if cls.__doc__:
-            lines.append(f"# {cls.__doc__.strip().splitlines()[0]}")
+    entries: dict[str, dict[str, Entry]] = {}
+    for table, values in tables_of(params, keys).items():
         fields = _fields(table)
-        for name, value in entries.items():
+        for name, value in values.items():
             meta = fields[name].metadata
-            path = f"{table}.{name}"
             unit = meta.get("unit", "") or "-"
-            source = sources.get(path, meta.get("source", ""))
-            comment = f"{unit}; {source}".replace("\n", " ")
+            source = sources.get(f"{table}.{name}", meta.get("source", ""))
+            comment = " ".join(f"{unit}; {source}".splitlines())
             if meta.get("doc"):
                 comment += f" ({meta['doc']})"
-            lines.append(f"{name} = {toml_value(value)}  # {comment}")
-    return "\n".join(lines) + "\n"
+            entries.setdefault(table, {})[name] = (value, comment)
+    docs = {t: (cls.__doc__ or "").strip().splitlines()[0] for t, cls in TABLES.items() if cls.__doc__}
+    return format_tables(entries, header=f"{HEADER}\n{header}" if header else HEADER, table_comments=docs)
 
 
 def describe_key(path: str) -> str:

@@ -33,7 +33,6 @@ _EXPORTS = {
     "fit_valve": "valve",
     "Estimate": "result",
     "FitResult": "result",
-    "format_partial_toml": "toml_out",
     "identified_toml": "toml_out",
     "format_report": "report",
 }

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pam_axis.twin.identification.dynamics import DynamicsFit, DynamicsSettings, Validation
-from pam_axis.twin.param_files import dump_parameters
+from pam_axis.twin.param_files import dump_parameters, identified_source
 
 IDENTIFIED_FILE = "identified.toml"
 REPORT_FILE = "report.md"
@@ -36,13 +36,13 @@ def today() -> str:
 
 def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
     """Write the partial parameter file of the fitted values; each source says where it comes from."""
-    names = ", ".join(Path(f).name for f in files)
+    names = [Path(f).name for f in files]
     sources = {
-        p.path: f"identified from {names}, {date}, +-{se:.3g}"
+        p.path: identified_source(names, date, se)
         for p, se in zip(fit.parameters, fit.standard_error.tolist(), strict=True)
     }
     header = (
-        f"Identified by pam-axis identify dynamics from {names} ({date}).\n"
+        f"Identified by pam-axis identify dynamics from {' + '.join(names)} ({date}).\n"
         "Use it as the twin's plant (--plant, [plant] parameters) or as the controller's model\n"
         "(--controller-model, [controller] model)."
     )

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from pam_axis.twin.identification.result import FitResult
-from pam_axis.twin.identification.toml_out import source_text
+from pam_axis.twin.param_files import identified_source
 
 STANDARD_ERROR_NOTE = (
     "Standard errors are s^2 (J^T J)^-1 with s^2 the residual variance: they hold for independent residuals "
@@ -30,7 +30,7 @@ def format_report(result: FitResult, date: str) -> str:
     """Render the Markdown text of ``report.md``."""
     from pam_axis.provenance import version_line
 
-    out = [f"# {result.title}", "", f"{source_text(result.files, date)}; {version_line()}.", ""]
+    out = [f"# {result.title}", "", f"{identified_source(result.files, date)}; {version_line()}.", ""]
     out.extend(f"- {note}" for note in result.notes)
     out += [
         "",
