@@ -5,7 +5,9 @@ The rig differs from the defaults in the polytropic exponent (1.20 for 1.26), th
 map (x0.95). It is recorded with the ``identification`` scenario (what a user runs on a rig), the fit starts
 from the defaults, a held-out recording of the ``nominal`` scenario (another trajectory, another noise seed)
 is replayed in windows, and the nominal scenario is run on the rig with the controller's model from
-``identified.toml`` (which includes the identified friction) and with the default model.
+``identified.toml`` (which includes the identified friction) and with the default model. The rig and its
+recordings are made by the script of the shipped example, ``examples/make_rig_recording.py``, and must equal
+the files in ``examples/rig/``.
 
 Tolerances (relative to the truth): n, conductance and force scale 3 %, carriage mass 5 %, critical ratio
 10 %, carriage Coulomb friction 25 %, viscous friction 50 %; the pivot friction (0.2 N m next to the
@@ -14,7 +16,10 @@ carriage's 20 N x 0.75 m) is only reported.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -58,21 +63,36 @@ TOLERANCE = {
 }
 
 
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _example_script():
+    spec = importlib.util.spec_from_file_location("make_rig_recording", EXAMPLE / "make_rig_recording.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory) -> dict:
     root = tmp_path_factory.mktemp("rig")
-    rig_file = root / "rig.toml"
-    rig_file.write_text(RIG)
-    rec, val = root / "rec.csv", root / "val.csv"
-    assert cli.main(["run", "identification", "--plant", str(rig_file), "--out", str(root / "exp"),
-                     "--recording", str(rec)]) == 0  # fmt: skip
-    assert cli.main(["run", "nominal", "--plant", str(rig_file), "--seed", "7", "--out", str(root / "held"),
-                     "--recording", str(val)]) == 0  # fmt: skip
+    # rig.toml, rec.csv (identification scenario), held_out.csv (nominal, --seed 7): the example's script
+    _example_script().make(root)
+    rig_file, rec, val = root / "rig.toml", root / "rec.csv", root / "held_out.csv"
     out = root / "ident"
     # windows of 0.2 s every 0.4 s: half the recording's windows, half the time
     argv = ["identify", "dynamics", str(rec), "--validate", str(val), "--workers", "2", "--stride-s", "0.4"]
     assert cli.main([*argv, "--out", str(out)]) == 0
     return {"root": root, "rig_file": rig_file, "rec": rec, "val": val, "out": out}
+
+
+def test_the_shipped_example_is_this_rig_and_regenerated_exactly(rig: dict) -> None:
+    expected = apply_tables(PlantParameters(), tomllib.loads(RIG))
+    assert load_parameter_file(EXAMPLE / "rig" / "rig.toml") == expected
+    for name in ("rig.toml", "rec.csv", "held_out.csv"):
+        assert (rig["root"] / name).read_bytes() == (EXAMPLE / "rig" / name).read_bytes(), (
+            f"examples/rig/{name} is stale: run python examples/make_rig_recording.py"
+        )
 
 
 def test_identified_values_within_tolerance(rig: dict) -> None:
@@ -108,7 +128,7 @@ def test_held_out_replay_error_three_times_smaller(rig: dict) -> None:
     assert before.scaled_rms >= 3.0 * after.scaled_rms
     assert before.position_rms_m >= 3.0 * after.position_rms_m
     assert before.pressure_rms_pa >= 3.0 * after.pressure_rms_pa
-    assert "## Held-out recording: val.csv" in (rig["out"] / "report.md").read_text()
+    assert "## Held-out recording: held_out.csv" in (rig["out"] / "report.md").read_text()
 
 
 def test_identified_controller_model_tracks_at_least_as_well(rig: dict) -> None:
