@@ -89,7 +89,9 @@ def rig(tmp_path_factory) -> dict:
 def test_the_shipped_example_is_this_rig_and_regenerated_exactly(rig: dict) -> None:
     expected = apply_tables(PlantParameters(), tomllib.loads(RIG))
     assert load_parameter_file(EXAMPLE / "rig" / "rig.toml") == expected
-    for name in ("rig.toml", "rec.csv", "held_out.csv"):
+    # the values of rig.toml (its comments follow the parameter declarations), the recordings byte for byte
+    assert read_tables(rig["rig_file"]) == read_tables(EXAMPLE / "rig" / "rig.toml")
+    for name in ("rec.csv", "held_out.csv"):
         assert (rig["root"] / name).read_bytes() == (EXAMPLE / "rig" / name).read_bytes(), (
             f"examples/rig/{name} is stale: run python examples/make_rig_recording.py"
         )
