@@ -44,7 +44,7 @@ from pam_axis.twin.param_files import apply_tables, read_tables
 from pam_axis.twin.params import Friction, PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
-from pam_axis.twin.physics.valve import muscle_mass_flow
+from pam_axis.twin.physics.valve import iso6358_flow
 
 #: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call: the
 #: cache of every kernel is keyed on all of them (:mod:`pam_axis._kernel_cache`).
@@ -316,9 +316,33 @@ class NominalModel:
 # ----------------------------------------------------------------------------------------------------
 # Compiled kernels
 # ----------------------------------------------------------------------------------------------------
+#
+# The per-point kernels below are inlined into their callers (``inline="always"``): the NMPC evaluates them
+# 150 to 300 times a sample, and a call per kernel (with the array views it passed on) cost more than their
+# arithmetic. Inlining changes no operation and no order of operations: the results are the same bits.
+# The coefficient vectors are read into tuples (no array view per call); their lengths are those of LAYOUT.
+
+if dict(LAYOUT)["force_a"] != 4 or dict(LAYOUT)["force_b"] != 5 or dict(LAYOUT)["volume_a"] != 4:
+    raise RuntimeError("the compiled kernels read force_a, force_b, volume_a as 4, 5, 4 coefficients")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def force_map(
+    th: np.ndarray,
+) -> tuple[tuple[float, float, float, float], tuple[float, float, float, float, float]]:
+    """Read the force map's coefficients (a_0..a_3, b_0..b_4) of eq. (7) into tuples."""
+    fa = (th[FA], th[FA + 1], th[FA + 2], th[FA + 3])
+    fb = (th[FB], th[FB + 1], th[FB + 2], th[FB + 3], th[FB + 4])
+    return fa, fb
+
+
+@numba.njit(cache=True, inline="always")
+def volume_map(th: np.ndarray) -> tuple[float, float, float, float]:
+    """Read the volume polynomial's coefficients a_0..a_3 of eq. (5) into a tuple."""
+    return (th[VA], th[VA + 1], th[VA + 2], th[VA + 3])
+
+
+@numba.njit(cache=True, inline="always")
 def mechanics_terms(th: np.ndarray, phi: float, w: float) -> tuple[float, float, float, float, float]:
     """J(phi), dJ/dphi, k(phi, phi_dot), dk/dphi, dk/dphi_dot of eq. (1).
 
@@ -357,13 +381,13 @@ def mechanics_terms(th: np.ndarray, phi: float, w: float) -> tuple[float, float,
     return jj, djj, k, dk_dphi, dk_dw
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def muscle_geometry(th: np.ndarray, phi: float, side: float) -> tuple[float, float, float]:
     """Contraction dl(phi) of one muscle (eq. 3-4) and its first two derivatives with respect to phi."""
     return contraction(phi, th[LM], th[LA], th[AOFF], th[BOFF], side)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def torque_terms(
     th: np.ndarray,
     dll: float,
@@ -376,8 +400,7 @@ def torque_terms(
     pr: float,
 ) -> tuple[float, float, float, float]:
     """:func:`drive_torque` from the contractions and their phi-derivatives (computed once by the caller)."""
-    fa = th[FA : FA + 4]
-    fb = th[FB : FB + 5]
+    fa, fb = force_map(th)
     fl, fl_dl, fl_p = muscle_force(fa, fb, dll, pl)
     fr, fr_dl, fr_p = muscle_force(fa, fb, dlr, pr)
     tau = fl * dll1 + fr * dlr1
@@ -385,7 +408,7 @@ def torque_terms(
     return tau, dtau, fl_p * dll1, fr_p * dlr1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[float, float, float, float]:
     """Drive torque tau (eq. 2 by virtual work: sum F_i d(dl_i)/dphi) and dtau/dphi, dtau/dp_l, dtau/dp_r."""
     dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
@@ -393,7 +416,7 @@ def drive_torque(th: np.ndarray, phi: float, pl: float, pr: float) -> tuple[floa
     return torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def pressure_terms(
     th: np.ndarray, dl: float, dl1: float, dl2: float, w: float, p: float, u: float
 ) -> tuple[float, float, float, float, float]:
@@ -403,7 +426,7 @@ def pressure_terms(
     d2V/dp2 = 0.
     """
     n = th[NPOLY]
-    va = th[VA : VA + 4]
+    va = volume_map(th)
     v, vp, vl, vll, vlp = volume(va, th[VB0], th[VB1], dl, p)
     pdot = pressure_rate(va, th[VB0], th[VB1], n, dl, dl1 * w, p, u)
     d = v + n * p * vp
@@ -418,14 +441,14 @@ def pressure_terms(
     return pdot, d_dphi, inv * dn_dw, d_dp, inv
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rhs_terms(th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float):
     """Continuous f(x, u) of eq. (1) and (6) as a tuple (no allocation): J phi_dd + k = tau - tau_U."""
     jj, _, k, _, _ = mechanics_terms(th, phi, w)
     dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
     dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
     tau, _, _, _ = torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
-    va = th[VA : VA + 4]
+    va = volume_map(th)
     dpl = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dll, dll1 * w, pl, ul)
     dpr = pressure_rate(va, th[VB0], th[VB1], th[NPOLY], dlr, dlr1 * w, pr, ur)
     return w, (tau - tau_u - k) / jj, dpl, dpr
@@ -439,7 +462,7 @@ def rhs(th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float) -> np.ndarra
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def euler_step(
     th: np.ndarray, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float, out: np.ndarray
 ) -> None:
@@ -451,7 +474,47 @@ def euler_step(
     out[3] = x[3] + ts * f3
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def stage_jacobian(
+    th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float, ts: float
+) -> tuple[float, ...]:
+    """Euler step and the entries of its exact Jacobians A = I + t_s df/dx, B = t_s df/du that are not fixed.
+
+    Returns
+    -------
+    tuple
+        (x_next[0..3], A_10, A_11, A_12, A_13, A_20, A_21, A_22, A_30, A_31, A_33, B_20, B_31). The other
+        entries are fixed by the structure of eq. (1) and (6): A row 0 = [1, t_s, 0, 0], A_23 = A_32 = 0, and
+        B = 0 but B_20, B_31 (each valve feeds its own muscle).
+    """
+    jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
+    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
+    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
+    tau, dtau, dtau_l, dtau_r = torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
+    acc = (tau - tau_u - k) / jj
+    fl, fl_phi, fl_w, fl_p, fl_u = pressure_terms(th, dll, dll1, dll2, w, pl, ul)
+    fr, fr_phi, fr_w, fr_p, fr_u = pressure_terms(th, dlr, dlr1, dlr2, w, pr, ur)
+    return (
+        phi + ts * w,
+        w + ts * acc,
+        pl + ts * fl,
+        pr + ts * fr,
+        0.0 + ts * ((dtau - dk_dphi) / jj - acc * djj / jj),
+        1.0 + -ts * dk_dw / jj,
+        ts * dtau_l / jj,
+        ts * dtau_r / jj,
+        ts * fl_phi,
+        ts * fl_w,
+        1.0 + ts * fl_p,
+        ts * fr_phi,
+        ts * fr_w,
+        1.0 + ts * fr_p,
+        ts * fl_u,
+        ts * fr_u,
+    )
+
+
+@numba.njit(cache=True, inline="always")
 def euler_step_jac(
     th: np.ndarray,
     x: np.ndarray,
@@ -462,19 +525,12 @@ def euler_step_jac(
     a: np.ndarray,
     b: np.ndarray,
 ) -> None:
-    """Euler step into ``out``; exact Jacobians A = I + t_s df/dx into ``a``, B = t_s df/du into ``b``."""
-    phi, w, pl, pr = x[0], x[1], x[2], x[3]
-    jj, djj, k, dk_dphi, dk_dw = mechanics_terms(th, phi, w)
-    dll, dll1, dll2 = muscle_geometry(th, phi, LEFT)
-    dlr, dlr1, dlr2 = muscle_geometry(th, phi, RIGHT)
-    tau, dtau, dtau_l, dtau_r = torque_terms(th, dll, dll1, dll2, dlr, dlr1, dlr2, pl, pr)
-    acc = (tau - tau_u - k) / jj
-    fl, fl_phi, fl_w, fl_p, fl_u = pressure_terms(th, dll, dll1, dll2, w, pl, u[0])
-    fr, fr_phi, fr_w, fr_p, fr_u = pressure_terms(th, dlr, dlr1, dlr2, w, pr, u[1])
-    out[0] = phi + ts * w
-    out[1] = w + ts * acc
-    out[2] = pl + ts * fl
-    out[3] = pr + ts * fr
+    """Euler step into ``out``; exact Jacobians A = I + t_s df/dx into ``a``, B = t_s df/du into ``b``.
+
+    ``out`` may alias ``x`` (the step is computed before anything is written).
+    """
+    r = stage_jacobian(th, x[0], x[1], x[2], x[3], u[0], u[1], tau_u, ts)
+    out[0], out[1], out[2], out[3] = r[0], r[1], r[2], r[3]
     for i in range(4):
         for j in range(4):
             a[i, j] = 0.0
@@ -482,39 +538,35 @@ def euler_step_jac(
         b[i, 0] = 0.0
         b[i, 1] = 0.0
     a[0, 1] = ts
-    a[1, 0] += ts * ((dtau - dk_dphi) / jj - acc * djj / jj)
-    a[1, 1] += -ts * dk_dw / jj
-    a[1, 2] = ts * dtau_l / jj
-    a[1, 3] = ts * dtau_r / jj
-    a[2, 0] = ts * fl_phi
-    a[2, 1] = ts * fl_w
-    a[2, 2] += ts * fl_p
-    a[3, 0] = ts * fr_phi
-    a[3, 1] = ts * fr_w
-    a[3, 3] += ts * fr_p
-    b[2, 0] = ts * fl_u
-    b[3, 1] = ts * fr_u
+    a[1, 0], a[1, 1], a[1, 2], a[1, 3] = r[4], r[5], r[6], r[7]
+    a[2, 0], a[2, 1], a[2, 2] = r[8], r[9], r[10]
+    a[3, 0], a[3, 1], a[3, 3] = r[11], r[12], r[13]
+    b[2, 0], b[3, 1] = r[14], r[15]
 
 
-@numba.njit(cache=True)
-def valve_flow(th: np.ndarray, c_fill: float, c_vent: float, p: float) -> float:
-    """Compute u = R_L T_0 mdot into a muscle at pressure p through the nominal valve's conductances."""
-    mdot = muscle_mass_flow(c_fill, c_vent, th[BCRIT], th[RHO0], th[TREF], p, th[PSUP], th[PEXH], th[TEMP])
-    return th[RT0] * mdot
+@numba.njit(cache=True, inline="always")
+def unit_flows(th: np.ndarray, p: float) -> tuple[float, float]:
+    """(F(p), E(p)): u = R_L T_0 mdot into a muscle at pressure p per unit conductance of the nominal valve.
+
+    F through the supply port alone (filling), E through the exhaust port alone (venting, counted positive
+    out of the muscle). The valve's flow is linear in each port's conductance: u = C_fill F - C_vent E.
+    """
+    b, rho0, t_ref, temp = th[BCRIT], th[RHO0], th[TREF], th[TEMP]
+    fill = iso6358_flow(1.0, b, rho0, t_ref, th[PSUP], p, temp)
+    vent = iso6358_flow(1.0, b, rho0, t_ref, p, th[PEXH], temp)
+    return th[RT0] * fill, th[RT0] * vent
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def input_bounds(th: np.ndarray, p: float) -> tuple[float, float]:
     """(u_min, u_max) of the nominal valve at pressure p: fully venting / filling (other port leaking)."""
     cmax = th[CMAX]
     leak = cmax * th[LEAK]
-    # the flow is linear in each port's conductance: two ISO 6358 evaluations serve both bounds
-    fill = valve_flow(th, 1.0, 0.0, p)
-    vent = -valve_flow(th, 0.0, 1.0, p)
+    fill, vent = unit_flows(th, p)
     return leak * fill - cmax * vent, cmax * fill - leak * vent
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def model_acceleration(th: np.ndarray, phi: float, w: float, pl: float, pr: float, tau_u: float) -> float:
     """phi_dd of eq. (1) at the given state: (tau(phi, p) - tau_U - k(phi, phi_dot)) / J(phi), rad/s^2."""
     jj, _, k, _, _ = mechanics_terms(th, phi, w)

@@ -44,7 +44,7 @@ import numba
 import numpy as np
 
 from pam_axis.control.flatness import flat_point
-from pam_axis.control.model import euler_step_jac, input_bounds, rhs_terms
+from pam_axis.control.model import euler_step_jac, input_bounds, rhs_terms, stage_jacobian
 
 JAC_EXACT = 0
 JAC_FD = 1
@@ -90,6 +90,58 @@ def rollout(
         x[i + 1, 1] = x[i, 1] + ts * f1
         x[i + 1, 2] = x[i, 2] + ts * f2
         x[i + 1, 3] = x[i, 3] + ts * f3
+
+
+#: Free entries of one stage's Jacobians kept per stage (:func:`pam_axis.control.model.stage_jacobian`):
+#: A_10, A_11, A_12, A_13, A_20, A_21, A_22, A_30, A_31, A_33, B_20, B_31.
+STAGE_JAC_SIZE = 12
+
+
+@numba.njit(cache=True)
+def rollout_jac(
+    th: np.ndarray,
+    ts: float,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    x: np.ndarray,
+    u_out: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    project: bool,
+    ab: np.ndarray,
+) -> None:
+    """:func:`rollout` that also keeps each stage's exact Jacobians at (x_i, projected u_i) in ``ab`` (M, 12).
+
+    One evaluation of the model per stage gives both the step and its Jacobians (the same numbers as a
+    rollout followed by :func:`stage_jacobians`).
+    """
+    m = u.shape[0]
+    x[0, 0], x[0, 1], x[0, 2], x[0, 3] = x0[0], x0[1], x0[2], x0[3]
+    for i in range(m):
+        ul, ur = u[i, 0], u[i, 1]
+        if project:
+            lol, hil = input_bounds(th, x[i, 2])
+            lor, hir = input_bounds(th, x[i, 3])
+            lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1] = lol, hil, lor, hir
+            ul = min(max(ul, lol), hil)
+            ur = min(max(ur, lor), hir)
+        u_out[i, 0], u_out[i, 1] = ul, ur
+        r = stage_jacobian(th, x[i, 0], x[i, 1], x[i, 2], x[i, 3], ul, ur, tau_u, ts)
+        x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3] = r[0], r[1], r[2], r[3]
+        for j in range(STAGE_JAC_SIZE):
+            ab[i, j] = r[4 + j]
+
+
+@numba.njit(cache=True)
+def stage_jacobians(
+    th: np.ndarray, ts: float, x: np.ndarray, u: np.ndarray, tau_u: float, ab: np.ndarray
+) -> None:
+    """Write the exact Jacobians of every stage at (x_i, u_i) into ``ab`` (M, 12), :data:`STAGE_JAC_SIZE`."""
+    for i in range(u.shape[0]):
+        r = stage_jacobian(th, x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i, 0], u[i, 1], tau_u, ts)
+        for j in range(STAGE_JAC_SIZE):
+            ab[i, j] = r[4 + j]
 
 
 @numba.njit(cache=True)
@@ -138,7 +190,7 @@ def step_jacobians_fd(
 
 
 @numba.njit(cache=True)
-def horizon_jacobian(
+def _horizon_jacobian_dense(
     th: np.ndarray,
     ts: float,
     x: np.ndarray,
@@ -149,7 +201,7 @@ def horizon_jacobian(
     jac: np.ndarray,
     jac_mode: int,
 ) -> None:
-    """W dx_M/du_{k,M} diag(u_scale) into ``jac`` (4, 2M) by the backward chain rule of eq. (23)."""
+    """:func:`horizon_jacobian` with full 4x4 and 4x2 products (any A_i, B_i, non-finite ones too)."""
     m = u.shape[0]
     p = np.zeros((4, 4))
     q = np.empty((4, 4))
@@ -180,6 +232,92 @@ def horizon_jacobian(
         for r in range(4):
             for c in range(4):
                 p[r, c] = q[r, c]
+
+
+@numba.njit(cache=True)
+def chain_jacobian(
+    ab: np.ndarray, ts: float, weights: np.ndarray, u_scale: np.ndarray, jac: np.ndarray
+) -> bool:
+    """W dx_M/du_{k,M} diag(u_scale) into ``jac`` (4, 2M) by eq. (23) from the stage Jacobians ``ab``.
+
+    P = W A_{M-1} ... A_{i+1} is carried backwards; column block i of J is P B_i. The products skip the
+    entries of A_i and B_i that are zero by structure (:func:`pam_axis.control.model.stage_jacobian`) and
+    keep the order of the remaining terms, so for finite P they give the same bits as the full products
+    (a sum started at +0 is never -0, so leaving out its +-0 terms changes nothing). Returns False when a
+    P is not finite: the full products (:func:`_horizon_jacobian_dense`) must be used then, since a skipped
+    inf * 0 would have been NaN.
+    """
+    m = ab.shape[0]
+    us0, us1 = u_scale[0], u_scale[1]
+    p00, p01, p02, p03 = weights[0], 0.0, 0.0, 0.0
+    p10, p11, p12, p13 = 0.0, weights[1], 0.0, 0.0
+    p20, p21, p22, p23 = 0.0, 0.0, weights[2], 0.0
+    p30, p31, p32, p33 = 0.0, 0.0, 0.0, weights[3]
+    chk = (p00 + p11 + p22 + p33) * 0.0  # NaN once any P is not finite (or its sum overflows)
+    for i in range(m - 1, -1, -1):
+        a10, a11, a12, a13 = ab[i, 0], ab[i, 1], ab[i, 2], ab[i, 3]
+        a20, a21, a22 = ab[i, 4], ab[i, 5], ab[i, 6]
+        a30, a31, a33 = ab[i, 7], ab[i, 8], ab[i, 9]
+        b20, b31 = ab[i, 10], ab[i, 11]
+        jac[0, 2 * i] = (0.0 + p02 * b20) * us0
+        jac[1, 2 * i] = (0.0 + p12 * b20) * us0
+        jac[2, 2 * i] = (0.0 + p22 * b20) * us0
+        jac[3, 2 * i] = (0.0 + p32 * b20) * us0
+        jac[0, 2 * i + 1] = (0.0 + p03 * b31) * us1
+        jac[1, 2 * i + 1] = (0.0 + p13 * b31) * us1
+        jac[2, 2 * i + 1] = (0.0 + p23 * b31) * us1
+        jac[3, 2 * i + 1] = (0.0 + p33 * b31) * us1
+        if i == 0:
+            break  # P A_0 is not needed
+        # P <- P A_i with A_i row 0 = [1, t_s, 0, 0], A_23 = A_32 = 0
+        q00 = ((0.0 + p00) + p01 * a10) + p02 * a20 + p03 * a30
+        q01 = ((0.0 + p00 * ts) + p01 * a11) + p02 * a21 + p03 * a31
+        q02 = (0.0 + p01 * a12) + p02 * a22
+        q03 = (0.0 + p01 * a13) + p03 * a33
+        q10 = ((0.0 + p10) + p11 * a10) + p12 * a20 + p13 * a30
+        q11 = ((0.0 + p10 * ts) + p11 * a11) + p12 * a21 + p13 * a31
+        q12 = (0.0 + p11 * a12) + p12 * a22
+        q13 = (0.0 + p11 * a13) + p13 * a33
+        q20 = ((0.0 + p20) + p21 * a10) + p22 * a20 + p23 * a30
+        q21 = ((0.0 + p20 * ts) + p21 * a11) + p22 * a21 + p23 * a31
+        q22 = (0.0 + p21 * a12) + p22 * a22
+        q23 = (0.0 + p21 * a13) + p23 * a33
+        q30 = ((0.0 + p30) + p31 * a10) + p32 * a20 + p33 * a30
+        q31 = ((0.0 + p30 * ts) + p31 * a11) + p32 * a21 + p33 * a31
+        q32 = (0.0 + p31 * a12) + p32 * a22
+        q33 = (0.0 + p31 * a13) + p33 * a33
+        p00, p01, p02, p03 = q00, q01, q02, q03
+        p10, p11, p12, p13 = q10, q11, q12, q13
+        p20, p21, p22, p23 = q20, q21, q22, q23
+        p30, p31, p32, p33 = q30, q31, q32, q33
+        chk += (
+            (p00 + p01 + p02 + p03)
+            + (p10 + p11 + p12 + p13)
+            + (p20 + p21 + p22 + p23)
+            + (p30 + p31 + p32 + p33)
+        ) * 0.0
+    return chk == 0.0
+
+
+@numba.njit(cache=True)
+def horizon_jacobian(
+    th: np.ndarray,
+    ts: float,
+    x: np.ndarray,
+    u: np.ndarray,
+    tau_u: float,
+    weights: np.ndarray,
+    u_scale: np.ndarray,
+    jac: np.ndarray,
+    jac_mode: int,
+) -> None:
+    """W dx_M/du_{k,M} diag(u_scale) into ``jac`` (4, 2M) by the backward chain rule of eq. (23)."""
+    if jac_mode == JAC_EXACT:
+        ab = np.empty((u.shape[0], STAGE_JAC_SIZE))
+        stage_jacobians(th, ts, x, u, tau_u, ab)
+        if chain_jacobian(ab, ts, weights, u_scale, jac):
+            return
+    _horizon_jacobian_dense(th, ts, x, u, tau_u, weights, u_scale, jac, jac_mode)
 
 
 @numba.njit(cache=True)
@@ -458,8 +596,15 @@ def nmpc_iterate(
     du = work[o : o + m * 2]
     o += m * 2
     jac = work[o : o + 8 * m].reshape((4, 2 * m))
-    e = np.empty(4)
-    rollout(th, ts, x0, tau_u, u, x, v, lo, hi, project)
+    o += 8 * m
+    ab = work[o : o + STAGE_JAC_SIZE * m].reshape((m, STAGE_JAC_SIZE))
+    o += STAGE_JAC_SIZE * m
+    e = work[o : o + 4]
+    exact = jac_mode == JAC_EXACT
+    if exact:
+        rollout_jac(th, ts, x0, tau_u, u, x, v, lo, hi, project, ab)  # the first iteration's Jacobians too
+    else:
+        rollout(th, ts, x0, tau_u, u, x, v, lo, hi, project)
     for i in range(m):
         u[i, 0], u[i, 1] = v[i, 0], v[i, 1]
     cost = end_cost(x, xd, weights, e)
@@ -469,8 +614,14 @@ def nmpc_iterate(
     info[INFO_ETA] = 0.0
     info[INFO_HALVINGS] = 0.0
     info[INFO_COND] = 0.0
-    for _ in range(iterations):
-        horizon_jacobian(th, ts, x, u, tau_u, weights, u_scale, jac, jac_mode)
+    for it in range(iterations):
+        if exact:
+            if it > 0:
+                stage_jacobians(th, ts, x, u, tau_u, ab)
+            if not chain_jacobian(ab, ts, weights, u_scale, jac):
+                _horizon_jacobian_dense(th, ts, x, u, tau_u, weights, u_scale, jac, jac_mode)
+        else:
+            _horizon_jacobian_dense(th, ts, x, u, tau_u, weights, u_scale, jac, jac_mode)
         fb, cond = min_norm_step(jac, e, du, cond_max)
         info[INFO_FALLBACK] += 1.0 if fb else 0.0
         if project:
@@ -516,7 +667,8 @@ def nmpc_iterate(
 def work_size(horizon: int) -> int:
     """Length of the scratch buffer :func:`nmpc_iterate` needs for a horizon of M samples."""
     m = int(horizon)
-    return 2 * (m + 1) * 4 + 5 * m * 2 + 8 * m
+    # x, xc; v, cand, lo, hi, du; J; the stage Jacobians; e; and the end point x_d of nmpc_track_step
+    return 2 * (m + 1) * 4 + 5 * m * 2 + 8 * m + STAGE_JAC_SIZE * m + 4 + 4
 
 
 @numba.njit(cache=True)
@@ -542,7 +694,7 @@ def nmpc_track_step(
     n = grid.shape[0]
     j = min(k + m, n - 1)
     r = flat_point(th, grid[j, 0], grid[j, 1], grid[j, 2], grid[j, 3], grid[j, 4], grid[j, 5], tau_u)
-    xd = np.empty(4)
+    xd = work[work.shape[0] - 4 :]  # the last 4 elements: nmpc_iterate leaves them alone
     xd[0], xd[1], xd[2], xd[3] = r[0], r[1], r[2], r[3]
     nmpc_iterate(th, opts, x0, tau_u, u, xd, work, info)
     u_applied[0], u_applied[1] = u[0, 0], u[0, 1]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pam_axis.control.model import CMAX, LEAK, OVERLAP, VCLOSED, VMAX, valve_flow
+from pam_axis.control.model import CMAX, LEAK, OVERLAP, VCLOSED, VMAX, unit_flows
 
 
 @numba.njit(cache=True)
@@ -26,8 +26,7 @@ def valve_voltage(th: np.ndarray, u: float, p: float) -> float:
     closed = th[VCLOSED]
     vmax = th[VMAX]
     stroke = vmax - closed - th[OVERLAP]
-    f1 = valve_flow(th, 1.0, 0.0, p)  # filling flow per unit conductance
-    e1 = -valve_flow(th, 0.0, 1.0, p)  # venting flow per unit conductance
+    f1, e1 = unit_flows(th, p)  # filling / venting flow per unit conductance
     u0 = leak * f1 - leak * e1
     if u >= u0:
         if not f1 > 0.0:
