@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numba
 import numpy as np
 
 from pam_axis.control.config import ControllerConfig
@@ -39,6 +40,21 @@ from pam_axis.control.nmpc import (
 from pam_axis.control.observer import DisturbanceObserver
 from pam_axis.control.valve_inverse import valve_voltage
 from pam_axis.twin.readings import SensorReading
+
+
+@numba.njit(cache=True)
+def sample_outputs(
+    th: np.ndarray, ul: float, ur: float, pl: float, pr: float, phi: float, w: float, tau_u: float
+) -> tuple[float, float, float]:
+    """Finish a sample in one call: valve voltages for u_l, u_r at the measured pressures, and phi_dd.
+
+    Returns (v_left, v_right, phi_dd): :func:`pam_axis.control.valve_inverse.valve_voltage` of each side and
+    :func:`pam_axis.control.model.model_acceleration` at the estimated state (for the velocity estimate's
+    prediction over the next sample).
+    """
+    vl = valve_voltage(th, ul, pl)
+    vr = valve_voltage(th, ur, pr)
+    return vl, vr, model_acceleration(th, phi, w, pl, pr, tau_u)
 
 
 class ReferenceLike(Protocol):
@@ -145,6 +161,9 @@ class Controller:
         n = math.ceil(duration / ts) + m + 2
         t = np.minimum(np.arange(n) * ts, duration)
         self._grid = reference_grid(reference.sample(t))
+        self._n_grid = self._grid.shape[0]
+        self._ts = float(ts)
+        self._velocity_prediction = float(config.velocity_prediction)
         self._xd0 = np.empty((n, 4))
         self._ud0 = np.empty((n, 2))
         flat_grid(th, self._grid, 0.0, self._xd0, self._ud0)
@@ -211,7 +230,7 @@ class Controller:
             np.zeros(INFO_SIZE),
             np.zeros(2),
         )
-        valve_voltage(th, 0.0, float(x0[2]))
+        sample_outputs(th, 0.0, 0.0, float(x0[2]), float(x0[3]), float(x0[0]), 0.0, 0.0)
         DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
             float(x0[0]), 0.0, float(x0[2]), float(x0[3])
         )
@@ -248,8 +267,8 @@ class Controller:
         }
 
     def _index(self, t: float) -> int:
-        k = round(t / self.config.sample_time)
-        return min(max(k, 0), self._grid.shape[0] - 1)
+        k = round(t / self._ts)
+        return 0 if k < 0 else (k if k < self._n_grid else self._n_grid - 1)
 
     def _restart_sequence(self, k: int, tau_u: float) -> None:
         """u_{k,M} = u_d(t_k .. t_{k+M-1}) by the flatness inverse with the disturbance estimate tau_u."""
@@ -283,23 +302,24 @@ class Controller:
             self.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
             self._u_applied,
         )  # fmt: skip
-        return float(self._u_applied[0]), float(self._u_applied[1])
+        ul, ur = self._u_applied.tolist()
+        return ul, ur
 
     def step(self, reading: SensorReading) -> tuple[float, float]:
         """One sample: returns the valve voltages (v_left, v_right), 0..10 V."""
         t_start = time.perf_counter()
         if not self._is_reset:
             raise RuntimeError("Controller.step called before Controller.reset(reading)")
-        if not all(math.isfinite(v) for v in (reading.z, reading.p_left, reading.p_right)):
+        z, p_left, p_right = reading.z, reading.p_left, reading.p_right
+        if not (math.isfinite(z) and math.isfinite(p_left) and math.isfinite(p_right)):
             raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
-        cfg = self.config
         th = self.theta
-        phi, w = self.estimator.update(reading.z, self._acc)
-        tau_hat = self.observer.update(phi, w, reading.p_left, reading.p_right)
+        phi, w = self.estimator.update(z, self._acc)
+        tau_hat = self.observer.update(phi, w, p_left, p_right)
         if self.mass_estimator is not None:
-            self.theta[MC] = self.mass_estimator.update(phi, w, reading.p_left, reading.p_right)
+            th[MC] = self.mass_estimator.update(phi, w, p_left, p_right)
         x0 = self._x0
-        x0[0], x0[1], x0[2], x0[3] = phi, w, reading.p_left, reading.p_right
+        x0[0], x0[1], x0[2], x0[3] = phi, w, p_left, p_right
         k = self._index(reading.t)
         t_nmpc = time.perf_counter()
         ul, ur = self.nmpc_step(x0, tau_hat, k)
@@ -309,39 +329,23 @@ class Controller:
             self._restart_sequence(k, tau_hat)
             ul, ur = float(self._u[0, 0]), float(self._u[0, 1])
             self._stats.restarts += 1
-        vl = valve_voltage(th, ul, reading.p_left)
-        vr = valve_voltage(th, ur, reading.p_right)
-        if cfg.velocity_prediction:
-            acc = model_acceleration(th, phi, w, reading.p_left, reading.p_right, tau_hat)
-            self._acc = cfg.velocity_prediction * acc
-        info = self._info
-        fb = int(info[INFO_FALLBACK])
+        vl, vr, acc = sample_outputs(th, ul, ur, p_left, p_right, phi, w, tau_hat)
+        if self._velocity_prediction:
+            self._acc = self._velocity_prediction * acc
+        info = self._info.tolist()  # Python floats
+        eta, fb = info[INFO_ETA], int(info[INFO_FALLBACK])
+        halv, act = int(info[INFO_HALVINGS]), int(info[INFO_ACTIVE])
         s = self._stats
         s.steps += 1
         s.cholesky_fallbacks += fb
-        s.line_search_failures += int(info[INFO_ETA] == 0.0)
-        s.halvings += int(info[INFO_HALVINGS])
-        s.active_inputs += int(info[INFO_ACTIVE])
+        s.line_search_failures += eta == 0.0
+        s.halvings += halv
+        s.active_inputs += act
+        # positional, in the order of the fields (a third of the keyword call's cost)
         self.last = StepInfo(
-            t=reading.t,
-            k=k,
-            phi=phi,
-            phi_dot=w,
-            tau_u_hat=tau_hat,
-            u_left=ul,
-            u_right=ur,
-            v_left=vl,
-            v_right=vr,
-            cost_before=float(info[INFO_COST0]),
-            cost_after=float(info[INFO_COST1]),
-            eta=float(info[INFO_ETA]),
-            halvings=int(info[INFO_HALVINGS]),
-            fallbacks=fb,
-            active=int(info[INFO_ACTIVE]),
-            nmpc_time_s=nmpc_time,
-            step_time_s=time.perf_counter() - t_start,
-            carriage_mass=float(th[MC]),
-        )
+            reading.t, k, phi, w, tau_hat, ul, ur, vl, vr, info[INFO_COST0], info[INFO_COST1], eta, halv, fb,
+            act, nmpc_time, time.perf_counter() - t_start, th[MC].item(),
+        )  # fmt: skip
         return vl, vr
 
 

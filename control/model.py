@@ -50,6 +50,7 @@ from pam_axis.twin.physics.valve import iso6358_flow
 #: cache of every kernel is keyed on all of them (:mod:`pam_axis._kernel_cache`).
 _KERNEL_SOURCES = (
     "model.py",
+    "controller.py",
     "flatness.py",
     "nmpc.py",
     "observer.py",
