@@ -170,16 +170,19 @@ class Controller:
         self._weights = 1.0 / np.asarray(config.error_scales, dtype=float)
         self._u_scale = np.full(2, config.input_scale)
         self._jac_mode = JAC_FD if config.jacobian == "fd" else JAC_EXACT
-        self._options = NmpcOptions(
-            float(config.sample_time),
-            self._weights,
-            self._u_scale,
-            int(config.iterations),
-            int(config.max_halvings),
-            float(config.armijo_sigma),
-            float(config.cond_max),
-            bool(config.project_inputs),
-            self._jac_mode,
+        # the plain tuple of the options: typed on numba's fast path at each call (see NmpcOptions)
+        self._options = tuple(
+            NmpcOptions(
+                float(config.sample_time),
+                self._weights,
+                self._u_scale,
+                int(config.iterations),
+                int(config.max_halvings),
+                float(config.armijo_sigma),
+                float(config.cond_max),
+                bool(config.project_inputs),
+                self._jac_mode,
+            )
         )
         self._u = np.zeros((m, 2))
         self._work = np.zeros(work_size(m))

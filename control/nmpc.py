@@ -507,8 +507,10 @@ def line_search(
 class NmpcOptions(NamedTuple):
     """The NMPC's fixed settings, built once per controller.
 
-    They are passed to :func:`nmpc_iterate` and :func:`nmpc_track_step` as one argument (a named tuple the
-    compiled kernels read by field).
+    They are passed to :func:`nmpc_iterate` and :func:`nmpc_track_step` as one argument. The compiled
+    kernels unpack it by position, so the plain tuple of its fields (``tuple(options)``) is accepted too, and
+    is what a caller passes once per sample: numba types a plain tuple argument on its fast path, a named
+    tuple through Python (about a microsecond a call).
 
     Attributes
     ----------
@@ -572,12 +574,11 @@ def nmpc_iterate(
 ) -> None:
     """Newton iterations (eq. 17) on the input sequence ``u`` (M, 2) in place; statistics into ``info``.
 
-    ``opts`` are the fixed settings (:class:`NmpcOptions`); ``work`` is a float64 scratch array of
-    :func:`work_size` (M) elements (no allocation per sample beyond the small kernels' locals).
+    ``opts`` are the fixed settings (:class:`NmpcOptions` or its plain tuple); ``work`` is a float64
+    scratch array of :func:`work_size` (M) elements (no allocation per sample beyond the small kernels'
+    locals).
     """
-    ts, weights, u_scale, iterations = opts.ts, opts.weights, opts.u_scale, opts.iterations
-    max_halvings, sigma, cond_max = opts.max_halvings, opts.sigma, opts.cond_max
-    project, jac_mode = opts.project, opts.jac_mode
+    ts, weights, u_scale, iterations, max_halvings, sigma, cond_max, project, jac_mode = opts
     m = u.shape[0]
     # Carve the scratch buffer (no allocation per step beyond the small kernels' locals).
     o = 0

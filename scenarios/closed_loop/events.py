@@ -153,6 +153,8 @@ class EventSchedule(LoopHooks):
 
     def reading(self, t: float, reading: SensorReading) -> SensorReading:
         """Sensor faults: the reading the controller gets at ``t``."""
+        if not self._reading_events:
+            return reading  # no sensor fault in this run
         z, p_left, p_right = reading.z, reading.p_left, reading.p_right
         freezes: list[Event] = []
         for ev in self._reading_events:
@@ -185,6 +187,8 @@ class EventSchedule(LoopHooks):
 
     def voltages(self, t: float, volts: tuple[float, float]) -> tuple[float, float]:
         """Valve faults: the voltages that reach the valves at ``t``."""
+        if not self._valve_events:
+            return volts  # no valve fault in this run
         v_left, v_right = volts
         for ev in self._valve_events:
             self._note_end(t, ev)
