@@ -8,19 +8,26 @@ import numpy as np
 import pytest
 
 from pam_axis.control.model import (
+    CMAX,
     LAYOUT,
+    LEAK,
     N_INPUT,
     N_STATE,
     NO_FRICTION,
     OFFSET,
+    PEXH,
+    PSUP,
+    RT0,
     THETA_SIZE,
     NominalModel,
     drive_torque,
+    input_bounds,
     mechanics_terms,
 )
 from pam_axis.twin.params import Friction, PlantParameters
 from pam_axis.twin.physics.friction import coulomb
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
+from pam_axis.twin.physics.valve import muscle_mass_flow
 
 TS = 0.002
 
@@ -208,3 +215,22 @@ def test_input_bounds_are_the_nominal_valve_capacity(model):
     # at the supply pressure nothing more can flow in; at the exhaust nothing more can flow out
     assert model.input_bounds(s.supply_pressure)[1] <= 0.0
     assert model.input_bounds(s.exhaust_pressure)[0] >= 0.0
+
+
+def test_input_bounds_are_the_valve_flow_of_each_port_alone(model):
+    """u_min, u_max from one ISO 6358 evaluation per port: the same bits as the full valve flow per port."""
+    th = model.theta
+    v = model.valve
+    sup = PlantParameters().supply
+
+    def flow(c_fill: float, c_vent: float, p: float) -> float:
+        mdot = muscle_mass_flow(
+            c_fill, c_vent, v.critical_ratio, v.reference_density, v.reference_temperature, p,
+            th[PSUP], th[PEXH], sup.temperature,
+        )  # fmt: skip
+        return th[RT0] * mdot
+
+    cmax, leak = th[CMAX], th[CMAX] * th[LEAK]
+    for p in [0.0, 0.5e5, sup.exhaust_pressure, 1.7e5, 4e5, 6.9e5, sup.supply_pressure, 7.5e5, 1e6]:
+        fill, vent = flow(1.0, 0.0, p), -flow(0.0, 1.0, p)
+        assert input_bounds(th, p) == (leak * fill - cmax * vent, cmax * fill - leak * vent)

@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from pam_axis.control.controller import Controller, ControllerConfig, StepInfo
+from pam_axis.control.controller import Controller, ControllerConfig, StepInfo, sample_outputs
 from pam_axis.control.estimator import VelocityEstimator
-from pam_axis.control.model import NominalModel
+from pam_axis.control.model import NominalModel, model_acceleration
 from pam_axis.control.trajectory import Reference
+from pam_axis.control.valve_inverse import valve_voltage
 from pam_axis.scenarios.outputs.bars import STEADY_BAR_M
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
@@ -222,3 +223,18 @@ def test_bad_readings_and_numerical_breakdown():
     assert all(math.isfinite(x) and 0.0 <= x <= 10.0 for x in v)
     assert ctrl.stats["restarts"] == 1
     assert np.all(np.isfinite(ctrl.input_sequence))
+
+
+def test_sample_outputs_are_the_valve_inverse_and_the_model_acceleration():
+    th = NominalModel.nominal().theta
+    rng = np.random.default_rng(3)
+    for ul, ur, pl, pr, phi, w, tau in rng.uniform(
+        [-1500, -1500, 1.2e5, 1.2e5, -0.4, -2.0, -20.0], [1500, 1500, 6.8e5, 6.8e5, 0.4, 2.0, 20.0], (20, 7)
+    ):
+        got = sample_outputs(th, ul, ur, pl, pr, phi, w, tau)
+        want = (
+            valve_voltage(th, ul, pl),
+            valve_voltage(th, ur, pr),
+            model_acceleration(th, phi, w, pl, pr, tau),
+        )
+        assert got == want  # the same compiled formulas: the same bits

@@ -16,7 +16,10 @@ from pam_axis.control.nmpc import (
     INFO_SIZE,
     JAC_EXACT,
     JAC_FD,
+    STAGE_JAC_SIZE,
     NmpcOptions,
+    _horizon_jacobian_dense,
+    chain_jacobian,
     end_cost,
     horizon_jacobian,
     line_search,
@@ -24,6 +27,8 @@ from pam_axis.control.nmpc import (
     nmpc_iterate,
     nmpc_track_step,
     rollout,
+    rollout_jac,
+    stage_jacobians,
     work_size,
 )
 from pam_axis.control.trajectory import Reference
@@ -83,6 +88,51 @@ def test_horizon_jacobian_matches_finite_differences_of_the_rollout(model, mode)
             fd[:, 2 * i + c] = W * d * US[c]
     rtol = 1e-6 if mode == JAC_EXACT else 2e-3
     np.testing.assert_allclose(jac, fd, rtol=rtol, atol=rtol * np.abs(fd).max())
+
+
+def test_one_evaluation_per_stage_gives_the_bits_of_rollout_and_full_products(model):
+    """rollout_jac = rollout + stage Jacobians, and the structured chain = full 4x4 products, bit for bit."""
+    th, m, tau = model.theta, 75, 1.5
+    for seed in range(3):
+        x0, u = _setup(model, m=m, seed=seed)
+        u *= 6.0  # some inputs beyond the valve's bounds: the projection acts
+        x, v, lo, hi = _roll(model, x0, u, tau, project=True)
+        assert np.any(v != u)
+        x2, v2, lo2, hi2 = np.empty_like(x), np.empty_like(v), np.empty_like(lo), np.empty_like(hi)
+        ab = np.empty((m, STAGE_JAC_SIZE))
+        rollout_jac(th, TS, x0, tau, u, x2, v2, lo2, hi2, True, ab)
+        for a, b in ((x, x2), (v, v2), (lo, lo2), (hi, hi2)):
+            np.testing.assert_array_equal(a, b)
+        ab2 = np.empty_like(ab)
+        stage_jacobians(th, TS, x, v, tau, ab2)
+        np.testing.assert_array_equal(ab, ab2)
+        full = np.empty((4, 2 * m))
+        _horizon_jacobian_dense(th, TS, x, v, tau, W, US, full, JAC_EXACT)
+        jac = np.empty((4, 2 * m))
+        assert chain_jacobian(ab, TS, W, US, jac)
+        np.testing.assert_array_equal(jac, full)
+        horizon_jacobian(th, TS, x, v, tau, W, US, jac, JAC_EXACT)
+        np.testing.assert_array_equal(jac, full)
+
+
+def test_non_finite_stage_jacobians_take_the_full_products(model):
+    """A P that is not finite (a skipped inf * 0 would be NaN): the chain says so, the full products run."""
+    th, m = model.theta, 20
+    x0, u = _setup(model, m=m)
+    x, _, _, _ = _roll(model, x0, u)
+    x[7, 2] = np.nan  # a NaN pressure inside the prediction
+    ab = np.empty((m, STAGE_JAC_SIZE))
+    stage_jacobians(th, TS, x, u, 0.0, ab)
+    jac = np.empty((4, 2 * m))
+    assert not chain_jacobian(ab, TS, W, US, jac)
+    full = np.empty((4, 2 * m))
+    _horizon_jacobian_dense(th, TS, x, u, 0.0, W, US, full, JAC_EXACT)
+    horizon_jacobian(th, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    np.testing.assert_array_equal(jac, full)  # NaN where the full products give NaN
+    assert np.isnan(full[:, 2 * 7]).all() and np.isfinite(full[:, 2 * 8 :]).all()
+    big = ab.copy()
+    big[:, 1] = 1e200  # P overflows to inf within a few stages
+    assert not chain_jacobian(big, TS, W, US, jac)
 
 
 def test_min_norm_step_is_the_pseudo_inverse(model):
