@@ -318,10 +318,13 @@ class NominalModel:
 # Compiled kernels
 # ----------------------------------------------------------------------------------------------------
 #
-# The per-point kernels below are inlined into their callers (``inline="always"``): the NMPC evaluates them
-# 150 to 300 times a sample, and a call per kernel (with the array views it passed on) cost more than their
-# arithmetic. Inlining changes no operation and no order of operations: the results are the same bits.
-# The coefficient vectors are read into tuples (no array view per call); their lengths are those of LAYOUT.
+# The per-point terms below are inlined into their callers (``inline="always"``), and the whole evaluation of
+# one stage - :func:`rhs_terms` (the step) and :func:`stage_jacobian` (the step and its Jacobians) - is one
+# compiled call: the NMPC evaluates the model 150 to 300 times a sample, and a call per term (with the array
+# views it passed on) cost more than their arithmetic. Inlining changes no operation and no order of
+# operations: the results are the same bits. Each inlined copy costs compile time; one call per stage costs
+# about as much as inlining the stage too. The coefficient vectors are read into tuples (no array view per
+# call); their lengths are those of LAYOUT.
 
 if dict(LAYOUT)["force_a"] != 4 or dict(LAYOUT)["force_b"] != 5 or dict(LAYOUT)["volume_a"] != 4:
     raise RuntimeError("the compiled kernels read force_a, force_b, volume_a as 4, 5, 4 coefficients")
@@ -442,7 +445,7 @@ def pressure_terms(
     return pdot, d_dphi, inv * dn_dw, d_dp, inv
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def rhs_terms(th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float):
     """Continuous f(x, u) of eq. (1) and (6) as a tuple (no allocation): J phi_dd + k = tau - tau_U."""
     jj, _, k, _, _ = mechanics_terms(th, phi, w)
@@ -475,7 +478,7 @@ def euler_step(
     out[3] = x[3] + ts * f3
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def stage_jacobian(
     th: np.ndarray, phi: float, w: float, pl: float, pr: float, ul: float, ur: float, tau_u: float, ts: float
 ) -> tuple[float, ...]:
@@ -515,7 +518,7 @@ def stage_jacobian(
     )
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def euler_step_jac(
     th: np.ndarray,
     x: np.ndarray,
@@ -567,7 +570,7 @@ def input_bounds(th: np.ndarray, p: float) -> tuple[float, float]:
     return leak * fill - cmax * vent, cmax * fill - leak * vent
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def model_acceleration(th: np.ndarray, phi: float, w: float, pl: float, pr: float, tau_u: float) -> float:
     """phi_dd of eq. (1) at the given state: (tau(phi, p) - tau_U - k(phi, phi_dot)) / J(phi), rad/s^2."""
     jj, _, k, _, _ = mechanics_terms(th, phi, w)

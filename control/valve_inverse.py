@@ -18,7 +18,7 @@ import numpy as np
 from pam_axis.control.model import CMAX, LEAK, OVERLAP, VCLOSED, VMAX, unit_flows
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def valve_voltage(th: np.ndarray, u: float, p: float) -> float:
     """Voltage that makes the nominal valve deliver u (Pa m^3/s) into a muscle at measured pressure p (Pa)."""
     cmax = th[CMAX]
