@@ -10,10 +10,11 @@ wall time of each NMPC step (end point by the flatness inverse, projected rollou
 of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s` measures it. The
 same run is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the
 medians is measured in the same process. The share of the parts is measured at M = 75 by re-running each
-compiled part on states recorded along the run (``repeats`` calls per state, median per part): rollout,
-Jacobian, factorisation (S = J J^T, Cholesky, solve) and line search (its candidate rollouts), each timed as a
-separate call from Python, beside the median of the whole step in the loop (which also holds the end point by
-the flatness inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve
+compiled part on states recorded along the run (``repeats`` calls per state, median per part): the projected
+rollout that also gives each stage's exact A_i, B_i, the chain rule of eq. (23), the factorisation
+(S = J J^T, Cholesky, solve) and the line search (its candidate rollouts), each timed as a separate call from
+Python, beside the median of the whole step in the loop (which also holds the end point by the flatness
+inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve
 inverse, Python glue) is reported beside it.
 """
 
@@ -38,7 +39,14 @@ from benchmarks.common import (
 )
 from pam_axis.control.controller import Controller, ControllerConfig
 from pam_axis.control.flatness import flat_point
-from pam_axis.control.nmpc import end_cost, horizon_jacobian, line_search, min_norm_step, rollout
+from pam_axis.control.nmpc import (
+    STAGE_JAC_SIZE,
+    chain_jacobian,
+    end_cost,
+    line_search,
+    min_norm_step,
+    rollout_jac,
+)
 from pam_axis.control.trajectory import Reference
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
@@ -102,20 +110,26 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
     lo = np.empty((m, 2))
     hi = np.empty((m, 2))
     jac = np.empty((4, 2 * m))
+    ab = np.empty((m, STAGE_JAC_SIZE))
     du = np.empty(2 * m)
     e = np.empty(4)
-    parts: dict[str, list[float]] = {"rollout": [], "jacobian": [], "factorisation": [], "line_search": []}
+    parts: dict[str, list[float]] = {
+        "rollout with stage Jacobians": [],
+        "chain rule (eq. 23)": [],
+        "factorisation": [],
+        "line_search": [],
+    }
     for x0, tau, u, k in snaps:
         j = min(k + m, grid.shape[0] - 1)
         xd = np.array(flat_point(th, *grid[j], tau)[:4])
         t0 = time.perf_counter()
         for _ in range(repeats):
-            rollout(th, ts, x0, tau, u, x, v, lo, hi, True)
+            rollout_jac(th, ts, x0, tau, u, x, v, lo, hi, True, ab)
         t1 = time.perf_counter()
         u_proj = v.copy()
         cost = end_cost(x, xd, w, e)
         for _ in range(repeats):
-            horizon_jacobian(th, ts, x, u_proj, tau, w, us, jac, 0)
+            chain_jacobian(ab, ts, w, us, jac)
         t2 = time.perf_counter()
         for _ in range(repeats):
             min_norm_step(jac, e, du, cfg.cond_max)
@@ -143,8 +157,8 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
                 e.copy(),
             )
         t4 = time.perf_counter()
-        parts["rollout"].append((t1 - t0) / repeats)
-        parts["jacobian"].append((t2 - t1) / repeats)
+        parts["rollout with stage Jacobians"].append((t1 - t0) / repeats)
+        parts["chain rule (eq. 23)"].append((t2 - t1) / repeats)
         parts["factorisation"].append((t3 - t2) / repeats)
         parts["line_search"].append((t4 - t3) / repeats)
     return {name: float(np.median(vals)) for name, vals in parts.items()}

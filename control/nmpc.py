@@ -7,8 +7,10 @@ Per sample k (eq. 10-19, 23):
    onto what the nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
 3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
-   the Euler map (:func:`pam_axis.control.model.euler_step_jac`) - or, for comparison, A_i, B_i by finite
-   differences of the Euler map (the paper's numerical variant, ``jac_mode = JAC_FD``);
+   the Euler map (:func:`pam_axis.control.model.stage_jacobian`; the rollout of step 1 evaluates them with
+   the step, one model evaluation per stage, and the chain skips their structural zeros) - or, for
+   comparison, A_i, B_i by finite differences of the Euler map (the paper's numerical variant,
+   ``jac_mode = JAC_FD``);
 4. the minimum-norm Newton step du = -J^+ e = -J^T S^-1 e with S = J J^T (4x4) by Cholesky. When S is badly
    conditioned - a pivot <= 0, or (max L_ii / min L_ii)^2 > ``cond_max`` (L_ii the Cholesky diagonal, a cheap
    lower bound of the condition number of S) - the step is solved, as the paper advises for badly conditioned
