@@ -177,8 +177,8 @@ class ControllerConfig:
         sweep=5,
         doc="online carriage-mass estimate fed to the control model",
     )
-    mass_forgetting: float = setting(0.99, "float", Bounds(0.0, 1.0, lo_open=True))
-    mass_excitation: float = setting(0.5, "float", Bounds(0.0, lo_open=True))
+    mass_forgetting: float = setting(0.995, "float", Bounds(0.0, 1.0, lo_open=True))
+    mass_excitation: float = setting(0.05, "float", Bounds(0.0, lo_open=True))
     mass_bounds: tuple[float, float] = setting(
         (5.0, 150.0), "floats", Bounds(0.0, lo_open=True, unit="kg"), length=2
     )

@@ -1,4 +1,7 @@
-"""Online carriage-mass estimate: convergence on the control model's own motion, frozen at rest, bounded."""
+"""Online carriage-mass estimate on the control model's own motion, at rest, and under garbage.
+
+The regression against eq. (1), convergence, a payload change detected, frozen at rest, bounded.
+"""
 
 from __future__ import annotations
 
@@ -15,49 +18,117 @@ from pam_axis.twin.params import PlantParameters
 TS = 0.002
 
 
-def model_motion(mass: float, seconds: float, tau_u: float = 5.0) -> np.ndarray:
-    """Return (phi, phi_dot, p_l, p_r) rows of the control model with carriage ``mass``.
+#: (carriage mass kg, amplitude of the antagonistic inflows Pa m^3/s): about the same stroke for each.
+HEAVY = (43.0, 100.0)
+LIGHT = (18.0, 12.0)
 
-    Driven by antagonistic sinusoidal inflows (an exciting motion of about +-0.2 m), integrated by small Euler
-    steps.
+
+def model_motion(segments: tuple[tuple[float, float], ...], seconds: float, tau_u: float = 5.0) -> np.ndarray:
+    """Return (phi, phi_dot, p_l, p_r) rows of the control model, driven segment by segment.
+
+    Each segment (carriage mass, inflow amplitude) holds for an equal share of the time; antagonistic
+    sinusoidal inflows at 0.8 Hz keep the carriage within z = -0.26..+0.21 m, |phi_dot| < 1.2 rad/s and the
+    pressures within 2.7..5.7 bar. Integrated by small Euler steps.
     """
-    params = PlantParameters().with_carriage_mass(mass)
-    model = NominalModel.from_parameters(params)
+    models = [
+        (amp, NominalModel.from_parameters(PlantParameters().with_carriage_mass(mass)))
+        for mass, amp in segments
+    ]
     x = np.array([0.0, 0.0, 4.0e5, 4.0e5])
-    # start in the static balance
     rows = []
     sub = 20
-    for k in range(round(seconds / TS)):
-        t = k * TS
-        u = 6.0e2 * np.sin(2.0 * np.pi * 0.8 * t)
+    n = round(seconds / TS)
+    for k in range(n):
+        amp, model = models[k * len(models) // n]
+        u = amp * np.sin(2.0 * np.pi * 0.8 * k * TS)
         for _ in range(sub):
             x = x + (TS / sub) * model.rhs(x, np.array([u, -u]), tau_u)
         rows.append(x.copy())
-    return np.array(rows)
+    rows = np.array(rows)
+    assert np.all(np.abs(rows[:, 0]) < 0.35) and np.all((rows[:, 2:] > 2.5e5) & (rows[:, 2:] < 6e5))
+    return rows
+
+
+def test_regression_is_eq_1_on_the_control_models_own_motion() -> None:
+    """The filtered torque balance y = psi^T theta holds with the model's own m_C and tau_U.
+
+    (Once the filters have forgotten the start, which is not a rest of the model: tau_U = 5 N m pushes.)
+    """
+    rows = model_motion((HEAVY,), 3.0, tau_u=5.0)
+    est = MassEstimator(NominalModel.nominal().theta.copy(), TS, excitation=np.inf)
+    est.reset(0.0, 0.0, 4.0e5, 4.0e5)
+    residual, y = [], []
+    for phi, w, pl, pr in rows:
+        est.update(phi, w, pl, pr)
+        y.append(est.row[-1])
+        residual.append(est.row[-1] - est.psi @ np.array([43.0, 5.0, 0.0, 0.0]))
+    after = np.arange(len(rows)) * TS >= 0.1
+    assert np.max(np.abs(y)) > 50.0  # N m: an exciting motion
+    assert np.max(np.abs(np.array(residual)[after])) < 0.1  # N m (measured: 0.045)
+    assert est.updates == 0
 
 
 def test_converges_to_the_true_mass_of_the_motion() -> None:
     theta = NominalModel.nominal().theta.copy()
-    est = MassEstimator(theta, TS, forgetting=0.99)
-    rows = model_motion(43.0, 3.0)
+    est = MassEstimator(theta, TS)
+    rows = model_motion((HEAVY,), 3.0)
     est.reset(0.0, 0.0, 4.0e5, 4.0e5)
     for phi, w, pl, pr in rows:
         m = est.update(phi, w, pl, pr)
-    assert abs(m - 43.0) < 0.05 * 43.0
+    assert abs(m - 43.0) < 0.005 * 43.0  # measured: 0.003 %
+    assert abs(est.params[1] - 5.0) < 0.1  # d_0 = tau_U
     assert est.updates > 100
     assert float(theta[MC]) == 18.0  # the estimator reads the model, the controller writes the estimate
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_frozen_over_a_60_s_dwell_with_sensor_noise(seed: int) -> None:
+def test_inertia_term_reads_the_encoder_not_the_rate_estimate() -> None:
+    """A rate estimate 10 % off (the controller's is model-predicted) moves the estimate by < 0.5 %."""
+    rows = model_motion((HEAVY,), 3.0)
+    est = MassEstimator(NominalModel.nominal().theta.copy(), TS)
+    est.reset(0.0, 0.0, 4.0e5, 4.0e5)
+    for phi, w, pl, pr in rows:
+        m = est.update(phi, 1.1 * w, pl, pr)
+    assert abs(m - 43.0) < 0.005 * 43.0  # measured: 0.18 %
+
+
+@pytest.mark.parametrize("change_level", [3.0, np.inf])
+def test_payload_change_in_motion_is_detected(change_level: float) -> None:
+    """18 -> 43 kg in the middle of the motion: the detector opens the mass covariance again.
+
+    Within 5 % of 43 kg 0.3 s after the change with the detector (measured: 0.23 s); without it
+    (``change_level`` = inf) the long memory of the forgetting takes more than a second (measured: 1.11 s).
+    """
+    rows = model_motion((LIGHT, HEAVY), 6.0)
+    t = np.arange(len(rows)) * TS
+    est = MassEstimator(NominalModel.nominal().theta.copy(), TS, change_level=change_level)
+    est.reset(0.0, 0.0, 4.0e5, 4.0e5)
+    m = np.empty(len(rows))
+    before = 0
+    for k, (phi, w, pl, pr) in enumerate(rows):
+        m[k] = est.update(phi, w, pl, pr)
+        if t[k] < 3.0:
+            before = est.changes
+    assert abs(m[t < 3.0][-1] - 18.0) < 0.005 * 18.0
+    converged = bool(np.all(np.abs(m[t >= 3.3] - 43.0) <= 0.05 * 43.0))
+    if np.isfinite(change_level):
+        assert converged and est.changes > before
+    else:
+        assert not converged and est.changes == 0
+        assert abs(m[-1] - 43.0) < 0.05 * 43.0
+
+
+@pytest.mark.parametrize(("seed", "min_rate"), [(0, 0.001), (1, 0.001), (0, 0.0)])
+def test_frozen_over_a_60_s_dwell_with_sensor_noise(seed: int, min_rate: float) -> None:
     """Check that the estimate does not drift at rest.
 
-    With encoder quantisation (10 um) and 5 mbar pressure noise the estimate does not move at all in 60 s: the
-    motion never excites it, so it is frozen (bound tested: 0 kg).
+    With encoder quantisation (10 um, the reading flickers between two counts) and 5 mbar pressure noise the
+    estimate does not move at all in 60 s: the motion never excites it, so it is frozen (bound tested: 0 kg).
+    A flickering count alone makes the filtered second derivative |psi_0| exceed the excitation level: without
+    the filtered-rate condition (``min_rate`` = 0) the estimate would follow the noise.
     """
     rng = np.random.default_rng(seed)
     theta = NominalModel.nominal().theta.copy()
-    est = MassEstimator(theta, TS)
+    est = MassEstimator(theta, TS, min_rate=min_rate)
     lever = PlantParameters().mechanics.lever_length
     z_true = -0.33
     est.reset(np.arctan(z_true / lever), 0.0, 3.0e5, 5.0e5)
@@ -69,8 +140,11 @@ def test_frozen_over_a_60_s_dwell_with_sensor_noise(seed: int) -> None:
         w = 0.5 * w + 0.5 * ((phi - phi_prev) / TS if phi_prev is not None else 0.0)
         phi_prev = phi
         m = est.update(phi, w, 3.0e5 + 500.0 * rng.standard_normal(), 5.0e5 + 500.0 * rng.standard_normal())
-    assert m == 18.0
-    assert est.updates == 0
+    if min_rate > 0.0:
+        assert m == 18.0
+        assert est.updates == 0
+    else:
+        assert est.updates > 1000 and abs(m - 18.0) > 1.0
 
 
 def test_bounded_and_clipped_under_garbage() -> None:
