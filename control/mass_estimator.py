@@ -35,6 +35,10 @@ Choices, measured on the twin (18 kg model; 43 kg carriage from the start, or a 
   are told apart only by the prior until the first deceleration. The mass prior (30 kg) is wide against the
   friction's (20 N m), so the estimate reaches the 43 kg within about 60 ms - at the price that an 18 kg
   carriage first reads up to about 24 kg for some tens of milliseconds (the friction taken for inertia).
+  The estimate is a bet at that moment (posterior standard deviation about 20 kg at 40 ms): its error matters
+  only as far as the acceleration does, so it is largest where it costs least. On a gentle first move (the
+  sine scenario: accelerations below 0.3 m/s^2 for 0.4 s) it wanders further, down to about half the mass,
+  until the motion excites it.
 - A payload step at rest is invisible until the next move; the friction terms are known by then, so the
   prediction error of that move is large and consistent. A change detector (the normalised prediction error
   e^2 / (R + psi^T P psi), low-passed over ``change_time``, above ``change_level``) opens the mass covariance
