@@ -13,8 +13,9 @@
   <!-- 0.5 ms plant step: see mjcf/README.md for the accuracy and cost figures behind it. -->
   <option timestep="0.0005" integrator="Euler" gravity="0 0 -9.81">
     <!-- No silent reset on a diverging state: the twin raises an error that names the sim time instead.
-         No collision stage: the axis has no contacts (every geom is visual only, see below). -->
-    <flag autoreset="disable" contact="disable"/>
+         No collision stage: the axis has no contacts (every geom is visual only, see below); no constraint
+         island search: its one constraint, the closed chain, couples every dof (bit-identical results). -->
+    <flag autoreset="disable" contact="disable" island="disable"/>
   </option>
 
   <default>
