@@ -6,10 +6,11 @@ Run from the repository root::
     python -m benchmarks.identify --quick  # 0.6 s of it, 1 parameter, 2 evaluations (keeps the script alive)
 
 The recording is made first (not timed): the built-in ``identification`` scenario, closed loop, on the twin
-with a perturbed parameter file (n = 1.20, conductance -12 %, b = 0.36, friction x2, carriage 24 kg, force
-scale 0.95) and sensor noise. Then :func:`pam_axis.twin.identification.dynamics.identify_dynamics` fits the
-default fit set without the pivot friction (7 parameters) from the defaults, once on the local process pool
-and once on a Dask LocalCluster, 2 workers each. Wall time includes starting the engine. Goal: <= 2 min on
+with the example rig's parameter file, ``examples/rig/rig.toml`` (n = 1.20, conductance -12 %, b = 0.36,
+friction x2, carriage 24 kg, force scale 0.95) and sensor noise. Then
+:func:`pam_axis.twin.identification.dynamics.identify_dynamics` fits the default fit set without the pivot
+friction (7 parameters) from the defaults, once on the local process pool and once on a Dask LocalCluster,
+2 workers each. Wall time includes starting the engine. Goal: <= 2 min on
 2 cores. The 1-minute load average is recorded with each case: the machine is shared.
 """
 
@@ -40,27 +41,15 @@ from pam_axis.twin.param_files import get_value, load_parameter_file
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import read_recording, recording_columns, recording_to_csv
 
-RIG = """[muscle]
-polytropic_exponent = 1.20
-force_scale = 0.95
-[valve]
-sonic_conductance = 2.42e-8
-critical_ratio = 0.36
-[friction]
-carriage_coulomb = 20.0
-carriage_viscous = 40.0
-pivot_coulomb = 0.2
-[mechanics]
-carriage_mass = 24.0
-"""
+#: The example rig (its parameter file is the truth the fit is checked against).
+RIG_FILE = Path(__file__).resolve().parents[1] / "examples" / "rig" / "rig.toml"
 FIT = tuple(p for p in DEFAULT_FIT if p != "friction.pivot_coulomb")
 CASES = (("local", 2), ("dask", 2))
 
 
 def record(folder: Path, duration_s: float | None) -> tuple[Path, Path]:
-    """Write the rig file and a recording of the identification scenario on it."""
-    rig = folder / "rig.toml"
-    rig.write_text(RIG)
+    """Record the identification scenario on the example rig; returns its parameter file and the recording."""
+    rig = RIG_FILE
     scenario = load_builtin("identification", ParameterFiles(plant=str(rig)))
     if duration_s is not None:
         scenario = scenario.with_overrides(duration_s=duration_s)
