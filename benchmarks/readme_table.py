@@ -7,7 +7,8 @@ Run from the repository root after the benchmark scripts::
 
 The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in README.md is replaced by a
 small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,peer_ipopt,
-sweep_throughput}.json`` and the machine each was measured on. A result file that is missing is named as such.
+sweep_throughput,rollout_scaling}.json`` and the machine each was measured on. A result file that is missing
+is named as such.
 """
 
 from __future__ import annotations
@@ -88,6 +89,14 @@ def rows() -> tuple[list[list[str]], list[str]]:
         what = "sweep throughput, full nominal runs: 1 / 2 local workers / 2 Dask workers"
         out.append([what, figure, "sweep_throughput"])
         machines.append(machine_line(sweep["machine"]))
+    roll = _load("rollout_scaling")
+    if roll is not None:
+        r = roll["results"]
+        one, two = r["cases"]["1 thread"]["periods_per_s"], r["cases"]["2 threads"]["periods_per_s"]
+        figure = f"{one:.0f} / {two:.0f} periods per s ({r['speedup_2_over_1']:.2f}x)"
+        what = f"batched open-loop rollouts ({r['trajectories']} x {r['periods']} periods): 1 / 2 threads"
+        out.append([what, figure, "rollout_scaling"])
+        machines.append(machine_line(roll["machine"]))
     return out, machines
 
 

@@ -2,14 +2,16 @@
 
 Run from the repository root::
 
-    python -m benchmarks.rollout_scaling            # 16 trajectories x 1 s, 5 interleaved repeats
+    python -m benchmarks.rollout_scaling            # 16 trajectories x 1 s, 21 interleaved repeats
     python -m benchmarks.rollout_scaling --quick    # tiny configuration
 
 What is measured: the twin (native callbacks) driven open loop by random valve-voltage sequences from one
 state at rest, ``--trajectories`` trajectories of ``--periods`` 2 ms control periods, in one
 ``rollout(..., nthread=N)`` call for N = 1 and 2, and the same work done by sequential ``Twin.step`` calls in
 Python, for reference. Throughput = simulated control periods per second of wall time; the cases alternate
-over the repeats, medians. Target: 2 threads >= 1.6x one.
+over the repeats, medians. Target: 2 threads >= 1.6x one. A rollout of this size takes about 0.1 s, so a
+moment's load from elsewhere on a shared machine moves single repeats by tens of percent: the ratio is that
+of the medians over many rounds, and the spread of the per-round ratios is reported beside it.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ from benchmarks.common import (
 )
 from pam_axis.twin.plant import Twin
 from pam_axis.twin.rollout import rollout
+
+#: Throughput of 2 threads over 1 that the rollouts must reach.
+TARGET_SPEEDUP = 1.6
 
 
 def _voltages(trajectories: int, periods: int) -> np.ndarray:
@@ -79,6 +84,8 @@ def measure(trajectories: int, periods: int, repeats: int) -> dict:
     res["speedup_2_over_1"] = (
         res["cases"]["1 thread"]["wall_median_s"] / res["cases"]["2 threads"]["wall_median_s"]
     )
+    per_round = np.array(times["1 thread"]) / np.array(times["2 threads"])
+    res["speedup_per_round_quartiles"] = [float(q) for q in np.percentile(per_round, [25, 50, 75])]
     return res
 
 
@@ -88,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="tiny configuration")
     parser.add_argument("--trajectories", type=int, default=16, help="trajectories per rollout (default 16)")
     parser.add_argument("--periods", type=int, default=500, help="2 ms periods per trajectory (default 500)")
-    parser.add_argument("--repeats", type=int, default=5, help="interleaved rounds (default 5)")
+    parser.add_argument("--repeats", type=int, default=21, help="interleaved rounds (default 21)")
     add_output_args(parser, "rollout_scaling")
     args = parser.parse_args(argv)
     trajectories, periods, repeats = (
@@ -105,8 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text_table(headers, rows))
     note = (
         f"{trajectories} trajectories x {periods} periods (2 ms) per rollout; 2 threads / 1 thread = "
-        f"{res['speedup_2_over_1']:.2f}x (target >= 1.6x). 1-min load average {res['load_average_1min']:.1f} "
-        f"on {info['nproc']} CPUs."
+        f"{res['speedup_2_over_1']:.2f}x (target >= {TARGET_SPEEDUP:g}x: "
+        f"{'met' if res['speedup_2_over_1'] >= TARGET_SPEEDUP else 'NOT met'}); per round (1 thread, then 2, "
+        f"back to back) quartiles {' / '.join(f'{q:.2f}' for q in res['speedup_per_round_quartiles'])}x over "
+        f"{repeats} rounds. 1-min load average {res['load_average_1min']:.1f} on {info['nproc']} CPUs."
     )
     print(note)
     print(machine_line(info))

@@ -251,9 +251,8 @@ def test_saved_run_reads_back_with_every_entity_and_sample(tmp_path: Path) -> No
         layouts.append(sorted(origins))
     views = (bp.AXIS, bp.POSITION, bp.POSITION_ERROR, bp.MEAN_PRESSURE, bp.PRESSURES, bp.VALVES, bp.TAU_U)
     views = (*views, bp.NMPC_TIME, bp.ROCKER_ANGLE, bp.FORCES, bp.MASS)
-    # The layout opened with the file (live-viewer ranges, events log), then the one fitted to the whole run,
-    # which leaves the events log out when the run had none.
-    assert sorted(o for layout in layouts for o in layout) == sorted((*views, bp.EVENTS, *views)), layouts
+    # One layout, fitted to the whole run: it leaves the events log out, since the run had no events.
+    assert layouts == [sorted(views)], layouts
     np.testing.assert_allclose(scalars(store, f"{bp.FORCES}/left"), series["force_left_n"])
     np.testing.assert_allclose(scalars(store, f"{bp.ROCKER_ANGLE}/phi"), np.degrees(series["phi_rad"]))
     np.testing.assert_allclose(
@@ -425,3 +424,18 @@ def test_mass_estimate_is_logged_when_the_series_has_it(tmp_path: Path) -> None:
     store = read_rrd(path)
     (entity,) = bp.OPTIONAL_SERIES_ENTITIES
     np.testing.assert_allclose(scalars(store, entity), series["carriage_mass_hat_kg"])
+
+
+def test_segments_array_is_rerun_s_own_conversion_of_the_strips() -> None:
+    """The vectorised strips array equals Rerun's conversion of the same (n, 2, 3) array; bad shapes fail."""
+    import rerun as rr
+
+    rng = np.random.default_rng(3)
+    segments = rng.normal(size=(257, 2, 3))
+    ours = rl.segments_array(segments)
+    theirs = rr.components.LineStrip3DBatch(segments).as_arrow_array()
+    assert ours.type == theirs.type
+    assert ours.equals(theirs)
+    assert len(rl.segments_array(np.empty((0, 2, 3)))) == 0
+    with pytest.raises(ValueError, match=r"\(n, 2, 3\)"):
+        rl.segments_array(np.zeros((4, 3, 3)))

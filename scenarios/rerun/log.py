@@ -20,12 +20,14 @@ its rocker mount (eq. 3 of the paper: its length is :func:`pam_axis.twin.physics
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from pam_axis.provenance import versions
@@ -247,7 +249,9 @@ def log_series(
         strips[:, 1, :] = g.rocker_mount(col["phi_rad"], side)
         radii, colours = muscle_style(p, rgb)
         rec.send_columns(
-            path, indexes=index, columns=rr.LineStrips3D.columns(strips=strips, radii=radii, colors=colours)
+            path,
+            indexes=index,
+            columns=rr.LineStrips3D.columns(strips=segments_array(strips), radii=radii, colors=colours),
         )
     scalars = {
         f"{bp.POSITION}/z": col["z_m"],
@@ -272,6 +276,39 @@ def log_series(
     for path, values in scalars.items():
         rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
     return n
+
+
+@functools.cache
+def _strip_type() -> pa.DataType:
+    """Rerun's Arrow type of a batch of 3D line strips (read from Rerun, so it follows its version)."""
+    return rr.components.LineStrip3DBatch([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]]).as_arrow_array().type
+
+
+def segments_array(segments: np.ndarray) -> pa.Array:
+    """Line strips of two points each, (n, 2, 3), as Rerun's Arrow array, built without a loop per strip.
+
+    Rerun's own conversion of an (n, 2, 3) array computes the strip offsets in a Python loop (about 0.15 us
+    a strip); this gives the same array from numpy in one go.
+
+    Parameters
+    ----------
+    segments : numpy.ndarray
+        Start and end point of each strip, shape (n, 2, 3), m.
+
+    Returns
+    -------
+    pyarrow.Array
+        The strips, for ``rr.LineStrips3D.columns(strips=...)``.
+    """
+    segments = np.asarray(segments)
+    if segments.ndim != 3 or segments.shape[1:] != (2, 3):
+        raise ValueError(f"segments must have the shape (n, 2, 3), got {segments.shape}")
+    strip_type = _strip_type()
+    points = pa.FixedSizeListArray.from_arrays(
+        pa.array(segments.astype(np.float32).reshape(-1)), type=strip_type.value_type
+    )
+    offsets = pa.array(np.arange(0, 2 * segments.shape[0] + 1, 2, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, points, type=strip_type)
 
 
 def log_events(rec: rr.RecordingStream, events: Sequence[tuple[float, str]]) -> int:
@@ -361,8 +398,8 @@ def log_run(
     log_static_geometry(rec, params, model)
     log_events(rec, events)
     n = log_series(rec, series, params)
-    if n:
-        rec.send_blueprint(bp.make_blueprint(plot_ranges(series), events=bool(events)))
+    # The layout, fitted to the run (a file sink is opened without one, so the file holds exactly this one).
+    rec.send_blueprint(bp.make_blueprint(plot_ranges(series) if n else None, events=bool(events)))
     return n
 
 

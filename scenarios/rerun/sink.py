@@ -58,7 +58,7 @@ class RunRecording:
         self._reservation: Reservation | None = None
         self._closed = False
 
-    def _save(self, path: Path, blueprint: rrb.Blueprint, overwrite: bool) -> None:
+    def _save(self, path: Path, blueprint: rrb.Blueprint | None, overwrite: bool) -> None:
         self._reservation = reserve(
             path, flag="--save", kind="file", existing="replace" if overwrite else "refuse"
         )
@@ -117,7 +117,10 @@ def open_recording(
     name
         The recording name shown in the viewer.
     blueprint
-        The default layout (default: :func:`pam_axis.scenarios.rerun.blueprint.make_blueprint`).
+        The default layout (default: :func:`pam_axis.scenarios.rerun.blueprint.make_blueprint`). A ``--save``
+        file gets a layout when it opens only if one is given here; otherwise its one layout is the one
+        :func:`pam_axis.scenarios.rerun.log.log_run` sends, fitted to the run (a layout costs a few
+        milliseconds to build and send, and the file is only kept once the run is logged).
 
     Raises
     ------
@@ -141,7 +144,7 @@ def open_recording(
             raise ValueError(f"--save {save}: must lie outside --out {out} (that directory is written whole)")
     else:
         save = None
-    layout = blueprint if blueprint is not None else bp.make_blueprint()
+    layout = blueprint if blueprint is not None or save else bp.make_blueprint()
     rec = rr.RecordingStream(
         APPLICATION_ID, recording_id=recording_id if recording_id is not None else uuid.uuid4()
     )
