@@ -14,7 +14,8 @@ runs
 with the mass estimate the final estimate, the maximum error after the first stroke (t >= 1.5 s: the estimate
 has converged) and, for the payload step, the time from the first motion after the step until the estimate
 stays within 5 % of the true 43 kg. The peer row is copied from its own benchmark (nominal only, it takes
-about 165 times the project's compute time; rerun ``python -m benchmarks.peer_ipopt`` to refresh it).
+hundreds of times the project's compute time per step; run ``python -m benchmarks.peer_ipopt`` first to
+refresh it).
 """
 
 from __future__ import annotations

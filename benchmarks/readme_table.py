@@ -7,8 +7,8 @@ Run from the repository root after the benchmark scripts::
 
 The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in README.md is replaced by a
 small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,peer_ipopt,
-sweep_throughput,rollout_scaling}.json`` and the machine each was measured on. A result file that is missing
-is named as such.
+sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result file that
+is missing is named as such.
 """
 
 from __future__ import annotations
@@ -97,6 +97,15 @@ def rows() -> tuple[list[list[str]], list[str]]:
         what = f"batched open-loop rollouts ({r['trajectories']} x {r['periods']} periods): 1 / 2 threads"
         out.append([what, figure, "rollout_scaling"])
         machines.append(machine_line(roll["machine"]))
+    cold = _load("cold_start")
+    if cold is not None:
+        by = {(r["method"], r["case"]): r["total_s"] for r in cold["results"]}
+        methods = [m for m in ("paper", "rti") if (m, "cold") in by and (m, "warm") in by]
+        if methods:
+            figure = "; ".join(f"{m} {by[(m, 'warm')]:.1f} / {by[(m, 'cold')]:.1f} s" for m in methods)
+            what = "fresh process: start-up and nominal run, kernel cache filled / empty"
+            out.append([what, figure, "cold_start"])
+            machines.append(machine_line(cold["machine"]))
     return out, machines
 
 

@@ -130,7 +130,16 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
 
 @pytest.mark.parametrize(
     "script",
-    ["nmpc_step", "peer_ipopt", "peer_tuning", "closed_loop", "loop_profile", "rollout_scaling", "identify"],
+    [
+        "nmpc_step",
+        "peer_ipopt",
+        "peer_tuning",
+        "closed_loop",
+        "loop_profile",
+        "rollout_scaling",
+        "identify",
+        "cold_start",
+    ],
 )
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):
     """Each benchmark script runs end to end with --quick, exits 0 and writes its JSON and markdown."""

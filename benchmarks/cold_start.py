@@ -1,0 +1,154 @@
+"""Start-up of a run on an empty and on a filled kernel cache: what a fresh install's first run waits for.
+
+Run from the repository root::
+
+    python -m benchmarks.cold_start              # paper and rti controllers, cold once, warm 3 times each
+    python -m benchmarks.cold_start --quick      # paper, warm only (the default cache), no cold compile
+
+Each case is a fresh Python process that imports the closed-loop runner, prepares the nominal scenario, loads
+the twin's native callbacks (:func:`pam_axis.twin.model.callbacks.callbacks_of`), builds the controller
+(:func:`pam_axis.control.methods.make_controller`) and runs the whole scenario, timing each phase. ``cold``
+points ``NUMBA_CACHE_DIR`` at an empty folder, so every compiled kernel is compiled and written there;
+``warm`` runs again on that folder and loads them. The difference is the one-time compile cost that a
+fresh install pays on its first run of a controller (the cache is keyed on the kernels' sources, so it is
+paid again only after those change).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import (
+    add_output_args,
+    fmt,
+    machine_info,
+    machine_line,
+    markdown_table,
+    text_table,
+    write_json,
+    write_text,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+METHODS = ("paper", "rti")
+PHASES = ("import", "prepare", "twin kernels", "controller", "run")
+
+CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from pam_axis.control.methods import make_controller
+from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
+from pam_axis.scenarios.schema.scenario import resolve_source
+from pam_axis.twin.model import callbacks
+t1 = time.perf_counter()
+prepared = prepare(resolve_source("nominal"), controller={"method": sys.argv[1]})
+t2 = time.perf_counter()
+callbacks.callbacks_of("native")
+t3 = time.perf_counter()
+make_controller(prepared.config, prepared.reference, prepared.model)
+t4 = time.perf_counter()
+result = run_prepared(prepared)
+t5 = time.perf_counter()
+assert not result.diverged, result.error
+print(json.dumps({"import": t1 - t0, "prepare": t2 - t1, "twin kernels": t3 - t2, "controller": t4 - t3,
+                  "run": t5 - t4}))
+"""
+
+
+def run_child(method: str, cache_dir: Path | None) -> dict[str, float]:
+    """One fresh process (``cache_dir``: the kernel cache to use; None: the default); its phase times, s."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    if cache_dir is None:
+        env.pop("NUMBA_CACHE_DIR", None)
+    else:
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD, method],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(
+            f"{method} start-up child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}"
+        )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[str, Any]]:
+    """Per method: the cold run (if asked) on a fresh cache, then the warm runs on that cache; medians."""
+    rows = []
+    for method in methods:
+        with tempfile.TemporaryDirectory(prefix="pam-axis-kernels-") as tmp:
+            cache = Path(tmp) if cold else None
+            cases = {"cold": [run_child(method, cache)]} if cold else {}
+            cases["warm"] = [run_child(method, cache) for _ in range(warm_repeats)]
+        for case, runs in cases.items():
+            phases = {p: float(np.median([r[p] for r in runs])) for p in PHASES}
+            rows.append({
+                "method": method,
+                "case": case,
+                "repeats": len(runs),
+                "phases_s": phases,
+                "total_s": float(np.median([sum(r.values()) for r in runs])),
+            })  # fmt: skip
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print the table, write JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="paper only, warm only, one repeat")
+    parser.add_argument("--repeats", type=int, default=3, help="warm runs per method (default 3)")
+    add_output_args(parser, "cold_start")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    methods, repeats, cold = (("paper",), 1, False) if args.quick else (METHODS, args.repeats, True)
+    rows = measure(methods, repeats, cold)
+    headers = ["controller", "kernel cache", *(f"{p} [s]" for p in PHASES), "total [s]"]
+    table = [
+        [
+            r["method"],
+            "empty" if r["case"] == "cold" else "filled",
+            *(fmt(r["phases_s"][p], ".2f") for p in PHASES),
+            fmt(r["total_s"], ".2f"),
+        ]
+        for r in rows
+    ]
+    info = machine_info()
+    print(text_table(headers, table))
+    lines = []
+    by = {(r["method"], r["case"]): r for r in rows}
+    for method in methods:
+        if (method, "cold") in by:
+            extra = by[(method, "cold")]["total_s"] - by[(method, "warm")]["total_s"]
+            lines.append(
+                f"- {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
+                f"filled one (compiling and caching the twin's callbacks and the controller's kernels)."
+            )
+    note = "\n".join(lines)
+    if note:
+        print(note)
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": rows})
+    write_text(args.md_out, markdown_table(headers, table) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
