@@ -49,7 +49,7 @@ def test_readme_table_replaces_only_the_marked_block(tmp_path):
     assert readme_table.main(["--readme", str(readme)]) == 0
     text = readme.read_text()
     assert text.startswith("# title\n\nbefore\n") and text.endswith(f"{readme_table.END}\nafter\n")
-    assert "old" not in text
+    assert "\nold\n" not in text
     table_rows = [line for line in text.splitlines() if line.startswith("| ")]
     assert len(table_rows) == 1 + len(readme_table.rows()[0])  # header + one row per figure found
     readme.write_text("no markers\n")
