@@ -8,7 +8,7 @@ Run from the repository root after the benchmark scripts::
 The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in README.md is replaced by a
 small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,peer_ipopt,
 sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result file that
-is missing is named as such.
+is missing leaves its rows out.
 """
 
 from __future__ import annotations

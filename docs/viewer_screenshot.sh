@@ -43,13 +43,18 @@ done
 sleep 8  # loading the recording
 DISPLAY="$display" xdotool windowmove "$window" 0 0 windowsize "$window" 1920 1080
 sleep 4
-# Move the time cursor by typing into the time field (bottom right), then let the views redraw.
-for _ in 1 2; do  # twice: the first click may only focus the window
-    DISPLAY="$display" xdotool mousemove 1770 1064 click --repeat 3 --delay 150 1
-    sleep 1
-    DISPLAY="$display" xdotool key ctrl+a type "$time_s"
-    DISPLAY="$display" xdotool key Return
-    sleep 3
-done
+# The viewer starts playing the recording: pause it (the play button, bottom left), then move the time cursor
+# by clicking into the time bar, and let the views redraw.
+DISPLAY="$display" xdotool mousemove 1770 1064 click 1  # the first click may only focus the window
+sleep 1
+DISPLAY="$display" xdotool mousemove 27 1064 click 1
+sleep 1
+# The time bar runs from x = 299 (t = 0) to x = 1711 (the end of the run) in a 1920 x 1080 window.
+duration_s="$("$bin/python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["sim_time_s"])' \
+    "$work/run/metrics.json")"
+x="$("$bin/python" -c 'import sys; t, d = map(float, sys.argv[1:]); print(round(299 + 1412 * t / d))' \
+    "$time_s" "$duration_s")"
+DISPLAY="$display" xdotool mousemove "$x" 1064 click 1
+sleep 3
 DISPLAY="$display" import -window root "$out"
 echo "wrote $out"
