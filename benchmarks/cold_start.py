@@ -32,11 +32,7 @@ from benchmarks.common import (
     add_output_args,
     fmt,
     machine_info,
-    machine_line,
-    markdown_table,
-    text_table,
-    write_json,
-    write_text,
+    report,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -130,8 +126,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         ]
         for r in rows
     ]
-    info = machine_info()
-    print(text_table(headers, table))
     lines = []
     by = {(r["method"], r["case"]): r for r in rows}
     for method in methods:
@@ -141,12 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"- {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
                 f"filled one (compiling and caching the twin's callbacks and the controller's kernels)."
             )
-    note = "\n".join(lines)
-    if note:
-        print(note)
-    print(machine_line(info))
-    write_json(args.json_out, {"machine": info, "results": rows})
-    write_text(args.md_out, markdown_table(headers, table) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    report(args, machine_info(), headers, table, "\n".join(lines), rows)
     return 0
 
 

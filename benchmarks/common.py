@@ -183,6 +183,38 @@ def write_text(path: Path | str, text: str) -> Path:
     return _atomic_write(Path(path), text if text.endswith("\n") else text + "\n")
 
 
+def report(
+    args: argparse.Namespace,
+    info: dict[str, Any],
+    headers: Sequence[str],
+    rows: Sequence[Sequence[str]],
+    note: str,
+    results: Any,
+) -> None:
+    """Print a script's table, note and machine line; write its results as JSON and the same as markdown.
+
+    Parameters
+    ----------
+    args
+        The parsed command line, with ``json_out`` and ``md_out`` (:func:`add_output_args`).
+    info
+        The machine description (:func:`machine_info`).
+    headers, rows
+        The table, as text cells.
+    note
+        What the table means (targets, load); may be empty.
+    results
+        The numbers, written as ``{"machine": info, "results": results}``.
+    """
+    print(text_table(headers, rows))
+    if note:
+        print(note)
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": results})
+    body = markdown_table(headers, rows) + (f"\n\n{note}" if note else "")
+    write_text(args.md_out, f"{body}\n\n{machine_line(info)}\n")
+
+
 def add_output_args(parser: argparse.ArgumentParser, stem: str) -> None:
     """Add ``--json-out`` and ``--md-out`` with defaults ``benchmarks/results/<stem>.json`` / ``.md``."""
     parser.add_argument(

@@ -215,11 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         add_output_args,
         fmt,
         machine_info,
-        machine_line,
-        markdown_table,
-        text_table,
-        write_json,
-        write_text,
+        report,
     )
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -260,16 +256,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 fmt(res["native"]["per_call_us"][k], ".2f"),
             ]
         )
-    print(text_table(headers, rows))
     note = (
         f"Scenario '{scenario.name}', {res['repeats']} interleaved run(s) per case, medians; 1-min load "
         "average "
         f"{res['load_average_1min']:.1f} on {info['nproc']} CPUs."
     )
-    print(note)
-    print(machine_line(info))
-    write_json(args.json_out, {"machine": info, "results": res})
-    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    report(args, info, headers, rows, note, res)
     return 0
 
 

@@ -28,11 +28,7 @@ from benchmarks.common import (
     add_output_args,
     fmt,
     machine_info,
-    machine_line,
-    markdown_table,
-    text_table,
-    write_json,
-    write_text,
+    report,
 )
 from pam_axis.twin.plant import Twin
 from pam_axis.twin.rollout import rollout
@@ -109,7 +105,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = [
         [k, fmt(c["wall_median_s"], ".3f"), fmt(c["periods_per_s"], ".0f")] for k, c in res["cases"].items()
     ]
-    print(text_table(headers, rows))
     note = (
         f"{trajectories} trajectories x {periods} periods (2 ms) per rollout; 2 threads / 1 thread = "
         f"{res['speedup_2_over_1']:.2f}x (target >= {TARGET_SPEEDUP:g}x: "
@@ -117,10 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"back to back) quartiles {' / '.join(f'{q:.2f}' for q in res['speedup_per_round_quartiles'])}x over "
         f"{repeats} rounds. 1-min load average {res['load_average_1min']:.1f} on {info['nproc']} CPUs."
     )
-    print(note)
-    print(machine_line(info))
-    write_json(args.json_out, {"machine": info, "results": res})
-    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{note}\n\n{machine_line(info)}\n")
+    report(args, info, headers, rows, note, res)
     return 0
 
 

@@ -28,11 +28,7 @@ from benchmarks.common import (
     add_output_args,
     fmt,
     machine_info,
-    machine_line,
-    markdown_table,
-    text_table,
-    write_json,
-    write_text,
+    report,
 )
 from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
 from pam_axis.scenarios.sweeps.spec import load_spec
@@ -103,14 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         [key.split("_x")[0], key.split("_x")[1], fmt(rate, ".1f")]
         for key, rate in res["median_samples_per_min"].items()
     ]
-    print(text_table(headers, rows))
-    print(f"speed-up local x2 / x1: {res['speedup_local_2_over_1']:.2f}")
-    print(machine_line(info))
-    write_json(args.json_out, {"machine": info, "results": res})
-    md = markdown_table(headers, rows)
-    speedup = res["speedup_local_2_over_1"]
-    md += f"\n\nSpeed-up of 2 local workers over 1: {speedup:.2f}.\n\n{machine_line(info)}\n"
-    write_text(args.md_out, md)
+    note = f"Speed-up of 2 local workers over 1: {res['speedup_local_2_over_1']:.2f}."
+    report(args, info, headers, rows, note, res)
     return 0
 
 

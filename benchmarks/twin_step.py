@@ -32,11 +32,7 @@ from benchmarks.common import (
     add_output_args,
     fmt,
     machine_info,
-    machine_line,
-    markdown_table,
-    text_table,
-    write_json,
-    write_text,
+    report,
 )
 from pam_axis.twin.model.builder import build_model
 from pam_axis.twin.model.callbacks import PHYSICS
@@ -140,7 +136,6 @@ def main(argv: list[str] | None = None) -> int:
             fmt(res["period_native_median_s"] * 1e6, ".1f"),
         ],
     ]
-    print(text_table(headers, rows))
     dt_ms = res["plant_timestep_s"] * 1e3
     notes = (
         f"plant dt {dt_ms:g} ms; one 2 ms period with the native callbacks takes "
@@ -150,10 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{res['twin_real_time_factor_native']:.0f}x faster than real time. "
         f"1-min load average during the run: {res['load_average_1min']:.1f} on {info['nproc']} CPUs."
     )
-    print(notes)
-    print(machine_line(info))
-    write_json(args.json_out, {"machine": info, "results": res})
-    write_text(args.md_out, markdown_table(headers, rows) + f"\n\n{notes}\n\n{machine_line(info)}\n")
+    report(args, info, headers, rows, notes, res)
     return 0
 
 
