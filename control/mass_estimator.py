@@ -127,6 +127,19 @@ def mass_filter_reset(
 
 
 @numba.njit(cache=True)
+def _cov_times(cov: np.ndarray, psi: np.ndarray, pp: np.ndarray) -> float:
+    """Write ``cov @ psi`` into ``pp``; return ``psi @ cov @ psi``, the regressor's spread."""
+    spread = 0.0
+    for i in range(N_PARAM):
+        acc = 0.0
+        for j in range(N_PARAM):
+            acc += cov[i, j] * psi[j]
+        pp[i] = acc
+        spread += psi[i] * acc
+    return spread
+
+
+@numba.njit(cache=True)
 def mass_rls_update(
     th: np.ndarray,
     opts: np.ndarray,
@@ -172,13 +185,7 @@ def mass_rls_update(
         e -= psi[i] * theta[i]
     e = min(max(e, -opts[O_MAX_ERROR]), opts[O_MAX_ERROR])
     pp = np.zeros(N_PARAM)
-    spread = 0.0
-    for i in range(N_PARAM):
-        acc = 0.0
-        for j in range(N_PARAM):
-            acc += cov[i, j] * psi[j]
-        pp[i] = acc
-        spread += psi[i] * acc
+    spread = _cov_times(cov, psi, pp)
     # change detection on the normalised prediction error
     det[D_LEVEL] += opts[O_CHANGE_GAIN] * (e * e / (opts[O_NOISE_VAR] + spread) - det[D_LEVEL])
     if det[D_HOLDOFF] > 0.0:
@@ -192,13 +199,7 @@ def mass_rls_update(
         det[D_LEVEL] = 0.0
         det[D_HOLDOFF] = opts[O_CHANGE_HOLDOFF]
         det[D_CHANGES] += 1.0
-        spread = 0.0
-        for i in range(N_PARAM):
-            acc = 0.0
-            for j in range(N_PARAM):
-                acc += cov[i, j] * psi[j]
-            pp[i] = acc
-            spread += psi[i] * acc
+        spread = _cov_times(cov, psi, pp)
     lam = opts[O_FORGET]
     den = lam * opts[O_NOISE_VAR] + spread
     for i in range(N_PARAM):
