@@ -59,6 +59,12 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.replay",
         "drive the twin open loop with recorded valve voltages (CSV) and write its time series",
     ),
+    "serve": Command(
+        "pam_axis.scenarios.cli.serve", "run a scenario's twin as a rig for a controller over UDP"
+    ),
+    "control": Command(
+        "pam_axis.scenarios.cli.control", "run a scenario's controller against a rig (or 'serve') over UDP"
+    ),
     "identify": Command(
         "pam_axis.scenarios.cli.identify",
         "fit the plant's characteristics to bench data or rig recordings (identified.toml, report.md, "

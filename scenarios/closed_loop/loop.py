@@ -9,7 +9,8 @@ Per sample k at sim time t_k:
 5. ``twin.step(v)`` advances one control period with v held.
 
 The controller is reset on the first reading. A :class:`pam_axis.twin.plant.TwinError` ends the run with
-``LoopResult(diverged=True, error=...)`` and the rows recorded so far; the loop has a fixed number of samples,
+``LoopResult(diverged=True, error=...)`` and the rows recorded so far (a :class:`LoopStopped` from the
+controller with ``diverged=False``); the loop has a fixed number of samples,
 so it cannot hang.
 """
 
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_axis.errors import RunError
 from pam_axis.scenarios.outputs import columns
 from pam_axis.twin.plant import Twin, TwinError
 from pam_axis.twin.readings import SensorReading
@@ -54,6 +56,14 @@ _ROW = (
 )
 if sorted(_ROW) != sorted(COLUMNS):  # pragma: no cover - a column added to COLUMNS must be recorded here
     raise RuntimeError("the closed loop's row layout does not cover COLUMNS")
+
+
+class LoopStopped(RunError):
+    """Raised by the controller to end the run early (its link to a remote controller was lost).
+
+    :func:`simulate` ends the run there as it does when the twin fails, with the message as the error, but the
+    run is not counted as diverged.
+    """
 
 
 class LoopHooks:
@@ -179,6 +189,8 @@ def simulate(
                 on_rows(cols, rows)
     except TwinError as exc:
         diverged, error = True, str(exc)
+    except LoopStopped as exc:
+        error = str(exc)
     except ValueError as exc:
         # A non-finite reading reaching the controller, or non-finite voltages reaching the valves: the run
         # fails with its sim time instead of an unexplained traceback.

@@ -244,9 +244,25 @@ def run_prepared(
         If the plant cannot rest at the start of the reference (pressures outside the supply range, a slack
         muscle); nothing has been simulated then.
     """
+    controller = make_controller(prepared.config, prepared.reference, prepared.model)
+    return run_with(prepared, controller, progress=progress, on_rows=on_rows, physics=physics)
+
+
+def run_with(
+    prepared: Prepared,
+    controller: Any,
+    *,
+    progress: Callable[[float], None] | None = None,
+    on_rows: Callable[[Mapping[str, np.ndarray], int], None] | None = None,
+    physics: str = DEFAULT_PHYSICS,
+) -> RunResult:
+    """Run a :class:`Prepared` scenario's plant closed by ``controller`` (see :func:`run_prepared`).
+
+    ``controller`` is anything with the interface :func:`pam_axis.scenarios.closed_loop.loop.simulate`
+    uses: the scenario's own controller, or a link to a controller elsewhere (``pam-axis serve``).
+    """
     scenario = prepared.scenario
     assert scenario.duration_s is not None
-    controller = make_controller(prepared.config, prepared.reference, prepared.model)
     schedule = EventSchedule(scenario.events, prepared.plant)
     twin = Twin(prepared.plant, seed=scenario.plant.seed, physics=physics)
     start = prepared.reference.at(0.0)

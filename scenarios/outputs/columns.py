@@ -55,6 +55,21 @@ SERIES = (
     MASS_HAT,
     NMPC_TIME,
 )
+#: What ``pam-axis control`` records on a rig, in order: the controller's side of the loop (what it was given,
+#: what it sent, its own estimates), no true plant value.
+CONTROLLER_SIDE = (
+    T,
+    Z_REF,
+    P_MEAN_REF,
+    VALVE_LEFT,
+    VALVE_RIGHT,
+    Z_SENSOR,
+    P_LEFT_SENSOR,
+    P_RIGHT_SENSOR,
+    TAU_U_HAT,
+    MASS_HAT,
+    NMPC_TIME,
+)
 #: The series columns that are not the true plant: the readings the controller was given (after faults).
 SENSOR = (Z_SENSOR, P_LEFT_SENSOR, P_RIGHT_SENSOR)
 #: What the tracking metrics read.
