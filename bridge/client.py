@@ -1,4 +1,4 @@
-"""The controller on a rig (``pam-axis control``): per readings datagram one controller sample and its command.
+"""The controller on a rig (``pam-axis control``): per readings datagram one sample and its command.
 
 :class:`ControlSession` owns a built controller (kernels compiled, arrays allocated) and one
 :class:`~pam_axis.bridge.link.Endpoint` that talks to the rig. It sends a hello (a command with sequence 0 at
@@ -63,12 +63,14 @@ class Envelope:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} = {value!r} must be finite and > 0")
-        if not (math.isfinite(self.p_min_pa) and math.isfinite(self.p_max_pa) and self.p_min_pa < self.p_max_pa):
+        if not (
+            math.isfinite(self.p_min_pa) and math.isfinite(self.p_max_pa) and self.p_min_pa < self.p_max_pa
+        ):
             raise ValueError(f"pressure range {self.p_min_pa!r} .. {self.p_max_pa!r} Pa is empty")
 
     @classmethod
     def for_model(cls, params: Any, margin_pa: float = 0.2 * BAR, **kwargs: Any) -> Envelope:
-        """The default envelope of a plant model: 20 mm inside the end stops, exhaust .. supply +- margin."""
+        """Return the default envelope of a model: 20 mm inside the end stops, exhaust .. supply +- margin."""
         supply = params.supply
         return cls(
             z_limit_m=params.mechanics.end_stop - 0.02,
@@ -78,7 +80,7 @@ class Envelope:
         )
 
     def violation(self, r: protocol.Readings) -> str | None:
-        """What of the readings lies outside the envelope, or None."""
+        """Return what of the readings lies outside the envelope, or None."""
         if abs(r.z_m) > self.z_limit_m:
             return f"encoder reads z = {1e3 * r.z_m:.1f} mm, outside +-{1e3 * self.z_limit_m:.1f} mm"
         for side, p in (("left", r.p_left_pa), ("right", r.p_right_pa)):
@@ -212,7 +214,12 @@ class ControlSession:
         )
 
     def _loop(self, r: protocol.Readings | None) -> str | None:
-        controller, envelope, endpoint, counters = self.controller, self.envelope, self.endpoint, self.counters
+        controller, envelope, endpoint, counters = (
+            self.controller,
+            self.envelope,
+            self.endpoint,
+            self.counters,
+        )
         table = self._table
         last_arrival = time.perf_counter()
         arrived = last_arrival
@@ -278,7 +285,7 @@ class ControlSession:
             r = None
 
     def series(self) -> dict[str, np.ndarray]:
-        """The rows answered so far, one array per column, reference columns filled."""
+        """Return the rows answered so far, one array per column, reference columns filled."""
         n = self.rows
         out = {name: self._table[:n, i].copy() for i, name in enumerate(c.CONTROLLER_SIDE)}
         if n:
@@ -298,11 +305,11 @@ class ControlSession:
 
 
 def measured_series(series: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The controller's series with the readings in the place of the true plant values.
+    """Return the controller's series with the readings in the place of the true plant values.
 
-    On a rig nothing but the sensors is known: ``z_m`` is the encoder reading and ``p_mean_pa`` the mean of the
-    two pressure readings, so that :func:`~pam_axis.scenarios.outputs.metrics.compute_metrics` and the run
-    figure report the tracking as the sensors saw it.
+    On a rig nothing but the sensors is known: ``z_m`` is the encoder reading and ``p_mean_pa`` the mean
+    of the two pressure readings, so that :func:`~pam_axis.scenarios.outputs.metrics.compute_metrics`
+    and the run figure report the tracking as the sensors saw it.
     """
     out = dict(series)
     out[c.Z] = series[c.Z_SENSOR]

@@ -65,7 +65,7 @@ class LinkCounters:
     resent: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        """The counters as a plain dict (for ``metrics.json``)."""
+        """Return the counters as a plain dict (for ``metrics.json``)."""
         return asdict(self)
 
 

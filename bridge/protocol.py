@@ -3,10 +3,11 @@
 Two UDP datagrams with a fixed little-endian layout, each starting with the same 8-byte header (magic
 ``b"PAMX"``, protocol version, message kind):
 
-- :data:`READINGS` (rig -> controller, 56 bytes): sequence number, rig time stamp, encoder position and the two
-  absolute muscle pressures, status bits (:data:`RIG_SAFE_STATE`, :data:`RIG_FINISHED`);
+- :data:`READINGS` (rig -> controller, 56 bytes): sequence number, rig time stamp, encoder position and the
+  two absolute muscle pressures, status bits (:data:`RIG_SAFE_STATE`, :data:`RIG_FINISHED`);
 - :data:`COMMAND` (controller -> rig, 40 bytes): the sequence number of the readings it answers (0 before the
-  first readings: a *hello*), the two valve voltages, status bits (:data:`CMD_FINISHED`, :data:`CMD_SAFE_STOP`).
+  first readings: a *hello*), the two valve voltages, status bits (:data:`CMD_FINISHED`,
+  :data:`CMD_SAFE_STOP`).
 
 :func:`decode_readings` and :func:`decode_command` check a datagram completely (size, magic, version, kind,
 finite numbers, no unknown status bits, reserved word zero) and return ``None`` for anything else: the caller

@@ -11,10 +11,10 @@ Paces (``docs/rig.md``):
   are sent again every :attr:`RigSettings.resend_s` while it waits (a lost datagram costs time, not the run),
   and a controller silent for :attr:`RigSettings.timeout_s` ends the run;
 - ``realtime``: the readings go out at every tick of the wall clock; the command for them is waited for until
-  :attr:`RigSettings.window` of the period has passed, then the twin steps with the newest valid command it has
-  (a command that comes later is applied from the next period on, and counted as late). A watchdog holds both
-  valves at their closed voltage once no valid command has come for :attr:`RigSettings.watchdog_s`, and the
-  hold latches until the run ends.
+  :attr:`RigSettings.window` of the period has passed, then the twin steps with the newest valid command it
+  has (a command that comes later is applied from the next period on, and counted as late). A watchdog
+  holds both valves at their closed voltage once no valid command has come for
+  :attr:`RigSettings.watchdog_s`, and the hold latches until the run ends.
 """
 
 from __future__ import annotations
@@ -49,8 +49,9 @@ class RigSettings:
     watchdog_s : float
         Realtime: wall time without a valid command after which the valves are held (latched), s.
     timeout_s : float
-        Wall time without any valid command after which the run ends (lockstep), and how long the first
-        command (the controller's hello) is waited for, s.
+        Lockstep: wall time without any valid command after which the run ends, s.
+    wait_s : float
+        How long the controller's first command (its hello) is waited for, s (``inf``: until interrupted).
     resend_s : float
         Lockstep: the readings are sent again after this long without their command, s.
     window : float
@@ -65,6 +66,7 @@ class RigSettings:
     pace: str = "realtime"
     watchdog_s: float = 0.02
     timeout_s: float = 10.0
+    wait_s: float = math.inf
     resend_s: float = 0.02
     window: float = 0.75
     spin_s: float = 2e-4
@@ -77,6 +79,8 @@ class RigSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} = {value!r} must be finite and > 0")
+        if not self.wait_s > 0.0:
+            raise ValueError(f"wait_s = {self.wait_s!r} must be > 0")
         if not 0.0 < self.window <= 1.0:
             raise ValueError(f"window = {self.window!r} must lie in (0, 1]")
 
@@ -143,15 +147,17 @@ class RigLink:
         Raises
         ------
         LoopStopped
-            Nothing valid came within ``settings.timeout_s``.
+            Nothing valid came within ``settings.wait_s``.
         """
-        deadline = time.perf_counter() + self.settings.timeout_s
+        deadline = time.perf_counter() + self.settings.wait_s
         while True:
-            got = self.endpoint.receive(deadline - time.perf_counter())
+            got = self.endpoint.receive(min(deadline - time.perf_counter(), 1.0))
             if got is None:
+                if time.perf_counter() < deadline:
+                    continue
                 raise LoopStopped(
                     f"no controller: no valid command reached {self.endpoint.address[0]}:"
-                    f"{self.endpoint.address[1]} within {self.settings.timeout_s:g} s"
+                    f"{self.endpoint.address[1]} within {self.settings.wait_s:g} s"
                 )
             data, sender = got
             command = protocol.decode_command(data)
@@ -232,8 +238,8 @@ class RigLink:
         Raises
         ------
         LoopStopped
-            Lockstep: no command for ``settings.timeout_s``, the controller asked for a safe stop or said it is
-            finished.
+            Lockstep: no command for ``settings.timeout_s``, the controller asked for a safe stop or said
+            it is finished.
         """
         self.seq += 1
         self._t = reading.t
@@ -294,7 +300,7 @@ class RigLink:
 
     # ------------------------------------------------------------------ end
     def finish(self, reading: SensorReading, linger_s: float = 0.2) -> None:
-        """Send the last readings (status finished) until the controller acknowledges, at most ``linger_s``."""
+        """Send the last readings (status finished) until the controller answers, at most ``linger_s``."""
         self.seq += 1
         status = self._status() | protocol.RIG_FINISHED
         deadline = time.perf_counter() + linger_s

@@ -1,4 +1,4 @@
-"""``pam-axis control SCENARIO --rig HOST:PORT``: the scenario's controller, closing the loop on a rig over UDP.
+"""``pam-axis control SCENARIO --rig HOST:PORT``: the scenario's controller on a rig, over UDP.
 
 The scenario gives the trajectory and the controller (``--method``, ``--mass-estimation``,
 ``--controller-model`` as for ``run``); the rig - the machine, or ``pam-axis serve`` - gives the readings.
@@ -81,10 +81,6 @@ def _positive(flag: str, value: float | None) -> None:
 def control(args: argparse.Namespace) -> int:
     """Run the controller against the rig; returns the exit code."""
     from pam_axis.bridge.link import parse_address
-    from pam_axis.scenarios.cli.run import _apply_overrides, _check_recording_path
-    from pam_axis.scenarios.closed_loop.runner import prepare
-    from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
-    from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
 
     for flag, value in (("--stale-ms", args.stale_ms), ("--connect-timeout-s", args.connect_timeout_s),
                         ("--z-limit-m", args.z_limit_m)):  # fmt: skip
@@ -95,6 +91,14 @@ def control(args: argparse.Namespace) -> int:
     if rig[1] == 0:
         raise BadInput(f"--rig {args.rig}: port 0 names no rig")
     bind = parse_address(args.bind, "--bind") if args.bind else ("::" if ":" in rig[0] else "0.0.0.0", 0)
+    if args.save and args.spawn:
+        raise BadInput("--save and --spawn: choose one Rerun sink")
+
+    from pam_axis.scenarios.cli.run import _apply_overrides, _check_recording_path
+    from pam_axis.scenarios.closed_loop.runner import prepare
+    from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
+    from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
+
     scenario = resolve_source(args.scenario, ParameterFiles(controller_model=args.controller_model))
     args.mass_kg = args.duration_s = args.seed = None  # plant options: the rig's
     scenario = _apply_overrides(scenario, args)
@@ -102,8 +106,6 @@ def control(args: argparse.Namespace) -> int:
         prepared = prepare(scenario)
     scenario = prepared.scenario
     recording_path = _check_recording_path(args.recording, args.overwrite)
-    if args.save and args.spawn:
-        raise BadInput("--save and --spawn: choose one Rerun sink")
     out = args.out if args.out is not None else default_out_dir(f"{scenario.name}-control")
     with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
         recording = _open_rerun(args, scenario.name)
@@ -147,7 +149,9 @@ def _control(
     scenario = prepared.scenario
     model = prepared.model
     controller = make_controller(prepared.config, prepared.reference, model)  # compiled here, not in the loop
-    envelope = Envelope.for_model(model.params, stale_s=args.stale_ms * 1e-3, connect_s=args.connect_timeout_s)
+    envelope = Envelope.for_model(
+        model.params, stale_s=args.stale_ms * 1e-3, connect_s=args.connect_timeout_s
+    )
     if args.z_limit_m is not None:
         envelope = Envelope(
             args.z_limit_m, envelope.p_min_pa, envelope.p_max_pa, envelope.stale_s, envelope.connect_s
@@ -166,7 +170,11 @@ def _control(
     _report(result, written, recording_path)
     if result.stop is None:
         return EXIT_OK
-    when = f"t = {result.stop_t_s:.4f} s" if result.stop_t_s is not None and math.isfinite(result.stop_t_s) else "t = n/a"
+    when = (
+        f"t = {result.stop_t_s:.4f} s"
+        if result.stop_t_s is not None and math.isfinite(result.stop_t_s)
+        else "t = n/a"
+    )
     print(f"pam-axis: control: safe stop at {when}: {result.stop}", file=sys.stderr)
     if result.interrupted is not None:
         return EXIT_TERMINATED if type(result.interrupted).__name__ == "Terminated" else EXIT_INTERRUPTED
@@ -217,7 +225,7 @@ def _write(prepared: Any, result: Any, reservation: Any, recording_path: Path | 
         from pam_axis.scenarios.rerun.log import log_controller_side
 
         with recording:
-            log_controller_side(recording.rec, result.series, prepared.model.params)
+            log_controller_side(recording.rec, result.series, prepared.model.params, scenario.to_dict())
     return written
 
 
@@ -232,7 +240,8 @@ def _report(result: Any, written: Path, recording_path: Path | None) -> None:
         m = compute_metrics(measured_series(result.series))
         print(
             f"tracking from the sensors: max {_mm(m['max_position_error_m']).strip()}, moving "
-            f"{_mm(m['max_position_error_moving_m']).strip()}, steady {_mm(m['max_position_error_steady_m']).strip()}, "
+            f"{_mm(m['max_position_error_moving_m']).strip()}, "
+            f"steady {_mm(m['max_position_error_steady_m']).strip()}, "
             f"mean pressure moving {_bar(m['max_mean_pressure_error_moving_bar']).strip()}"
         )
     print(link_table(result.link))

@@ -1,18 +1,19 @@
 """``pam-axis serve SCENARIO --listen HOST:PORT``: the twin as a rig, for a controller over UDP.
 
 The scenario gives the plant (its ``[plant]``, ``--plant FILE.toml``, its events and faults) and the duration;
-a controller elsewhere (``pam-axis control``, or your own: ``docs/protocol.md``) closes the loop. It prints the
-address it listens on (port 0 picks a free one), waits for the controller's first command, then runs at
-``--pace realtime`` (a period of wall time per sample, a watchdog that holds the valves) or ``--pace lockstep``
-(a step per answered readings, deterministic). ``--out`` gets what ``run`` writes for the plant (true series,
-figure, metrics) with the link's counters and deadline figures. Exit codes: 0 ok, 2 bad input (an address
-that cannot be resolved or bound, a scenario the twin cannot run; nothing written), 1 the run failed or was
-stopped (watchdog, controller silent, safe stop, diverged; the files are written).
+a controller elsewhere (``pam-axis control``, or your own: ``docs/protocol.md``) closes the loop. It prints
+the address it listens on (port 0 picks a free one), waits for the controller's first command, then runs at
+``--pace realtime`` (a period of wall time per sample, a watchdog that holds the valves) or
+``--pace lockstep`` (a step per answered readings, deterministic). ``--out`` gets what ``run`` writes for
+the plant (true series, figure, metrics) with the link's counters and deadline figures. Exit codes: 0 ok,
+2 bad input (an address that cannot be resolved or bound, a scenario the twin cannot run; nothing written),
+1 the run failed or was stopped (watchdog, controller silent, safe stop, diverged; the files are written).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=10.0,
         metavar="T",
-        help="wait this long for the first command, and (lockstep) for any command (default 10 s)",
+        help="lockstep: end the run after this long without a command (default 10 s)",
+    )
+    p.add_argument(
+        "--wait-s",
+        type=float,
+        metavar="T",
+        help="wait at most this long for the controller's first command (default: until Ctrl-C)",
     )
     p.add_argument("--out", metavar="DIR", help="result directory (default runs/<name>-serve-<timestamp>/)")
     p.add_argument("--overwrite", action="store_true", help="replace a previous result in --out")
@@ -65,18 +72,30 @@ def _settings(args: argparse.Namespace) -> Any:
     from pam_axis.bridge.link import parse_address
     from pam_axis.bridge.rig import RigSettings
 
-    for flag, value in (("--watchdog-ms", args.watchdog_ms), ("--timeout-s", args.timeout_s)):
-        if not (value == value and 0.0 < value < 1e6):
+    for flag, value in (("--watchdog-ms", args.watchdog_ms), ("--timeout-s", args.timeout_s),
+                        ("--wait-s", args.wait_s)):  # fmt: skip
+        if value is not None and not (value == value and 0.0 < value < 1e6):
             raise BadInput(f"{flag} {value!r}: must be > 0 and finite")
     peer = parse_address(args.peer, "--peer") if args.peer is not None else None
     return RigSettings(
-        pace=args.pace, watchdog_s=args.watchdog_ms * 1e-3, timeout_s=args.timeout_s, peer=peer
+        pace=args.pace,
+        watchdog_s=args.watchdog_ms * 1e-3,
+        timeout_s=args.timeout_s,
+        wait_s=math.inf if args.wait_s is None else args.wait_s,
+        peer=peer,
     )
 
 
 def serve(args: argparse.Namespace) -> int:
     """Serve the scenario's twin as a rig; returns the exit code."""
     from pam_axis.bridge.link import Endpoint, parse_address
+
+    # the options first, before the heavy imports: a bad address is refused at once
+    if args.plant is not None and not Path(args.plant).is_file():
+        raise BadInput(f"--plant {args.plant}: no such parameter file")
+    listen = parse_address(args.listen, "--listen")
+    settings = _settings(args)
+
     from pam_axis.bridge.rig import serve as serve_twin
     from pam_axis.scenarios.cli.progress import ProgressBar
     from pam_axis.scenarios.cli.run import _apply_overrides
@@ -84,10 +103,6 @@ def serve(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
     from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
 
-    if args.plant is not None and not Path(args.plant).is_file():
-        raise BadInput(f"--plant {args.plant}: no such parameter file")
-    listen = parse_address(args.listen, "--listen")
-    settings = _settings(args)
     scenario = resolve_source(args.scenario, ParameterFiles(plant=args.plant))
     args.no_observer = args.method = args.mass_estimation = None  # controller options: not the rig's
     scenario = _apply_overrides(scenario, args)

@@ -501,3 +501,49 @@ class LiveLogger:
     def close(self) -> None:
         """Send what is left."""
         self.flush()
+
+
+def log_controller_side(
+    rec: rr.RecordingStream,
+    series: Mapping[str, Any],
+    params: PlantParameters,
+    scenario_properties: Mapping[str, Any] | None = None,
+) -> int:
+    """Log a session of ``pam-axis control`` (the controller's side of a rig) as a run is logged.
+
+    On a rig only the sensors are known: the carriage is drawn at the encoder reading, the rocker at
+    phi = atan(z / l) of it, the muscles with the measured pressures; the muscle forces are not known (NaN).
+
+    Parameters
+    ----------
+    rec
+        The session's recording (with a sink set).
+    series
+        The session's columns (:data:`pam_axis.scenarios.outputs.columns.CONTROLLER_SIDE`).
+    params
+        The controller's model parameters (the geometry drawn).
+    scenario_properties
+        Stored as recording properties.
+
+    Returns
+    -------
+    int
+        Number of samples sent.
+    """
+    z = np.asarray(series["z_sensor_m"], float)
+    p_left = np.asarray(series["p_left_sensor_pa"], float)
+    p_right = np.asarray(series["p_right_sensor_pa"], float)
+    unknown = np.full(z.shape, np.nan)
+    as_run = dict(series)
+    as_run.update(
+        {
+            "z_m": z,
+            "phi_rad": np.arctan(z / params.mechanics.lever_length),
+            "p_left_pa": p_left,
+            "p_right_pa": p_right,
+            "p_mean_pa": 0.5 * (p_left + p_right),
+            "force_left_n": unknown,
+            "force_right_n": unknown,
+        }
+    )
+    return log_run(rec, as_run, params, scenario_properties=scenario_properties)

@@ -1,0 +1,151 @@
+"""Lockstep over 127.0.0.1 is the offline loop, exactly: the same readings and the same valve voltages.
+
+``pam-axis control`` against ``pam-axis serve --pace lockstep`` (two processes, UDP) against the in-process
+closed loop of ``pam-axis run``: every sample of the controller's side and of the plant's side agrees, also
+with the rti method and the mass estimate, with a plant file and a controller-model file, and through a link
+that drops, doubles and reorders datagrams.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from link_helpers import LossyProxy, run_control, start_serve
+
+from pam_axis.scenarios.closed_loop.runner import run_scenario
+from pam_axis.scenarios.outputs import columns
+from pam_axis.scenarios.outputs.bars import MOVING_BAR_M, STEADY_BAR_M
+from pam_axis.scenarios.outputs.results import read_timeseries_csv
+from pam_axis.scenarios.schema.scenario import ParameterFiles, load_builtin
+
+REPO = Path(__file__).resolve().parents[2]
+RIG_PLANT = REPO / "examples" / "rig" / "rig.toml"
+#: The controller's side, compared sample by sample (its compute time is the wall clock's).
+CONTROLLER_COLUMNS = [c for c in columns.CONTROLLER_SIDE if c != columns.NMPC_TIME]
+#: The plant's side: what the twin knows (the controller's estimates are not sent over the link).
+PLANT_COLUMNS = [
+    c for c in columns.SERIES if c not in (columns.NMPC_TIME, columns.TAU_U_HAT, columns.MASS_HAT)
+]
+#: Lockstep never waits for the wall clock; a loaded test machine may still stall a process for a while.
+PATIENT = ("--stale-ms", "5000")
+
+
+def _offline(duration_s=None, plant=None, model=None, **overrides):
+    scenario = load_builtin("nominal", ParameterFiles(plant=plant, controller_model=model))
+    if overrides:
+        scenario = scenario.with_overrides(**overrides)
+    if duration_s is not None:
+        scenario = scenario.with_overrides(duration_s=duration_s)
+    return run_scenario(scenario).series
+
+
+def _assert_same(link: dict, offline: dict, names: list[str]) -> None:
+    assert len(link["t_s"]) == len(offline["t_s"]) > 0
+    for name in names:
+        np.testing.assert_allclose(link[name], offline[name], rtol=0, atol=1e-9, err_msg=name)
+
+
+def _lockstep(tmp_path: Path, serve_args=(), control_args=(), proxy=None):
+    served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep", *serve_args)
+    rig = f"{served.host}:{served.port}"
+    if proxy is not None:
+        proxy.rig = (served.host, served.port)
+        rig = proxy.address
+    control = run_control("nominal", rig, tmp_path / "control", *PATIENT, *control_args)
+    code, _, err = served.wait()
+    assert control.returncode == 0, control.stderr[-3000:]
+    assert code == 0, err[-3000:]
+    return served, read_timeseries_csv(tmp_path / "control" / "timeseries.csv")
+
+
+def test_short_lockstep_run_is_the_offline_loop(tmp_path: Path) -> None:
+    served, controller_side = _lockstep(tmp_path, serve_args=("--duration-s", "1.0"))
+    offline = _offline(duration_s=1.0)
+    _assert_same(controller_side, offline, CONTROLLER_COLUMNS)
+    _assert_same(served.series(), offline, PLANT_COLUMNS)
+    link = served.metrics()["link"]
+    assert link["samples"] == len(offline["t_s"]) + 1  # and the finished readings
+    assert link["malformed"] == link["foreign"] == link["lost"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("case", "serve_args", "control_args", "offline"),
+    [
+        ("paper", (), (), {}),
+        (
+            "rti_mass",
+            (),
+            ("--method", "rti", "--mass-estimation"),
+            {"method": "rti", "mass_estimation": True},
+        ),
+        (
+            "files",
+            ("--plant", str(RIG_PLANT)),
+            ("--controller-model", "MODEL"),
+            {"plant": str(RIG_PLANT), "model": "MODEL"},
+        ),
+    ],
+)
+def test_whole_nominal_run_in_lockstep_is_the_offline_run(tmp_path, case, serve_args, control_args, offline):
+    model = tmp_path / "model.toml"
+    model.write_text("[mechanics]\ncarriage_mass = 22.0\n[valve]\nsonic_conductance = 2.5e-8\n")
+    control_args = tuple(str(model) if a == "MODEL" else a for a in control_args)
+    offline = {k: (str(model) if v == "MODEL" else v) for k, v in offline.items()}
+    served, controller_side = _lockstep(tmp_path, serve_args, control_args)
+    reference = _offline(**offline)
+    _assert_same(controller_side, reference, CONTROLLER_COLUMNS)
+    _assert_same(served.series(), reference, PLANT_COLUMNS)
+
+
+@pytest.mark.slow
+def test_lossy_link_is_counted_and_changes_nothing(tmp_path: Path) -> None:
+    """1 % of the datagrams dropped, 1 % doubled, 1 % reordered, both ways: lockstep absorbs it exactly."""
+    with LossyProxy(("127.0.0.1", 0), seed=7, drop=0.01, duplicate=0.01, reorder=0.01) as proxy:
+        served, controller_side = _lockstep(tmp_path, proxy=proxy)
+    counts = proxy.counts
+    assert counts.dropped > 20 and counts.duplicated > 20 and counts.reordered > 20
+    link = served.metrics()["link"]
+    assert link["resent"] > 0 and link["duplicated"] > 0
+    control_link = json.loads((tmp_path / "control" / "metrics.json").read_text())["link"]
+    assert control_link["duplicated"] > 0
+    reference = _offline()
+    _assert_same(controller_side, reference, CONTROLLER_COLUMNS)
+    metrics = served.metrics()
+    assert metrics["max_position_error_moving_m"] <= MOVING_BAR_M
+    assert metrics["max_position_error_steady_m"] <= STEADY_BAR_M
+
+
+def test_malformed_and_foreign_datagrams_are_counted_and_ignored(tmp_path: Path) -> None:
+    stop = threading.Event()
+
+    def intruder(port: int) -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            while not stop.wait(0.005):
+                s.sendto(b"PAMX" + bytes(52), ("127.0.0.1", port))  # right size, from a stranger
+
+    with LossyProxy(("127.0.0.1", 0), seed=3, malformed=0.03) as proxy:
+        served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep", "--duration-s", "1.0")
+        proxy.rig = (served.host, served.port)
+        thread = threading.Thread(target=intruder, args=(served.port,), daemon=True)
+        thread.start()
+        try:
+            control = run_control("nominal", proxy.address, tmp_path / "control", *PATIENT)
+            code, _, err = served.wait()
+        finally:
+            stop.set()
+            thread.join()
+    assert control.returncode == 0 and code == 0, (control.stderr[-2000:], err[-2000:])
+    assert proxy.counts.injected > 10
+    link = served.metrics()["link"]
+    assert link["foreign"] > 0
+    assert link["malformed"] > 0
+    control_link = json.loads((tmp_path / "control" / "metrics.json").read_text())["link"]
+    assert control_link["malformed"] > 0
+    offline = _offline(duration_s=1.0)
+    _assert_same(read_timeseries_csv(tmp_path / "control" / "timeseries.csv"), offline, CONTROLLER_COLUMNS)
