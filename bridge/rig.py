@@ -332,6 +332,8 @@ def serve(
     *,
     progress: Any = None,
     physics: str | None = None,
+    cpu: int | None = None,
+    fifo: bool = False,
 ) -> tuple[Any, RigLink]:
     """Run a prepared scenario's plant as a rig on ``endpoint`` until its end (or a stop).
 
@@ -348,6 +350,10 @@ def serve(
         Called with the completed fraction now and then.
     physics : str, optional
         The twin's callbacks (default native).
+    cpu : int, optional
+        Pin the process to this CPU during the run.
+    fifo : bool
+        Ask for ``SCHED_FIFO`` during the run.
 
     Returns
     -------
@@ -365,7 +371,7 @@ def serve(
         endpoint, settings, prepared.reference, period, plant.valve.closed_voltage, plant.valve.max_voltage,
         samples,
     )  # fmt: skip
-    with realtime_process() as got:
+    with realtime_process(cpu, fifo) as got:
         result = run_with(prepared, link, progress=progress, physics=physics or DEFAULT_PHYSICS)
     if link.counters.received:
         s = result.series

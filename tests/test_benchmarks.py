@@ -139,6 +139,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "rollout_scaling",
         "identify",
         "cold_start",
+        "bridge",
     ],
 )
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):

@@ -70,6 +70,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--save", metavar="RUN.rrd", help="save the Rerun recording of the session to this file")
     p.add_argument("--spawn", action="store_true", help="show the session in a newly spawned Rerun viewer")
+    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N while it runs the loop")
+    p.add_argument(
+        "--sched-fifo",
+        action="store_true",
+        help="ask for SCHED_FIFO real-time priority (needs root or CAP_SYS_NICE; runs without it otherwise)",
+    )
     p.set_defaults(handler=control)
 
 
@@ -163,7 +169,7 @@ def _control(
             controller, endpoint, envelope, samples, model.params.valve.closed_voltage, period
         )
         print(f"controller ready ({prepared.config.method}); rig {rig[0]}:{rig[1]}", flush=True)
-        with realtime_process() as got:
+        with realtime_process(args.cpu, args.sched_fifo) as got:
             result = session.run()
     result.link["process"] = got
     written = _write(prepared, result, reservation, recording_path, recording)

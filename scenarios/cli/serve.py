@@ -65,6 +65,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
     )
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
+    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N while it runs the loop")
+    p.add_argument(
+        "--sched-fifo",
+        action="store_true",
+        help="ask for SCHED_FIFO real-time priority (needs root or CAP_SYS_NICE; runs without it otherwise)",
+    )
     p.set_defaults(handler=serve)
 
 
@@ -117,7 +123,12 @@ def serve(args: argparse.Namespace) -> int:
             assert scenario.duration_s is not None
             with ProgressBar(scenario.duration_s, label=f"{scenario.name} (serve)") as bar:
                 result, link = serve_twin(
-                    prepared, endpoint, settings, progress=lambda f: bar(f * scenario.duration_s)
+                    prepared,
+                    endpoint,
+                    settings,
+                    progress=lambda f: bar(f * scenario.duration_s),
+                    cpu=args.cpu,
+                    fifo=args.sched_fifo,
                 )
         return _write_and_report(result, link, prepared, reservation)
 
