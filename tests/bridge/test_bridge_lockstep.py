@@ -22,6 +22,7 @@ from pam_axis.scenarios.outputs import columns
 from pam_axis.scenarios.outputs.bars import MOVING_BAR_M, STEADY_BAR_M
 from pam_axis.scenarios.outputs.results import read_timeseries_csv
 from pam_axis.scenarios.schema.scenario import ParameterFiles, load_builtin
+from pam_axis.twin.recording import read_recording, recording_bytes, recording_columns
 
 REPO = Path(__file__).resolve().parents[2]
 RIG_PLANT = REPO / "examples" / "rig" / "rig.toml"
@@ -64,10 +65,17 @@ def _lockstep(tmp_path: Path, serve_args=(), control_args=(), proxy=None):
 
 
 def test_short_lockstep_run_is_the_offline_loop(tmp_path: Path) -> None:
-    served, controller_side = _lockstep(tmp_path, serve_args=("--duration-s", "1.0"))
+    recording, rrd = tmp_path / "rec.csv", tmp_path / "session.rrd"
+    served, controller_side = _lockstep(
+        tmp_path, ("--duration-s", "1.0"), ("--recording", str(recording), "--save", str(rrd))
+    )
     offline = _offline(duration_s=1.0)
     _assert_same(controller_side, offline, CONTROLLER_COLUMNS)
     _assert_same(served.series(), offline, PLANT_COLUMNS)
+    # the rig logger's recording, as identify dynamics reads it: the offline run's, byte for byte
+    assert recording.read_bytes() == recording_bytes(recording_columns(offline), ".csv")
+    assert len(read_recording(recording)) == len(offline["t_s"])
+    assert rrd.stat().st_size > 10_000
     link = served.metrics()["link"]
     assert link["samples"] == len(offline["t_s"]) + 1  # and the finished readings
     assert link["malformed"] == link["foreign"] == link["lost"] == 0
