@@ -220,9 +220,26 @@ class Controller:
         """Run every compiled kernel once on scratch copies (compile or load the cache before sample 0)."""
         th, cfg = self.theta, self.config
         x0 = self._xd0[0].copy()
-        u = np.repeat(self._ud0[:1], cfg.horizon, axis=0)
+        self._warm_up_nmpc(x0, np.repeat(self._ud0[:1], cfg.horizon, axis=0))
+        sample_outputs(th, 0.0, 0.0, float(x0[2]), float(x0[3]), float(x0[0]), 0.0, 0.0)
+        DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
+            float(x0[0]), 0.0, float(x0[2]), float(x0[3])
+        )
+        if cfg.mass_estimation:
+            MassEstimator(th.copy(), cfg.sample_time).update(float(x0[0]), 0.0, float(x0[2]), float(x0[3]))
+
+    def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
+        """Run the NMPC kernel of this method once on scratch copies; a subclass warms its own instead.
+
+        Parameters
+        ----------
+        x0 : numpy.ndarray
+            A state to start from, (4,).
+        u : numpy.ndarray
+            An input sequence to start from, (M, 2); overwritten.
+        """
         nmpc_track_step(
-            th,
+            self.theta,
             self._options,
             x0,
             0.0,
@@ -233,12 +250,6 @@ class Controller:
             np.zeros(INFO_SIZE),
             np.zeros(2),
         )
-        sample_outputs(th, 0.0, 0.0, float(x0[2]), float(x0[3]), float(x0[0]), 0.0, 0.0)
-        DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
-            float(x0[0]), 0.0, float(x0[2]), float(x0[3])
-        )
-        if cfg.mass_estimation:
-            MassEstimator(th.copy(), cfg.sample_time).update(float(x0[0]), 0.0, float(x0[2]), float(x0[3]))
 
     @property
     def grid(self) -> np.ndarray:

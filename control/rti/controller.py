@@ -59,10 +59,8 @@ class RtiController(Controller):
             out,
         )
 
-    def _warm_up(self) -> None:
-        super()._warm_up()
-        x0 = self._xd0[0].copy()
-        u = np.repeat(self._ud0[:1], self.config.horizon, axis=0)
+    def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
+        """Compile (or load) the RTI kernel only: the paper's NMPC is never built for this method."""
         self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
 
     def reset(self, reading) -> None:
