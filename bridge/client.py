@@ -166,6 +166,9 @@ class ControlSession:
         self._last_seq = 0
         self._last_command = b""
         self._last_t = 0.0
+        self._last_arrival = time.perf_counter()
+        #: Wall time from the last valid readings to the safe stop, s (None: no stop).
+        self.silent_at_stop_s: float | None = None
 
     def _send_hold(self, seq: int, status: int, times: int = 3) -> None:
         data = protocol.encode_command(seq, self.hold, self.hold, status)
@@ -205,6 +208,7 @@ class ControlSession:
             stop = "terminated (SIGTERM)" if type(exc).__name__ == "Terminated" else "interrupted (Ctrl-C)"
         if stop is not None and self.endpoint.peer is not None:
             self._send_hold(self._last_seq, protocol.CMD_SAFE_STOP)
+        self.silent_at_stop_s = time.perf_counter() - self._last_arrival if stop is not None else None
         return ControlResult(
             series=self.series(),
             stop=stop,
@@ -221,13 +225,13 @@ class ControlSession:
             self.counters,
         )
         table = self._table
-        last_arrival = time.perf_counter()
-        arrived = last_arrival
+        self._last_arrival = time.perf_counter()
+        arrived = self._last_arrival
         while True:
             if r is None:
-                got = endpoint.receive(envelope.stale_s - (time.perf_counter() - last_arrival))
+                got = endpoint.receive(envelope.stale_s - (time.perf_counter() - self._last_arrival))
                 if got is None:
-                    if time.perf_counter() - last_arrival >= envelope.stale_s:
+                    if time.perf_counter() - self._last_arrival >= envelope.stale_s:
                         return f"readings stale for {1e3 * envelope.stale_s:g} ms"
                     continue
                 arrived = time.perf_counter()
@@ -242,7 +246,7 @@ class ControlSession:
                 continue
             if seq == self._last_seq:  # a resend: the answer was lost (or the readings doubled)
                 counters.duplicated += 1
-                last_arrival = arrived
+                self._last_arrival = arrived
                 if self._last_command:
                     endpoint.send(self._last_command)
                 r = None
@@ -250,8 +254,8 @@ class ControlSession:
             counters.received += 1
             counters.lost += seq - self._last_seq - 1 if self._last_seq else seq - 1
             if self._last_seq:
-                self.arrival.add(arrived - last_arrival)
-            last_arrival = arrived
+                self.arrival.add(arrived - self._last_arrival)
+            self._last_arrival = arrived
             self._last_seq = seq
             self._last_t = r.t_s
             if r.status & protocol.RIG_FINISHED:
@@ -299,6 +303,7 @@ class ControlSession:
         out: dict[str, Any] = {"samples": self.rows}
         out.update(self.counters.as_dict())
         out["missed_period"] = self.missed
+        out["silent_at_stop_s"] = self.silent_at_stop_s
         out.update(figures(self.compute, "compute_time"))
         out.update(figures(self.arrival, "readings_interval"))
         return out

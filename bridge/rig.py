@@ -136,6 +136,8 @@ class RigLink:
         self.jitter = SampleLog(samples)
         self._pacer = Pacer(self.period_s, settings.spin_s)
         self._sent_at = 0.0
+        #: Send times of recent readings, by sequence number modulo its length (a late command's round trip).
+        self._sent_ring = [0.0] * 256
         self._last_valid = 0.0
         self._t = math.nan
         self._realtime = settings.pace == "realtime"
@@ -188,6 +190,7 @@ class RigLink:
         return protocol.RIG_SAFE_STATE if self.safe_state is not None else 0
 
     def _send(self, reading: SensorReading, status: int) -> None:
+        self._sent_ring[self.seq % len(self._sent_ring)] = time.perf_counter()
         self.endpoint.send(
             protocol.encode_readings(self.seq, reading.t, reading.z, reading.p_left, reading.p_right, status)
         )
@@ -204,6 +207,10 @@ class RigLink:
         ):
             counters.malformed += 1
             return False
+        if command.status & protocol.CMD_SAFE_STOP:  # honoured whatever readings it answers
+            counters.received += 1
+            self._trip("the controller asked for a safe stop", now)
+            return command.seq == self.seq
         if command.seq == self.applied_seq or command.seq == 0:
             counters.duplicated += 1
             return False
@@ -214,16 +221,16 @@ class RigLink:
         counters.lost += command.seq - self.applied_seq - 1
         self.applied_seq = command.seq
         self._last_valid = now
-        if command.status & protocol.CMD_SAFE_STOP:
-            self._trip("the controller asked for a safe stop", now)
-            return command.seq == self.seq
         if command.status & protocol.CMD_FINISHED:
             self.finished_by_controller = True
         self.voltages = (command.valve_left_v, command.valve_right_v)
         fresh = command.seq == self.seq
-        self.round_trip.add(now - self._sent_at if fresh else math.nan)
-        if not fresh:
+        if fresh:
+            self.round_trip.add(now - self._sent_at)
+        else:
             counters.late += 1
+            if self.seq - command.seq < len(self._sent_ring):
+                self.round_trip.add(now - self._sent_ring[command.seq % len(self._sent_ring)])
         return fresh
 
     def _trip(self, why: str, now: float) -> None:

@@ -98,6 +98,21 @@ def test_a_safe_stop_from_the_controller_latches_the_hold(rig):
     assert link.safe_state == "the controller asked for a safe stop"
 
 
+def test_a_safe_stop_answering_older_readings_is_honoured(rig):
+    link, controller, address = rig
+    link.reset(READING)
+    thread = _answer_after_readings(controller, address, lambda seq: [p.encode_command(seq, 6.0, 4.0)])
+    link.step(READING)
+    thread.join()
+    thread = _answer_after_readings(
+        controller, address, lambda seq: [p.encode_command(seq - 1, 5.0, 5.0, p.CMD_SAFE_STOP)]
+    )
+    with pytest.raises(Exception, match="the controller asked for a safe stop"):
+        link.step(READING)
+    thread.join()
+    assert link.voltages == (5.0, 5.0)
+
+
 def test_lockstep_resends_the_readings_until_answered_then_times_out(rig):
     link, controller, _ = rig
     link.reset(READING)

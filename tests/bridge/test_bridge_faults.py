@@ -71,9 +71,31 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     assert stopped < 30.0  # the stale limit, then the files; generous for a loaded machine
     metrics = json.loads((tmp_path / "control" / "metrics.json").read_text())
     assert metrics["stop"].startswith("readings stale")
+    # stopped (and sent hold) once the readings were 50 ms stale, not later (a loaded machine adds a little)
+    assert 0.05 <= metrics["link"]["silent_at_stop_s"] < 0.05 + 0.5
     rows = (tmp_path / "control" / "timeseries.csv").read_text().splitlines()
     assert len(rows) > 100
     assert (tmp_path / "control" / "figure.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "cause"),
+    [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")],
+)
+def test_a_signal_stops_the_controller_with_hold_and_its_files(tmp_path, signum, code, cause):
+    served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep")
+    control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
+    _wait_for_line(control, "controller ready")
+    time.sleep(1.0)
+    control.send_signal(signum)
+    _, err = control.communicate(timeout=60)
+    serve_code, _, serve_err = served.wait()
+    assert control.returncode == code, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "safe stop at t = " in lines[0] and cause in lines[0], err
+    metrics = json.loads((tmp_path / "control" / "metrics.json").read_text())
+    assert metrics["stop"] == cause
+    assert serve_code == 1 and "the controller asked for a safe stop" in serve_err, serve_err
 
 
 FAULT = """
