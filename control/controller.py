@@ -39,6 +39,7 @@ from pam_axis.control.nmpc import (
 )
 from pam_axis.control.observer import DisturbanceObserver
 from pam_axis.control.valve_inverse import valve_voltage
+from pam_axis.errors import InputError
 from pam_axis.twin.readings import SensorReading
 
 
@@ -157,7 +158,7 @@ class Controller:
         ts, m = config.sample_time, config.horizon
         duration = float(reference.duration)
         if not (math.isfinite(duration) and duration >= 0.0):
-            raise ValueError(f"reference duration = {duration!r} s must be finite and >= 0")
+            raise InputError(f"reference duration = {duration!r} s must be finite and >= 0")
         n = math.ceil(duration / ts) + m + 2
         t = np.minimum(np.arange(n) * ts, duration)
         self._grid = reference_grid(reference.sample(t))
@@ -315,7 +316,7 @@ class Controller:
             raise RuntimeError("Controller.step called before Controller.reset(reading)")
         z, p_left, p_right = reading.z, reading.p_left, reading.p_right
         if not (math.isfinite(z) and math.isfinite(p_left) and math.isfinite(p_right)):
-            raise ValueError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
+            raise InputError(f"t = {reading.t:.4f} s: non-finite sensor reading {reading!r}")
         th = self.theta
         phi, w = self.estimator.update(z, self._acc)
         tau_hat = self.observer.update(phi, w, p_left, p_right)

@@ -19,6 +19,7 @@ fell from 1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
 
 from __future__ import annotations
 
+from pam_axis.errors import InputError
 from pam_axis.twin.physics.kinematics import rocker_angle
 
 
@@ -37,9 +38,9 @@ class VelocityEstimator:
 
     def __init__(self, lever_length: float, sample_time: float, alpha: float = 0.3) -> None:
         if not 0.0 < alpha <= 1.0:
-            raise ValueError(f"velocity filter alpha = {alpha!r} must lie in (0, 1]")
+            raise InputError(f"velocity filter alpha = {alpha!r} must lie in (0, 1]")
         if not sample_time > 0.0:
-            raise ValueError(f"sample_time = {sample_time!r} s must be > 0")
+            raise InputError(f"sample_time = {sample_time!r} s must be > 0")
         self.lever_length = float(lever_length)
         self.sample_time = float(sample_time)
         self.alpha = float(alpha)

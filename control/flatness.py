@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from pam_axis.control.model import LEFT, RIGHT, drive_torque, mechanics_terms, muscle_geometry, pressure_terms
+from pam_axis.errors import InputError
 
 #: Column order of a reference grid as used by the controller: y1 and its derivatives, y2 and its rate.
 REF_COLUMNS = ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")
@@ -68,10 +69,10 @@ def reference_grid(samples: Mapping[str, np.ndarray]) -> np.ndarray:
     """Stack sampled reference fields (``Reference.sample``) into an (N, 6) grid (:data:`REF_COLUMNS`)."""
     missing = [c for c in REF_COLUMNS if c not in samples]
     if missing:
-        raise ValueError(f"reference samples lack the fields {missing}")
+        raise InputError(f"reference samples lack the fields {missing}")
     grid = np.column_stack([np.asarray(samples[c], dtype=float) for c in REF_COLUMNS])
     if not np.all(np.isfinite(grid)):
-        raise ValueError("reference samples contain non-finite values")
+        raise InputError("reference samples contain non-finite values")
     return np.ascontiguousarray(grid)
 
 

@@ -68,6 +68,7 @@ import numba
 import numpy as np
 
 from pam_axis.control.model import GRAV, JR, LA, LEV, MA, MC, MR, drive_torque
+from pam_axis.errors import InputError
 
 N_PARAM = 4
 # The raw signals of a sample (columns of the filter state).
@@ -263,14 +264,14 @@ class MassEstimator:
         hold_time: float = 0.1,
     ) -> None:
         if not (sample_time > 0.0 and filter_time > 0.0 and change_time > 0.0):
-            raise ValueError("MassEstimator: sample_time, filter_time and change_time must be > 0")
+            raise InputError("MassEstimator: sample_time, filter_time and change_time must be > 0")
         if not 0.0 < forgetting <= 1.0:
-            raise ValueError(f"MassEstimator: forgetting = {forgetting!r} must lie in (0, 1]")
+            raise InputError(f"MassEstimator: forgetting = {forgetting!r} must lie in (0, 1]")
         if not 0.0 < bounds[0] < bounds[1]:
-            raise ValueError(f"MassEstimator: bounds = {bounds!r} must be 0 < lo < hi")
+            raise InputError(f"MassEstimator: bounds = {bounds!r} must be 0 < lo < hi")
         stds = (mass_std, noise_std, velocity_scale, *disturbance_std)
         if len(disturbance_std) != N_PARAM - 1 or not min(stds) > 0.0:
-            raise ValueError(
+            raise InputError(
                 "MassEstimator: mass_std, noise_std, velocity_scale and the 3 disturbance_std must be > 0"
             )
         self.theta = theta

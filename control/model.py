@@ -40,6 +40,7 @@ import pam_axis.twin.physics.kinematics
 import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.valve
 from pam_axis import _kernel_cache
+from pam_axis.errors import InputError
 from pam_axis.twin.param_files import apply_tables, read_tables
 from pam_axis.twin.params import Friction, PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
@@ -249,7 +250,7 @@ class NominalModel:
     ) -> NominalModel:
         """Build a control model for an explicit parameter set (and the friction it knows)."""
         if not conductance_factor > 0.0:
-            raise ValueError(f"conductance_factor = {conductance_factor!r} must be > 0")
+            raise InputError(f"conductance_factor = {conductance_factor!r} must be > 0")
         theta = pack(params, conductance_factor, friction)
         theta.setflags(write=False)
         return cls(params=params, conductance_factor=conductance_factor, friction=friction, theta=theta)

@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from pam_axis.control.model import drive_torque, mechanics_terms
+from pam_axis.errors import InputError
 
 
 @numba.njit(cache=True)
@@ -91,9 +92,9 @@ class DisturbanceObserver:
         gain_phi: float = 0.0,
     ) -> None:
         if not gain < 0.0:
-            raise ValueError(f"observer gain h_1 = {gain!r} N m s must be negative (error pole h_1 / J)")
+            raise InputError(f"observer gain h_1 = {gain!r} N m s must be negative (error pole h_1 / J)")
         if not sample_time > 0.0:
-            raise ValueError(f"sample_time = {sample_time!r} s must be > 0")
+            raise InputError(f"sample_time = {sample_time!r} s must be > 0")
         self.theta = theta
         self.sample_time = float(sample_time)
         self.gain = float(gain)

@@ -320,10 +320,10 @@ def _pressure(name: str, value: object) -> float:
 
 def _sequence(name: str, value: object) -> list[object]:
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
-        raise ValueError(f"{name} must be a non-empty sequence, got {value!r}")
+        raise InputError(f"{name} must be a non-empty sequence, got {value!r}")
     items = list(np.asarray(value).ravel()) if isinstance(value, np.ndarray) else list(value)
     if not items:
-        raise ValueError(f"{name} must be a non-empty sequence, got an empty one")
+        raise InputError(f"{name} must be a non-empty sequence, got an empty one")
     return items
 
 
@@ -373,7 +373,7 @@ class Reference:
         """
         tt = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(tt)):
-            raise ValueError("sample times t must be finite")
+            raise InputError("sample times t must be finite")
         z, z1, z2, z3 = self._z.evaluate(tt)
         p, p1, _, _ = self._p.evaluate(tt)
         phi, phi1, phi2, phi3 = rocker_angle_derivatives(z, z1, z2, z3, self.lever_length)
@@ -384,7 +384,7 @@ class Reference:
         """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`."""
         t = float(t)
         if not math.isfinite(t):
-            raise ValueError(f"t must be finite, got {t!r}")
+            raise InputError(f"t must be finite, got {t!r}")
         if isinstance(self._z, _Piecewise):
             z = self._z.evaluate_scalar(t)
         else:
@@ -472,13 +472,13 @@ class Reference:
         else:
             items = _sequence("mean_pressure_waypoints", mean_pressure_waypoints)
             if len(items) != len(targets):
-                raise ValueError(
+                raise InputError(
                     f"mean_pressure_waypoints has {len(items)} entries; it needs one per waypoint "
                     f"({len(targets)})"
                 )
             p_targets = [_pressure(f"mean_pressure_waypoints[{i}]", p) for i, p in enumerate(items)]
         if isinstance(pressure_rate_limits, str | bytes) or len(pressure_rate_limits) != 3:
-            raise ValueError(
+            raise InputError(
                 "pressure_rate_limits must be (rate Pa/s, rate of rate Pa/s^2, jerk Pa/s^3), "
                 f"got {pressure_rate_limits!r}"
             )
@@ -584,7 +584,7 @@ class Reference:
         center = _position("center_m", center_m, workspace)
         amplitude = _positive("amplitude_m", amplitude_m, "m")
         if abs(center) + amplitude > workspace:
-            raise ValueError(
+            raise InputError(
                 f"center_m = {center!r} m with amplitude_m = {amplitude!r} m leaves the workspace "
                 f"[-{workspace}, {workspace}] m: |center_m| + amplitude_m must be <= {workspace} m"
             )
@@ -592,7 +592,7 @@ class Reference:
         n_cycles = _positive("cycles", cycles, "")
         ramp = _positive("ramp_cycles", ramp_cycles, "")
         if 2.0 * ramp > n_cycles:
-            raise ValueError(f"ramp_cycles = {ramp!r} must be <= cycles / 2 = {n_cycles / 2!r}")
+            raise InputError(f"ramp_cycles = {ramp!r} must be <= cycles / 2 = {n_cycles / 2!r}")
         lead_in = _non_negative("lead_in_s", lead_in_s, "s")
         dwell = _non_negative("dwell_s", dwell_s, "s")
         p0 = _pressure("mean_pressure", mean_pressure)
@@ -616,7 +616,7 @@ class Reference:
                 bound = _positive(name, limit, unit)
                 peak = float(np.max(np.abs(grid[key])))
                 if peak > bound:
-                    raise ValueError(
+                    raise InputError(
                         f"the sinusoid's peak {key} = {peak:.4g} {unit} exceeds {name} = {bound!r} {unit}: "
                         "reduce amplitude_m or lengthen period_s"
                     )

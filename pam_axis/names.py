@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 
+from pam_axis.errors import InputError
 from pam_axis.limits import MAX_NAME_LENGTH
 
 __all__ = ["NAME_PATTERN", "check_name", "name_rule"]
@@ -45,5 +46,5 @@ def check_name(value: object, key: str = "name") -> str:
     """
     if not isinstance(value, str) or NAME_PATTERN.fullmatch(value) is None:
         shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
-        raise ValueError(f"{key} = {shown} is not accepted: must be {name_rule()}")
+        raise InputError(f"{key} = {shown} is not accepted: must be {name_rule()}")
     return value

@@ -285,7 +285,7 @@ def table_bytes(columns: Mapping[str, np.ndarray], suffix: str) -> bytes:
     """
     arrays = {name: np.asarray(values, dtype=float) for name, values in columns.items()}
     if len({len(a) for a in arrays.values()}) > 1:
-        raise ValueError("table columns differ in length")
+        raise InputError("table columns differ in length")
     suffix = suffix.lower()
     if suffix == ".csv":
         lines = [",".join(arrays)]
@@ -309,4 +309,4 @@ def table_bytes(columns: Mapping[str, np.ndarray], suffix: str) -> bytes:
         sink = io.BytesIO()
         scipy.io.savemat(sink, {k: v.reshape(-1, 1) for k, v in arrays.items()}, format="5", oned_as="column")
         return sink.getvalue()
-    raise ValueError(f"unsupported table format {suffix!r} (supported: {', '.join(FORMATS)})")
+    raise InputError(f"unsupported table format {suffix!r} (supported: {', '.join(FORMATS)})")

@@ -113,7 +113,7 @@ def _check_entry(table: str, name: str, value: Any, f: dataclasses.Field) -> Any
     meta = f.metadata
     if isinstance(f.default, tuple):
         if not isinstance(value, list) or not value:
-            raise ValueError(
+            raise InputError(
                 f"{path} must be a list of {len(f.default)} numbers ({meta.get('unit', '')}), got {value!r}"
             )
         for i, v in enumerate(value):
@@ -226,7 +226,7 @@ def toml_value(value: Any) -> str:
         return str(value)
     if isinstance(value, float):
         if not math.isfinite(value):
-            raise ValueError(f"cannot write a non-finite value {value!r} to TOML")
+            raise InputError(f"cannot write a non-finite value {value!r} to TOML")
         return repr(value)
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False)
@@ -242,13 +242,13 @@ Entry = tuple[Any, str]
 def _table_block(name: str, entries: Mapping[str, Entry], comment: str = "") -> list[str]:
     """``[name]``, an optional comment line, then ``key = value  # comment`` per entry."""
     if not all(_BARE_KEY.match(part) for part in name.split(".")):
-        raise ValueError(f"table name {name!r} is not a (dotted) bare TOML key")
+        raise InputError(f"table name {name!r} is not a (dotted) bare TOML key")
     lines = [f"[{name}]"]
     if comment:
         lines.append(f"# {_one_line(comment, name)}")
     for key, (value, note) in entries.items():
         if not _BARE_KEY.match(key):
-            raise ValueError(f"key {name}.{key!r} is not a bare TOML key")
+            raise InputError(f"key {name}.{key!r} is not a bare TOML key")
         text = f"{key} = {toml_value(value)}"
         lines.append(f"{text}  # {_one_line(note, f'{name}.{key}')}" if note else text)
     return lines
@@ -256,7 +256,7 @@ def _table_block(name: str, entries: Mapping[str, Entry], comment: str = "") -> 
 
 def _one_line(comment: str, where: str) -> str:
     if "\n" in comment or "\r" in comment:
-        raise ValueError(f"comment of {where} spans lines")
+        raise InputError(f"comment of {where} spans lines")
     return comment
 
 

@@ -7,9 +7,9 @@ MPYE data, or engineering estimates (EST) checked for consistency with the resul
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
 and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range
-(:mod:`pam_axis.validation`) and raises a ``ValueError`` (:class:`pam_axis.errors.InputError`) that names the
-field, the bad value and the accepted range. Variations are applied with :func:`dataclasses.replace` so that
-the nominal set is never mutated and a reset is exact.
+(:mod:`pam_axis.validation`) and raises an :class:`pam_axis.errors.InputError` (a ``ValueError``) that names
+the field, the bad value and the accepted range. Variations are applied with :func:`dataclasses.replace` so
+that the nominal set is never mutated and a reset is exact.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from pam_axis.errors import InputError
 from pam_axis.validation import Bounds, check_number
 
 #: Standard atmosphere used to convert the datasheet's gauge pressures, Pa.
@@ -131,12 +132,12 @@ class Mechanics(_Validated):
 
     def _check(self) -> None:
         if self.workspace > self.end_stop:
-            raise ValueError(
+            raise InputError(
                 f"Mechanics.workspace = {self.workspace} m must lie inside the end stops ({self.end_stop} m)"
             )
         com = self.rocker_com
         if self.rocker_inertia < self.rocker_mass * com * com:
-            raise ValueError(
+            raise InputError(
                 f"Mechanics.rocker_inertia = {self.rocker_inertia} kg m^2 is below m_R s_R^2 = "
                 f"{self.rocker_mass * com * com:.4g} kg m^2 (no rigid body has that)"
             )
@@ -183,18 +184,18 @@ class Muscle(_Validated):
 
     def _check(self) -> None:
         if len(self.force_alpha) != 4 or len(self.force_beta) != 5:
-            raise ValueError(
+            raise InputError(
                 f"Muscle.force_alpha needs 4 and force_beta 5 coefficients, got "
                 f"{len(self.force_alpha)} and {len(self.force_beta)}"
             )
         if len(self.volume_a) != 4:
-            raise ValueError(f"Muscle.volume_a needs 4 coefficients, got {len(self.volume_a)}")
+            raise InputError(f"Muscle.volume_a needs 4 coefficients, got {len(self.volume_a)}")
 
     @classmethod
     def with_force_map(cls, name: str, **kwargs: Any) -> Muscle:
         """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
         if name not in FORCE_MAPS:
-            raise ValueError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
+            raise InputError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
         fm = FORCE_MAPS[name]
         return cls(force_alpha=fm["alpha"], force_beta=fm["beta"], **kwargs)
 
@@ -212,7 +213,7 @@ class Supply(_Validated):
 
     def _check(self) -> None:
         if self.supply_pressure <= self.exhaust_pressure:
-            raise ValueError(
+            raise InputError(
                 f"Supply.supply_pressure = {self.supply_pressure} Pa must exceed the exhaust pressure "
                 f"({self.exhaust_pressure} Pa)"
             )
@@ -237,11 +238,11 @@ class Valve(_Validated):
 
     def _check(self) -> None:
         if not 0.0 < self.closed_voltage < self.max_voltage:
-            raise ValueError(
+            raise InputError(
                 f"Valve.closed_voltage = {self.closed_voltage} V must lie inside 0..{self.max_voltage} V"
             )
         if self.overlap >= self.max_voltage - self.closed_voltage:
-            raise ValueError(f"Valve.overlap = {self.overlap} V leaves no stroke")
+            raise InputError(f"Valve.overlap = {self.overlap} V leaves no stroke")
 
 
 @dataclass(frozen=True)
@@ -281,7 +282,7 @@ class Simulation(_Validated):
     def _check(self) -> None:
         ratio = self.control_period / self.timestep
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ValueError(
+            raise InputError(
                 f"Simulation.control_period = {self.control_period} s is not a whole number of "
                 f"timesteps ({self.timestep} s)"
             )
@@ -312,7 +313,7 @@ class PlantParameters(_Validated):
 
     def _check(self) -> None:
         if self.frame_mount_offset <= self.mechanics.rocker_mount_offset:
-            raise ValueError("PlantParameters: frame mounts must lie outside the rocker mounts")
+            raise InputError("PlantParameters: frame mounts must lie outside the rocker mounts")
 
     def with_carriage_mass(self, mass: float) -> PlantParameters:
         """Return the same plant with another carriage mass, kg."""

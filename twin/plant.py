@@ -184,9 +184,9 @@ class Twin:
 
         Raises
         ------
-        ValueError
+        InputError
             If ``z`` is outside the end stops, or the pressures needed leave the supply range or a
-            muscle slack.
+            muscle slack (an :class:`~pam_axis.errors.InputError` is a ``ValueError``).
         """
         self._check_position(z)
         phi = kinematics.rocker_angle(z, self.params.mechanics.lever_length)
@@ -205,12 +205,12 @@ class Twin:
         sup = self.params.supply
         for name, p, dl in (("left", p_l, dl_l), ("right", p_r, dl_r)):
             if not sup.exhaust_pressure <= p <= self.physics.supply:
-                raise ValueError(
+                raise InputError(
                     f"holding z = {z} m at a mean pressure of {p_mean} Pa needs p_{name} = {p:.6g} Pa, "
                     f"outside {sup.exhaust_pressure:.6g}..{self.physics.supply:.6g} Pa"
                 )
             if muscle_force(fa, fb, dl, p)[0] <= 0.0:
-                raise ValueError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
+                raise InputError(f"holding z = {z} m at {p_mean} Pa leaves the {name} muscle slack")
         return p_l, p_r
 
     def reset(
@@ -231,7 +231,7 @@ class Twin:
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
             if not (math.isfinite(p) and p > 0.0):
-                raise ValueError(f"{name} = {p!r} Pa must be a finite absolute pressure > 0")
+                raise InputError(f"{name} = {p!r} Pa must be a finite absolute pressure > 0")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         lever = self.params.mechanics.lever_length
@@ -241,7 +241,7 @@ class Twin:
         d.qpos[self._cart_q] = z
         if z_dot != 0.0:
             if not math.isfinite(z_dot):
-                raise ValueError(f"z_dot = {z_dot!r} m/s must be finite")
+                raise InputError(f"z_dot = {z_dot!r} m/s must be finite")
             c = math.cos(phi)
             phi_dot = z_dot * c * c / lever
             d.qvel[self._hinge_v] = phi_dot
@@ -254,7 +254,7 @@ class Twin:
         for i in range(2):
             position, rate = (float(x) for x in spools[i])
             if not (math.isfinite(position) and math.isfinite(rate)):
-                raise ValueError(f"spool state {spools[i]!r} (V, V/s) must be finite")
+                raise InputError(f"spool state {spools[i]!r} (V, V/s) must be finite")
             d.act[self._p_adr[i]] = (p_left, p_right)[i]
             d.act[self._spool_adr[i]] = min(max(position, 0.0), vmax)
             d.act[self._spool_rate_adr[i]] = rate
@@ -267,7 +267,7 @@ class Twin:
     def _check_position(self, z: float) -> None:
         stop = self.params.mechanics.end_stop
         if not (math.isfinite(z) and abs(z) < stop):
-            raise ValueError(f"carriage position z = {z!r} m must lie inside the end stops (+-{stop} m)")
+            raise InputError(f"carriage position z = {z!r} m must lie inside the end stops (+-{stop} m)")
 
     # ------------------------------------------------------------------ stepping
     def step(self, voltages: Sequence[float]) -> None:
@@ -280,8 +280,8 @@ class Twin:
         TwinError
             If the state becomes non-finite, the chain comes apart or the carriage passes an end stop, or the
             actuator callbacks are not installed (MuJoCo would run the muscles with zero force).
-        ValueError
-            If a voltage is not finite.
+        InputError
+            If a voltage is not finite (a ``ValueError``).
         """
         if not callbacks.is_installed():
             raise TwinError(
@@ -290,7 +290,7 @@ class Twin:
             )
         v_left, v_right = float(voltages[0]), float(voltages[1])
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
-            raise ValueError(f"valve voltages must be finite, got ({v_left!r}, {v_right!r})")
+            raise InputError(f"valve voltages must be finite, got ({v_left!r}, {v_right!r})")
         vmax = self.params.valve.max_voltage
         v_left = min(max(v_left, 0.0), vmax)
         v_right = min(max(v_right, 0.0), vmax)

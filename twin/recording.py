@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.tables import FORMATS, TableError, read_table, table_bytes
 
 #: The columns of a recording, in order.
@@ -35,7 +36,7 @@ SUFFIXES = tuple(FORMATS)
 MIN_ROWS = 50
 
 
-class RecordingError(ValueError):
+class RecordingError(InputError):
     """A recording that cannot be used; the message is one line naming the file (and the line)."""
 
 

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.twin.params import Sensors
 from pam_axis.twin.readings import SensorReading
 
@@ -49,7 +50,7 @@ class SensorModel:
     def set_offset(self, offset: float) -> None:
         """Pressure sensor offset (both sensors), Pa."""
         if not math.isfinite(offset):
-            raise ValueError(f"pressure sensor offset must be finite, got {offset!r}")
+            raise InputError(f"pressure sensor offset must be finite, got {offset!r}")
         self.offset = float(offset)
 
     def read(self, t: float, z: float, p_left: float, p_right: float) -> SensorReading:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.scenarios.outputs import columns
 from pam_axis.twin.plant import Twin, TwinError
 from pam_axis.twin.readings import SensorReading
@@ -127,9 +128,9 @@ def simulate(
         Samples between ``on_rows`` calls (>= 1).
     """
     if not (math.isfinite(duration_s) and duration_s > 0.0):
-        raise ValueError(f"duration_s = {duration_s!r} s must be finite and > 0")
+        raise InputError(f"duration_s = {duration_s!r} s must be finite and > 0")
     if rows_every < 1:
-        raise ValueError(f"rows_every = {rows_every!r} must be >= 1")
+        raise InputError(f"rows_every = {rows_every!r} must be >= 1")
     hooks = hooks if hooks is not None else LoopHooks()
     period = twin.params.simulation.control_period
     n = round(duration_s / period)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.scenarios.outputs.results import (
     METRICS_FILE,
     SCENARIO_FILE,
@@ -41,7 +42,7 @@ TABLE_METRICS = (
 )
 
 
-class CompareError(ValueError):
+class CompareError(InputError):
     """A run directory that cannot be compared (missing or bad files, a different reference)."""
 
 

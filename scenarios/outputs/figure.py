@@ -17,6 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pam_axis.atomic import atomic_file
+from pam_axis.errors import InputError
 from pam_axis.scenarios.outputs import columns
 from pam_axis.twin.params import BAR
 
@@ -33,13 +34,13 @@ _ERROR = dict(color="tab:red", lw=1.0)
 def _columns(series: Mapping[str, Any]) -> dict[str, np.ndarray]:
     missing = [c for c in FIGURE_COLUMNS if c not in series]
     if missing:
-        raise ValueError(f"series lacks the columns {missing}")
+        raise InputError(f"series lacks the columns {missing}")
     cols = {c: np.asarray(series[c], dtype=float) for c in FIGURE_COLUMNS}
     shapes = {v.shape for v in cols.values()}
     if len(shapes) != 1 or len(next(iter(shapes))) != 1:
-        raise ValueError(f"series columns must be 1-D and of one length, got shapes {sorted(shapes)}")
+        raise InputError(f"series columns must be 1-D and of one length, got shapes {sorted(shapes)}")
     if cols["t_s"].size < 2:
-        raise ValueError(f"series has {cols['t_s'].size} samples; a figure needs at least 2")
+        raise InputError(f"series has {cols['t_s'].size} samples; a figure needs at least 2")
     return cols
 
 
@@ -47,9 +48,9 @@ def _target(path: str | os.PathLike[str]) -> tuple[Path, str]:
     target = Path(path)
     fmt = FORMATS.get(target.suffix.lower())
     if fmt is None:
-        raise ValueError(f"figure path {str(target)!r} must end in one of {sorted(FORMATS)}")
+        raise InputError(f"figure path {str(target)!r} must end in one of {sorted(FORMATS)}")
     if target.is_dir():
-        raise ValueError(f"figure path {str(target)!r} is a directory")
+        raise InputError(f"figure path {str(target)!r} is a directory")
     if not target.parent.is_dir():
         raise FileNotFoundError(
             f"figure path {str(target)!r}: directory {str(target.parent)!r} does not exist"

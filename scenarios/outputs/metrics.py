@@ -28,6 +28,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.scenarios.outputs import columns
 
 #: Columns :func:`compute_metrics` reads.
@@ -53,10 +54,10 @@ class SampleClass(enum.IntEnum):
 
 def _column(series: Mapping[str, np.ndarray], name: str) -> np.ndarray:
     if name not in series:
-        raise ValueError(f"series has no column {name!r}; it needs {', '.join(REQUIRED_COLUMNS)}")
+        raise InputError(f"series has no column {name!r}; it needs {', '.join(REQUIRED_COLUMNS)}")
     col = np.asarray(series[name], dtype=float)
     if col.ndim != 1:
-        raise ValueError(f"series column {name!r} must be 1-D, got shape {col.shape}")
+        raise InputError(f"series column {name!r} must be 1-D, got shape {col.shape}")
     return col
 
 
@@ -64,7 +65,7 @@ def _check_lengths(columns: Mapping[str, np.ndarray]) -> int:
     lengths = {name: col.shape[0] for name, col in columns.items()}
     if len(set(lengths.values())) > 1:
         detail = ", ".join(f"{name}: {n}" for name, n in lengths.items())
-        raise ValueError(f"series columns have different lengths ({detail})")
+        raise InputError(f"series columns have different lengths ({detail})")
     return next(iter(lengths.values()), 0)
 
 
@@ -77,11 +78,11 @@ def _rest_state(
         cols["p_mean_ref_pa"] = np.asarray(p_mean_ref_pa, dtype=float)
     for name, col in cols.items():
         if col.ndim != 1:
-            raise ValueError(f"{name} must be 1-D, got shape {col.shape}")
+            raise InputError(f"{name} must be 1-D, got shape {col.shape}")
     n = _check_lengths(cols)
     t = cols["t_s"]
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
-        raise ValueError("t_s must be finite and strictly increasing")
+        raise InputError("t_s must be finite and strictly increasing")
     changed = np.zeros(n, dtype=bool)
     for name, tol in (("z_ref_m", REST_TOLERANCE_M), ("p_mean_ref_pa", REST_TOLERANCE_PA)):
         if name in cols and n > 1:
@@ -125,7 +126,7 @@ def classify_samples(
         Time at rest after which a sample is steady, s, >= 0.
     """
     if isinstance(rest_time_s, bool) or not np.isfinite(rest_time_s) or rest_time_s < 0.0:
-        raise ValueError(f"rest_time_s = {rest_time_s!r} s must be finite and >= 0")
+        raise InputError(f"rest_time_s = {rest_time_s!r} s must be finite and >= 0")
     changed, held = _rest_state(t_s, z_ref_m, p_mean_ref_pa)
     classes = np.full(changed.shape, SampleClass.SETTLING, dtype=np.int8)
     classes[changed] = SampleClass.MOVING
@@ -138,7 +139,7 @@ def class_intervals(t_s: np.ndarray, classes: np.ndarray) -> list[tuple[float, f
     t = np.asarray(t_s, dtype=float)
     c = np.asarray(classes)
     if t.shape != c.shape or t.ndim != 1:
-        raise ValueError(f"t_s and classes must be 1-D of one length, got {t.shape} and {c.shape}")
+        raise InputError(f"t_s and classes must be 1-D of one length, got {t.shape} and {c.shape}")
     if t.size == 0:
         return []
     starts = np.concatenate([[0], np.flatnonzero(np.diff(c)) + 1])

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from pam_axis.atomic import OutputError, Reservation, check_output, reserve, write_file
+from pam_axis.errors import InputError
 from pam_axis.tables import table_bytes
 
 METRICS_FILE = "metrics.json"
@@ -86,7 +87,7 @@ def timeseries_to_csv(series: Mapping[str, np.ndarray]) -> str:
     arrays = [np.asarray(series[c], dtype=float) for c in columns]
     n = len(arrays[0]) if arrays else 0
     if any(len(a) != n for a in arrays):
-        raise ValueError("timeseries columns differ in length")
+        raise InputError("timeseries columns differ in length")
     lines = [",".join(columns)]
     rows = np.column_stack(arrays).tolist() if n else []
     lines.extend(",".join(map(repr, row)) for row in rows)

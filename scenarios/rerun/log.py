@@ -30,6 +30,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
+from pam_axis.errors import InputError
 from pam_axis.provenance import versions
 from pam_axis.scenarios.outputs import columns
 from pam_axis.scenarios.rerun import blueprint as bp
@@ -186,10 +187,10 @@ def log_static_geometry(
 def _require(series: Mapping[str, Any], names: tuple[str, ...]) -> int:
     missing = [c for c in names if c not in series]
     if missing:
-        raise ValueError(f"series lacks the columns {missing}")
+        raise InputError(f"series lacks the columns {missing}")
     lengths = {np.shape(series[c]) for c in names}
     if len(lengths) != 1 or len(next(iter(lengths))) != 1:
-        raise ValueError(f"series columns must be 1-D and of one length, got shapes {sorted(lengths)}")
+        raise InputError(f"series columns must be 1-D and of one length, got shapes {sorted(lengths)}")
     return int(next(iter(lengths))[0])
 
 
@@ -302,7 +303,7 @@ def segments_array(segments: np.ndarray) -> pa.Array:
     """
     segments = np.asarray(segments)
     if segments.ndim != 3 or segments.shape[1:] != (2, 3):
-        raise ValueError(f"segments must have the shape (n, 2, 3), got {segments.shape}")
+        raise InputError(f"segments must have the shape (n, 2, 3), got {segments.shape}")
     strip_type = _strip_type()
     points = pa.FixedSizeListArray.from_arrays(
         pa.array(segments.astype(np.float32).reshape(-1)), type=strip_type.value_type
@@ -464,7 +465,7 @@ class LiveLogger:
         model: mujoco.MjModel | None = None,
     ) -> None:
         if chunk_samples < 1:
-            raise ValueError(f"chunk_samples = {chunk_samples} must be >= 1")
+            raise InputError(f"chunk_samples = {chunk_samples} must be >= 1")
         self.rec, self.params, self.chunk_samples = rec, params, chunk_samples
         self._rows: dict[str, list[float]] = {c: [] for c in LOGGED_COLUMNS}
         self.sent = 0
@@ -475,7 +476,7 @@ class LiveLogger:
         """Buffer one sample (a mapping with at least :data:`LOGGED_COLUMNS`); send when a chunk is full."""
         missing = [c for c in LOGGED_COLUMNS if c not in row]
         if missing:
-            raise ValueError(f"sample lacks the columns {missing}")
+            raise InputError(f"sample lacks the columns {missing}")
         for c, values in self._rows.items():
             values.append(float(row[c]))
         if len(self._rows["t_s"]) >= self.chunk_samples:

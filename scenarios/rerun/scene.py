@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+from pam_axis.errors import InputError
 from pam_axis.scenarios.rerun import blueprint as bp
 
 #: Entity of each body of the MJCF (names from the twin's contract).
@@ -102,7 +103,7 @@ def body_entity(model: mujoco.MjModel, body_id: int) -> str | None:
     ancestor = body_id
     while ancestor != 0:
         if model.body_jntnum[ancestor] > 0:
-            raise ValueError(f"body {name!r} of the model moves but has no entity in the Rerun scene")
+            raise InputError(f"body {name!r} of the model moves but has no entity in the Rerun scene")
         ancestor = model.body_parentid[ancestor]
     return f"{bp.AXIS}/{name}"
 

@@ -17,6 +17,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from pam_axis.atomic import PendingFile, Reservation, reserve
+from pam_axis.errors import InputError
 from pam_axis.scenarios.rerun import blueprint as bp
 
 #: Application id of every pam-axis recording.
@@ -124,9 +125,10 @@ def open_recording(
 
     Raises
     ------
-    ValueError
+    InputError
         If ``--save`` does not end in ``.rrd``, names a directory, lies inside ``--out``, exists (without
-        ``overwrite``), or cannot be written (:class:`pam_axis.atomic.OutputError`, a ``ValueError``).
+        ``overwrite``), or cannot be written (:class:`pam_axis.atomic.OutputError`); an
+        :class:`~pam_axis.errors.InputError` is a ``ValueError``.
     """
     if not wants_recording(args):
         return None
@@ -136,12 +138,12 @@ def open_recording(
     if save and not (stdout or serve or connect):
         path = Path(save)
         if path.suffix != ".rrd":
-            raise ValueError(f"--save {save}: the file name must end in .rrd")
+            raise InputError(f"--save {save}: the file name must end in .rrd")
         if path.is_dir():
-            raise ValueError(f"--save {save}: is a directory")
+            raise InputError(f"--save {save}: is a directory")
         out = getattr(args, "out", None)
         if out and path.resolve().is_relative_to(Path(out).resolve()):
-            raise ValueError(f"--save {save}: must lie outside --out {out} (that directory is written whole)")
+            raise InputError(f"--save {save}: must lie outside --out {out} (that directory is written whole)")
     else:
         save = None
     layout = blueprint if blueprint is not None or save else bp.make_blueprint()

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pam_axis.control.config import file_keys
+from pam_axis.errors import InputError
 from pam_axis.scenarios.schema.scenario import Scenario
 from pam_axis.twin.params import BAR, FORCE_MAPS, PlantParameters
 from pam_axis.validation import Bounds, check_choice, check_flag, check_number
@@ -296,7 +297,7 @@ def lookup(name: str) -> Variation:
     try:
         return VARIATIONS[name]
     except KeyError:
-        raise ValueError(f"unknown variation {name!r}; known: {', '.join(VARIATIONS)}") from None
+        raise InputError(f"unknown variation {name!r}; known: {', '.join(VARIATIONS)}") from None
 
 
 def check_values(values: Mapping[str, Any]) -> dict[str, Value]:
@@ -307,7 +308,7 @@ def check_values(values: Mapping[str, Any]) -> dict[str, Value]:
     out = {name: lookup(name).check(value) for name, value in values.items()}
     for a, b in EXCLUSIVE:
         if a in out and b in out:
-            raise ValueError(f"{a} and {b} set the same quantity: use one of them")
+            raise InputError(f"{a} and {b} set the same quantity: use one of them")
     return out
 
 
@@ -350,7 +351,7 @@ def apply_variations(values: Mapping[str, Any], nominal: PlantParameters | None 
         try:
             plant = var.apply(plant, value)
         except ValueError as exc:
-            raise ValueError(f"{name} = {value!r} gives an invalid plant: {exc}") from None
+            raise InputError(f"{name} = {value!r} gives an invalid plant: {exc}") from None
     return Applied(plant=plant, controller=controller)
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
+from pam_axis.errors import InputError
 from pam_axis.twin.identification.windows import WindowBatch, simulate_parameter_sets
 from pam_axis.twin.param_files import apply_tables, field_meta, get_value, numeric_keys
 from pam_axis.twin.params import PlantParameters
@@ -53,7 +54,7 @@ CORRELATION_WARNING = 0.9
 RELATIVE_SE_WARNING = 0.25
 
 
-class IdentificationError(ValueError):
+class IdentificationError(InputError):
     """Data or settings an identification cannot use; the message is one line."""
 
 

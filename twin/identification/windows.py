@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.plant import Twin
@@ -49,7 +50,7 @@ class WindowBatch:
             or self.history.shape[::2] != (w, 2)
             or self.voltages.shape[::2] != (w, 2)
         ):
-            raise ValueError(
+            raise InputError(
                 f"inconsistent window batch: starts {self.starts.shape}, history {self.history.shape}, "
                 f"voltages {self.voltages.shape}"
             )

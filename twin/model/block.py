@@ -16,6 +16,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from pam_axis.errors import InputError
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.muscle import force_coefficients
 from pam_axis.twin.physics.spool import Spool
@@ -92,7 +93,7 @@ MUSCLES = ("muscle_left", "muscle_right")
 def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
     """Pack the block of ``model`` (from ``params``): every number the callbacks need, in :data:`LAYOUT`."""
     if model.nu > MAX_ACTUATORS:
-        raise ValueError(f"a twin model has at most {MAX_ACTUATORS} actuators, this one {model.nu}")
+        raise InputError(f"a twin model has at most {MAX_ACTUATORS} actuators, this one {model.nu}")
     blk = np.zeros(SIZE)
     o = OFFSET
     mus, sup, val, fr, sim = params.muscle, params.supply, params.valve, params.friction, params.simulation
@@ -141,9 +142,9 @@ def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
 def attach(model: mujoco.MjModel, blk: np.ndarray) -> None:
     """Point the muscle actuators' ``dynprm`` of ``model`` at ``blk`` (which must outlive the model's use)."""
     if blk.dtype != np.float64 or not blk.flags.c_contiguous or blk.size != SIZE:
-        raise ValueError("a parameter block is a contiguous float64 vector of block.SIZE entries")
+        raise InputError("a parameter block is a contiguous float64 vector of block.SIZE entries")
     if blk[OFFSET["model_address"]] != float(model._address):
-        raise ValueError("this block was packed for another model")
+        raise InputError("this block was packed for another model")
     for name in MUSCLES:
         prm = model.actuator(name).dynprm
         prm[0] = float(blk.ctypes.data)

@@ -18,6 +18,8 @@ import mujoco
 import numpy as np
 from mujoco.introspect.structs import STRUCTS
 
+from pam_axis.errors import RunError
+
 #: mjData pointer fields the native callbacks read or write.
 DATA_FIELDS = ("act", "act_dot", "actuator_length", "actuator_velocity", "ctrl", "qvel", "qfrc_passive")
 #: mjModel pointer fields the native callbacks read.
@@ -31,7 +33,7 @@ _WINDOW = 4
 _MAX_SCAN = 1 << 22
 
 
-class LayoutError(RuntimeError):
+class LayoutError(RunError):
     """The struct offsets could not be found unambiguously in this MuJoCo build."""
 
 
