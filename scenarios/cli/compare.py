@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+from pam_axis.scenarios.cli.main import EXIT_OK
 
 COMPARE_FIGURE = "compare.png"
 COMPARE_TABLE = "metrics.md"
@@ -35,14 +35,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare the runs; returns the exit code."""
-    from pam_axis.scenarios.outputs.compare import CompareError, load_runs, metrics_table, plot_compare
-    from pam_axis.scenarios.outputs.results import OutputError, check_out_dir, default_out_dir
+    from pam_axis.scenarios.outputs.compare import load_runs, metrics_table, plot_compare
+    from pam_axis.scenarios.outputs.results import check_out_dir, default_out_dir
 
-    try:
-        runs = load_runs(args.runs)
-        out = check_out_dir(args.out) if args.out else default_out_dir("compare")
-    except (CompareError, OutputError) as exc:
-        raise BadInput(str(exc)) from None
+    runs = load_runs(args.runs)  # CompareError, OutputError: InputErrors, reported by main
+    out = check_out_dir(args.out) if args.out else default_out_dir("compare")
     table = metrics_table(runs)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))

@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pam_axis.errors import InputError
 from pam_axis.scenarios.cli.identify import OUTPUT_FILES, add_out_argument, write_outputs
-from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+from pam_axis.scenarios.cli.main import EXIT_OK
 
 
 def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
@@ -60,52 +61,43 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_dynamics(args: argparse.Namespace) -> int:
     """Check everything, fit, write the three files; returns the exit code."""
-    from pam_axis.atomic import OutputError
     from pam_axis.scenarios.outputs.results import reserve_out_dir
-    from pam_axis.scenarios.sweeps.engines import EngineError, open_executor
+    from pam_axis.scenarios.sweeps.engines import open_executor
     from pam_axis.twin.identification import dynamics as dyn
     from pam_axis.twin.identification import dynamics_report as report
-    from pam_axis.twin.param_files import ParameterFileError, load_parameter_file
+    from pam_axis.twin.param_files import load_parameter_file
     from pam_axis.twin.params import PlantParameters
-    from pam_axis.twin.recording import RecordingError, read_recording
+    from pam_axis.twin.recording import read_recording
 
     if args.workers is not None and args.workers < 1:
-        raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
+        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
     if args.scheduler is not None and args.engine != "dask":
-        raise BadInput("--scheduler needs --engine dask")
-    try:
-        base = load_parameter_file(args.plant) if args.plant else PlantParameters()
-        vmax = base.valve.max_voltage
-        recordings = [read_recording(f, vmax) for f in args.recordings]
-        held_out = read_recording(args.validate, vmax) if args.validate else None
-        settings = dyn.DynamicsSettings(
-            window_s=args.window_s,
-            stride_s=args.stride_s,
-            position_scale_m=args.position_scale_m,
-            max_evaluations=args.max_evaluations,
-        )
-        paths = [k.strip() for k in args.fit.split(",") if k.strip()] if args.fit else list(dyn.DEFAULT_FIT)
-        dyn.fit_parameters(base, paths)
-        dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
-        if held_out is not None:
-            dyn.recording_windows([held_out], base, settings)
-    except (ParameterFileError, RecordingError, dyn.IdentificationError) as exc:
-        raise BadInput(str(exc)) from None
-    try:  # held against other writers for the length of the fit
-        reservation = reserve_out_dir(args.out, files=OUTPUT_FILES)
-    except OutputError as exc:
-        raise BadInput(str(exc)) from None
+        raise InputError("--scheduler needs --engine dask")
+    # ParameterFileError, RecordingError, IdentificationError, OutputError, EngineError: InputErrors
+    base = load_parameter_file(args.plant) if args.plant else PlantParameters()
+    vmax = base.valve.max_voltage
+    recordings = [read_recording(f, vmax) for f in args.recordings]
+    held_out = read_recording(args.validate, vmax) if args.validate else None
+    settings = dyn.DynamicsSettings(
+        window_s=args.window_s,
+        stride_s=args.stride_s,
+        position_scale_m=args.position_scale_m,
+        max_evaluations=args.max_evaluations,
+    )
+    paths = [k.strip() for k in args.fit.split(",") if k.strip()] if args.fit else list(dyn.DEFAULT_FIT)
+    dyn.fit_parameters(base, paths)
+    dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
+    if held_out is not None:
+        dyn.recording_windows([held_out], base, settings)
+    reservation = reserve_out_dir(args.out, files=OUTPUT_FILES)  # held against other writers during the fit
 
     def progress(text: str) -> None:
         print(f"identify dynamics: {text}", file=sys.stderr, flush=True)
 
     with reservation:
-        try:
-            with open_executor(args.engine, args.workers, args.scheduler) as executor:
-                fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
-                validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
-        except EngineError as exc:
-            raise BadInput(str(exc)) from None
+        with open_executor(args.engine, args.workers, args.scheduler) as executor:
+            fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
+            validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
         date = report.today()
         written = write_outputs(
             args.out,

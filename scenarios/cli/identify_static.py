@@ -19,8 +19,9 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+from pam_axis.errors import input_context
 from pam_axis.scenarios.cli.identify import add_out_argument, today, write_outputs
-from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+from pam_axis.scenarios.cli.main import EXIT_OK
 
 #: What a bench file may be (:mod:`pam_axis.tables`).
 _TABLE = "CSV, Parquet or MATLAB .mat file with the columns"
@@ -99,10 +100,8 @@ def _muscle(args: argparse.Namespace) -> Any:
 
     muscle = Muscle()
     if args.muscle_length_m is not None:
-        try:
+        with input_context("--muscle-length-m"):
             muscle = dataclasses.replace(muscle, length=args.muscle_length_m)
-        except ValueError as exc:
-            raise BadInput(f"--muscle-length-m: {exc}") from None
     return muscle
 
 
@@ -110,14 +109,10 @@ def _identify(
     args: argparse.Namespace, read: Callable[[], Any], fit: Callable[[Any], Any], figure: Any
 ) -> int:
     """Validate (data and --out), fit, write, print the summary."""
-    from pam_axis.scenarios.outputs.results import OutputError, check_out_dir
-    from pam_axis.twin.identification.bench import BenchDataError
+    from pam_axis.scenarios.outputs.results import check_out_dir
 
-    try:
-        check_out_dir(args.out)
-        data = read()
-    except (OutputError, BenchDataError) as exc:
-        raise BadInput(str(exc)) from None
+    check_out_dir(args.out)  # OutputError, BenchDataError: InputErrors, reported by main
+    data = read()
     result = fit(data)
 
     from pam_axis.twin.identification.figures import save_figure
@@ -173,7 +168,7 @@ def run_valve(args: argparse.Namespace) -> int:
     from pam_axis.twin.identification import figures, valve
     from pam_axis.twin.params import Supply, Valve
 
-    try:
+    with input_context("--supply-pa/--exhaust-pa"):
         supply = Supply(
             **{
                 k: v
@@ -181,8 +176,6 @@ def run_valve(args: argparse.Namespace) -> int:
                 if v is not None
             }
         )
-    except ValueError as exc:
-        raise BadInput(f"--supply-pa/--exhaust-pa: {exc}") from None
     ports = valve.PortPressures.nominal(supply)
     start = Valve()
     return _identify(

@@ -3,8 +3,9 @@
 Each subcommand lives in its own module (:data:`COMMANDS`) that exposes ``add_arguments(parser)``; the handler
 it sets with ``set_defaults(handler=...)`` returns the process exit code (:data:`EXIT_CODES`). :func:`main` is
 the one place that turns what escapes a handler into an exit code and one line on stderr.
-A handler lets :class:`pam_axis.errors.InputError` (exit 2) and :class:`pam_axis.errors.RunError` (exit 1)
-propagate: :func:`main` reports either as one line on stderr.
+A handler lets every :class:`pam_axis.errors.PamAxisError` propagate as it is raised (nothing re-wraps it):
+:func:`main` catches that one base and reports an :class:`~pam_axis.errors.InputError` (exit 2) or a
+:class:`~pam_axis.errors.RunError` (exit 1) as one line on stderr.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from pam_axis.errors import InputError, RunError
+from pam_axis.errors import InputError, PamAxisError, RunError
 
 
 @dataclass(frozen=True)
@@ -118,12 +119,9 @@ def _redeliver_interrupts(unraisable: Any) -> None:
     sys.__unraisablehook__(unraisable)
 
 
-class BadInput(InputError):
-    """A bad command-line option: reported as one line on stderr with exit code 2, no traceback.
-
-    Every :class:`pam_axis.errors.InputError` (scenario, sweep spec, output folder, replay input, ...) is
-    reported the same way by :func:`main`; this one is for what only the command line can check.
-    """
+#: The error of a bad command-line option: :class:`pam_axis.errors.InputError` itself (an alias, kept for the
+#: command modules that import it from here).
+BadInput = InputError
 
 
 def _chosen_command(argv: Sequence[str]) -> str | None:
@@ -182,12 +180,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = _install_sigterm()
     try:
         return int(args.handler(args))
-    except InputError as exc:
+    except PamAxisError as exc:  # every error raised on purpose: bad input (exit 2) or a failed run (exit 1)
+        if isinstance(exc, RunError):
+            print(f"pam-axis: {exc}", file=sys.stderr)
+            return EXIT_FAILED
         print(f"pam-axis: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except RunError as exc:
-        print(f"pam-axis: {exc}", file=sys.stderr)
-        return EXIT_FAILED
     except Terminated:
         print("pam-axis: terminated (SIGTERM)", file=sys.stderr)
         return EXIT_TERMINATED

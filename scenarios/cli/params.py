@@ -6,8 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from pam_axis.scenarios.cli.main import BadInput
-from pam_axis.twin.param_files import ParameterFileError, dump_parameters, load_parameter_file
+from pam_axis.errors import InputError
+from pam_axis.twin.param_files import dump_parameters, load_parameter_file
 from pam_axis.twin.params import PlantParameters
 
 
@@ -39,24 +39,21 @@ def run(args: argparse.Namespace) -> int:
     from pam_axis.atomic import write_file
 
     if args.out and not args.toml:
-        raise BadInput("--out goes with --toml")
+        raise InputError("--out goes with --toml")
     if args.json and args.toml:
-        raise BadInput("--json and --toml: choose one")
+        raise InputError("--json and --toml: choose one")
     params = PlantParameters()
     if args.plant:
-        try:
-            params = load_parameter_file(args.plant)
-        except ParameterFileError as exc:
-            raise BadInput(str(exc)) from None
+        params = load_parameter_file(args.plant)  # a ParameterFileError is an InputError
     if args.toml:
         header = f"from {Path(args.plant).name} on top of the defaults" if args.plant else ""
         text = dump_parameters(params, header=header)
         if args.out:
             out = Path(args.out)
             if out.exists():
-                raise BadInput(f"--out {out}: exists (choose another name or remove it)")
+                raise InputError(f"--out {out}: exists (choose another name or remove it)")
             if not out.parent.is_dir():
-                raise BadInput(f"--out {out}: no such directory {out.parent}")
+                raise InputError(f"--out {out}: no such directory {out.parent}")
             write_file(out, text)
             print(f"wrote {out}")
         else:

@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 from pam_axis.atomic import Reservation, write_file
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.errors import InputError
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 from pam_axis.scenarios.outputs.results import (
     TIMESERIES_FILE,
     TIMESERIES_PARQUET_FILE,
@@ -58,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _check_options(args: argparse.Namespace, params: PlantParameters) -> None:
     """Refuse out-of-range options before anything is read or simulated."""
     if not 0 <= args.seed <= 2**32 - 1:
-        raise BadInput(f"--seed = {args.seed} is out of range: must be 0..{2**32 - 1}")
+        raise InputError(f"--seed = {args.seed} is out of range: must be 0..{2**32 - 1}")
     lo, hi = ATMOSPHERE_PA / BAR, params.supply.supply_pressure / BAR
     for flag, value in (
         ("--p-mean0-bar", args.p_mean0_bar),
@@ -66,9 +67,9 @@ def _check_options(args: argparse.Namespace, params: PlantParameters) -> None:
         ("--p-right0-bar", args.p_right0_bar),
     ):
         if value is not None and not (math.isfinite(value) and lo <= value <= hi):
-            raise BadInput(f"{flag} = {value} is out of range: must be {lo:g}..{hi:g} bar absolute")
+            raise InputError(f"{flag} = {value} is out of range: must be {lo:g}..{hi:g} bar absolute")
     if not math.isfinite(args.z0_m):
-        raise BadInput(f"--z0-m = {args.z0_m} is not finite")
+        raise InputError(f"--z0-m = {args.z0_m} is not finite")
 
 
 def _plant(args: argparse.Namespace) -> PlantParameters:
@@ -76,19 +77,17 @@ def _plant(args: argparse.Namespace) -> PlantParameters:
 
 
 def _twin(args: argparse.Namespace, params: PlantParameters) -> Twin:
-    try:
-        if args.mass_kg is not None:
-            params = params.with_carriage_mass(args.mass_kg)
-        twin = Twin(params, seed=args.seed)
-        if (args.p_left0_bar is None) != (args.p_right0_bar is None):
-            raise BadInput("give both --p-left0-bar and --p-right0-bar, or neither")
-        if args.p_left0_bar is not None:
-            p_l, p_r = args.p_left0_bar * BAR, args.p_right0_bar * BAR
-        else:
-            p_l, p_r = twin.equilibrium_pressures(args.z0_m, args.p_mean0_bar * BAR)
-        twin.reset(args.z0_m, p_l, p_r)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
+    # The parameters and the twin refuse bad values with an InputError, which main reports.
+    if args.mass_kg is not None:
+        params = params.with_carriage_mass(args.mass_kg)
+    twin = Twin(params, seed=args.seed)
+    if (args.p_left0_bar is None) != (args.p_right0_bar is None):
+        raise InputError("give both --p-left0-bar and --p-right0-bar, or neither")
+    if args.p_left0_bar is not None:
+        p_l, p_r = args.p_left0_bar * BAR, args.p_right0_bar * BAR
+    else:
+        p_l, p_r = twin.equilibrium_pressures(args.z0_m, args.p_mean0_bar * BAR)
+    twin.reset(args.z0_m, p_l, p_r)
     return twin
 
 

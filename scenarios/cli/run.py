@@ -23,8 +23,8 @@ import rerun as rr
 
 from pam_axis.atomic import write_file
 from pam_axis.control.config import METHODS
-from pam_axis.errors import input_context
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.errors import InputError, input_context
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
     FIGURE_FILE,
@@ -112,17 +112,12 @@ def _check_recording_path(value: str | None, overwrite: bool) -> Path | None:
     """Check ``--recording FILE.csv``: a recording format, a file that may be written (or replaced)."""
     if value is None:
         return None
-    from pam_axis.atomic import OutputError, check_output
+    from pam_axis.atomic import check_output
     from pam_axis.twin.recording import SUFFIXES
 
     if Path(value).suffix.lower() not in SUFFIXES:
-        raise BadInput(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
-    try:
-        return check_output(
-            value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse"
-        )
-    except OutputError as exc:
-        raise BadInput(str(exc)) from None
+        raise InputError(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
+    return check_output(value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse")
 
 
 def _rerun_modes(args: argparse.Namespace) -> list[str]:
@@ -178,23 +173,20 @@ def run(args: argparse.Namespace) -> int:
     out_stream = sys.stderr if args.stdout else sys.stdout
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
         if value is not None and not Path(value).is_file():
-            raise BadInput(f"{flag} {value}: no such parameter file")
+            raise InputError(f"{flag} {value}: no such parameter file")
     files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
     scenario = resolve_source(args.scenario, files)
     recording_path = _check_recording_path(args.recording, args.overwrite)
     scenario = _apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
-        raise BadInput(f"{' and '.join(modes)}: choose one Rerun sink")
+        raise InputError(f"{' and '.join(modes)}: choose one Rerun sink")
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario
     out = args.out if args.out is not None else default_out_dir(scenario.name)
     with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
-        try:
-            recording = rerun_sink.open_recording(args, name=scenario.name)
-        except ValueError as exc:
-            raise BadInput(str(exc)) from None
+        recording = rerun_sink.open_recording(args, name=scenario.name)  # InputError for a bad --save
         try:
             return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
         except BaseException:  # also Ctrl-C / SIGTERM before _run's 'with recording:': no partial file left

@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pam_axis.errors import input_context
+from pam_axis.errors import InputError, input_context
 from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
-from pam_axis.scenarios.cli.main import EXIT_OK, BadInput
+from pam_axis.scenarios.cli.main import EXIT_OK
 from pam_axis.scenarios.schema.scenario import MIN_DURATION_S, ParameterFiles
 from pam_axis.scenarios.sweeps.engines import ENGINES
 from pam_axis.scenarios.sweeps.spec import load_spec
@@ -82,28 +82,28 @@ SCHEDULER_PATTERN = re.compile(r"(tcp|tls|ws|wss|ucx|inproc)://[A-Za-z0-9_.:\[\]
 def _check_args(args: argparse.Namespace) -> None:
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
         if value is not None and not Path(value).is_file():
-            raise BadInput(f"{flag} {value}: no such parameter file")
+            raise InputError(f"{flag} {value}: no such parameter file")
     if args.workers is not None and args.workers < 1:
-        raise BadInput(f"--workers = {args.workers} is out of range: must be >= 1")
+        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
     cores = os.cpu_count() or 1
     if args.workers is not None and args.scheduler is None and args.workers > cores * MAX_WORKERS_PER_CORE:
         where = "a local Dask cluster" if args.engine == "dask" else "the local engine"
-        raise BadInput(
+        raise InputError(
             f"--workers = {args.workers} is more than the {cores * MAX_WORKERS_PER_CORE} this machine has "
             f"cores for ({where}); give --scheduler to use a Dask cluster's workers"
         )
     if args.scheduler is not None and args.engine != "dask":
-        raise BadInput("--scheduler needs --engine dask")
+        raise InputError("--scheduler needs --engine dask")
     if args.scheduler is not None and SCHEDULER_PATTERN.fullmatch(args.scheduler) is None:
-        raise BadInput(f"--scheduler {args.scheduler!r} is not a scheduler address such as tcp://host:8786")
+        raise InputError(f"--scheduler {args.scheduler!r} is not a scheduler address such as tcp://host:8786")
     if args.out is not None and not str(args.out).strip():
-        raise BadInput("--out is empty: name a folder (or leave --out out for runs/sweep-<name>-<time>/)")
+        raise InputError("--out is empty: name a folder (or leave --out out for runs/sweep-<name>-<time>/)")
     if args.resume and args.out is None:
-        raise BadInput("--resume needs --out DIR (the folder of the sweep to complete)")
+        raise InputError("--resume needs --out DIR (the folder of the sweep to complete)")
     if args.resume and args.overwrite:
-        raise BadInput("--resume and --overwrite: choose one (complete the results, or replace them)")
+        raise InputError("--resume and --overwrite: choose one (complete the results, or replace them)")
     if args.duration_s is not None and not MIN_DURATION_S <= args.duration_s <= MAX_SIM_TIME_S:
-        raise BadInput(
+        raise InputError(
             f"--duration-s = {args.duration_s} is out of range: "
             f"must be {MIN_DURATION_S:g}..{MAX_SIM_TIME_S:g} s"
         )
