@@ -19,7 +19,7 @@ import pytest
 from pam_axis.scenarios.closed_loop.loop import COLUMNS
 from pam_axis.scenarios.closed_loop.runner import run_scenario
 from pam_axis.scenarios.schema.scenario import load_builtin
-from pam_axis.twin.model import block, callbacks, native
+from pam_axis.twin.model import block, callbacks, layout, native
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
 
@@ -75,16 +75,17 @@ def test_every_callback_value_equals_the_reference(case: str) -> None:
     dyn, gain, bias, passive = native.CALLBACKS
     rng = np.random.default_rng(12)
     ids = [m.actuator(name).id for name in block.MUSCLES]
+    m_ptr, d_ptr = layout.struct_addresses(m, d)  # the raw mjModel* / mjData* MuJoCo hands its callbacks
     for _ in range(300):
         _random_state(twin, rng)
         for i in ids:
-            assert gain(m._address, d._address, i) == pytest.approx(phys.gain(d, i), rel=RTOL, abs=0)
-            assert bias(m._address, d._address, i) == pytest.approx(phys.bias(d, i), rel=RTOL, abs=0)
+            assert gain(m_ptr, d_ptr, i) == pytest.approx(phys.gain(d, i), rel=RTOL, abs=0)
+            assert bias(m_ptr, d_ptr, i) == pytest.approx(phys.bias(d, i), rel=RTOL, abs=0)
             d.act_dot[:] = np.nan
             p_dot_ref = phys.act_dot(d, i)
             ref = d.act_dot.copy()
             d.act_dot[:] = np.nan
-            p_dot = dyn(m._address, d._address, i)
+            p_dot = dyn(m_ptr, d_ptr, i)
             assert p_dot == pytest.approx(p_dot_ref, rel=RTOL, abs=0)
             adr = m.actuator_actadr[i]
             part = slice(adr, adr + block.ACT_DIM)
@@ -93,7 +94,7 @@ def test_every_callback_value_equals_the_reference(case: str) -> None:
         phys.passive(d)
         ref = d.qfrc_passive.copy()
         d.qfrc_passive[:] = 1.0
-        passive(m._address, d._address)
+        passive(m_ptr, d_ptr)
         np.testing.assert_allclose(d.qfrc_passive, ref, rtol=RTOL, atol=0)
 
 

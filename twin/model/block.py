@@ -3,8 +3,10 @@
 The native callbacks (:mod:`pam_axis.twin.model.native`) get only raw ``mjModel*`` / ``mjData*`` pointers.
 Each twin model carries the address of its block in the ``dynprm`` of its muscle actuators (MuJoCo leaves
 the dynamics parameters of ``dyntype="user"`` actuators to the user): ``dynprm[0]`` holds the address,
-``dynprm[1]`` the tag :data:`TAG`. The block starts with the same tag and the model's own address, so a
-model that was not registered (or a copy of a registered one) is recognised and gets no physics.
+``dynprm[1]`` the tag :data:`TAG`. The block starts with the same tag and the address of the model's own
+``actuator_dynprm`` array (the public address of its data, :func:`dynprm_address`; a model's arrays live as
+long as the model and a copy gets arrays of its own), so a model that was not registered (or a copy of a
+registered one) is recognised and gets no physics.
 
 The block is read-only while MuJoCo steps (the per-trajectory state - pressures and spools - lives in
 ``mjData.act``), so any number of threads may step datas of one model at once. The layout is declared once in
@@ -33,7 +35,7 @@ ACT_DIM = 3
 #: (name, length) of each entry, in order.
 LAYOUT = (
     ("tag", 1),
-    ("model_address", 1),
+    ("dynprm_address", 1),  # the address of the model's actuator_dynprm array: which model the block is for
     ("is_muscle", MAX_ACTUATORS),  # 1.0 for the muscle actuators, by actuator id
     ("act_address", MAX_ACTUATORS),  # actuator_actadr, by actuator id
     ("carriage_dof", 1),
@@ -90,6 +92,11 @@ SIZE = sum(size for _, size in LAYOUT)
 MUSCLES = ("muscle_left", "muscle_right")
 
 
+def dynprm_address(model: mujoco.MjModel) -> int:
+    """Return the address of ``model``'s ``actuator_dynprm`` array (what the ``mjModel`` field points at)."""
+    return int(model.actuator_dynprm.ctypes.data)
+
+
 def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
     """Pack the block of ``model`` (from ``params``): every number the callbacks need, in :data:`LAYOUT`."""
     if model.nu > MAX_ACTUATORS:
@@ -98,7 +105,7 @@ def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
     o = OFFSET
     mus, sup, val, fr, sim = params.muscle, params.supply, params.valve, params.friction, params.simulation
     blk[o["tag"]] = TAG
-    blk[o["model_address"]] = float(model._address)
+    blk[o["dynprm_address"]] = float(dynprm_address(model))
     for name in MUSCLES:
         act = model.actuator(name)
         blk[o["is_muscle"] + act.id] = 1.0
@@ -143,7 +150,7 @@ def attach(model: mujoco.MjModel, blk: np.ndarray) -> None:
     """Point the muscle actuators' ``dynprm`` of ``model`` at ``blk`` (which must outlive the model's use)."""
     if blk.dtype != np.float64 or not blk.flags.c_contiguous or blk.size != SIZE:
         raise InputError("a parameter block is a contiguous float64 vector of block.SIZE entries")
-    if blk[OFFSET["model_address"]] != float(model._address):
+    if blk[OFFSET["dynprm_address"]] != float(dynprm_address(model)):
         raise InputError("this block was packed for another model")
     for name in MUSCLES:
         prm = model.actuator(name).dynprm

@@ -3,12 +3,14 @@ r"""The twin's MuJoCo callbacks compiled: numba ``cfunc``\\ s installed as nativ
 Same physics, same arithmetic as the readable Python reference (:mod:`pam_axis.twin.model.callbacks`), calling
 the same :mod:`pam_axis.twin.physics` formulas, compiled. Each callback gets raw ``mjModel*`` / ``mjData*``:
 
-- it finds the arrays it reads through the struct offsets of :mod:`pam_axis.twin.model.layout` (compile-time
-  constants of this MuJoCo build; the compiled cache is keyed on them);
+- it finds the arrays it reads through the struct offsets of :mod:`pam_axis.twin.model.layout` (computed
+  from MuJoCo's struct description and checked at start-up; compile-time constants of this MuJoCo release,
+  the compiled cache is keyed on them);
 - it finds the model's parameters through the address in the ``dynprm`` of the model's muscle actuators
   (:mod:`pam_axis.twin.model.block`), and checks the block's tag and that the block was made for this very
-  model. A model without one (not built by the twin, or a copy) gets NaN from the actuator callbacks - MuJoCo
-  then flags the step (``mjWARN_BADQACC``) - and no friction;
+  model (it holds the address of the model's ``actuator_dynprm`` array). A model without one (not built by
+  the twin, or a copy) gets NaN from the actuator callbacks - MuJoCo then flags the step
+  (``mjWARN_BADQACC``) - and no friction;
 - it writes only into the ``mjData`` it is called with: any number of threads may step datas at once, without
   the GIL (``mujoco.rollout``).
 
@@ -68,7 +70,7 @@ NDYN = 10
 TAG = block.TAG
 SIZE = block.SIZE
 _O = block.OFFSET
-B_MODEL = _O["model_address"]
+B_DYNPRM = _O["dynprm_address"]
 B_IS_MUSCLE = _O["is_muscle"]
 B_ACT = _O["act_address"]
 B_CART_DOF = _O["carriage_dof"]
@@ -141,9 +143,15 @@ _JIT = {"error_model": "numpy", "cache": True}
 
 
 @numba.njit(**_JIT)
+def _pointer(base: int, offset: int) -> int:
+    """Return the pointer that sits at ``base + offset``, as an integer address."""
+    return numba.carray(_i64_at(base + offset), 1)[0]
+
+
+@numba.njit(**_JIT)
 def _array(base: int, offset: int, n: int):
     """Return the float64 array whose pointer sits at ``base + offset`` (n entries)."""
-    return numba.carray(_f64_at(numba.carray(_i64_at(base + offset), 1)[0]), n)
+    return numba.carray(_f64_at(_pointer(base, offset)), n)
 
 
 @numba.njit(**_JIT)
@@ -153,7 +161,7 @@ def _block(m: int, i: int):
     if prm[i * NDYN + 1] != TAG:
         return numba.carray(_f64_at(0), 0)
     blk = numba.carray(_f64_at(numba.int64(prm[i * NDYN])), SIZE)
-    if blk[0] != TAG or blk[B_MODEL] != float(m):
+    if blk[0] != TAG or blk[B_DYNPRM] != float(_pointer(m, M_DYNPRM)):
         return numba.carray(_f64_at(0), 0)
     return blk
 
