@@ -1,10 +1,11 @@
 """The exceptions of pam-axis: one base, with one branch for bad input and one for a run that failed.
 
-The command line catches the two branches once (:func:`pam_axis.scenarios.cli.main.main`):
-:class:`InputError` is reported as one line on stderr with exit code 2 and nothing written, :class:`RunError`
-as one line with exit code 1. Every specific error of the packages derives from one of them (and keeps the
-built-in base it had: an :class:`InputError` is a :class:`ValueError`, a :class:`RunError` a
-:class:`RuntimeError`).
+The command line catches the base once (:func:`pam_axis.scenarios.cli.main.main`) and no command re-wraps an
+error: :class:`InputError` is reported as one line on stderr with exit code 2 and nothing written,
+:class:`RunError` as one line with exit code 1. Every exception class of the packages derives from exactly one
+of them (``tests/test_errors.py`` checks every module), and keeps a built-in base: an :class:`InputError` is a
+:class:`ValueError` (the public classes raise it for bad arguments, so ``except ValueError`` still works), a
+:class:`RunError` a :class:`RuntimeError`.
 """
 
 from __future__ import annotations

@@ -71,7 +71,9 @@ def _ctype(decl: object, where: str) -> Any:
     if isinstance(decl, ast_nodes.ArrayType):
         ctype = _ctype(decl.inner_type, where)
         for extent in reversed(tuple(decl.extents)):
-            ctype = ctype * int(extent)
+            if not isinstance(extent, int):  # a symbolic extent: the description leaves the size open
+                raise LayoutError(f"mujoco {mujoco.__version__}: {where} has an array extent {extent!r}")
+            ctype = ctype * extent
         return ctype
     if isinstance(decl, ast_nodes.AnonymousStructDecl):
         return _structure(where, tuple(decl.fields))
@@ -114,8 +116,9 @@ def struct_addresses(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, i
     """Return the raw ``mjModel*`` and ``mjData*`` addresses of ``model`` and ``data``.
 
     MuJoCo hands them to a ctypes callback installed as ``mjcb_control`` for one :func:`mujoco.mj_forward`
-    of ``data`` (the previous control callback is restored afterwards). Meant for a model nothing else steps
-    at the same time (the callback is global): the probe model of the start-up check, a test's model.
+    of ``data`` (which updates ``data``; the previous control callback is restored afterwards). Meant for a
+    model nothing else steps at the same time (the callback is global): the probe model of the start-up
+    check, a test's model.
     """
     seen: list[tuple[int, int]] = []
     callback = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(lambda m, d: seen.append((m, d)))
