@@ -28,6 +28,7 @@ import numpy as np
 from pam_axis.bridge import protocol
 from pam_axis.bridge.link import Endpoint
 from pam_axis.bridge.timing import SampleLog, figures
+from pam_axis.errors import InputError
 from pam_axis.scenarios.outputs import columns as c
 from pam_axis.twin.readings import SensorReading
 
@@ -62,11 +63,11 @@ class Envelope:
         for name in ("z_limit_m", "stale_s", "connect_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} = {value!r} must be finite and > 0")
+                raise InputError(f"{name} = {value!r} must be finite and > 0")
         if not (
             math.isfinite(self.p_min_pa) and math.isfinite(self.p_max_pa) and self.p_min_pa < self.p_max_pa
         ):
-            raise ValueError(f"pressure range {self.p_min_pa!r} .. {self.p_max_pa!r} Pa is empty")
+            raise InputError(f"pressure range {self.p_min_pa!r} .. {self.p_max_pa!r} Pa is empty")
 
     @classmethod
     def for_model(cls, params: Any, margin_pa: float = 0.2 * BAR, **kwargs: Any) -> Envelope:

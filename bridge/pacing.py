@@ -15,6 +15,8 @@ import os
 import time
 from collections.abc import Iterator
 
+from pam_axis.errors import InputError
+
 __all__ = ["Pacer", "realtime_process"]
 
 
@@ -31,7 +33,7 @@ class Pacer:
 
     def __init__(self, period_s: float, spin_s: float = 2e-4) -> None:
         if not period_s > 0.0:
-            raise ValueError(f"period_s = {period_s!r} must be > 0")
+            raise InputError(f"period_s = {period_s!r} must be > 0")
         self.period_s = float(period_s)
         self.spin_s = max(0.0, float(spin_s))
         self.t0 = 0.0

@@ -30,6 +30,7 @@ from pam_axis.bridge.link import Address, Endpoint
 from pam_axis.bridge.pacing import Pacer
 from pam_axis.bridge.timing import SampleLog, figures
 from pam_axis.control.controller import StepInfo
+from pam_axis.errors import InputError
 from pam_axis.scenarios.closed_loop.loop import LoopStopped
 from pam_axis.twin.readings import SensorReading
 
@@ -74,15 +75,15 @@ class RigSettings:
 
     def __post_init__(self) -> None:
         if self.pace not in PACES:
-            raise ValueError(f"pace {self.pace!r} must be one of {', '.join(PACES)}")
+            raise InputError(f"pace {self.pace!r} must be one of {', '.join(PACES)}")
         for name in ("watchdog_s", "timeout_s", "resend_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} = {value!r} must be finite and > 0")
+                raise InputError(f"{name} = {value!r} must be finite and > 0")
         if not self.wait_s > 0.0:
-            raise ValueError(f"wait_s = {self.wait_s!r} must be > 0")
+            raise InputError(f"wait_s = {self.wait_s!r} must be > 0")
         if not 0.0 < self.window <= 1.0:
-            raise ValueError(f"window = {self.window!r} must lie in (0, 1]")
+            raise InputError(f"window = {self.window!r} must lie in (0, 1]")
 
 
 class RigLink:
@@ -122,6 +123,7 @@ class RigLink:
         self.period_s = float(period_s)
         self.hold = (float(hold_voltage), float(hold_voltage))
         self.max_voltage = float(max_voltage)
+        self.samples = int(samples)
         self.counters = endpoint.counters
         #: What the rig knows of the controller's sample: nothing (the series' controller columns stay NaN).
         self.last = StepInfo(*([math.nan] * len(dataclasses.fields(StepInfo))))
@@ -131,6 +133,8 @@ class RigLink:
         self.safe_state: str | None = None  # why the valves are held, once they are
         self.safe_state_t: float | None = None
         self.finished_by_controller = False
+        #: The finished readings have been sent (:meth:`finish`).
+        self.finished = False
         self.missed = 0
         self.round_trip = SampleLog(samples)
         self.jitter = SampleLog(samples)
@@ -250,9 +254,10 @@ class RigLink:
         """
         self.seq += 1
         self._t = reading.t
-        if self._realtime:
-            return self._step_realtime(reading)
-        return self._step_lockstep(reading)
+        voltages = self._step_realtime(reading) if self._realtime else self._step_lockstep(reading)
+        if self.seq == self.samples:  # the last command is taken: the run is over for the controller
+            self.finish(SensorReading(reading.t + self.period_s, reading.z, reading.p_left, reading.p_right))
+        return voltages
 
     def _step_lockstep(self, reading: SensorReading) -> tuple[float, float]:
         settings, endpoint = self.settings, self.endpoint
@@ -307,17 +312,30 @@ class RigLink:
 
     # ------------------------------------------------------------------ end
     def finish(self, reading: SensorReading, linger_s: float = 0.2) -> None:
-        """Send the last readings (status finished) until the controller answers, at most ``linger_s``."""
+        """Send the last readings (status finished) until the controller answers, at most ``linger_s``.
+
+        Called once the last command is taken (before the twin's last step, so that the controller never
+        waits for readings while the run's results are computed), or after a run that ended early. A safe
+        stop that comes meanwhile is recorded.
+        """
+        if self.finished:
+            return
+        self.finished = True
         self.seq += 1
         status = self._status() | protocol.RIG_FINISHED
         deadline = time.perf_counter() + linger_s
         while time.perf_counter() < deadline:
             self._send(reading, status)
             got = self.endpoint.receive(min(self.settings.resend_s, deadline - time.perf_counter()))
-            if got is not None:
-                command = protocol.decode_command(got[0])
-                if command is not None and command.status & protocol.CMD_FINISHED:
-                    return
+            if got is None:
+                continue
+            command = protocol.decode_command(got[0])
+            if command is None:
+                self.counters.malformed += 1
+            elif command.status & protocol.CMD_SAFE_STOP:
+                self._trip("the controller asked for a safe stop", time.perf_counter())
+            elif command.status & protocol.CMD_FINISHED:
+                return
 
     def figures(self) -> dict[str, Any]:
         """Counters, deadline figures and the safe state (if any) of the rig's side."""
@@ -380,12 +398,13 @@ def serve(
     )  # fmt: skip
     with realtime_process(cpu, fifo) as got:
         result = run_with(prepared, link, progress=progress, physics=physics or DEFAULT_PHYSICS)
-    if link.counters.received:
+    if link.counters.received and not link.finished:  # the run ended early
         s = result.series
+        n = len(s["t_s"])
         last = SensorReading(
-            samples * period, float(s["z_sensor_m"][-1]), float(s["p_left_sensor_pa"][-1]),
+            n * period, float(s["z_sensor_m"][-1]), float(s["p_left_sensor_pa"][-1]),
             float(s["p_right_sensor_pa"][-1]),
-        ) if len(s["t_s"]) else SensorReading(0.0, 0.0, 0.0, 0.0)  # fmt: skip
+        ) if n else SensorReading(0.0, 0.0, 0.0, 0.0)  # fmt: skip
         link.finish(last)
     link_figures = link.figures()
     link_figures["process"] = got

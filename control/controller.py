@@ -222,12 +222,17 @@ class Controller:
         th, cfg = self.theta, self.config
         x0 = self._xd0[0].copy()
         self._warm_up_nmpc(x0, np.repeat(self._ud0[:1], cfg.horizon, axis=0))
-        sample_outputs(th, 0.0, 0.0, float(x0[2]), float(x0[3]), float(x0[0]), 0.0, 0.0)
-        DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain).update(
-            float(x0[0]), 0.0, float(x0[2]), float(x0[3])
-        )
+        phi, p_left, p_right = float(x0[0]), float(x0[2]), float(x0[3])
+        sample_outputs(th, 0.0, 0.0, p_left, p_right, phi, 0.0, 0.0)
+        observer = DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain)
+        observer.reset(phi, 0.0, p_left, p_right)  # reset's kernels too: nothing compiles at sample 0
+        observer.update(phi, 0.0, p_left, p_right)
+        lever = self.model.params.mechanics.lever_length
+        VelocityEstimator(lever, cfg.sample_time, cfg.velocity_filter).reset(0.0)
         if cfg.mass_estimation:
-            MassEstimator(th.copy(), cfg.sample_time).update(float(x0[0]), 0.0, float(x0[2]), float(x0[3]))
+            estimator = MassEstimator(th.copy(), cfg.sample_time)
+            estimator.reset(phi, 0.0, p_left, p_right)
+            estimator.update(phi, 0.0, p_left, p_right)
 
     def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
         """Run the NMPC kernel of this method once on scratch copies; a subclass warms its own instead.

@@ -17,8 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pam_axis.errors import input_context
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, BadInput
+from pam_axis.errors import InputError, input_context
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,7 +81,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _positive(flag: str, value: float | None) -> None:
     if value is not None and not (value == value and 0.0 < value < 1e6):
-        raise BadInput(f"{flag} {value!r}: must be > 0 and finite")
+        raise InputError(f"{flag} {value!r}: must be > 0 and finite")
 
 
 def control(args: argparse.Namespace) -> int:
@@ -92,13 +92,13 @@ def control(args: argparse.Namespace) -> int:
                         ("--z-limit-m", args.z_limit_m)):  # fmt: skip
         _positive(flag, value)
     if args.controller_model is not None and not Path(args.controller_model).is_file():
-        raise BadInput(f"--controller-model {args.controller_model}: no such parameter file")
+        raise InputError(f"--controller-model {args.controller_model}: no such parameter file")
     rig = parse_address(args.rig, "--rig")
     if rig[1] == 0:
-        raise BadInput(f"--rig {args.rig}: port 0 names no rig")
+        raise InputError(f"--rig {args.rig}: port 0 names no rig")
     bind = parse_address(args.bind, "--bind") if args.bind else ("::" if ":" in rig[0] else "0.0.0.0", 0)
     if args.save and args.spawn:
-        raise BadInput("--save and --spawn: choose one Rerun sink")
+        raise InputError("--save and --spawn: choose one Rerun sink")
 
     from pam_axis.scenarios.cli.run import _apply_overrides, _check_recording_path
     from pam_axis.scenarios.closed_loop.runner import prepare
@@ -130,10 +130,7 @@ def _open_rerun(args: argparse.Namespace, name: str) -> Any:
 
     args.serve = args.connect = args.stdout = False
     args.url = None
-    try:
-        return rerun_sink.open_recording(args, name=f"{name} (control)")
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
+    return rerun_sink.open_recording(args, name=f"{name} (control)")
 
 
 def _control(

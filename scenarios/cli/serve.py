@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pam_axis.errors import input_context
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK, BadInput
+from pam_axis.errors import InputError, input_context
+from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,7 +81,7 @@ def _settings(args: argparse.Namespace) -> Any:
     for flag, value in (("--watchdog-ms", args.watchdog_ms), ("--timeout-s", args.timeout_s),
                         ("--wait-s", args.wait_s)):  # fmt: skip
         if value is not None and not (value == value and 0.0 < value < 1e6):
-            raise BadInput(f"{flag} {value!r}: must be > 0 and finite")
+            raise InputError(f"{flag} {value!r}: must be > 0 and finite")
     peer = parse_address(args.peer, "--peer") if args.peer is not None else None
     return RigSettings(
         pace=args.pace,
@@ -98,7 +98,7 @@ def serve(args: argparse.Namespace) -> int:
 
     # the options first, before the heavy imports: a bad address is refused at once
     if args.plant is not None and not Path(args.plant).is_file():
-        raise BadInput(f"--plant {args.plant}: no such parameter file")
+        raise InputError(f"--plant {args.plant}: no such parameter file")
     listen = parse_address(args.listen, "--listen")
     settings = _settings(args)
 

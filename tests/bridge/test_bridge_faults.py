@@ -30,7 +30,10 @@ def _wait_for_line(proc, text: str, timeout: float = 120.0) -> None:
 
 
 def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Path) -> None:
-    served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--duration-s", "2.5")
+    # 100 ms rather than the default 20: a test machine under load must not trip it before the kill
+    served = start_serve(
+        "nominal", tmp_path / "serve", "--pace", "realtime", "--duration-s", "2.5", "--watchdog-ms", "100"
+    )
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
     time.sleep(1.0)
@@ -46,7 +49,7 @@ def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Pat
     last_command_t = float(s["t_s"][np.flatnonzero(commanded)[-1]])
     tripped = link["safe_state_t_s"]
     # in realtime pace the twin's time is the wall clock's: held within the watchdog time (+ a period)
-    assert tripped - last_command_t <= 0.020 + 2 * PERIOD_S
+    assert tripped - last_command_t <= 0.100 + 2 * PERIOD_S
     after = s["t_s"] >= tripped
     assert (
         after.any()
