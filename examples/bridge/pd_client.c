@@ -355,6 +355,13 @@ static int load_reference(reference_t *ref, const char *path) {
     return 0;
 }
 
+static void free_reference(reference_t *ref) {
+    free(ref->t);
+    free(ref->z);
+    free(ref->p);
+    memset(ref, 0, sizeof *ref);
+}
+
 /* Linear interpolation of column y at time t; held at the end values outside the table. */
 static double interpolate(reference_t *ref, const double *y, double t) {
     size_t i = ref->hint;
@@ -465,22 +472,97 @@ static void print_counters(const link_t *link, double max_err_m, double t_s) {
     fflush(stdout);
 }
 
+/* ------------------------------------------------------------------ a run */
+
+typedef struct {
+    link_t link;
+    reference_t ref;
+    controller_t ctl;
+    FILE *out;           /* the client's series, or NULL */
+    double stale_s;      /* safe stop after this long without valid readings */
+    double connect_s;    /* give up after this long without the first readings */
+    double max_error_m;  /* largest |z - z_ref| while the reference moves (encoder) */
+} session_t;
+
+/* Close the loop until the rig finishes (returns 0) or a stop (returns 1, one line on stderr). */
+static int run_session(session_t *s) {
+    link_t *link = &s->link;
+    controller_t *ctl = &s->ctl;
+    readings_t r;
+    unsigned char last_command[PAMX_COMMAND_SIZE];
+    uint64_t last_seq = 0;
+    double last_valid, deadline;
+
+    /* 1. Hellos every 50 ms until the first valid readings. */
+    deadline = now_s() + s->connect_s;
+    for (;;) {
+        send_status(link, 0, 0, 1);
+        if (link_receive(link, 0.05, &r)) break;
+        if (now_s() >= deadline) {
+            fprintf(stderr, "pd_client: no readings from the rig within %g s\n", s->connect_s);
+            return 1;
+        }
+    }
+
+    /* 2. Answer every new readings datagram; r holds the next one to handle. */
+    last_valid = now_s();
+    for (;;) {
+        if (r.seq < last_seq) {
+            link->out_of_order++; /* older than one already answered: dropped */
+        } else if (r.seq == last_seq) {
+            link->duplicated++; /* a resend: our answer was lost; send the same command again */
+            last_valid = now_s();
+            link_send(link, last_command);
+        } else {
+            link->samples++;
+            link->lost += r.seq - last_seq - 1;
+            last_seq = r.seq;
+            last_valid = now_s();
+            if (r.status & RIG_FINISHED) {
+                send_status(link, r.seq, CMD_FINISHED, 3);
+                print_counters(link, s->max_error_m, r.t_s);
+                return 0;
+            }
+            if (r.status & RIG_SAFE_STATE) {
+                send_status(link, r.seq, CMD_SAFE_STOP, 3);
+                print_counters(link, s->max_error_m, r.t_s);
+                fprintf(stderr, "pd_client: t = %.4f s: the rig reports its safe state\n", r.t_s);
+                return 1;
+            }
+            control_step(ctl, &s->ref, &r);
+            encode_command(last_command, r.seq, ctl->v_left, ctl->v_right, 0);
+            link_send(link, last_command);
+            if (ctl->moving && fabs(r.z_m - ctl->z_ref) > s->max_error_m)
+                s->max_error_m = fabs(r.z_m - ctl->z_ref);
+            if (s->out != NULL)
+                fprintf(s->out, "%.6f,%.9g,%.9g,%.6f,%.6f\n", r.t_s, r.z_m, ctl->z_ref, ctl->v_left,
+                        ctl->v_right);
+        }
+        /* wait for the next valid readings, at most until the stale limit */
+        for (;;) {
+            double left = s->stale_s - (now_s() - last_valid);
+            if (left > 0.0 && link_receive(link, left, &r)) break;
+            if (now_s() - last_valid >= s->stale_s) {
+                send_status(link, last_seq, CMD_SAFE_STOP, 3);
+                print_counters(link, s->max_error_m, ctl->t_prev);
+                fprintf(stderr, "pd_client: no valid readings for %g ms: safe stop sent\n", 1e3 * s->stale_s);
+                return 1;
+            }
+        }
+    }
+}
+
 int main(int argc, char **argv) {
     /* Gains tuned on the pam-axis twin's nominal scenario (+-0.33 m at 0.8 m/s, 18 kg): about 2 mm largest
      * tracking error there; each gain can change by 10 % and it stays below 4 mm. */
     gains_t g = {19.0, 19.5, 1.0, 0.0037, 0.038, 1.1, 0.24, 1.8e-3};
-    double stale_s = 0.05, connect_s = 10.0, vel_tau_ms = -1.0, max_err = 0.0;
+    double vel_tau_ms = 1e3 * g.vel_tau_s;
     const char *out_path = NULL;
-    FILE *out = NULL;
-    link_t link;
-    reference_t ref;
-    controller_t ctl;
-    readings_t r;
-    unsigned char last_command[PAMX_COMMAND_SIZE];
-    uint64_t last_seq = 0;
-    double last_valid, t_deadline;
-    int i;
+    static session_t s; /* zero-initialised */
+    int i, code;
 
+    s.stale_s = 0.05;
+    s.connect_s = 10.0;
     if (argc < 4) {
         usage();
         return 2;
@@ -506,88 +588,41 @@ int main(int argc, char **argv) {
         else if (strcmp(flag, "--kpm") == 0) g.kpm = x;
         else if (strcmp(flag, "--deadband") == 0) g.deadband = x;
         else if (strcmp(flag, "--vel-tau-ms") == 0) vel_tau_ms = x;
-        else if (strcmp(flag, "--stale-ms") == 0 && x > 0.0) stale_s = 1e-3 * x;
-        else if (strcmp(flag, "--connect-s") == 0 && x > 0.0) connect_s = x;
+        else if (strcmp(flag, "--stale-ms") == 0 && x > 0.0) s.stale_s = 1e-3 * x;
+        else if (strcmp(flag, "--connect-s") == 0 && x > 0.0) s.connect_s = x;
         else {
             usage();
             return 2;
         }
     }
-    if (vel_tau_ms >= 0.0) g.vel_tau_s = 1e-3 * vel_tau_ms;
-    if (load_reference(&ref, argv[3]) != 0) return 2;
-    if (link_open(&link, argv[1], argv[2]) != 0) return 2;
+    g.vel_tau_s = 1e-3 * vel_tau_ms;
+    s.ctl.g = g;
+    if (load_reference(&s.ref, argv[3]) != 0) {
+        free_reference(&s.ref);
+        return 2;
+    }
+    if (link_open(&s.link, argv[1], argv[2]) != 0) {
+        free_reference(&s.ref);
+        return 2;
+    }
     if (out_path != NULL) {
-        out = fopen(out_path, "w");
-        if (out == NULL) {
+        s.out = fopen(out_path, "w");
+        if (s.out == NULL) {
             fprintf(stderr, "pd_client: cannot write %s: %s\n", out_path, strerror(errno));
+            close(s.link.fd);
+            free_reference(&s.ref);
             return 2;
         }
-        fprintf(out, "t_s,z_m,z_ref_m,valve_left_v,valve_right_v\n");
-    }
-    memset(&ctl, 0, sizeof ctl);
-    ctl.g = g;
-
-    /* 1. Hellos every 50 ms until the first valid readings. */
-    t_deadline = now_s() + connect_s;
-    for (;;) {
-        send_status(&link, 0, 0, 1);
-        if (link_receive(&link, 0.05, &r)) break;
-        if (now_s() >= t_deadline) {
-            fprintf(stderr, "pd_client: no readings from the rig within %g s\n", connect_s);
-            return 1;
-        }
+        fprintf(s.out, "t_s,z_m,z_ref_m,valve_left_v,valve_right_v\n");
     }
 
-    /* 2. Answer every new readings datagram; r holds the next one to handle. */
-    last_valid = now_s();
-    for (;;) {
-        if (r.seq < last_seq) {
-            link.out_of_order++; /* older than one already answered: dropped */
-        } else if (r.seq == last_seq) {
-            link.duplicated++; /* a resend: our answer was lost; send the same command again */
-            last_valid = now_s();
-            link_send(&link, last_command);
-        } else {
-            link.samples++;
-            link.lost += r.seq - last_seq - 1;
-            last_seq = r.seq;
-            last_valid = now_s();
-            if (r.status & RIG_FINISHED) {
-                send_status(&link, r.seq, CMD_FINISHED, 3);
-                print_counters(&link, max_err, r.t_s);
-                break;
-            }
-            if (r.status & RIG_SAFE_STATE) {
-                send_status(&link, r.seq, CMD_SAFE_STOP, 3);
-                print_counters(&link, max_err, r.t_s);
-                fprintf(stderr, "pd_client: t = %.4f s: the rig reports its safe state\n", r.t_s);
-                if (out != NULL) fclose(out);
-                return 1;
-            }
-            control_step(&ctl, &ref, &r);
-            encode_command(last_command, r.seq, ctl.v_left, ctl.v_right, 0);
-            link_send(&link, last_command);
-            if (ctl.moving && fabs(r.z_m - ctl.z_ref) > max_err) max_err = fabs(r.z_m - ctl.z_ref);
-            if (out != NULL)
-                fprintf(out, "%.6f,%.9g,%.9g,%.6f,%.6f\n", r.t_s, r.z_m, ctl.z_ref, ctl.v_left, ctl.v_right);
-        }
-        /* wait for the next valid readings, at most until the stale limit */
-        for (;;) {
-            double left = stale_s - (now_s() - last_valid);
-            if (left > 0.0 && link_receive(&link, left, &r)) break;
-            if (now_s() - last_valid >= stale_s) {
-                send_status(&link, last_seq, CMD_SAFE_STOP, 3);
-                print_counters(&link, max_err, ctl.t_prev);
-                fprintf(stderr, "pd_client: no valid readings for %g ms: safe stop sent\n", 1e3 * stale_s);
-                if (out != NULL) fclose(out);
-                return 1;
-            }
-        }
-    }
-    if (out != NULL && fclose(out) != 0) {
+    code = run_session(&s);
+
+    if (s.out != NULL && fclose(s.out) != 0) {
         fprintf(stderr, "pd_client: cannot write %s\n", out_path);
-        return 1;
+        code = 1;
     }
-    close(link.fd);
-    return 0;
+    close(s.link.fd);
+    free_reference(&s.ref);
+    return code;
 }
