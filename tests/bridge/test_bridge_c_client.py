@@ -21,16 +21,16 @@ import select
 import shutil
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from link_helpers import start_serve
 
 from pam_axis.bridge import protocol
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SOURCE = REPO / "examples" / "bridge" / "pd_client.c"
 CFLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 COUNTERS = ("samples", "lost", "duplicated", "out_of_order", "malformed", "foreign")
@@ -260,36 +260,6 @@ def nominal_reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def start_serve(out: Path, log: Path) -> tuple[subprocess.Popen[str], int]:
-    """Start ``pam-axis serve nominal`` on a free port (lockstep); returns the process and the port."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "pam_axis",
-        "serve",
-        "nominal",
-        "--listen",
-        "127.0.0.1:0",
-        "--pace",
-        "lockstep",
-    ]
-    proc = subprocess.Popen(
-        [*cmd, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=log.open("w"),
-        text=True,
-    )
-    assert proc.stdout is not None
-    ready, _, _ = select.select([proc.stdout], [], [], 300.0)  # the first run compiles the twin's kernels
-    line = proc.stdout.readline() if ready else ""
-    found = re.fullmatch(r"listening on 127\.0\.0\.1:(\d+) \(pace lockstep\)\n", line)
-    if found is None:
-        proc.kill()
-        proc.communicate()
-        raise AssertionError(f"serve printed {line!r}; its stderr:\n{log.read_text()}")
-    return proc, int(found.group(1))
-
-
 @pytest.mark.slow
 def test_client_tracks_the_nominal_run_within_5_mm(
     pd_client: Path, nominal_reference: Path, tmp_path: Path
@@ -301,7 +271,8 @@ def test_client_tracks_the_nominal_run_within_5_mm(
     the two processes share the test machine's cores, and a scheduling pause is not what is tested here.
     """
     out = tmp_path / "serve"
-    serve, port = start_serve(out, tmp_path / "serve.log")
+    served = start_serve("nominal", out, "--pace", "lockstep")
+    serve, port = served.proc, served.port
     series = tmp_path / "client.csv"
     try:
         client = subprocess.run(
@@ -320,12 +291,11 @@ def test_client_tracks_the_nominal_run_within_5_mm(
             timeout=600,
             check=False,
         )
-        serve_out, _ = serve.communicate(timeout=120)
+        serve_out, log = serve.communicate(timeout=120)
     finally:
         if serve.poll() is None:
             serve.kill()
             serve.communicate()
-    log = (tmp_path / "serve.log").read_text()
     assert client.returncode == 0, client.stderr
     assert serve.returncode == 0, f"{serve_out}\n{log}"
 
