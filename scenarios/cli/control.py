@@ -171,6 +171,8 @@ def _control(
     result.link["process"] = got
     written = _write(prepared, result, reservation, recording_path, recording)
     _report(result, written, recording_path)
+    if recording is not None and recording.save_path is not None:
+        print(f"rerun recording: {recording.save_path} (open it with: rerun {recording.save_path})")
     if result.stop is None:
         return EXIT_OK
     when = (
