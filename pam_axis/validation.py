@@ -17,10 +17,11 @@ from typing import Any
 
 from pam_axis.errors import InputError
 
-__all__ = ["Bounds", "check_choice", "check_flag", "check_number", "range_text"]
+__all__ = ["Bounds", "check_choice", "check_flag", "check_number", "format_number", "range_text"]
 
 
-def _fmt(x: float) -> str:
+def format_number(x: float) -> str:
+    """``x`` as a range shows it: a whole number without a decimal point, else ``{x:g}``."""
     if float(x).is_integer() and abs(x) < 1e15:
         return str(int(x))
     return f"{x:g}"
@@ -81,13 +82,13 @@ def range_text(bounds: Bounds) -> str:
     if lo is None and hi is None:
         text = f"any finite value{unit}"
     elif hi is None:
-        text = (f"> {_fmt(lo)}" if bounds.lo_open else f">= {_fmt(lo)}") + unit  # type: ignore[arg-type]
+        text = (f"> {format_number(lo)}" if bounds.lo_open else f">= {format_number(lo)}") + unit  # type: ignore[arg-type]
     elif lo is None:
-        text = (f"< {_fmt(hi)}" if bounds.hi_open else f"<= {_fmt(hi)}") + unit
+        text = (f"< {format_number(hi)}" if bounds.hi_open else f"<= {format_number(hi)}") + unit
     else:
         left = "(" if bounds.lo_open else "["
         right = ")" if bounds.hi_open else "]"
-        text = f"in {left}{_fmt(lo)}, {_fmt(hi)}{right}{unit}"
+        text = f"in {left}{format_number(lo)}, {format_number(hi)}{right}{unit}"
     return f"{text} ({bounds.note})" if bounds.note else text
 
 
@@ -114,7 +115,7 @@ def check_number(
     whole_floats: bool = False,
     show_unit: bool = False,
     outside: str = "out of range",
-    error: type[InputError] = InputError,
+    error: type[ValueError] = InputError,
 ) -> Any:
     """``value`` checked against ``bounds``: a float (an int if ``integer``); ``error`` names it otherwise.
 
@@ -133,7 +134,7 @@ def check_number(
     outside : str
         What an out-of-range value is called (``"outside the workspace"``).
     error : type
-        The :class:`InputError` subclass raised.
+        The exception raised: an :class:`InputError` subclass (or another :class:`ValueError`).
     """
     if integer:
         whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -156,7 +157,7 @@ def check_number(
 
 
 def check_choice(
-    name: str, value: Any, choices: tuple[str, ...], error: type[InputError] = InputError
+    name: str, value: Any, choices: tuple[str, ...], error: type[ValueError] = InputError
 ) -> str:
     """``value`` if it is one of ``choices``; ``error`` naming it and the choices otherwise."""
     if not isinstance(value, str) or value not in choices:
@@ -164,7 +165,7 @@ def check_choice(
     return value
 
 
-def check_flag(name: str, value: Any, error: type[InputError] = InputError) -> bool:
+def check_flag(name: str, value: Any, error: type[ValueError] = InputError) -> bool:
     """``value`` if it is a bool; ``error`` naming it otherwise."""
     if not isinstance(value, bool):
         raise error(f"{name} must be true or false, got {value!r}")

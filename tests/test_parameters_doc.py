@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pam_axis.fields import field_spec
 from pam_axis.twin import params as params_module
 from pam_axis.twin.params import (
     ATMOSPHERE_PA,
@@ -99,9 +100,9 @@ def test_every_field_is_documented_with_its_default_and_unit(doc_text: str, cls:
     for name, f in fields.items():
         _, _symbol, value, unit, source, reasoning = rows[name]
         assert _same(_number(value), f.default), f"{cls.__name__}.{name}: doc {value}, code {f.default!r}"
-        assert unit == f.metadata["unit"], (
-            f"{cls.__name__}.{name}: doc unit {unit!r}, code {f.metadata['unit']!r}"
-        )
+        spec = field_spec(f)
+        assert spec is not None, f"{cls.__name__}.{name} is not declared"
+        assert unit == spec.unit, f"{cls.__name__}.{name}: doc unit {unit!r}, code {spec.unit!r}"
         assert source and reasoning, f"{cls.__name__}.{name}: source and reasoning must be given"
 
 

@@ -9,6 +9,7 @@ import re
 
 import pytest
 
+from pam_axis.fields import field_spec
 from pam_axis.twin.params import (
     FORCE_MAP_MEASURED,
     Friction,
@@ -28,8 +29,10 @@ def _ranged_fields() -> list[tuple[type, str, float | None, float | None, bool]]
     out = []
     for cls in CONCEPTS:
         for f in dataclasses.fields(cls):
-            if "lo" in f.metadata and not isinstance(f.default, tuple):
-                out.append((cls, f.name, f.metadata["lo"], f.metadata["hi"], f.metadata["lo_open"]))
+            spec = field_spec(f)
+            if spec is not None and spec.kind == "float":
+                b = spec.bounds
+                out.append((cls, f.name, b.lo, b.hi, b.lo_open))
     return out
 
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError
+from pam_axis.fields import FieldSpec, field_spec
 from pam_axis.twin.params import (
     Friction,
     Mechanics,
@@ -45,7 +46,6 @@ from pam_axis.twin.params import (
     Simulation,
     Supply,
     Valve,
-    field_bounds,
 )
 from pam_axis.validation import Bounds, check_number
 
@@ -88,12 +88,19 @@ def numeric_keys() -> list[str]:
     return out
 
 
-def field_meta(path: str) -> dict[str, Any]:
-    """Return the declared metadata (unit, source, range) of ``table.key``; :class:`KeyError` if none."""
+def field_meta(path: str) -> FieldSpec:
+    """Return the declaration (unit, source, range) of ``table.key``; :class:`KeyError` if none."""
     table, _, name = path.partition(".")
     if table not in TABLES or name not in _fields(table):
         raise KeyError(path)
-    return dict(_fields(table)[name].metadata)
+    return _spec(_fields(table)[name])
+
+
+def _spec(f: dataclasses.Field) -> FieldSpec:
+    spec = field_spec(f)
+    if spec is None:  # pragma: no cover - every parameter field is declared (tests/test_fields.py)
+        raise KeyError(f.name)
+    return spec
 
 
 def get_value(params: PlantParameters, path: str) -> Any:
@@ -110,16 +117,15 @@ def get_value(params: PlantParameters, path: str) -> Any:
 def _check_entry(table: str, name: str, value: Any, f: dataclasses.Field) -> Any:
     """Type- and range-check one value of the file; returns it normalised (float, or tuple of floats)."""
     path = f"{table}.{name}"
-    meta = f.metadata
+    spec = _spec(f)
     if isinstance(f.default, tuple):
         if not isinstance(value, list) or not value:
-            raise ValueError(
-                f"{path} must be a list of {len(f.default)} numbers ({meta.get('unit', '')}), got {value!r}"
-            )
+            n = len(f.default)
+            raise ValueError(f"{path} must be a list of {n} numbers ({spec.unit}), got {value!r}")
         for i, v in enumerate(value):
             check_number(f"{path}[{i}]", v, Bounds())
         return tuple(float(v) for v in value)
-    return float(check_number(path, value, field_bounds(meta), show_unit=True))
+    return float(check_number(path, value, spec.bounds, show_unit=True))
 
 
 def parse_tables(data: Any, source: str) -> Tables:
@@ -350,12 +356,12 @@ def dump_parameters(
     for table, values in tables_of(params, keys).items():
         fields = _fields(table)
         for name, value in values.items():
-            meta = fields[name].metadata
-            unit = meta.get("unit", "") or "-"
-            source = sources.get(f"{table}.{name}", meta.get("source", ""))
+            spec = _spec(fields[name])
+            unit = spec.unit or "-"
+            source = sources.get(f"{table}.{name}", spec.source)
             comment = " ".join(f"{unit}; {source}".splitlines())
-            if meta.get("doc"):
-                comment += f" ({meta['doc']})"
+            if spec.doc:
+                comment += f" ({spec.doc})"
             entries.setdefault(table, {})[name] = (value, comment)
     docs = {t: (cls.__doc__ or "").strip().splitlines()[0] for t, cls in TABLES.items() if cls.__doc__}
     return format_tables(entries, header=f"{HEADER}\n{header}" if header else HEADER, table_comments=docs)
@@ -363,5 +369,5 @@ def dump_parameters(
 
 def describe_key(path: str) -> str:
     """``table.key [unit], accepted <range>`` (for listings and error messages)."""
-    meta = field_meta(path)
-    return f"{path} [{meta.get('unit', '')}], accepted {field_bounds(meta).text()}"
+    spec = field_meta(path)
+    return f"{path} [{spec.unit}], accepted {spec.bounds.text()}"

@@ -5,11 +5,11 @@ structure of the model but almost no numbers; the numbers are from the paper, fr
 MPYE data, or engineering estimates (EST) checked for consistency with the results the paper reports.
 ``docs/parameters.md`` documents every number with its source and the reasoning behind each estimate.
 
-Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
-and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range
-(:mod:`pam_axis.validation`) and raises a ``ValueError`` (:class:`pam_axis.errors.InputError`) that names the
-field, the bad value and the accepted range. Variations are applied with :func:`dataclasses.replace` so that
-the nominal set is never mutated and a reset is exact.
+Each concept is a frozen dataclass. Fields are declared with :func:`param` (:func:`pam_axis.fields.declare`),
+which records the unit, the source and the accepted range; :meth:`_Validated.__post_init__` checks every field
+against its declaration (:func:`pam_axis.fields.check_fields`) and raises a ``ValueError``
+(:class:`pam_axis.errors.InputError`) that names the field, the bad value and the accepted range. Variations
+are applied with :func:`dataclasses.replace` so that the nominal set is never mutated and a reset is exact.
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from pam_axis.validation import Bounds, check_number
+from pam_axis.fields import Style, check_fields, declare, field_spec
+from pam_axis.validation import Bounds
 
 #: Standard atmosphere used to convert the datasheet's gauge pressures, Pa.
 ATMOSPHERE_PA = 1.0e5
@@ -35,40 +36,24 @@ def param(
     lo_open: bool = False,
     doc: str = "",
 ) -> Any:
-    """Declare a parameter field with its unit, provenance and accepted closed (or left-open) range."""
-    metadata = {"unit": unit, "source": source, "lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc}
-    if isinstance(default, list | tuple):
-        return field(default=tuple(default), metadata=metadata)
-    return field(default=default, metadata=metadata)
+    """Declare a parameter field with its unit, provenance and accepted closed (or left-open) range.
+
+    A thin form of :func:`pam_axis.fields.declare`: a number, or a vector of numbers if the default is one.
+    """
+    kind = "floats" if isinstance(default, list | tuple) else "float"
+    return declare(default, kind, Bounds(lo, hi, lo_open=lo_open, unit=unit), source=source, doc=doc)
 
 
-def field_bounds(meta: Any) -> Bounds:
-    """Return the accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
-    return Bounds(
-        meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
-    )
-
-
-def _check_number(owner: str, name: str, value: float, meta: dict[str, Any]) -> None:
-    check_number(f"{owner}.{name}", value, field_bounds(meta), show_unit=True)
+#: How the plant's concepts report a bad value: ``Mechanics.carriage_mass = -1.0 kg is out of range: ...``;
+#: the values are kept as given, and a vector is a tuple.
+PLANT_STYLE = Style(show_unit=True, store=False, sequences=(tuple,))
 
 
 class _Validated:
-    """Mixin: validate every field against the range declared with :func:`param`."""
+    """Mixin: validate every field against its declaration (:func:`param`)."""
 
     def __post_init__(self) -> None:
-        owner = type(self).__name__
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            if dataclasses.is_dataclass(value):
-                continue
-            if isinstance(value, tuple):
-                for i, v in enumerate(value):
-                    _check_number(owner, f"{f.name}[{i}]", v, {})
-                continue
-            if isinstance(value, str) and isinstance(f.default, str):
-                continue
-            _check_number(owner, f.name, value, f.metadata)
+        check_fields(self, f"{type(self).__name__}.", PLANT_STYLE)
         self._check()
 
     def _check(self) -> None:
@@ -331,13 +316,14 @@ def describe(obj: Any) -> dict[str, Any]:
         if dataclasses.is_dataclass(value):
             out[f.name] = describe(value)
             continue
+        spec = field_spec(f)
         entry: dict[str, Any] = {
             "value": list(value) if isinstance(value, tuple) else value,
-            "unit": f.metadata.get("unit", ""),
-            "source": f.metadata.get("source", ""),
+            "unit": spec.unit if spec else "",
+            "source": spec.source if spec else "",
         }
-        if f.metadata.get("doc"):
-            entry["description"] = f.metadata["doc"]
+        if spec and spec.doc:
+            entry["description"] = spec.doc
         out[f.name] = entry
     if isinstance(obj, PlantParameters):
         out["derived"] = {

@@ -31,10 +31,12 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
+from pam_axis.fields import Style, check_fields, declare
 from pam_axis.twin.identification.windows import WindowBatch, simulate_parameter_sets
 from pam_axis.twin.param_files import apply_tables, field_meta, get_value, numeric_keys
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import Recording
+from pam_axis.validation import Bounds
 
 #: The default fit set: what recordings can tell (identification notes of the project's parameters document).
 DEFAULT_FIT = (
@@ -57,9 +59,14 @@ class IdentificationError(ValueError):
     """Data or settings an identification cannot use; the message is one line."""
 
 
+#: How :class:`DynamicsSettings` reports a bad value:
+#: ``window_s = 5.0 is out of range: accepted [0.02, 1] s``.
+DYNAMICS_STYLE = Style(error=IdentificationError, store=False, accepted=True)
+
+
 @dataclass(frozen=True)
 class DynamicsSettings:
-    """Settings of the window fit (SI).
+    """Settings of the window fit (SI); each field declared once (:func:`pam_axis.fields.declare`).
 
     Attributes
     ----------
@@ -74,36 +81,38 @@ class DynamicsSettings:
     cost_tolerance : stop when an iteration lowers the cost by less than this fraction.
     """
 
-    window_s: float = 0.2
-    stride_s: float | None = None
-    position_scale_m: float = 1.0e-4
-    pressure_scale_pa: float | None = None
-    rate_window_s: float = 0.042
-    history_periods: int = 8
-    max_evaluations: int = 40
-    relative_step: float = 1.0e-3
-    cost_tolerance: float = 1.0e-3
+    window_s: float = declare(0.2, "float", Bounds(0.02, 1.0, unit="s"), doc="window length")
+    stride_s: float | None = declare(
+        None,
+        "float",
+        Bounds(0.0, 10.0, lo_open=True, unit="s"),
+        optional=True,
+        doc="time between window starts (None: the window length)",
+    )
+    position_scale_m: float = declare(
+        1.0e-4, "float", Bounds(0.0, 0.01, lo_open=True, unit="m"), doc="residual unit of the position"
+    )
+    pressure_scale_pa: float | None = declare(
+        None,
+        "float",
+        Bounds(0.0, 1e5, lo_open=True, unit="Pa"),
+        optional=True,
+        doc="residual unit of the pressures (None: the sensors' noise)",
+    )
+    rate_window_s: float = declare(
+        0.042, "float", Bounds(0.004, 0.5, unit="s"), doc="Savitzky-Golay window of the start rate"
+    )
+    history_periods: int = declare(
+        8, "int", Bounds(1, 100), doc="control periods of commands that set the spools' start"
+    )
+    max_evaluations: int = declare(40, "int", Bounds(2, 1000), doc="bound on the cost evaluations")
+    relative_step: float = declare(1.0e-3, "float", Bounds(1e-7, 0.1), doc="forward-difference step")
+    cost_tolerance: float = declare(
+        1.0e-3, "float", Bounds(1e-12, 0.1), doc="relative cost decrease below which the fit stops"
+    )
 
     def __post_init__(self) -> None:
-        checks = (
-            ("window_s", self.window_s, 0.02 <= self.window_s <= 1.0, "[0.02, 1] s"),
-            ("stride_s", self.stride_s, self.stride_s is None or 0.0 < self.stride_s <= 10.0, "(0, 10] s"),
-            ("position_scale_m", self.position_scale_m, 0.0 < self.position_scale_m <= 0.01, "(0, 0.01] m"),
-            (
-                "pressure_scale_pa",
-                self.pressure_scale_pa,
-                self.pressure_scale_pa is None or 0.0 < self.pressure_scale_pa <= 1e5,
-                "(0, 1e5] Pa",
-            ),
-            ("rate_window_s", self.rate_window_s, 0.004 <= self.rate_window_s <= 0.5, "[0.004, 0.5] s"),
-            ("history_periods", self.history_periods, 1 <= self.history_periods <= 100, "1..100"),
-            ("max_evaluations", self.max_evaluations, 2 <= self.max_evaluations <= 1000, "2..1000"),
-            ("relative_step", self.relative_step, 1e-7 <= self.relative_step <= 0.1, "[1e-7, 0.1]"),
-            ("cost_tolerance", self.cost_tolerance, 1e-12 <= self.cost_tolerance <= 0.1, "[1e-12, 0.1]"),
-        )
-        for name, value, ok, accepted in checks:
-            if not ok:
-                raise IdentificationError(f"{name} = {value!r} is out of range: accepted {accepted}")
+        check_fields(self, "", DYNAMICS_STYLE)
 
 
 @dataclass(frozen=True)
@@ -137,17 +146,17 @@ def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParam
             )
         if any(p.path == path for p in out):
             raise IdentificationError(f"--fit {path}: named twice")
-        meta = field_meta(path)
+        declared = field_meta(path).bounds
         start = float(get_value(base, path))
-        lo = -math.inf if meta.get("lo") is None else float(meta["lo"])
-        hi = math.inf if meta.get("hi") is None else float(meta["hi"])
+        lo = -math.inf if declared.lo is None else float(declared.lo)
+        hi = math.inf if declared.hi is None else float(declared.hi)
         if start > 0.0:
             lo, hi = max(lo, 0.25 * start), min(hi, 4.0 * start)
-        if meta.get("lo_open") and lo == meta.get("lo"):
+        if declared.lo_open and lo == declared.lo:
             lo = lo + 1e-9 * max(abs(hi - lo), 1e-12)
         if not lo <= start <= hi:
             raise IdentificationError(f"{path} = {start!r}: the start value lies outside its range")
-        out.append(FitParameter(path=path, start=start, lower=lo, upper=hi, unit=meta.get("unit", "")))
+        out.append(FitParameter(path=path, start=start, lower=lo, upper=hi, unit=declared.unit))
     if not out:
         raise IdentificationError("--fit: name at least one parameter")
     return out

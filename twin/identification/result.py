@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.fields import field_spec
 from pam_axis.twin.params import PlantParameters
 
 #: How an estimate came about: fitted (in the covariance), derived from fitted ones, or given (not fitted).
@@ -162,7 +163,8 @@ def field_unit(table: str, key: str) -> str:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     if key not in fields:
         raise KeyError(f"no parameter {table}.{key}")
-    return str(fields[key].metadata.get("unit", ""))
+    spec = field_spec(fields[key])
+    return spec.unit if spec else ""
 
 
 def separation_warnings(

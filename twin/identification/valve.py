@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_axis.fields import field_spec
 from pam_axis.twin.identification.bench import BenchData, read_bench
 from pam_axis.twin.identification.result import (
     Estimate,
@@ -121,16 +122,16 @@ def valve_flow(
 
 def _bounds(valve: Valve) -> tuple[np.ndarray, np.ndarray]:
     """Return the ranges :class:`Valve` accepts for the fitted fields (open lower ends kept off the bound)."""
-    fields = {f.name: f.metadata for f in dataclasses.fields(Valve)}
+    declared = {f.name: field_spec(f) for f in dataclasses.fields(Valve)}
     lo, hi = [], []
     for name, _ in FITTED:
-        meta = fields[name]
-        top = meta["hi"]
+        bounds = declared[name].bounds  # type: ignore[union-attr]
+        top = bounds.hi
         if name == "overlap":
             top = min(top, 0.5 * (valve.max_voltage - valve.closed_voltage))
         if name == "critical_ratio":
             top = min(top, 0.95)
-        lo.append(meta["lo"] + (1e-12 if meta.get("lo_open") else 0.0))
+        lo.append(bounds.lo + (1e-12 if bounds.lo_open else 0.0))
         hi.append(top)
     return np.array(lo), np.array(hi)
 
