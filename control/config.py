@@ -1,21 +1,23 @@
 """The controller's settings: one frozen dataclass, light to import (no compiled kernels).
 
-Every setting is declared once, with :func:`setting`: its default, accepted range and unit; a setting that
-scenario files may set also declares its file key (SI, unit-suffixed) and the range a file may ask for, and a
-setting that sweeps may vary its place among the sweep variations. The ``[controller]`` table of a scenario
-(:class:`pam_axis.scenarios.schema.scenario.ControllerSpec`) and the controller variations of a sweep
-(:mod:`pam_axis.scenarios.sweeps.variations`) are derived from these declarations.
+Every setting is declared once, with :func:`setting` (:func:`pam_axis.fields.declare`): its default, accepted
+range and unit; a setting that scenario files may set also declares its file key (SI, unit-suffixed) and the
+range a file may ask for, and a setting that sweeps may vary its place among the sweep variations. The
+``[controller]`` table of a scenario (:class:`pam_axis.scenarios.schema.scenario.ControllerSpec`) and the
+controller variations of a sweep (:mod:`pam_axis.scenarios.sweeps.variations`) are derived from these
+declarations.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from pam_axis.errors import InputError
-from pam_axis.validation import Bounds, check_choice, check_flag, check_number
+from pam_axis.fields import Style, check_fields, declare, field_spec
+from pam_axis.validation import Bounds
 
 __all__ = ["METHODS", "ControllerConfig", "FileKey", "file_keys", "setting"]
 
@@ -34,7 +36,7 @@ def setting(
     sweep: int = 0,
     doc: str = "",
 ) -> Any:
-    """Declare a controller setting.
+    """Declare a controller setting: a thin form of :func:`pam_axis.fields.declare`.
 
     Parameters
     ----------
@@ -54,8 +56,11 @@ def setting(
     doc : str, optional
         What the key means (shown where the file keys are listed).
     """
-    meta = {"kind": kind, "bounds": bounds, "length": length, "key": key, "key_range": key_range}
-    return field(default=default, metadata={**meta, "sweep": sweep, "doc": doc})
+    return declare(default, kind, bounds, length=length, key=key, key_range=key_range, sweep=sweep, doc=doc)
+
+
+#: How the settings report a bad value: ``ControllerConfig.horizon = 1 is out of range: must be >= 2``.
+CONFIG_STYLE = Style(show_unit=True)
 
 
 @dataclass(frozen=True)
@@ -184,8 +189,7 @@ class ControllerConfig:
     )
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _check(f"ControllerConfig.{f.name}", getattr(self, f.name), f))
+        check_fields(self, "ControllerConfig.", CONFIG_STYLE)
         if not self.mass_bounds[0] < self.mass_bounds[1]:
             raise InputError(
                 f"ControllerConfig.mass_bounds = {self.mass_bounds!r} must be (lo, hi) with lo < hi kg"
@@ -223,20 +227,6 @@ class ControllerConfig:
         return cls(**{**settings, **overrides})
 
 
-def _check(name: str, value: Any, f: dataclasses.Field[Any]) -> Any:
-    kind, bounds = f.metadata["kind"], f.metadata["bounds"]
-    if kind == "bool":
-        return check_flag(name, value)
-    if kind == "str":
-        return check_choice(name, value, bounds.choices)
-    if kind == "floats":
-        n = f.metadata["length"]
-        if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != n:
-            raise InputError(f"{name} = {value!r} must be {n} numbers, each {bounds.text()}")
-        return tuple(check_number(f"{name}[{i}]", v, bounds, show_unit=True) for i, v in enumerate(value))
-    return check_number(name, value, bounds, integer=kind == "int", show_unit=True)
-
-
 @dataclass(frozen=True)
 class FileKey:
     """A controller setting as a scenario file key.
@@ -271,12 +261,7 @@ class FileKey:
 def file_keys() -> Iterator[FileKey]:
     """Return the settings a scenario file may set, in the order of :class:`ControllerConfig`."""
     for f in dataclasses.fields(ControllerConfig):
-        m = f.metadata
-        if not m["key"]:
+        spec = field_spec(f)
+        if spec is None or not spec.key:
             continue
-        b = m["bounds"]
-        if m["key_range"] is not None:
-            b = dataclasses.replace(
-                b, lo=m["key_range"][0], hi=m["key_range"][1], lo_open=False, hi_open=False
-            )
-        yield FileKey(m["key"], f.name, m["kind"], f.default, b, m["sweep"], m["doc"])
+        yield FileKey(spec.key, f.name, spec.kind, f.default, spec.file_bounds, spec.sweep, spec.doc)

@@ -1,4 +1,4 @@
-"""Declared scenario keys: type, unit and accepted range.
+"""Declared scenario keys: type, unit and accepted range (:mod:`pam_axis.fields`).
 
 The checks turn a bad value into a one-line :class:`ScenarioError` naming the key and the accepted range.
 """
@@ -11,7 +11,8 @@ from dataclasses import field
 from typing import Any
 
 from pam_axis.errors import InputError
-from pam_axis.validation import Bounds, check_choice, check_flag, check_number
+from pam_axis.fields import FIELD, Style, check_field, check_fields, declare, field_spec
+from pam_axis.validation import Bounds
 
 
 class ScenarioError(InputError):
@@ -36,49 +37,33 @@ def key(
     workspace: bool = False,
     doc: str = "",
 ) -> Any:
-    """Declare a scenario key: its default, type (``float int bool str floats``), unit and accepted range."""
-    meta = {
-        "kind": kind,
-        "unit": unit,
-        "lo": lo,
-        "hi": hi,
-        "lo_open": lo_open,
-        "hi_open": hi_open,
-        "choices": choices,
-        "workspace": workspace,
-        "doc": doc,
-    }
-    if isinstance(default, list):
-        return field(default=tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
+    """Declare a scenario key: its default, type (``float int bool str floats``), unit and accepted range.
+
+    A thin form of :func:`pam_axis.fields.declare`; ``workspace`` calls an out-of-range value "outside the
+    workspace".
+    """
+    return declare(
+        default,
+        kind,
+        Bounds(lo, hi, lo_open, hi_open, unit, choices),
+        outside="outside the workspace" if workspace else "out of range",
+        doc=doc,
+    )
 
 
-def bounds(meta: Mapping[str, Any]) -> Bounds:
-    """Return the accepted values of a key declared with :func:`key`."""
-    return Bounds(meta["lo"], meta["hi"], meta["lo_open"], meta["hi_open"], meta["unit"], meta["choices"])
+#: How scenario keys report a bad value: :class:`ScenarioError`, values normalised (floats, lists as tuples).
+SCENARIO_STYLE = Style(error=ScenarioError, strings=True)
 
 
 def check_value(path: str, value: Any, meta: Mapping[str, Any]) -> Any:
-    """Type- and range-check one value; returns it normalised (floats as float, lists as tuples)."""
-    kind = meta["kind"]
-    if kind in ("float", "int"):
-        outside = "outside the workspace" if meta.get("workspace") else "out of range"
-        return check_number(
-            path, value, bounds(meta), integer=kind == "int", outside=outside, error=ScenarioError
-        )
-    if kind == "bool":
-        return check_flag(path, value, error=ScenarioError)
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ScenarioError(f"{path} must be a string, got {value!r}")
-        if meta["choices"]:
-            check_choice(path, value, meta["choices"], error=ScenarioError)
-        return value
-    if kind == "floats":
-        if not isinstance(value, list | tuple) or len(value) == 0:
-            raise ScenarioError(f"{path} must be a non-empty list of numbers, got {value!r}")
-        return tuple(check_value(f"{path}[{i}]", v, {**meta, "kind": "float"}) for i, v in enumerate(value))
-    raise AssertionError(f"unknown key kind {kind!r}")  # pragma: no cover - declaration error
+    """Type- and range-check one value against the declaration in ``meta`` (a field's metadata).
+
+    Returns the value normalised (floats as float, lists as tuples).
+    """
+    spec = field_spec(meta)
+    if spec is None:  # pragma: no cover - declaration error
+        raise AssertionError(f"{path} is not declared")
+    return check_field(path, value, spec, SCENARIO_STYLE)
 
 
 class Section:
@@ -88,12 +73,7 @@ class Section:
     section = ""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            if value is None and f.metadata.get("optional"):
-                continue
-            if "kind" in f.metadata:
-                object.__setattr__(self, f.name, check_value(self._path(f.name), value, f.metadata))
+        check_fields(self, self._path(""), SCENARIO_STYLE)
         self._check()
 
     def _path(self, name: str) -> str:
@@ -105,9 +85,13 @@ class Section:
 
 def optional(meta_field: Any) -> Any:
     """Mark a key declared with :func:`key` as optional (default ``None`` = not given)."""
-    meta = dict(meta_field.metadata)
-    meta["optional"] = True
-    return field(default=None, metadata=meta)
+    spec = dataclasses.replace(meta_field.metadata[FIELD], optional=True)
+    return field(default=None, metadata={FIELD: spec})
+
+
+def table(doc: str) -> Any:
+    """Declare a key holding a parameter file's tables (checked where it is read; ``None``: not given)."""
+    return declare(None, "table", optional=True, doc=doc)
 
 
 def check_keys(path: str, table: Any, allowed: list[str]) -> dict[str, Any]:

@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.control.config import file_keys
+from pam_axis.fields import declare
 from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
@@ -58,7 +59,15 @@ from pam_axis.scenarios.schema.events import (
     Event,
     parse_event,
 )
-from pam_axis.scenarios.schema.keys import ScenarioError, Section, check_keys, check_value, key, optional
+from pam_axis.scenarios.schema.keys import (
+    ScenarioError,
+    Section,
+    check_keys,
+    check_value,
+    key,
+    optional,
+    table,
+)
 from pam_axis.toml_files import TomlFileError, load_toml, loads_toml
 from pam_axis.twin.param_files import (
     ParameterFileError,
@@ -215,7 +224,7 @@ class PlantSpec(Section):
     )
     seed: int = key(0, "int", "", 0, 2**32 - 1, doc="seed of the sensor noise")
     #: The plant parameter file's tables (:mod:`pam_axis.twin.param_files`), None: the defaults.
-    parameters: Tables | None = field(default=None, metadata={"doc": "plant parameter file"})
+    parameters: Tables | None = table("plant parameter file")  # noqa: RUF009 - a field declaration
 
 
 def _controller_check(self: Section) -> None:
@@ -231,23 +240,8 @@ _KEY_TYPES = {"float": float, "int": int, "bool": bool, "str": str}
 
 ControllerSpec = dataclasses.make_dataclass(
     "ControllerSpec",
-    [
-        (
-            k.key,
-            _KEY_TYPES[k.kind],
-            key(
-                k.default,
-                k.kind,
-                k.bounds.unit,
-                k.bounds.lo,
-                k.bounds.hi,
-                choices=tuple(k.bounds.choices),
-                doc=k.doc,
-            ),
-        )
-        for k in file_keys()
-    ]
-    + [("model", "Tables | None", field(default=None, metadata={"doc": "controller model parameter file"}))],
+    [(k.key, _KEY_TYPES[k.kind], declare(k.default, k.kind, k.bounds, doc=k.doc)) for k in file_keys()]
+    + [("model", "Tables | None", table("controller model parameter file"))],
     bases=(Section,),
     frozen=True,
     namespace={
