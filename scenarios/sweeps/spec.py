@@ -44,21 +44,43 @@ from typing import Any
 import numpy as np
 
 from pam_axis.errors import InputError
+from pam_axis.fields import FieldSpec, Style, check_field
 from pam_axis.limits import MAX_GRID_VALUES, MAX_SIM_TIME_S, MAX_SWEEP_SAMPLES
 from pam_axis.names import check_name
 from pam_axis.scenarios import builtin
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, Value, apply_variations, lookup
 from pam_axis.toml_files import TomlFileError, load_toml
-from pam_axis.validation import Bounds, check_number
+from pam_axis.validation import Bounds
 
 TOP_KEYS = {"name", "description", "scenario", "duration_s", "seed", "fixed", "grid", "monte_carlo"}
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
-#: Seeds of the sensor noise and of the Monte Carlo draws.
-_SEED = Bounds(0)
 
 
 class SpecError(InputError):
     """A bad sweep spec; the message is one line that names the key."""
+
+
+#: How a sweep spec reports a bad value: :class:`SpecError` naming the key.
+SPEC_STYLE = Style(error=SpecError)
+#: The typed values of a spec (the variations are declared in :mod:`pam_axis.scenarios.sweeps.variations`).
+FIELDS = {
+    "scenario": FieldSpec("str", noun="a scenario name or file", doc="built-in scenario or scenario TOML"),
+    "description": FieldSpec("str"),
+    "duration_s": FieldSpec(
+        "float",
+        Bounds(0.0, MAX_SIM_TIME_S, lo_open=True, unit="s"),
+        optional=True,
+        doc="overrides the scenario's duration",
+    ),
+    "seed": FieldSpec("int", Bounds(0), doc="sample i runs the twin with seed + i (sensor noise)"),
+    "monte_carlo.samples": FieldSpec("int", Bounds(1, MAX_SWEEP_SAMPLES), doc="draws per grid point"),
+    "monte_carlo.seed": FieldSpec("int", Bounds(0), doc="seed of the Monte Carlo draws"),
+}
+
+
+def _value(key: str, value: Any) -> Any:
+    """``value`` checked against the declaration of ``key`` in :data:`FIELDS`."""
+    return check_field(key, value, FIELDS[key], SPEC_STYLE)
 
 
 @dataclass(frozen=True)
@@ -167,10 +189,9 @@ class SweepSpec:
         return out
 
 
-def _expect(value: Any, types: type | tuple[type, ...], key: str, what: str) -> Any:
-    if isinstance(value, bool) and bool not in (types if isinstance(types, tuple) else (types,)):
-        raise SpecError(f"{key} must be {what}, got {value!r}")
-    if not isinstance(value, types):
+def _expect_list(value: Any, key: str, what: str) -> list[Any]:
+    """``value`` if it is a list (the structure of a grid or a distribution); :class:`SpecError` otherwise."""
+    if not isinstance(value, list):
         raise SpecError(f"{key} must be {what}, got {value!r}")
     return value
 
@@ -188,7 +209,8 @@ def _grid_values(name: str, raw: Any) -> tuple[Value, ...]:
         if set(raw) != {"start", "stop", "step"}:
             raise SpecError(f"{key} must be a list or {{start, stop, step}}, got keys {sorted(raw)}")
         for k in ("start", "stop", "step"):
-            _expect(raw[k], int | float, f"{key}.{k}", "a number")
+            if isinstance(raw[k], bool) or not isinstance(raw[k], int | float):
+                raise SpecError(f"{key}.{k} must be a number, got {raw[k]!r}")
         start, stop, step = float(raw["start"]), float(raw["stop"]), float(raw["step"])
         if not all(math.isfinite(x) for x in (start, stop, step)):
             raise SpecError(f"{key}: start, stop and step must be finite numbers, got {dict(raw)}")
@@ -201,7 +223,7 @@ def _grid_values(name: str, raw: Any) -> tuple[Value, ...]:
                 f"at most {MAX_GRID_VALUES} per variation"
             )
         raw = [round(start + i * step, 12) for i in range(count)]
-    _expect(raw, list, key, "a list or {start, stop, step}")
+    _expect_list(raw, key, "a list or {start, stop, step}")
     if not raw:
         raise SpecError(f"{key} is empty: give at least one value")
     if len(raw) > MAX_GRID_VALUES:
@@ -216,7 +238,7 @@ def _distribution(name: str, raw: Any) -> Distribution:
             f"{key} must be one of {{uniform = [lo, hi]}}, {{log_uniform = [lo, hi]}}, {{choice = [...]}}"
         )
     kind, args = next(iter(raw.items()))
-    _expect(args, list, f"{key}.{kind}", "a list")
+    _expect_list(args, f"{key}.{kind}", "a list")
     if kind == "choice":
         if not args:
             raise SpecError(f"{key}.choice is empty: give at least one value")
@@ -257,12 +279,8 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
         name = check_name(data["name"])
     except ValueError as exc:
         raise SpecError(str(exc)) from None
-    duration = data.get("duration_s")
-    if duration is not None:
-        duration = check_number(
-            "duration_s", duration, Bounds(0.0, MAX_SIM_TIME_S, lo_open=True, unit="s"), error=SpecError
-        )
-    seed = check_number("seed", data.get("seed", 0), _SEED, integer=True, error=SpecError)
+    duration = _value("duration_s", data.get("duration_s"))
+    seed = _value("seed", data.get("seed", 0))
 
     fixed_raw, grid_raw, mc_raw = (_table(data, k) for k in ("fixed", "grid", "monte_carlo"))
     fixed = {n: _check_variation(n, v, f"fixed.{n}") for n, v in fixed_raw.items()}
@@ -271,13 +289,8 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
     grid = {n: _grid_values(n, v) for n, v in grid_raw.items()}
     mc_samples, mc_seed, mc = 0, 0, {}
     if "monte_carlo" in data:
-        samples = mc_raw.get("samples")
-        mc_samples = check_number(
-            "monte_carlo.samples", samples, Bounds(1, MAX_SWEEP_SAMPLES), integer=True, error=SpecError
-        )
-        mc_seed = check_number(
-            "monte_carlo.seed", mc_raw.get("seed", 0), _SEED, integer=True, error=SpecError
-        )
+        mc_samples = _value("monte_carlo.samples", mc_raw.get("samples"))
+        mc_seed = _value("monte_carlo.seed", mc_raw.get("seed", 0))
         mc = {n: _distribution(n, v) for n, v in mc_raw.items() if n not in ("samples", "seed")}
         if not mc:
             raise SpecError("[monte_carlo] varies nothing: give at least one variation with a distribution")
@@ -297,8 +310,8 @@ def parse_spec(data: Mapping[str, Any], base_dir: str | Path = ".") -> SweepSpec
             seen[n] = table
     spec = SweepSpec(
         name=name,
-        scenario=_expect(data.get("scenario", "nominal"), str, "scenario", "a scenario name or file"),
-        description=_expect(data.get("description", ""), str, "description", "a string"),
+        scenario=_value("scenario", data.get("scenario", "nominal")),
+        description=_value("description", data.get("description", "")),
         duration_s=duration,
         seed=seed,
         fixed=fixed,
