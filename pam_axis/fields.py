@@ -121,6 +121,8 @@ class Style:
         is not one of the choices is refused as such.
     sequences : tuple of type
         What a vector may be given as (the message calls it a list if lists are accepted, else a tuple).
+    whole_floats : bool
+        An integer field also accepts a float with a whole value (``75.0``), as an int.
     accepted : bool
         Report an out-of-range number as ``<name> = <value> is out of range: accepted <range>``, the range
         written ``[lo, hi] unit`` (integers ``lo..hi``), and check the range before finiteness.
@@ -131,6 +133,7 @@ class Style:
     store: bool = True
     strings: bool = False
     sequences: tuple[type, ...] = (list, tuple)
+    whole_floats: bool = False
     accepted: bool = False
 
 
@@ -249,6 +252,7 @@ def _number(name: str, value: Any, spec: FieldSpec, style: Style, integer: bool)
             value,
             spec.bounds,
             integer=integer,
+            whole_floats=style.whole_floats,
             show_unit=style.show_unit,
             outside=spec.outside,
             error=style.error,

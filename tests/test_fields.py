@@ -219,3 +219,16 @@ def test_the_sweep_spec_values_are_declared() -> None:
         sweep_spec.parse_spec({"name": "a", "seed": 1.5, "grid": {"carriage_mass_kg": [10.0]}})
     with pytest.raises(sweep_spec.SpecError, match=r"^scenario must be a scenario name or file, got 5$"):
         sweep_spec.parse_spec({"name": "a", "scenario": 5, "grid": {"carriage_mass_kg": [10.0]}})
+
+
+def test_the_sweep_variations_check_their_values_as_declared_fields() -> None:
+    from pam_axis.scenarios.sweeps.variations import VARIATIONS
+
+    assert VARIATIONS["horizon_steps"].spec == FieldSpec(
+        "int", Bounds(2, 500), doc=VARIATIONS["horizon_steps"].doc
+    )
+    assert VARIATIONS["horizon_steps"].check(75.0) == 75
+    with pytest.raises(InputError, match=r"^carriage_mass_kg = 0\.0 is out of range: must be in \(0, 500\]$"):
+        VARIATIONS["carriage_mass_kg"].check(0.0)
+    with pytest.raises(InputError, match=r"^method = 'x' is not one of 'paper', 'rti'$"):
+        VARIATIONS["method"].check("x")

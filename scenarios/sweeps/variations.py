@@ -39,11 +39,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from pam_axis.control.config import file_keys
+from pam_axis.fields import FieldSpec, Style, check_field
 from pam_axis.scenarios.schema.scenario import Scenario
 from pam_axis.twin.params import BAR, FORCE_MAPS, PlantParameters
-from pam_axis.validation import Bounds, check_choice, check_flag, check_number
+from pam_axis.validation import Bounds
 
 Value = float | int | bool | str
+#: How a variation reports a bad value; an integer may be written as a whole float (``75.0``).
+VARIATION_STYLE = Style(whole_floats=True)
 
 
 @dataclass(frozen=True)
@@ -87,13 +90,14 @@ class Variation:
         """The accepted values."""
         return Bounds(self.lo, self.hi, self.lo_open, self.hi_open, choices=self.choices)
 
+    @property
+    def spec(self) -> FieldSpec:
+        """The variation's value as a field declaration (:mod:`pam_axis.fields`)."""
+        return FieldSpec(self.kind.__name__, self.bounds, doc=self.doc)
+
     def check(self, value: Any) -> Value:
         """Return the value in this variation's type; ``ValueError`` naming the variation if not valid."""
-        if self.kind is bool:
-            return check_flag(self.name, value)
-        if self.kind is str:
-            return check_choice(self.name, value, self.choices)
-        return check_number(self.name, value, self.bounds, integer=self.kind is int, whole_floats=True)
+        return check_field(self.name, value, self.spec, VARIATION_STYLE)
 
     def range_text(self) -> str:
         """Describe the accepted range in words, for error messages."""
