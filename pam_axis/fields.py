@@ -5,8 +5,8 @@ declared with :func:`declare`: its default, kind, accepted values (:class:`~pam_
 the unit), documentation, provenance and the file key where it differs from the attribute name. The
 declaration is a :class:`FieldSpec` kept in the field's metadata under :data:`FIELD`; :func:`field_spec` reads
 it back. :func:`check_fields` checks every declared field of a dataclass instance (in field order) and
-:func:`check_field` one value, both raising a one-line :class:`~pam_axis.errors.InputError` that names the
-field (:mod:`pam_axis.validation` writes the messages).
+:func:`check_field` one value, both raising a one-line error (an :class:`~pam_axis.errors.InputError` unless
+the :class:`Style` names another) that names the field (:mod:`pam_axis.validation` writes the messages).
 
 How a family of classes names a bad value and reports it - the exception class, the unit after the value,
 whether normalised values are written back, what a list may be - is its :class:`Style`, e.g.::

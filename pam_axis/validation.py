@@ -1,7 +1,8 @@
 """The one validator of declared values.
 
 Plant parameters, scenario keys, sweep variations, controller settings and the trajectory planner all check
-a value against its declared :class:`Bounds` here.
+a value against its declared :class:`Bounds` here; a dataclass field declares its bounds with
+:func:`pam_axis.fields.declare`.
 
 A bad value raises :class:`pam_axis.errors.InputError` (a :class:`ValueError`) with a one-line message that
 names the value, shows what was given and the accepted range, e.g.
