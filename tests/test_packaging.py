@@ -12,11 +12,18 @@ import pytest
 from packaging.version import Version
 
 REPO = Path(__file__).resolve().parents[1]
-FOLDERS = {"twin": "pam_axis.twin", "control": "pam_axis.control", "scenarios": "pam_axis.scenarios"}
 
 
 def _pyproject() -> dict:
     return tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+
+
+#: The repository's code folders and their namespaces, as pyproject maps them (mjcf/ is data only).
+FOLDERS = {
+    folder: namespace
+    for namespace, folder in _pyproject()["tool"]["setuptools"]["package-dir"].items()
+    if folder != "mjcf"
+}
 
 
 def test_every_package_folder_is_shipped_under_the_namespace():
@@ -27,6 +34,9 @@ def test_every_package_folder_is_shipped_under_the_namespace():
             rel = init.parent.relative_to(REPO / folder)
             found.add(".".join([namespace, *rel.parts]))
     assert found == packages
+    # and every top-level code folder is mapped (benchmarks/ is not shipped)
+    code_folders = {p.parent.name for p in REPO.glob("*/__init__.py")} - {"pam_axis", "benchmarks", "mjcf"}
+    assert code_folders == set(FOLDERS)
 
 
 def _run_python(code: str, cwd: Path) -> subprocess.CompletedProcess:
