@@ -34,8 +34,8 @@ from benchmarks.common import (
     write_text,
 )
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
+from pam_axis.scenarios.engines import open_executor
 from pam_axis.scenarios.schema.scenario import ParameterFiles, load_builtin
-from pam_axis.scenarios.sweeps.engines import open_executor
 from pam_axis.twin.identification.dynamics import DEFAULT_FIT, DynamicsSettings, identify_dynamics
 from pam_axis.twin.param_files import get_value, load_parameter_file
 from pam_axis.twin.params import PlantParameters

@@ -14,10 +14,10 @@ import pytest
 from pam_axis.control.trajectory import PlanningError
 from pam_axis.errors import InputError, PamAxisError, RunError, input_context
 from pam_axis.scenarios.cli.main import BadInput
+from pam_axis.scenarios.engines import EngineError
 from pam_axis.scenarios.outputs.results import OutputError
 from pam_axis.scenarios.replay import ReplayInputError
 from pam_axis.scenarios.schema.keys import ScenarioError
-from pam_axis.scenarios.sweeps.engines import EngineError
 from pam_axis.scenarios.sweeps.run import SweepInterrupted
 from pam_axis.scenarios.sweeps.spec import SpecError
 from pam_axis.scenarios.sweeps.store import StoreError

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pam_axis.scenarios.outputs.identification.report import format_report
+from pam_axis.scenarios.outputs.identification.toml_out import identified_toml
 from pam_axis.twin.identification import force, valve, volume
 from pam_axis.twin.identification.bench import BenchDataError, read_bench
-from pam_axis.twin.identification.report import format_report
-from pam_axis.twin.identification.toml_out import identified_toml
 from pam_axis.twin.param_files import load_parameter_file
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, Muscle, PlantParameters, Supply, Valve
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force

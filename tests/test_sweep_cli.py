@@ -128,7 +128,7 @@ def test_small_sweep_end_to_end_and_resume(folder: Path, capsys: pytest.CaptureF
 def test_unreachable_scheduler_exits_2_and_writes_nothing(
     folder: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from pam_axis.scenarios.sweeps import engine_dask
+    from pam_axis.scenarios.engines import dask_cluster as engine_dask
 
     monkeypatch.setattr(engine_dask, "CONNECT_TIMEOUT_S", 1.0)
     spec = write_spec(folder, GOOD)

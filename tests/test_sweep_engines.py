@@ -8,7 +8,7 @@ import sys
 import pytest
 import sweep_helpers
 
-from pam_axis.scenarios.sweeps.engines import EngineError, open_executor
+from pam_axis.scenarios.engines import EngineError, open_executor
 from pam_axis.twin.model import callbacks
 
 
@@ -43,7 +43,7 @@ def test_bad_engine_arguments() -> None:
 
 def test_dask_engine_without_the_cluster_extra_gives_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if the package were not installed
-    monkeypatch.delitem(sys.modules, "pam_axis.scenarios.sweeps.engine_dask", raising=False)
+    monkeypatch.delitem(sys.modules, "pam_axis.scenarios.engines.dask_cluster", raising=False)
     with pytest.raises(EngineError, match=r"pam-axis\[cluster\]"):
         open_executor("dask", workers=1)
 
@@ -51,8 +51,8 @@ def test_dask_engine_without_the_cluster_extra_gives_a_clear_error(monkeypatch: 
 def test_dask_plugin_installs_the_callbacks_on_a_worker_that_joins_later() -> None:
     from distributed import Client, LocalCluster
 
-    from pam_axis.scenarios.sweeps.engine_dask import InitializerPlugin
-    from pam_axis.scenarios.sweeps.engines import install_callbacks
+    from pam_axis.scenarios.engines import install_callbacks
+    from pam_axis.scenarios.engines.dask_cluster import InitializerPlugin
 
     cluster = LocalCluster(
         n_workers=1, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from pam_axis.scenarios.sweeps.engines import POOL_TEMP_PREFIX, remove_stale_pool_dirs
+from pam_axis.scenarios.engines import POOL_TEMP_PREFIX, remove_stale_pool_dirs
 
 pytestmark = pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to see the process tree")
 

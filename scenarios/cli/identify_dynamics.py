@@ -21,7 +21,7 @@ from pam_axis.scenarios.cli.main import EXIT_OK
 
 def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
     """Add the arguments of ``pam-axis identify dynamics``."""
-    from pam_axis.scenarios.sweeps.engines import ENGINES
+    from pam_axis.scenarios.engines import ENGINES
 
     p.add_argument(
         "recordings", nargs="+", metavar="REC.csv", help="rig recordings (the fit uses all of them)"
@@ -61,10 +61,10 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_dynamics(args: argparse.Namespace) -> int:
     """Check everything, fit, write the three files; returns the exit code."""
+    from pam_axis.scenarios.engines import open_executor
+    from pam_axis.scenarios.outputs.identification import dynamics_report as report
     from pam_axis.scenarios.outputs.results import reserve_out_dir
-    from pam_axis.scenarios.sweeps.engines import open_executor
     from pam_axis.twin.identification import dynamics as dyn
-    from pam_axis.twin.identification import dynamics_report as report
     from pam_axis.twin.param_files import load_parameter_file
     from pam_axis.twin.params import PlantParameters
     from pam_axis.twin.recording import read_recording

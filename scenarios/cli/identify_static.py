@@ -115,9 +115,9 @@ def _identify(
     data = read()
     result = fit(data)
 
-    from pam_axis.twin.identification.figures import save_figure
-    from pam_axis.twin.identification.report import format_report
-    from pam_axis.twin.identification.toml_out import identified_toml
+    from pam_axis.scenarios.outputs.identification.figures import save_figure
+    from pam_axis.scenarios.outputs.identification.report import format_report
+    from pam_axis.scenarios.outputs.identification.toml_out import identified_toml
 
     date = today()
     out = write_outputs(

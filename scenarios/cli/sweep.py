@@ -20,8 +20,8 @@ from typing import Any
 from pam_axis.errors import InputError, input_context
 from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
 from pam_axis.scenarios.cli.main import EXIT_OK
+from pam_axis.scenarios.engines import ENGINES
 from pam_axis.scenarios.schema.scenario import MIN_DURATION_S, ParameterFiles
-from pam_axis.scenarios.sweeps.engines import ENGINES
 from pam_axis.scenarios.sweeps.spec import load_spec
 
 

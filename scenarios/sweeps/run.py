@@ -26,8 +26,8 @@ from typing import Any
 from pam_axis.errors import RunError
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.closed_loop.runner import prepare, run_scenario
+from pam_axis.scenarios.engines import install_callbacks, open_executor
 from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, ScenarioError, resolve_source
-from pam_axis.scenarios.sweeps.engines import install_callbacks, open_executor
 from pam_axis.scenarios.sweeps.spec import Sample, SpecError, SweepSpec
 from pam_axis.scenarios.sweeps.store import ResultsStore, StoreError
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, apply_controller, apply_variations
@@ -210,7 +210,7 @@ def run_sweep(
     tasks : list of SampleTask, optional
         Prepared by :func:`build_tasks` (default: built here).
     engine, workers, scheduler
-        See :func:`pam_axis.scenarios.sweeps.engines.open_executor`.
+        See :func:`pam_axis.scenarios.engines.open_executor`.
     resume : bool
         Complete the results in ``out_dir`` (same spec): only samples without a row are run.
     run_fn : callable

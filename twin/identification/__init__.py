@@ -5,12 +5,13 @@
 - :mod:`~pam_axis.twin.identification.volume` - volume characteristic, eq. (5), scale pinned by B(1 bar) = 1;
 - :mod:`~pam_axis.twin.identification.valve` - the twin's ISO 6358 valve model (C_max, b, overlap, leakage);
 - :mod:`~pam_axis.twin.identification.result` - estimates, standard errors, correlations, warnings;
-- :mod:`~pam_axis.twin.identification.report`, :mod:`~pam_axis.twin.identification.toml_out`,
-  :mod:`~pam_axis.twin.identification.figures` - ``report.md``, ``identified.toml``, ``figure.png``;
 - :mod:`~pam_axis.twin.identification.windows` - the twin over short windows started from measured states
   (the one function a batched rollout can replace);
 - :mod:`~pam_axis.twin.identification.dynamics` - prediction-error fit of plant parameters to rig recordings
-  (``pam-axis identify dynamics``), :mod:`~pam_axis.twin.identification.dynamics_report` its outputs.
+  (``pam-axis identify dynamics``).
+
+What identification writes (``report.md``, ``identified.toml``, ``figure.png``) is in
+:mod:`pam_axis.scenarios.outputs.identification`, beside the run's result writers.
 
 Examples
 --------
@@ -33,8 +34,6 @@ _EXPORTS = {
     "fit_valve": "valve",
     "Estimate": "result",
     "FitResult": "result",
-    "identified_toml": "toml_out",
-    "format_report": "report",
 }
 __all__ = sorted(_EXPORTS)
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -12,7 +12,7 @@ encoder counts: about what an error of the start rate leaves over a window), the
 noise (``sensors.pressure_noise``, 5 mbar). ``scipy.optimize.least_squares`` (``method="trf"``, bounds,
 ``x_scale="jac"``) minimises their sum of squares. Its Jacobian is a forward difference; the perturbed
 parameter sets are simulated together, the windows split into chunks that run in parallel on the sweep
-engines (:func:`pam_axis.scenarios.sweeps.engines.open_executor`).
+engines (:func:`pam_axis.scenarios.engines.open_executor`).
 
 Standard errors and correlations come from the Jacobian at the solution, cov = s^2 (J^T J)^-1 with s^2 the
 residual variance. They assume white residuals; the residuals of a window are correlated in time (a start
@@ -272,7 +272,7 @@ class WindowEvaluator:
     Parameters
     ----------
     data : the windows.
-    executor : an executor of :func:`pam_axis.scenarios.sweeps.engines.open_executor` (its workers have the
+    executor : an executor of :func:`pam_axis.scenarios.engines.open_executor` (its workers have the
         twin's callbacks installed); None: in this process.
     chunks : pieces the windows are split into (default: 2 per worker of a pool, 1 in process).
     """

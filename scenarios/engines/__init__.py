@@ -1,4 +1,4 @@
-"""Execution engines for sweeps, all behind the :class:`concurrent.futures.Executor` interface.
+"""Execution engines for sweeps and identification, behind the :class:`concurrent.futures.Executor` API.
 
 ``local``
     A :class:`~concurrent.futures.ProcessPoolExecutor` with the ``forkserver`` start method (``spawn`` where
@@ -177,7 +177,7 @@ def dask_executor(
 ) -> contextlib.AbstractContextManager[Executor]:
     """Open a Dask distributed executor (see the module docstring); :class:`EngineError` if it is missing."""
     try:
-        engine_dask = importlib.import_module("pam_axis.scenarios.sweeps.engine_dask")
+        engine_dask = importlib.import_module("pam_axis.scenarios.engines.dask_cluster")
     except ImportError as exc:
         raise EngineError(
             f"the dask engine needs the 'distributed' package ({exc}); "

@@ -261,5 +261,7 @@ def _voltage_groups(u: np.ndarray, up: np.ndarray, valve: Valve, most: int = 8) 
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str]) -> None:
-    """Write ``fig`` as PNG to ``path``."""
-    fig.savefig(os.fspath(path), format="png")
+    """Write ``fig`` as PNG to ``path`` (atomically, as every figure: the run figure's writer)."""
+    from pam_axis.scenarios.outputs.figure import plot_figure_atomic
+
+    plot_figure_atomic(fig, path)

@@ -1,6 +1,6 @@
 """The Dask distributed engine (imports :mod:`distributed`).
 
-Use it through :mod:`~pam_axis.scenarios.sweeps.engines`.
+Use it through :mod:`~pam_axis.scenarios.engines`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 from distributed import Client, LocalCluster
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from pam_axis.scenarios.sweeps.engines import EngineError, default_workers
+from pam_axis.scenarios.engines import EngineError, default_workers
 
 #: How long to wait for a remote scheduler before giving up, s.
 CONNECT_TIMEOUT_S = 10.0

@@ -131,16 +131,18 @@ def plot_fit(
     Position error, left pressure and its error over the first ``max_seconds`` of the first recording (start
     and identified values), and the scaled rms error of every window.
     """
-    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from pam_axis.scenarios.outputs.figure import plot_figure_atomic
 
     data = fit.data
     assert data is not None and fit.start_prediction is not None and fit.final_prediction is not None
     period = data.period
     steps = np.arange(1, data.batch.steps + 1) * period
-    fig, axes = plt.subplots(4, 1, figsize=(10, 11), sharex=False, constrained_layout=True)
+    fig = Figure(figsize=(10, 11), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(4, 1, sharex=False)
     first = data.source == 0
     t0 = data.t_start[first][0]
     shown = np.flatnonzero(first & (data.t_start <= t0 + max_seconds))
@@ -190,5 +192,5 @@ def plot_fit(
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    fig.set_dpi(100)
+    plot_figure_atomic(fig, path)
