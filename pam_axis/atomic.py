@@ -40,7 +40,6 @@ __all__ = [
     "OutputError",
     "PendingFile",
     "Reservation",
-    "atomic_dir",
     "atomic_file",
     "check_output",
     "clean_debris",
@@ -540,18 +539,3 @@ def reserve(
         reservation.release()
         raise
     return reservation
-
-
-@contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike[str], *, replace: bool = False) -> Iterator[Path]:
-    """Give a temporary directory to fill, renamed to ``path`` when the block ends without error.
-
-    ``path`` must be absent or an empty directory (POSIX ``rename`` replaces an empty directory), or with
-    ``replace`` a previous result, which is replaced only once the new one is complete. Missing parent
-    directories are made; on an error they are removed again with the temporary directory.
-    """
-    with (
-        reserve(path, existing="replace" if replace else "refuse") as reservation,
-        reservation.directory() as tmp,
-    ):
-        yield tmp

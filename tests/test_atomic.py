@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from pam_axis.atomic import PendingFile, atomic_dir, atomic_file, write_file
+from pam_axis.atomic import PendingFile, atomic_file, reserve, write_file
 
 
 @pytest.fixture(params=[0o022, 0o077, 0o002])
@@ -29,7 +29,7 @@ def test_file_and_directory_get_the_umask_permissions(tmp_path: Path, mask: int)
     plain = tmp_path / "plain.txt"
     plain.write_text("x")  # what open() gives under this umask
     assert _mode(write_file(tmp_path / "a.txt", "text")) == _mode(plain) == 0o666 & ~mask
-    with atomic_dir(tmp_path / "run") as tmp:
+    with reserve(tmp_path / "run") as reservation, reservation.directory() as tmp:
         write_file(tmp / "f.csv", b"1,2\n")
     assert _mode(tmp_path / "run") == 0o777 & ~mask
     assert _mode(tmp_path / "run" / "f.csv") == 0o666 & ~mask
@@ -60,7 +60,7 @@ def test_an_error_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> None:
 
 def test_an_error_leaves_no_directory_and_removes_the_parents_it_made(tmp_path: Path) -> None:
     out = tmp_path / "a" / "b" / "run"
-    with pytest.raises(ValueError, match="bad"), atomic_dir(out) as tmp:
+    with pytest.raises(ValueError, match="bad"), reserve(out) as reservation, reservation.directory() as tmp:
         write_file(tmp / "x.csv", "1\n")
         raise ValueError("bad")
     assert list(tmp_path.iterdir()) == []

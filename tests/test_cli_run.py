@@ -239,7 +239,7 @@ def test_console_script_smoke(tmp_path):
 
 
 def test_write_run_is_all_or_nothing(tmp_path):
-    from pam_axis.scenarios.outputs.results import OutputError, check_out_dir, write_run
+    from pam_axis.scenarios.outputs.results import OutputError, reserve_out_dir, write_run
 
     series = {"t_s": np.array([0.0, 0.002]), "z_m": np.array([0.1, 0.2])}
 
@@ -265,7 +265,7 @@ def test_write_run_is_all_or_nothing(tmp_path):
     back = read_timeseries_csv(out / "timeseries.csv")
     np.testing.assert_array_equal(back["z_m"], series["z_m"])
     with pytest.raises(OutputError, match="not empty"):
-        check_out_dir(out)
+        reserve_out_dir(out)
 
 
 def test_default_out_dir_never_reuses_a_directory(tmp_path):

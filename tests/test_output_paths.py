@@ -266,7 +266,7 @@ def test_overwrite_replaces_a_directory(tmp_path, monkeypatch, exchange):
         assert atomic.exchange_paths is not None
     out = tmp_path / "o"
     for content in ("old", "new"):
-        with atomic.atomic_dir(out, replace=True) as tmp:
+        with atomic.reserve(out, existing="replace") as reservation, reservation.directory() as tmp:
             (tmp / "f.txt").write_text(content)
     assert (out / "f.txt").read_text() == "new"
     assert sorted(os.listdir(tmp_path)) == ["o"]

@@ -10,17 +10,14 @@ directory that is not a run, runs of different references; one line, nothing wri
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 from pam_axis.scenarios.cli.main import EXIT_OK
 
 COMPARE_FIGURE = "compare.png"
 COMPARE_TABLE = "metrics.md"
+COMPARE_FILES = (COMPARE_FIGURE, COMPARE_TABLE)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,26 +32,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compare the runs; returns the exit code."""
+    from pam_axis.atomic import write_file
     from pam_axis.scenarios.outputs.compare import load_runs, metrics_table, plot_compare
-    from pam_axis.scenarios.outputs.results import check_out_dir, default_out_dir
+    from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
 
     runs = load_runs(args.runs)  # CompareError, OutputError: InputErrors, reported by main
-    out = check_out_dir(args.out) if args.out else default_out_dir("compare")
+    given = args.out if args.out else default_out_dir("compare")
     table = metrics_table(runs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
-    try:
+    with reserve_out_dir(given, files=COMPARE_FILES) as reservation, reservation.directory() as tmp:
         plot_compare(runs, tmp / COMPARE_FIGURE, title=f"{len(runs)} runs of {runs[0].label.split(',')[0]}")
-        (tmp / COMPARE_TABLE).write_text(table, encoding="utf-8")
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)
-        with contextlib.suppress(FileNotFoundError):
-            out.rmdir()  # an empty --out directory is replaced
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        write_file(tmp / COMPARE_TABLE, table)
+    out = Path(given)
     sys.stdout.write(table)
     print(f"wrote {out / COMPARE_FIGURE} and {out / COMPARE_TABLE}")
     return EXIT_OK

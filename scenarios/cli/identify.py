@@ -94,30 +94,22 @@ def today() -> str:
 
 
 def write_outputs(
-    out: str | Path,
+    reservation: Reservation,
     *,
     toml_text: str,
     report_text: str,
     draw_figure: Callable[[Path], None],
-    reservation: Reservation | None = None,
 ) -> Path:
-    """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``out``.
+    """Write ``identified.toml``, ``report.md`` and the figure (``draw_figure(path)``) into ``--out``.
 
-    All or nothing: a hidden temporary directory next to it, renamed into place once every file is complete
-    (POSIX rename replaces ``out`` if it is an empty directory). A command that holds ``out`` reserved
-    while it works (:func:`pam_axis.scenarios.outputs.results.reserve_out_dir`) passes its ``reservation``.
+    All or nothing: a hidden temporary directory next to it, renamed into place once every file is complete.
+    The command holds ``--out`` reserved (:func:`pam_axis.scenarios.outputs.results.reserve_out_dir`) from
+    before it reads its data until the files are in place.
     """
-    from pam_axis.atomic import atomic_dir, write_file
-    from pam_axis.scenarios.outputs.results import check_out_dir
+    from pam_axis.atomic import write_file
 
-    if reservation is not None:
-        target = reservation.directory()
-        out = reservation.path
-    else:
-        out = check_out_dir(out)
-        target = atomic_dir(out)
-    with target as tmp:
+    with reservation.directory() as tmp:
         write_file(tmp / TOML_FILE, toml_text)
         write_file(tmp / REPORT_FILE, report_text)
         draw_figure(tmp / FIGURE_FILE)
-    return out
+    return reservation.path

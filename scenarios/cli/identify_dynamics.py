@@ -100,11 +100,10 @@ def run_dynamics(args: argparse.Namespace) -> int:
             validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
         date = report.today()
         written = write_outputs(
-            args.out,
+            reservation,
             toml_text=report.identified_toml(fit, args.recordings, date),
             report_text=report.report_md(fit, args.recordings, date, settings, validation, args.engine),
             draw_figure=lambda path: report.plot_fit(fit, path, validation),
-            reservation=reservation,
         )
     print(summary(fit, validation))
     print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")

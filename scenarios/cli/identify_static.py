@@ -20,7 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from pam_axis.errors import input_context
-from pam_axis.scenarios.cli.identify import add_out_argument, today, write_outputs
+from pam_axis.scenarios.cli.identify import OUTPUT_FILES, add_out_argument, today, write_outputs
 from pam_axis.scenarios.cli.main import EXIT_OK
 
 #: What a bench file may be (:mod:`pam_axis.tables`).
@@ -109,23 +109,24 @@ def _identify(
     args: argparse.Namespace, read: Callable[[], Any], fit: Callable[[Any], Any], figure: Any
 ) -> int:
     """Validate (data and --out), fit, write, print the summary."""
-    from pam_axis.scenarios.outputs.results import check_out_dir
+    from pam_axis.scenarios.outputs.results import reserve_out_dir
 
-    check_out_dir(args.out)  # OutputError, BenchDataError: InputErrors, reported by main
-    data = read()
-    result = fit(data)
+    # --out is checked, and held against other writers, before the data are read
+    with reserve_out_dir(args.out, files=OUTPUT_FILES) as reservation:
+        data = read()
+        result = fit(data)
 
-    from pam_axis.scenarios.outputs.identification.figures import save_figure
-    from pam_axis.scenarios.outputs.identification.report import format_report
-    from pam_axis.scenarios.outputs.identification.toml_out import identified_toml
+        from pam_axis.scenarios.outputs.identification.figures import save_figure
+        from pam_axis.scenarios.outputs.identification.report import format_report
+        from pam_axis.scenarios.outputs.identification.toml_out import identified_toml
 
-    date = today()
-    out = write_outputs(
-        args.out,
-        toml_text=identified_toml(result, date),
-        report_text=format_report(result, date),
-        draw_figure=lambda path: save_figure(figure(data, result), path),
-    )
+        date = today()
+        out = write_outputs(
+            reservation,
+            toml_text=identified_toml(result, date),
+            report_text=format_report(result, date),
+            draw_figure=lambda path: save_figure(figure(data, result), path),
+        )
     print(f"{result.title}: {len(data)} points from {data.path}")
     for e in result.fitted:
         print(f"  {e.name:<28} {e.value:>14.6g} +- {e.std_error:<10.3g} {e.unit}")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from pam_axis.atomic import OutputError, Reservation, check_output, reserve, write_file
+from pam_axis.atomic import OutputError, Reservation, reserve, write_file
 from pam_axis.errors import InputError
 from pam_axis.tables import table_bytes
 
@@ -30,7 +30,7 @@ SCENARIO_FILE = "scenario.toml"
 FIGURE_FILE = "figure.png"
 RUN_FILES = (METRICS_FILE, TIMESERIES_FILE, TIMESERIES_PARQUET_FILE, SCENARIO_FILE, FIGURE_FILE)
 
-__all__ = ["OutputError", "check_out_dir", "reserve_out_dir", "write_run"]
+__all__ = ["OutputError", "reserve_out_dir", "write_run"]
 
 
 def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | None = None) -> Path:
@@ -44,19 +44,15 @@ def default_out_dir(name: str, root: str | Path = "runs", now: _dt.datetime | No
     return candidate
 
 
-def check_out_dir(path: str | Path, *, overwrite: bool = False, files: Sequence[str] = RUN_FILES) -> Path:
-    """Check before a run that ``path`` can become its result directory; returns the path to write.
-
-    Absent or an empty directory, or with ``overwrite`` a previous result (a directory holding only
-    ``files``). See :func:`pam_axis.atomic.check_output` for everything that is checked.
-    """
-    return check_output(path, flag="--out", existing="replace" if overwrite else "refuse", replaceable=files)
-
-
 def reserve_out_dir(
     path: str | Path, *, overwrite: bool = False, files: Sequence[str] = RUN_FILES
 ) -> Reservation:
-    """:func:`check_out_dir`, and the directory locked against other writers until the reservation ends."""
+    """Check before a run that ``path`` can become its result directory, and lock it until released.
+
+    Absent or an empty directory, or with ``overwrite`` a previous result (a directory holding only
+    ``files``); see :func:`pam_axis.atomic.check_output` for everything that is checked. The one way a
+    command gets its output directory: ``with reserve_out_dir(...) as r, r.directory() as tmp:``.
+    """
     return reserve(path, flag="--out", existing="replace" if overwrite else "refuse", replaceable=files)
 
 
@@ -129,7 +125,7 @@ def write_run(
     Parameters
     ----------
     out_dir : str | Path | pam_axis.atomic.Reservation
-        The result directory (absent or an empty directory, see :func:`check_out_dir`), or a reservation of
+        The result directory (absent or an empty directory, see :func:`reserve_out_dir`), or a reservation of
         it (:func:`reserve_out_dir`; with ``overwrite`` it replaces a previous result).
     series : Mapping[str, numpy.ndarray]
         The run's time series (the columns of ``timeseries.csv``).
