@@ -1,14 +1,14 @@
-"""Write the README's benchmark table from the benchmark scripts' JSON results.
+"""Write the benchmark table of ``docs/results.md`` from the benchmark scripts' JSON results.
 
 Run from the repository root after the benchmark scripts::
 
-    python -m benchmarks.readme_table            # rewrites the block between the markers in README.md
+    python -m benchmarks.readme_table            # rewrites the block between the markers in docs/results.md
     python -m benchmarks.readme_table --print    # only print the block
 
-The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in README.md is replaced by a
-small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,peer_ipopt,
-sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result file that
-is missing leaves its rows out.
+The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in docs/results.md is
+replaced by a small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,
+peer_ipopt,sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result
+file that is missing leaves its rows out.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from typing import Any
 
 from benchmarks.common import RESULTS_DIR, machine_line, markdown_table, write_text
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+#: The page that holds the block (the module and its ``--readme`` option keep their names).
+README = Path(__file__).resolve().parent.parent / "docs" / "results.md"
 START, END = "<!-- BENCHMARKS:START -->", "<!-- BENCHMARKS:END -->"
 
 
@@ -121,11 +122,13 @@ def block() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print the block, or write it into README.md between the markers."""
+    """Print the block, or write it into docs/results.md between the markers."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--print", action="store_true", help="print the block instead of editing README.md")
     parser.add_argument(
-        "--readme", type=Path, default=README, help="the README to edit (default: the repo's)"
+        "--print", action="store_true", help="print the block instead of editing docs/results.md"
+    )
+    parser.add_argument(
+        "--readme", type=Path, default=README, help="the page to edit (default: the repo's docs/results.md)"
     )
     args = parser.parse_args(argv)
     text = block()

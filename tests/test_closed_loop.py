@@ -285,12 +285,12 @@ def test_valve_saturation_does_not_destabilise_the_loop():
         assert err[end_of_dwell].max() < STEADY_BAR_M
 
 
-# --------------------------------------------------------------------- slow: the README and the benchmark
+# ------------------------------------------------------------ slow: the results page and the benchmark
 # results say what the runs give
-README = Path(__file__).resolve().parents[1] / "README.md"
+RESULTS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
-#: README results-table rows (by the start of their first cell) and the case each one reports.
-README_ROWS = {
+#: Rows of the results table of docs/results.md (by the start of their first cell) and the case each reports.
+RESULTS_ROWS = {
     "18 kg (paper": "nominal",
     "25 kg, same controller": "mass_25kg",
     "43 kg = 18 + 25": "mass_43kg",
@@ -305,23 +305,23 @@ def _as_printed(value: float, text: str) -> str:
     return f"{value:.{decimals}f}"
 
 
-def _readme_results_rows() -> dict[str, list[str]]:
-    lines = README.read_text().split("| case | max position error moving", 1)[1].splitlines()[2:]
+def _results_page_rows() -> dict[str, list[str]]:
+    lines = RESULTS_PAGE.read_text().split("| case | max position error moving", 1)[1].splitlines()[2:]
     rows = {}
     for line in lines:
         if not line.startswith("|"):
             break
         cells = [c.strip() for c in line.strip("|").split("|")]
-        label = next(k for k in README_ROWS if cells[0].startswith(k))
-        rows[README_ROWS[label]] = cells[1:]
+        label = next(k for k in RESULTS_ROWS if cells[0].startswith(k))
+        rows[RESULTS_ROWS[label]] = cells[1:]
     return rows
 
 
 @pytest.mark.slow
-def test_readme_results_table_is_what_the_runs_give():
-    """Every figure of the README's results table, to the printed digit, and the observer ratios below it."""
-    rows = _readme_results_rows()
-    assert sorted(rows) == sorted(README_ROWS.values())
+def test_results_page_table_is_what_the_runs_give():
+    """Every figure of the results table (docs/results.md), to the printed digit, and the observer ratios."""
+    rows = _results_page_rows()
+    assert sorted(rows) == sorted(RESULTS_ROWS.values())
     for case, (moving, steady, pressures) in rows.items():
         m = _case(case)[0]
         moving, steady = moving.removesuffix(" mm"), steady.removesuffix(" mm")
@@ -330,7 +330,7 @@ def test_readme_results_table_is_what_the_runs_give():
         assert steady == _as_printed(m["max_position_error_steady_m"] * 1e3, steady), case
         assert p_moving == _as_printed(m["max_mean_pressure_error_moving_bar"], p_moving), case
         assert p_steady == _as_printed(m["max_mean_pressure_error_steady_bar"], p_steady), case
-    text = " ".join(README.read_text().split())
+    text = " ".join(RESULTS_PAGE.read_text().split())
     ratio = re.search(
         r"steady-state error at 18 kg is (\d+\.\d)x and the error while moving at 43 kg (\d+\.\d)x", text
     )
@@ -348,7 +348,7 @@ def test_readme_results_table_is_what_the_runs_give():
 
 @pytest.mark.slow
 def test_benchmark_results_hold_the_errors_of_todays_nominal_run():
-    """Check that the benchmark JSONs (and the README table made from them) hold today's figures.
+    """Check that the benchmark JSONs (and the docs/results.md table made from them) hold today's figures.
 
     Their deterministic figures, the tracking errors of the nominal run, equal a fresh run's.
     """
