@@ -84,7 +84,7 @@ class StepInfo:
     v_left, v_right : float
         Valve voltages, V.
     cost_before, cost_after : float
-        Weighted end-point cost 0.5 |W e_M|^2 before / after the Newton step.
+        Weighted end-point cost ``0.5 |W e_M|^2`` before / after the Newton step.
     eta : float
         Accepted Armijo step width (0: no candidate decreased the cost, inputs kept).
     halvings : int

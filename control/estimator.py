@@ -13,7 +13,7 @@ while the carriage accelerates (about 14 mm/s at 3 m/s^2). Given the acceleratio
 torque from the measured pressures and the observer's tau_U in eq. 1), the prediction w_pred removes that lag,
 and the a t_s / 2 term the half sample by which the backward difference (the mean rate over the sample) trails
 the rate at its end. The controller uses the prediction with alpha = 0.5 by default
-(:class:`pam_axis.control.controller.ControllerConfig`): on the twin the maximum position error while moving
+(:class:`pam_axis.control.config.ControllerConfig`): on the twin the maximum position error while moving
 fell from 1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
 """
 

@@ -83,7 +83,7 @@ def flat_inverse(
     Parameters
     ----------
     theta : numpy.ndarray
-        Packed model parameters (:attr:`pam_axis.control.model.NominalModel.theta`).
+        Packed model parameters (``theta`` of :class:`pam_axis.control.model.NominalModel`).
     samples : Mapping[str, numpy.ndarray]
         Arrays ``phi, phi_dot, phi_ddot, phi_dddot, p_mean, p_mean_dot`` of equal length.
     tau_u : float, optional

@@ -47,10 +47,10 @@ Choices, measured on the twin (18 kg model; 43 kg carriage from the start, or a 
 
 Safeguards, so that the estimate never runs away:
 
-- the update is FROZEN while the motion does not excite the mass: |psi_0| below ``excitation`` (constant
-  velocity) or the filtered encoder rate |s F[phi]| below ``min_rate`` (at rest, where a flickering encoder
-  count alone makes |psi_0| large); neither theta nor the covariance change, so there is no covariance
-  wind-up;
+- the update is FROZEN while the motion does not excite the mass: ``|psi_0|`` below ``excitation``
+  (constant velocity) or the filtered encoder rate ``|s F[phi]|`` below ``min_rate`` (at rest, where a
+  flickering encoder count alone makes ``|psi_0|`` large); neither theta nor the covariance change, so there
+  is no covariance wind-up;
 - the prediction error is clipped to +- ``max_error`` N m (an encoder glitch or a frozen sensor moves the
   estimate by a bounded amount);
 - the covariance trace is bounded (by its initial value), and m_C is projected onto ``bounds``;
@@ -227,7 +227,7 @@ class MassEstimator:
     sample_time : t_s, s.
     filter_time : T_f of the second-order low-pass F, s.
     forgetting : RLS forgetting factor per excited sample (0 < lambda <= 1).
-    excitation : |psi_0| below which the estimate is frozen, kg-free torque per kg (m^2 rad / s^2).
+    excitation : ``|psi_0|`` below which the estimate is frozen, kg-free torque per kg (m^2 rad / s^2).
     min_rate : filtered encoder rate below which the estimate is frozen (at rest), rad/s.
     max_error : clip of the prediction error, N m.
     bounds : (lo, hi) of the mass estimate, kg.

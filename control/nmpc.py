@@ -21,7 +21,7 @@ Per sample k (eq. 10-19, 23):
    minimum-norm step whatever the error weights are: unlike a damping lambda I it adds no bias that depends
    on the scale of the weights;
 5. the step width by the Armijo rule: eta = 1, 1/2, ... (at most ``max_halvings`` halvings), accepted when
-   0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2 (Gauss-Newton descent rate);
+   ``0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2`` (Gauss-Newton descent rate);
 6. apply the first element (eq. 19), shift by one sample and append u_d at the end (eq. 18).
 
 Scaling. The inputs u = R_L T_0 mdot are of order 1e3 Pa m^3/s; the Newton step is computed in scaled
@@ -148,7 +148,7 @@ def stage_jacobians(
 
 @numba.njit(cache=True)
 def end_cost(x: np.ndarray, xd: np.ndarray, weights: np.ndarray, e: np.ndarray) -> float:
-    """Weighted end-point error e = W (x_M - x_d) into ``e``; returns 0.5 |e|^2."""
+    """Weighted end-point error e = W (x_M - x_d) into ``e``; returns ``0.5 |e|^2``."""
     m = x.shape[0] - 1
     c = 0.0
     for j in range(4):

@@ -9,7 +9,7 @@ with f = [phi_dot, (tau(phi, p_l, p_r) - tau_U_hat - k(phi, phi_dot)) / J(phi)] 
 MEASURED pressures. For e = tau_U - tau_U_hat this gives e_dot = (h_1 / J(phi)) e (eq. 33-35): the error pole
 is h_1 / J(phi), stable for h_1 < 0 (with the paper's tau - tau_U sign convention). With h_1 = -500 N m s the
 time constant is J / 500 = 22 ms at the centre and 30 ms at the ends of the stroke; the controller's default
-(:class:`pam_axis.control.controller.ControllerConfig`) is -800 N m s, 14 ms / 19 ms.
+(:class:`pam_axis.control.config.ControllerConfig`) is -800 N m s, 14 ms / 19 ms.
 
 Choice of the phi entry of h. It cancels from the error dynamics (h_0 phi_dot enters tau_U_hat_dot through h^T
 y and leaves it through -h^T f), so it does not change the observer in exact arithmetic. We set h_0 = 0: any

@@ -563,7 +563,7 @@ class Reference:
         Parameters
         ----------
         center_m, amplitude_m : float
-            Centre (m) and amplitude (m, positive) of the sinusoid; |center| + amplitude <= workspace.
+            Centre (m) and amplitude (m, positive) of the sinusoid; ``|center| + amplitude <= workspace``.
         period_s : float
             Period, s, positive.
         cycles : float

@@ -7,7 +7,7 @@ The distribution installs one namespace; the repository keeps one folder per par
   flatness inverse, the NMPC, the disturbance observer and the valve inverse;
 - :mod:`pam_axis.scenarios` (``scenarios/``) - scenario files, the closed loop, result files, Rerun, sweeps
   and the ``pam-axis`` command line;
-- :mod:`pam_axis.mjcf` (``mjcf/``) - the MJCF model and scene.
+- ``pam_axis.mjcf`` (``mjcf/``) - the MJCF model and scene.
 
 Data path of a run: twin sensors -> controller (estimator, observer, NMPC, valve inverse) -> valve voltages ->
 twin, once every 2 ms; the controller only ever sees sensor readings and its own nominal model.

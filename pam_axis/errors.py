@@ -29,7 +29,7 @@ class RunError(PamAxisError, RuntimeError):
 
 @contextmanager
 def input_context(prefix: str) -> Iterator[None]:
-    """Prefix the message of an :class:`InputError` raised inside the block with ``prefix: ``.
+    """Prefix the message of an :class:`InputError` raised inside the block with ``"prefix: "``.
 
     The error keeps its type; a message that already starts with ``prefix`` is left as it is.
     """

@@ -274,7 +274,7 @@ def format_tables(
         Table -> key -> (value, comment), written in the given order; values by :func:`toml_value`
         (floats exactly), comments after ``#`` on the value's line (``""`` for none).
     header : str, optional
-        Comment lines at the top of the file (``# `` is added).
+        Comment lines at the top of the file (``"# "`` is added).
     table_comments : Mapping[str, str], optional
         A comment line put under a table's header.
 

@@ -1,6 +1,6 @@
 """One Gauss-Newton real-time iteration of the stage-cost NMPC, compiled: linearise, QP, solve, shift.
 
-Problem at sample k (x_i = predicted state at t_{k+i}, u_i = input applied over [t_{k+i}, t_{k+i+1}]):
+Problem at sample k (x_i = predicted state at t_{k+i}, u_i = input applied over [t_{k+i}, t_{k+i+1}])::
 
     min  0.5 sum_{i=1..M} |W_x (x_i - x_d(t_{k+i}))|^2
        + 0.5 sum_{i=0..M-1} ( |w_u (u_i - u_d(t_{k+i})) / u_s|^2 + |w_r (u_i - u_{i-1}) / u_s|^2 )

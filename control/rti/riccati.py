@@ -1,12 +1,12 @@
 """Riccati recursion for the equality-constrained linear-quadratic optimal control problem (LQ).
 
-The stage-structured problem, stages k = 0 .. N-1 and the terminal stage N,
+The stage-structured problem, stages k = 0 .. N-1 and the terminal stage N::
 
     min  sum_k  0.5 [x_k; u_k]^T [[Q_k, S_k^T], [S_k, R_k]] [x_k; u_k] + q_k^T x_k + r_k^T u_k
          + 0.5 x_N^T Q_N x_N + q_N^T x_N
     s.t. x_{k+1} = A_k x_k + B_k u_k + b_k,   x_0 given,
 
-is solved in O(N) by the backward recursion (P_N = Q_N)
+is solved in O(N) by the backward recursion (P_N = Q_N)::
 
     Rt_k = R_k + B_k^T P_{k+1} B_k,   St_k = S_k + B_k^T P_{k+1} A_k,   Qt_k = Q_k + A_k^T P_{k+1} A_k,
     K_k  = -Rt_k^{-1} St_k,           P_k  = Qt_k + St_k^T K_k,

@@ -1,4 +1,4 @@
-"""``pam-axis compare RUN_DIR RUN_DIR ... [--out DIR]``: several runs of one scenario side by side.
+"""``pam-axis compare RUN_DIR RUN_DIR [RUN_DIR ...] [--out DIR]``: several runs of one scenario side by side.
 
 Writes ``compare.png`` (position error, mean-pressure error, valve voltages and - where a run estimated it -
 the carriage-mass estimate, overlaid) and ``metrics.md`` (a markdown table of the runs' metrics, also printed)

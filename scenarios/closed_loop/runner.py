@@ -156,7 +156,7 @@ def prepare(
     plant : PlantParameters, optional
         The twin's parameters instead of :func:`plant_parameters` of the scenario (the caller owns them).
     controller : Mapping[str, Any], optional
-        :class:`~pam_axis.control.controller.ControllerConfig` field overrides, e.g.
+        :class:`~pam_axis.control.config.ControllerConfig` field overrides, e.g.
         ``{"horizon": 50}``.
 
     Raises
@@ -306,7 +306,7 @@ def run_scenario(
     plant : PlantParameters, optional
         The twin's parameters instead of those the scenario gives (e.g. a sweep's plant variation,
         starting from :func:`plant_parameters`); used as they are.
-    controller : :class:`~pam_axis.control.controller.ControllerConfig` field overrides.
+    controller : :class:`~pam_axis.control.config.ControllerConfig` field overrides.
     progress : called with the completed fraction 0..1 now and then.
     physics : the twin's callbacks, ``"native"`` or ``"python"`` (:mod:`pam_axis.twin.model.callbacks`).
 

@@ -1,9 +1,9 @@
 """The series columns: one name per quantity, SI with the unit as suffix, and the column sets that use them.
 
-A run's series (:attr:`pam_axis.scenarios.closed_loop.loop.LoopResult.series`, ``timeseries.csv``) has the
-columns :data:`SERIES` in that order (true plant values); the metrics, the figure and the Rerun log read
-subsets of them. A replay (``pam-axis replay``) reads :data:`REPLAY_INPUT` and writes :data:`REPLAY_OUTPUT`
-(true plant values, then what the sensors read).
+A run's series (the ``series`` of :class:`pam_axis.scenarios.closed_loop.loop.LoopResult`, ``timeseries.csv``)
+has the columns :data:`SERIES` in that order (true plant values); the metrics, the figure and the Rerun log
+read subsets of them. A replay (``pam-axis replay``) reads :data:`REPLAY_INPUT` and writes
+:data:`REPLAY_OUTPUT` (true plant values, then what the sensors read).
 """
 
 from __future__ import annotations

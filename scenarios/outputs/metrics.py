@@ -1,7 +1,8 @@
 """Tracking metrics of a closed-loop run, computed from its time series only.
 
-Everything here reads the columns of :attr:`pam_axis.scenarios.closed_loop.loop.LoopResult.series` (or of
-``timeseries.csv``, which holds the same columns), so the metrics of a run can be recomputed from its files.
+Everything here reads the columns of the ``series`` of
+:class:`pam_axis.scenarios.closed_loop.loop.LoopResult` (or of ``timeseries.csv``, which holds the same
+columns), so the metrics of a run can be recomputed from its files.
 
 Phases of the reference
 -----------------------

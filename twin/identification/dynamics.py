@@ -47,7 +47,7 @@ DEFAULT_FIT = (
     "mechanics.carriage_mass",
     "muscle.force_scale",
 )
-#: |correlation| above which two fitted parameters are reported as not separated by the data.
+#: ``|correlation|`` above which two fitted parameters are reported as not separated by the data.
 CORRELATION_WARNING = 0.9
 #: Relative standard error above which a parameter is reported as poorly determined.
 RELATIVE_SE_WARNING = 0.25

@@ -19,7 +19,7 @@ from pam_axis.twin.params import PlantParameters
 
 #: How an estimate came about: fitted (in the covariance), derived from fitted ones, or given (not fitted).
 KINDS = ("fitted", "derived", "given")
-#: |correlation| above which two fitted parameters count as not separated by the data.
+#: ``|correlation|`` above which two fitted parameters count as not separated by the data.
 CORRELATION_WARNING = 0.95
 #: Relative standard error above which a fitted parameter counts as not determined by the data.
 RELATIVE_ERROR_WARNING = 0.5

@@ -11,10 +11,10 @@ point of one valve:
 
 The model is the twin's (:mod:`pam_axis.twin.physics.valve`): ISO 6358 flow through each path,
 mdot = C rho_0 p_up sqrt(T_0 / T) Psi(p_down / p_up), with the opening
-C(u) = C_max sat((|u - u_0| - overlap) / (u_max - u_0 - overlap)) and each port leaking at least ``leakage``
-C_max, the net flow into the muscle being supply -> working port minus working port -> exhaust. Fitted:
-C_max, the critical ratio b, the overlap and the leakage, by ``scipy.optimize.least_squares`` ("trf") within
-the ranges :class:`~pam_axis.twin.params.Valve` accepts. The choked rows (p_down / p_up <= b) give C(u)
+``C(u) = C_max sat((|u - u_0| - overlap) / (u_max - u_0 - overlap))`` and each port leaking at least
+``leakage`` C_max, the net flow into the muscle being supply -> working port minus working port -> exhaust.
+Fitted: C_max, the critical ratio b, the overlap and the leakage, by ``scipy.optimize.least_squares`` ("trf")
+within the ranges :class:`~pam_axis.twin.params.Valve` accepts. The choked rows (p_down / p_up <= b) give C(u)
 directly, the subsonic shape gives b, the rows near u_0 the overlap and the leakage.
 """
 

@@ -1,4 +1,4 @@
-"""Where the MJCF files are: the ``mjcf/`` folder of the repository, installed as :mod:`pam_axis.mjcf`."""
+"""Where the MJCF files are: the ``mjcf/`` folder of the repository, installed as ``pam_axis.mjcf``."""
 
 from __future__ import annotations
 

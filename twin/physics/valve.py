@@ -36,7 +36,7 @@ def iso6358_flow(
 def opening(voltage: float, closed: float, max_voltage: float, overlap: float) -> tuple[float, float]:
     """Relative openings (fill, vent) in 0..1 of the spool at the given (spool-equivalent) voltage.
 
-    C(u) / C_max = sat((|u - u_0| - overlap) / (u_max - u_0 - overlap)); fill above u_0, vent below.
+    ``C(u) / C_max = sat((|u - u_0| - overlap) / (u_max - u_0 - overlap))``; fill above u_0, vent below.
     """
     stroke = max_voltage - closed - overlap
     x = (abs(voltage - closed) - overlap) / stroke
