@@ -45,6 +45,8 @@ def setting(
         (``length`` numbers, each in ``bounds``).
     bounds : Bounds, optional
         The accepted values and their unit.
+    length : int, optional
+        The number of values of a ``"floats"`` setting.
     key : str, optional
         The setting's key in a scenario's ``[controller]`` table ("": not settable from a file).
     key_range : tuple[float, float], optional
@@ -197,6 +199,11 @@ class ControllerConfig:
 
         The plain low-pass rate estimate (0.3 of the new sample, no model prediction), h = [h_1, h_1] and the
         unweighted SI end error (the QR/SVD solve then handles the badly conditioned S).
+
+        Parameters
+        ----------
+        **changes : Any
+            Further settings, by name, applied on top.
         """
         base: dict[str, Any] = {
             "velocity_filter": 0.3,
@@ -217,6 +224,13 @@ class ControllerConfig:
         """Build the settings from ``{file key: value}`` (a scenario's ``[controller]`` table).
 
         ``overrides`` (by setting name) are applied after the file keys.
+
+        Parameters
+        ----------
+        values : Mapping[str, Any]
+            Setting values by their file key.
+        **overrides : Any
+            Setting values by setting name.
         """
         by_key = {k.key: k.name for k in file_keys()}
         settings = {by_key[k]: v for k, v in values.items()}

@@ -281,7 +281,13 @@ class Controller:
         flat_grid(self.theta, self._grid[rows], tau_u, xd, self._u)
 
     def reset(self, reading: SensorReading) -> None:
-        """Start at a reading (plant at rest): estimator, observer, and u_{k,M} from the flatness inverse."""
+        """Start at a reading (plant at rest): estimator, observer, and u_{k,M} from the flatness inverse.
+
+        Parameters
+        ----------
+        reading : SensorReading
+            The first reading; the plant is at rest there.
+        """
         self.estimator.reset(reading.z)
         phi = self.estimator.phi
         if self.mass_estimator is not None:
@@ -300,6 +306,15 @@ class Controller:
         Fills ``self._info`` (the ``INFO_*`` statistics) and returns (u_left, u_right), Pa m^3/s. A subclass
         may replace it to close the same estimator, observer and valve inverse around another NMPC (the
         extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
+
+        Parameters
+        ----------
+        x0 : numpy.ndarray
+            The estimated state [phi, phi_dot, p_l, p_r] at this sample.
+        tau_hat : float
+            The observer's disturbance estimate tau_U_hat, N m.
+        k : int
+            The sample index (t = k t_s).
         """
         nmpc_track_step(
             self.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
@@ -309,7 +324,13 @@ class Controller:
         return ul, ur
 
     def step(self, reading: SensorReading) -> tuple[float, float]:
-        """One sample: returns the valve voltages (v_left, v_right), 0..10 V."""
+        """One sample: returns the valve voltages (v_left, v_right), 0..10 V.
+
+        Parameters
+        ----------
+        reading : SensorReading
+            What the encoder and the pressure sensors read at this sample.
+        """
         t_start = time.perf_counter()
         if not self._is_reset:
             raise RuntimeError("Controller.step called before Controller.reset(reading)")

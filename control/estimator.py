@@ -47,7 +47,15 @@ class VelocityEstimator:
         self.phi_dot = 0.0
 
     def reset(self, z: float, phi_dot: float = 0.0) -> None:
-        """Start at the encoder position z with the given rate (0: at rest)."""
+        """Start at the encoder position z with the given rate (0: at rest).
+
+        Parameters
+        ----------
+        z : float
+            Encoder position of the carriage, m.
+        phi_dot : float, optional
+            Rocker rate at the start, rad/s (default 0: at rest).
+        """
         self.phi = rocker_angle(z, self.lever_length)
         self.phi_dot = float(phi_dot)
 
@@ -55,6 +63,13 @@ class VelocityEstimator:
         """Take an encoder sample and return (phi, phi_dot).
 
         ``acceleration`` is the expected phi_dd over the sample.
+
+        Parameters
+        ----------
+        z : float
+            Encoder position of the carriage, m.
+        acceleration : float, optional
+            The expected phi_dd over the sample, rad/s^2 (0: none).
         """
         ts = self.sample_time
         phi = rocker_angle(z, self.lever_length)

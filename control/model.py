@@ -247,7 +247,17 @@ class NominalModel:
         conductance_factor: float = NOMINAL_CONDUCTANCE_FACTOR,
         friction: Friction = NO_FRICTION,
     ) -> NominalModel:
-        """Build a control model for an explicit parameter set (and the friction it knows)."""
+        """Build a control model for an explicit parameter set (and the friction it knows).
+
+        Parameters
+        ----------
+        params : PlantParameters
+            The parameter set the model is built from (its nominal values).
+        conductance_factor : float, optional
+            The valve conductance assumed, relative to ``params``.
+        friction : Friction, optional
+            The friction the model knows (default none, as in the paper).
+        """
         if not conductance_factor > 0.0:
             raise ValueError(f"conductance_factor = {conductance_factor!r} must be > 0")
         theta = pack(params, conductance_factor, friction)
@@ -263,6 +273,13 @@ class NominalModel:
         for the rest the nominal assumptions stay: the valve conductance 10 % low unless the tables give
         ``valve.sonic_conductance`` (then it is taken as it is), and no friction but the ``[friction]`` keys
         the tables give.
+
+        Parameters
+        ----------
+        tables : Mapping[str, Mapping[str, Any]]
+            Table -> key -> value, as a parameter file holds them.
+        source : str, optional
+            Where the tables come from, for messages.
         """
         params = apply_tables(PlantParameters(), tables, source)
         given = "sonic_conductance" in tables.get("valve", {})
@@ -272,7 +289,13 @@ class NominalModel:
 
     @classmethod
     def from_file(cls, path: str | pathlib.Path) -> NominalModel:
-        """:meth:`from_tables` of a parameter file (validated)."""
+        """:meth:`from_tables` of a parameter file (validated).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The parameter file.
+        """
         return cls.from_tables(read_tables(path), str(path))
 
     @classmethod
@@ -288,11 +311,33 @@ class NominalModel:
 
     # Python-facing conveniences (each a call into the compiled kernels).
     def rhs(self, x: np.ndarray, u: np.ndarray, tau_u: float = 0.0) -> np.ndarray:
-        """Continuous state derivative dx/dt of eq. (1) and (6)."""
+        """Continuous state derivative dx/dt of eq. (1) and (6).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            State [phi, phi_dot, p_l, p_r].
+        u : numpy.ndarray
+            Input [u_l, u_r] = R_L T_0 mdot, Pa m^3/s.
+        tau_u : float, optional
+            Disturbance torque tau_U, N m.
+        """
         return rhs(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u))
 
     def step(self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float) -> np.ndarray:
-        """One explicit-Euler step x + t_s f(x, u)."""
+        """One explicit-Euler step x + t_s f(x, u).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            State [phi, phi_dot, p_l, p_r].
+        u : numpy.ndarray
+            Input [u_l, u_r] = R_L T_0 mdot, Pa m^3/s.
+        tau_u : float
+            Disturbance torque tau_U, N m.
+        ts : float
+            Step, s.
+        """
         out = np.empty(N_STATE)
         euler_step(self.theta, np.asarray(x, float), np.asarray(u, float), float(tau_u), float(ts), out)
         return out
@@ -300,7 +345,19 @@ class NominalModel:
     def jacobians(
         self, x: np.ndarray, u: np.ndarray, tau_u: float, ts: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Exact Jacobians (A, B) of the explicit-Euler map at (x, u), eq. (21)-(22)."""
+        """Exact Jacobians (A, B) of the explicit-Euler map at (x, u), eq. (21)-(22).
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            State [phi, phi_dot, p_l, p_r].
+        u : numpy.ndarray
+            Input [u_l, u_r] = R_L T_0 mdot, Pa m^3/s.
+        tau_u : float
+            Disturbance torque tau_U, N m.
+        ts : float
+            Step, s.
+        """
         a = np.empty((N_STATE, N_STATE))
         b = np.empty((N_STATE, N_INPUT))
         out = np.empty(N_STATE)
@@ -310,7 +367,13 @@ class NominalModel:
         return a, b
 
     def input_bounds(self, p: float) -> tuple[float, float]:
-        """(u_min, u_max) the nominal valve delivers at pressure p (vent / fill fully open), Pa m^3/s."""
+        """(u_min, u_max) the nominal valve delivers at pressure p (vent / fill fully open), Pa m^3/s.
+
+        Parameters
+        ----------
+        p : float
+            Absolute muscle pressure, Pa.
+        """
         return input_bounds(self.theta, float(p))
 
 

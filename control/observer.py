@@ -105,13 +105,31 @@ class DisturbanceObserver:
     def reset(
         self, phi: float, phi_dot: float, p_left: float, p_right: float, static_init: bool = True
     ) -> None:
-        """Start the estimate from the static torque balance at the current reading (or from 0)."""
+        """Start the estimate from the static torque balance at the current reading (or from 0).
+
+        Parameters
+        ----------
+        phi, phi_dot : float
+            Rocker angle (rad) and rate (rad/s) at the start.
+        p_left, p_right : float
+            Measured absolute muscle pressures, Pa.
+        static_init : bool, optional
+            Start from the static torque balance (default) instead of 0.
+        """
         tau0 = static_disturbance(self.theta, phi, p_left, p_right) if (static_init and self.enabled) else 0.0
         self.tau_hat = tau0
         self.z = tau0 - self.gain * phi_dot - self.gain_phi * phi
 
     def update(self, phi: float, phi_dot: float, p_left: float, p_right: float) -> float:
-        """Estimate at this sample from the measured angle, rate and pressures; advances the state."""
+        """Estimate at this sample from the measured angle, rate and pressures; advances the state.
+
+        Parameters
+        ----------
+        phi, phi_dot : float
+            Estimated rocker angle (rad) and rate (rad/s) at this sample.
+        p_left, p_right : float
+            Measured absolute muscle pressures, Pa.
+        """
         if not self.enabled:
             self.tau_hat = 0.0
             return 0.0

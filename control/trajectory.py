@@ -333,6 +333,13 @@ class Reference:
 
     Build one with :meth:`plan` (waypoints, synchronous time-optimal jerk-limited moves) or :meth:`sine`.
 
+    Parameters
+    ----------
+    z_curve, p_curve
+        The planned curves of z_C and p_M (made by :meth:`plan` or :meth:`sine`).
+    duration, segments, lever_length, workspace
+        As under Attributes.
+
     Attributes
     ----------
     duration : float
@@ -370,6 +377,11 @@ class Reference:
 
         Vectorised: evaluate a whole control grid (plus horizon padding) at once. Times before 0 and after
         :attr:`duration` give the end points at rest.
+
+        Parameters
+        ----------
+        t : array_like or float
+            Times, s.
         """
         tt = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(tt)):
@@ -381,7 +393,13 @@ class Reference:
         return dict(zip(FIELDS, values, strict=True))
 
     def at(self, t: float) -> RefPoint:
-        """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`."""
+        """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        """
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t!r}")

@@ -418,6 +418,17 @@ def _replace_dir(new: Path, target: Path, flag: str) -> None:
 class Reservation:
     """An output path checked and locked for the length of a command (see :func:`reserve`).
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        The path to write.
+    flag : str
+        The option that named it (``--out``, ``--save``), for messages.
+    kind : str
+        What is written there: ``"dir"`` or ``"file"``.
+    existing : str
+        What is there now (see :func:`check_output`).
+
     Attributes
     ----------
     path : pathlib.Path

@@ -127,7 +127,9 @@ def check_number(
     bounds : Bounds
         The accepted range.
     integer : bool
-        Accept integers only (``whole_floats``: also a float with a whole value, e.g. ``75.0``).
+        Accept integers only.
+    whole_floats : bool
+        With ``integer``, also accept a float with a whole value (e.g. ``75.0``).
     show_unit : bool
         Show the unit after the value (for names without a unit suffix).
     outside : str

@@ -100,7 +100,15 @@ def read_input(path: str | Path, max_voltage: float = 10.0) -> ReplayInput:
 
 @dataclass
 class ReplayResult:
-    """The replay's series (columns :data:`OUTPUT_COLUMNS`) and, if the twin failed, its error message."""
+    """The replay's series (columns :data:`OUTPUT_COLUMNS`) and, if the twin failed, its error message.
+
+    Parameters
+    ----------
+    series : dict[str, numpy.ndarray]
+        The replay's series, by column.
+    error : str or None, optional
+        The twin's error message if it failed, else None.
+    """
 
     series: dict[str, np.ndarray]
     error: str | None = None

@@ -192,7 +192,15 @@ class Muscle(_Validated):
 
     @classmethod
     def with_force_map(cls, name: str, **kwargs: Any) -> Muscle:
-        """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
+        """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B).
+
+        Parameters
+        ----------
+        name : str
+            ``"datasheet"`` or ``"measured"``.
+        **kwargs : Any
+            Further fields of the muscle, by name.
+        """
         if name not in FORCE_MAPS:
             raise ValueError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
         fm = FORCE_MAPS[name]
@@ -294,7 +302,13 @@ class Simulation(_Validated):
 
 @dataclass(frozen=True)
 class PlantParameters(_Validated):
-    """The whole plant parameter set."""
+    """The whole plant parameter set.
+
+    Parameters
+    ----------
+    mechanics, muscle, supply, valve, friction, sensors, simulation
+        The parameter classes (:class:`Mechanics`, :class:`Muscle`, ...); each defaults to its nominal set.
+    """
 
     mechanics: Mechanics = field(default_factory=Mechanics)
     muscle: Muscle = field(default_factory=Muscle)
@@ -315,7 +329,13 @@ class PlantParameters(_Validated):
             raise ValueError("PlantParameters: frame mounts must lie outside the rocker mounts")
 
     def with_carriage_mass(self, mass: float) -> PlantParameters:
-        """Return the same plant with another carriage mass, kg."""
+        """Return the same plant with another carriage mass, kg.
+
+        Parameters
+        ----------
+        mass : float
+            The carriage mass, kg.
+        """
         return dataclasses.replace(self, mechanics=dataclasses.replace(self.mechanics, carriage_mass=mass))
 
     def describe(self) -> dict[str, Any]:

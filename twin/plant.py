@@ -154,7 +154,13 @@ class Twin:
         return (mech.rocker_mass * mech.rocker_com + mech.rod_mass * mech.mount_height) * mech.gravity
 
     def moment_arms(self, phi: float) -> tuple[float, float]:
-        """Moment arms d(dl_i)/dphi, m/rad: tension F_i puts the torque F_i d(dl_i)/dphi on the rocker."""
+        """Moment arms d(dl_i)/dphi, m/rad: tension F_i puts the torque F_i d(dl_i)/dphi on the rocker.
+
+        Parameters
+        ----------
+        phi : float
+            Rocker angle, rad.
+        """
         mech = self.params.mechanics
         a = self.params.frame_mount_offset
         arms = []
@@ -166,7 +172,13 @@ class Twin:
         return arms[0], arms[1]
 
     def contractions(self, phi: float) -> tuple[float, float]:
-        """Contraction lengths dl_i(phi) of eq. (4), m."""
+        """Contraction lengths dl_i(phi) of eq. (4), m.
+
+        Parameters
+        ----------
+        phi : float
+            Rocker angle, rad.
+        """
         mech = self.params.mechanics
         a = self.params.frame_mount_offset
         return tuple(  # type: ignore[return-value]
@@ -181,6 +193,13 @@ class Twin:
 
         Torque balance at rest (eq. 1 with phi_dot = 0, no friction, no hysteresis at rest):
         sum_i (Fbar_i p_i - f_i) d(dl_i)/dphi + (m_R s_R + m_A l_A) g sin(phi) = 0, p_l + p_r = 2 p_mean.
+
+        Parameters
+        ----------
+        z : float
+            Carriage position, m.
+        p_mean : float
+            Mean absolute pressure (p_l + p_r) / 2, Pa.
 
         Raises
         ------
@@ -227,6 +246,18 @@ class Twin:
         from the carriage velocity ``z_dot`` (default 0: at rest; phi_dot = z_dot cos^2(phi) / l), the spools
         (left, right) at ``spools`` = ((position, rate), (position, rate)) in V and V/s (default at rest at
         the closed voltage), time zero; the chain is checked closed.
+
+        Parameters
+        ----------
+        z : float
+            Carriage position, m.
+        p_left, p_right : float
+            Absolute muscle pressures, Pa.
+        z_dot : float, optional
+            Carriage velocity, m/s (default 0: at rest).
+        spools : tuple, optional
+            ((position, rate), (position, rate)) of the left and right spool, V and V/s
+            (default at rest at the closed voltage).
         """
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
@@ -274,6 +305,11 @@ class Twin:
         """Advance one control period with the valve voltages (left, right) held, V.
 
         Voltages are clipped to the valve's 0..max range (the valve's input saturates).
+
+        Parameters
+        ----------
+        voltages : tuple of float
+            Valve voltages (left, right), V.
 
         Raises
         ------
@@ -412,7 +448,13 @@ class Twin:
         return out
 
     def set_physics_state(self, state: np.ndarray) -> None:
-        """Continue from a state of :meth:`physics_state` (or of :func:`pam_axis.twin.rollout.rollout`)."""
+        """Continue from a state of :meth:`physics_state` (or of :func:`pam_axis.twin.rollout.rollout`).
+
+        Parameters
+        ----------
+        state : numpy.ndarray
+            A state of :meth:`physics_state`.
+        """
         state = np.asarray(state, dtype=float)
         if state.shape != (mujoco.mj_stateSize(self.model, STATE_SPEC),) or not np.isfinite(state).all():
             raise InputError(
@@ -423,7 +465,13 @@ class Twin:
 
     # ------------------------------------------------------------------ scenario events
     def set_carriage_mass(self, mass: float) -> None:
-        """Change the carriage mass now (a payload step), kg; the state is kept and :attr:`params` follows."""
+        """Change the carriage mass now (a payload step), kg; the state is kept and :attr:`params` follows.
+
+        Parameters
+        ----------
+        mass : float
+            The new carriage mass, kg.
+        """
         params = self.params.with_carriage_mass(float(mass))  # validates the mass
         m, d = self.model, self.data
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -439,11 +487,22 @@ class Twin:
         """Change the supply pressure now, Pa (absolute): within the supply range and above the exhaust.
 
         :attr:`params` follows (mass and supply changes are reflected there, so it describes the plant now).
+
+        Parameters
+        ----------
+        pressure : float
+            The new supply pressure, Pa (absolute).
         """
         supply = dataclasses.replace(self.params.supply, supply_pressure=float(pressure))  # validates
         self.params = dataclasses.replace(self.params, supply=supply)
         self.physics.supply = supply.supply_pressure
 
     def set_pressure_sensor_offset(self, offset: float) -> None:
-        """Offset added to both pressure readings from now on, Pa."""
+        """Offset added to both pressure readings from now on, Pa.
+
+        Parameters
+        ----------
+        offset : float
+            The offset, Pa.
+        """
         self._sensors.set_offset(offset)

@@ -44,6 +44,19 @@ class Recording:
     """A validated recording: one array per column of :data:`RECORDING_COLUMNS`.
 
     Time strictly increasing on a uniform grid (period :attr:`period`).
+
+    Parameters
+    ----------
+    source : str
+        Where the recording comes from (a file name), for messages.
+    t : numpy.ndarray
+        Time, s.
+    valve_left, valve_right : numpy.ndarray
+        The commanded valve voltages, V.
+    z : numpy.ndarray
+        What the encoder read, m.
+    p_left, p_right : numpy.ndarray
+        What the pressure sensors read, Pa (absolute).
     """
 
     source: str

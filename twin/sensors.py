@@ -47,13 +47,29 @@ class SensorModel:
         self._next = 0
 
     def set_offset(self, offset: float) -> None:
-        """Pressure sensor offset (both sensors), Pa."""
+        """Pressure sensor offset (both sensors), Pa.
+
+        Parameters
+        ----------
+        offset : float
+            The offset added to both readings, Pa.
+        """
         if not math.isfinite(offset):
             raise ValueError(f"pressure sensor offset must be finite, got {offset!r}")
         self.offset = float(offset)
 
     def read(self, t: float, z: float, p_left: float, p_right: float) -> SensorReading:
-        """Read the true carriage position ``z`` (m) and pressures (Pa) at time ``t``."""
+        """Read the true carriage position ``z`` (m) and pressures (Pa) at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        z : float
+            True carriage position, m.
+        p_left, p_right : float
+            True absolute muscle pressures, Pa.
+        """
         if self.noise > 0.0:
             # Drawn in blocks: the same sequence as one draw of two per reading, without its per-call cost.
             if self._next >= len(self._drawn):

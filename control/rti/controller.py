@@ -20,8 +20,14 @@ from pam_axis.control.rti.qp import QP_MAX_ITER
 class RtiController(Controller):
     """``method = "rti"``: stage-cost Gauss-Newton real-time iteration, one box-constrained QP per sample.
 
-    Parameters are those of :class:`pam_axis.control.controller.Controller`; the weights come from
-    ``config.rti_*``.
+    Parameters
+    ----------
+    config : ControllerConfig
+        Controller settings; the weights come from ``config.rti_*``.
+    reference : ReferenceLike
+        The planned trajectory, as for :class:`pam_axis.control.controller.Controller`.
+    model : NominalModel, optional
+        The controller's model; default :meth:`NominalModel.nominal`.
     """
 
     def __init__(

@@ -85,13 +85,19 @@ def solve_box_qp(
 
     Parameters
     ----------
-    a, b, bvec, q, s, r, qvec, rvec, x0 : the LQ problem (:mod:`pam_axis.control.rti.riccati`).
-    lb, ub (N, nu) : input bounds, lb < ub.
-    x (N+1, nx), u (N, nu) : out, the solution.
-    work : scratch of :func:`qp_work_size` (N, nx, nu) elements; on return its multiplier blocks hold z_l, z_u
+    a, b, bvec, q, s, r, qvec, rvec, x0 : numpy.ndarray
+        The LQ problem (:mod:`pam_axis.control.rti.riccati`).
+    lb, ub : numpy.ndarray
+        Input bounds, (N, nu), lb < ub.
+    x, u : numpy.ndarray
+        Out: the solution, (N+1, nx) and (N, nu).
+    work : numpy.ndarray
+        Scratch of :func:`qp_work_size` (N, nx, nu) elements; on return its multiplier blocks hold z_l, z_u
         (see :func:`multipliers`).
-    tol : tolerance on mu and on the relative stationarity residual.
-    max_iter : interior-point iterations at most (status :data:`QP_MAX_ITER` when reached; x, u then hold the
+    tol : float
+        Tolerance on mu and on the relative stationarity residual.
+    max_iter : int
+        Interior-point iterations at most (status :data:`QP_MAX_ITER` when reached; x, u then hold the
         last, strictly feasible iterate).
     """
     n = a.shape[0]

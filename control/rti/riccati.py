@@ -87,12 +87,19 @@ def riccati_factor(
 
     Parameters
     ----------
-    a (N, nx, nx), b (N, nx, nu), q (N+1, nx, nx), s (N, nu, nx), r (N, nu, nu) : the problem's matrices.
-    p (N+1, nx, nx) : out, cost-to-go Hessians P_k.
-    gain (N, nu, nx) : out, feedback gains K_k.
-    lfac (N, nu, nu) : out, Cholesky factors of Rt_k.
-    pa (nx, nx), pb (nx, nu), rt (nu, nu), st (nu, nx) : scratch.
-    na : every A_k is zero outside its leading na x na block (:func:`leading_block`; na = nx in general).
+    a, b, q, s, r : numpy.ndarray
+        The problem's matrices A_k (N, nx, nx), B_k (N, nx, nu), Q_k (N+1, nx, nx), S_k (N, nu, nx) and
+        R_k (N, nu, nu).
+    p : numpy.ndarray
+        Out: the cost-to-go Hessians P_k, (N+1, nx, nx).
+    gain : numpy.ndarray
+        Out: the feedback gains K_k, (N, nu, nx).
+    lfac : numpy.ndarray
+        Out: the Cholesky factors of Rt_k, (N, nu, nu).
+    pa, pb, rt, st : numpy.ndarray
+        Scratch, (nx, nx), (nx, nu), (nu, nu) and (nu, nx).
+    na : int
+        Every A_k is zero outside its leading na x na block (:func:`leading_block`; na = nx in general).
 
     Returns
     -------
@@ -186,15 +193,26 @@ def riccati_solve(
 
     Parameters
     ----------
-    a, b : dynamics matrices (as for :func:`riccati_factor`); bvec (N, nx) : affine terms b_k.
-    qvec (N+1, nx), rvec (N, nu) : linear cost terms.
-    x0 (nx,) : initial state.
-    p, gain, lfac : the factorisation.
-    x (N+1, nx), u (N, nu) : out, the optimal trajectory.
-    pvec (N+1, nx) : out, p_k (the costate is P_k x_k + p_k).
-    kff (N, nu) : out, feed-forward terms k_k.
-    v (nx,) : scratch.
-    na : as for :func:`riccati_factor`.
+    a, b : numpy.ndarray
+        The dynamics matrices, as for :func:`riccati_factor`.
+    bvec : numpy.ndarray
+        The affine terms b_k, (N, nx).
+    qvec, rvec : numpy.ndarray
+        The linear cost terms q_k (N+1, nx) and r_k (N, nu).
+    x0 : numpy.ndarray
+        The initial state, (nx,).
+    p, gain, lfac : numpy.ndarray
+        The factorisation (:func:`riccati_factor`).
+    x, u : numpy.ndarray
+        Out: the optimal trajectory, (N+1, nx) and (N, nu).
+    pvec : numpy.ndarray
+        Out: p_k, (N+1, nx) (the costate is P_k x_k + p_k).
+    kff : numpy.ndarray
+        Out: the feed-forward terms k_k, (N, nu).
+    v : numpy.ndarray
+        Scratch, (nx,).
+    na : int
+        As for :func:`riccati_factor`.
     """
     n = a.shape[0]
     nx = a.shape[1]

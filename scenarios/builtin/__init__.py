@@ -34,10 +34,22 @@ def sweep_names() -> list[str]:
 
 
 def scenario_file(name: str) -> Traversable:
-    """Return the file of the built-in scenario ``name`` (check it with :func:`scenario_names` first)."""
+    """Return the file of the built-in scenario ``name`` (check it with :func:`scenario_names` first).
+
+    Parameters
+    ----------
+    name : str
+        The built-in scenario's name.
+    """
     return _root() / f"{name}.toml"
 
 
 def sweep_file(name: str) -> Traversable:
-    """Return the file of the shipped sweep spec ``name`` (check it with :func:`sweep_names` first)."""
+    """Return the file of the shipped sweep spec ``name`` (check it with :func:`sweep_names` first).
+
+    Parameters
+    ----------
+    name : str
+        The shipped spec's name.
+    """
     return _root() / "sweeps" / f"{name}.toml"

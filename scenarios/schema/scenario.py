@@ -270,7 +270,21 @@ _TOP_META = {
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete scenario. ``duration_s`` None means: end of the trajectory + final dwell."""
+    """A complete scenario. ``duration_s`` None means: end of the trajectory + final dwell.
+
+    Parameters
+    ----------
+    name : str
+        The scenario's name (1-64 letters, digits, ``_``, ``-``).
+    description : str, optional
+        One line on what it shows.
+    duration_s : float or None, optional
+        Simulated time, s; None: end of the trajectory + final dwell.
+    trajectory, plant, controller
+        The ``[trajectory]``, ``[plant]`` and ``[controller]`` tables.
+    events : tuple of Event, optional
+        The ``[[events]]``, in time order.
+    """
 
     name: str
     description: str = ""
@@ -313,7 +327,13 @@ class Scenario:
             previous = ev.time_s
 
     def replace(self, **changes: Any) -> Scenario:
-        """Return a copy with top-level fields changed (validated again)."""
+        """Return a copy with top-level fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes : Any
+            Top-level fields, by name.
+        """
         return dataclasses.replace(self, **changes)
 
     def with_overrides(
@@ -329,6 +349,21 @@ class Scenario:
         """Apply the command-line overrides (None = keep).
 
         Events after a shortened ``duration_s`` are kept: they simply never fire.
+
+        Parameters
+        ----------
+        carriage_mass_kg : float or None, optional
+            ``--mass-kg``: the plant's carriage mass, kg.
+        duration_s : float or None, optional
+            ``--duration-s``: simulated time, s.
+        seed : int or None, optional
+            ``--seed``: the seed of the sensor noise.
+        observer : bool or None, optional
+            ``--no-observer`` gives False.
+        method : str or None, optional
+            ``--method``: ``"paper"`` or ``"rti"``.
+        mass_estimation : bool or None, optional
+            ``--mass-estimation`` gives True.
         """
         plant, controller = self.plant, self.controller
         if carriage_mass_kg is not None:
@@ -512,6 +547,14 @@ def load_scenario_file(path: str | Path, files: ParameterFiles | None = None) ->
     """Read and validate a scenario file; errors are prefixed with the file name.
 
     Parameter file names in it are relative to its folder.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The scenario file.
+    files : ParameterFiles, optional
+        Parameter files given on the command line (``--plant``,
+        ``--controller-model``); they replace the scenario's.
     """
     try:
         data = load_toml(path, "scenario file")
@@ -607,6 +650,13 @@ def resolve_source(source: str, files: ParameterFiles | None = None) -> Scenario
     """Load a scenario from a built-in name or a path to a ``.toml`` file.
 
     ``files``: command-line parameter files that replace the scenario's.
+
+    Parameters
+    ----------
+    source : str
+        A built-in scenario's name or the path of a ``.toml`` file.
+    files : ParameterFiles, optional
+        Command-line parameter files that replace the scenario's.
     """
     path = Path(source)
     if source.endswith(".toml") or path.is_file() or "/" in source:
@@ -625,7 +675,13 @@ _toml_value = toml_value
 
 
 def dump_scenario(scenario: Scenario) -> str:
-    """Write the scenario as TOML text, defaults filled in; :func:`loads_scenario` reads it back equal."""
+    """Write the scenario as TOML text, defaults filled in; :func:`loads_scenario` reads it back equal.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    """
     data = scenario.to_dict()
     lines = []
     for k in ("name", "description", "duration_s"):

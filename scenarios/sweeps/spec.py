@@ -104,7 +104,33 @@ class Sample:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated sweep spec (see the module docstring for the file format)."""
+    """A validated sweep spec (see the module docstring for the file format).
+
+    Parameters
+    ----------
+    name : str
+        The sweep's name.
+    scenario : str, optional
+        The base scenario: a built-in name or a file (relative to ``base_dir``).
+    description : str, optional
+        One line on what the sweep checks.
+    duration_s : float or None, optional
+        Simulated time of each sample, s (None: the scenario's).
+    seed : int, optional
+        Sample i runs the twin with seed + i (sensor noise).
+    fixed : dict, optional
+        Variation -> value, the same in every sample.
+    grid : dict, optional
+        Variation -> values; every combination is a sample.
+    mc_samples : int, optional
+        Monte Carlo draws per grid point (``[monte_carlo] samples``; 0: none).
+    mc_seed : int, optional
+        Seed of the Monte Carlo draws (``[monte_carlo] seed``).
+    monte_carlo : dict, optional
+        Variation -> :class:`Distribution` of the Monte Carlo draws.
+    base_dir : str, optional
+        The folder file names in the spec are relative to.
+    """
 
     name: str
     scenario: str = "nominal"
@@ -325,7 +351,13 @@ def resolve_spec_path(source: str | Path) -> Path:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec file (or a shipped spec by name); :class:`SpecError` if bad."""
+    """Read and validate a sweep spec file (or a shipped spec by name); :class:`SpecError` if bad.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The spec file, or the name of a shipped spec.
+    """
     path = resolve_spec_path(path)
     try:
         data = load_toml(path, "sweep spec")

@@ -61,7 +61,9 @@ class Variation:
     doc : str
         What the variation does, with its unit.
     lo, hi : float or None
-        Accepted closed range of a number (``lo_open`` / ``hi_open`` make a bound open).
+        Accepted closed range of a number.
+    lo_open, hi_open : bool
+        Make the bound ``lo`` / ``hi`` open.
     choices : tuple of str
         Accepted values of a ``str`` variation.
     apply : callable or None

@@ -24,7 +24,13 @@ class BenchDataError(TableError):
 
 @dataclass(frozen=True)
 class BenchData:
-    """The validated columns of one bench file (float arrays of one length) and where they came from."""
+    """The validated columns of one bench file (float arrays of one length) and where they came from.
+
+    Parameters
+    ----------
+    table : Table
+        The columns read from the file, with its path (:mod:`pam_axis.tables`).
+    """
 
     table: Table
 
@@ -45,11 +51,27 @@ class BenchData:
         return len(self.table)
 
     def error(self, message: str) -> BenchDataError:
-        """Make a :class:`BenchDataError` about this file."""
+        """Make a :class:`BenchDataError` about this file.
+
+        Parameters
+        ----------
+        message : str
+            What is wrong; the file name is put in front.
+        """
         return BenchDataError(f"{self.path}: {message}")
 
     def require(self, column: str, ok: np.ndarray, what: str) -> None:
-        """Raise naming the first row where ``ok`` is false: ``FILE line N: <column> = <value> <what>``."""
+        """Raise naming the first row where ``ok`` is false: ``FILE line N: <column> = <value> <what>``.
+
+        Parameters
+        ----------
+        column : str
+            The column checked.
+        ok : numpy.ndarray
+            One bool per row: whether the row's value is acceptable.
+        what : str
+            What an acceptable value is, for the message.
+        """
         bad = np.flatnonzero(~ok)
         if bad.size:
             i = int(bad[0])
@@ -58,13 +80,30 @@ class BenchData:
             raise BenchDataError(f"{self.table.where(i)}: {column} = {value!r} {what}{more}")
 
     def distinct(self, column: str, resolution: float) -> int:
-        """Count the distinct levels of ``column`` (values closer than ``resolution`` count as one)."""
+        """Count the distinct levels of ``column`` (values closer than ``resolution`` count as one).
+
+        Parameters
+        ----------
+        column : str
+            The column.
+        resolution : float
+            Values closer than this count as one level.
+        """
         values = np.sort(self.columns[column])
         return int(1 + np.count_nonzero(np.diff(values) > resolution)) if values.size else 0
 
 
 def read_bench(path: str | Path, columns: Sequence[str], *, min_rows: int) -> BenchData:
     """Read a bench file and check that it has ``columns``, finite numbers only, and at least ``min_rows``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bench file (CSV, Parquet or MATLAB ``.mat``).
+    columns : sequence of str
+        The columns the fit needs.
+    min_rows : int
+        The fewest data rows the fit needs.
 
     Raises
     ------

@@ -540,7 +540,17 @@ def identify_dynamics(
 
 @dataclass(frozen=True)
 class Validation:
-    """Replay of a held-out recording in windows with the start and the identified parameter sets."""
+    """Replay of a held-out recording in windows with the start and the identified parameter sets.
+
+    Parameters
+    ----------
+    source : str
+        The held-out recording.
+    windows : int
+        How many windows it was replayed in.
+    start, identified : ChannelErrors
+        The replay errors with the start and with the identified values.
+    """
 
     source: str
     windows: int

@@ -59,7 +59,17 @@ def n_coefficients(degrees: tuple[int, int]) -> int:
 def read_force_bench(
     path: str | Path, muscle: Muscle | None = None, degrees: tuple[int, int] = DEFAULT_DEGREES
 ) -> BenchData:
-    """Read and validate a force-bench file (see the module docstring); raises :class:`BenchDataError`."""
+    """Read and validate a force-bench file (see the module docstring); raises :class:`BenchDataError`.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bench file.
+    muscle : Muscle, optional
+        The muscle whose length l_M and force map give the start values (default nominal).
+    degrees : tuple of int, optional
+        The polynomial degrees (m, n) of alpha_m and beta_n (default the paper's).
+    """
     muscle = muscle or Muscle()
     degrees = check_degrees(degrees)
     data = read_bench(path, COLUMNS, min_rows=2 * n_coefficients(degrees))
@@ -126,7 +136,17 @@ def design_matrix(kappa: np.ndarray, p_g: np.ndarray, degrees: tuple[int, int]) 
 def fit_force(
     data: BenchData, muscle: Muscle | None = None, degrees: tuple[int, int] = DEFAULT_DEGREES
 ) -> FitResult:
-    """Least squares of eq. (7) on validated bench data; ``muscle`` gives l_M and the start values."""
+    """Least squares of eq. (7) on validated bench data; ``muscle`` gives l_M and the start values.
+
+    Parameters
+    ----------
+    data : BenchData
+        Validated force-bench data (:func:`read_force_bench`).
+    muscle : Muscle, optional
+        The muscle whose length l_M and force map give the start values (default nominal).
+    degrees : tuple of int, optional
+        The polynomial degrees (m, n) of alpha_m and beta_n (default the paper's).
+    """
     muscle = muscle or Muscle()
     m_deg, n_deg = check_degrees(degrees)
     kappa, p_g = kappa_and_gauge_bar(data["contraction_m"], data["pressure_pa"], muscle.length)

@@ -27,7 +27,15 @@ def _num(x: float) -> str:
 
 
 def format_report(result: FitResult, date: str) -> str:
-    """Render the Markdown text of ``report.md``."""
+    """Render the Markdown text of ``report.md``.
+
+    Parameters
+    ----------
+    result : FitResult
+        The fit.
+    date : str
+        The date written into the text (ISO format).
+    """
     from pam_axis.provenance import version_line
 
     out = [f"# {result.title}", "", f"{identified_source(result.files, date)}; {version_line()}.", ""]

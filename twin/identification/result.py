@@ -130,7 +130,13 @@ class FitResult:
         return float(np.max(np.abs(self.residuals)))
 
     def value(self, table: str, key: str) -> float | tuple[float, ...]:
-        """Return the identified value of ``table.key``: a float, or a tuple for a tuple field."""
+        """Return the identified value of ``table.key``: a float, or a tuple for a tuple field.
+
+        Parameters
+        ----------
+        table, key : str
+            The parameter, as ``table.key`` in a parameter file.
+        """
         found = sorted((e for e in self.estimates if (e.table, e.key) == (table, key)), key=_index)
         if not found:
             raise KeyError(f"{table}.{key} is not part of this result")
@@ -139,7 +145,13 @@ class FitResult:
         return tuple(e.value for e in found)
 
     def parameters(self, start: PlantParameters | None = None) -> PlantParameters:
-        """``start`` (default: the parameter set) with the identified values put in; validated as usual."""
+        """``start`` (default: the parameter set) with the identified values put in; validated as usual.
+
+        Parameters
+        ----------
+        start : PlantParameters, optional
+            The parameter set the values are put into (default: the nominal set).
+        """
         params = start or PlantParameters()
         for table in dict.fromkeys(e.table for e in self.estimates):
             keys = dict.fromkeys(e.key for e in self.estimates if e.table == table)

@@ -31,7 +31,15 @@ def identified_sources(result: FitResult, date: str) -> dict[str, str]:
 
 
 def identified_toml(result: FitResult, date: str) -> str:
-    """Render the text of ``identified.toml`` for one fit."""
+    """Render the text of ``identified.toml`` for one fit.
+
+    Parameters
+    ----------
+    result : FitResult
+        The fit.
+    date : str
+        The date written into the text (ISO format).
+    """
     from pam_axis.provenance import version_line
 
     sources = identified_sources(result, date)

@@ -60,7 +60,15 @@ class PortPressures:
 
 
 def read_valve_bench(path: str | Path, valve: Valve | None = None) -> BenchData:
-    """Read and validate a flow-bench file (see the module docstring); raises ``BenchDataError``."""
+    """Read and validate a flow-bench file (see the module docstring); raises ``BenchDataError``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bench file.
+    valve : Valve, optional
+        The valve whose characteristic gives the start values (default nominal).
+    """
     valve = valve or Valve()
     data = read_bench(path, COLUMNS, min_rows=2 * len(FITTED))
     u, up, down = data["voltage_v"], data["upstream_pa"], data["downstream_pa"]
@@ -136,7 +144,17 @@ def _bounds(valve: Valve) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_valve(data: BenchData, valve: Valve | None = None, ports: PortPressures | None = None) -> FitResult:
-    """Least squares of the twin's valve model on validated flow-bench data; ``valve`` gives the start."""
+    """Least squares of the twin's valve model on validated flow-bench data; ``valve`` gives the start.
+
+    Parameters
+    ----------
+    data : BenchData
+        Validated flow-bench data (:func:`read_valve_bench`).
+    valve : Valve, optional
+        The valve whose characteristic gives the start values (default nominal).
+    ports : PortPressures, optional
+        The idle ports' pressures (default :meth:`PortPressures.nominal`).
+    """
     from scipy.optimize import least_squares
 
     valve = valve or Valve()

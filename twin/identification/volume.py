@@ -43,7 +43,15 @@ CM3 = 1e-6
 
 
 def read_volume_bench(path: str | Path, muscle: Muscle | None = None) -> BenchData:
-    """Read and validate a volume-bench file (see the module docstring); raises ``BenchDataError``."""
+    """Read and validate a volume-bench file (see the module docstring); raises ``BenchDataError``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bench file.
+    muscle : Muscle, optional
+        The muscle whose volume characteristic gives the start values (default nominal).
+    """
     muscle = muscle or Muscle()
     data = read_bench(path, COLUMNS, min_rows=2 * N_FITTED)
     check_contraction(data, muscle)
@@ -68,7 +76,15 @@ def volume_map(a: tuple[float, ...], b0: float, b1: float, dl: np.ndarray, p: np
 
 
 def fit_volume(data: BenchData, muscle: Muscle | None = None) -> FitResult:
-    """Least squares of eq. (5) with B(1 bar) = 1 on validated bench data; ``muscle`` gives the start."""
+    """Least squares of eq. (5) with B(1 bar) = 1 on validated bench data; ``muscle`` gives the start.
+
+    Parameters
+    ----------
+    data : BenchData
+        Validated volume-bench data (:func:`read_volume_bench`).
+    muscle : Muscle, optional
+        The muscle whose volume characteristic gives the start values (default nominal).
+    """
     from scipy.optimize import least_squares
 
     muscle = muscle or Muscle()
