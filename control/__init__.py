@@ -7,7 +7,8 @@
 - :mod:`~pam_axis.control.observer` - the reduced disturbance observer for tau_U;
 - :mod:`~pam_axis.control.estimator` - the rate estimate from the encoder;
 - :mod:`~pam_axis.control.valve_inverse` - the inverse valve characteristic;
-- :mod:`~pam_axis.control.controller` - :class:`Controller`, one 2 ms sample of all of the above.
+- :mod:`~pam_axis.control.controller` - :class:`~pam_axis.control.controller.Controller`, one 2 ms sample of
+  all of the above.
 
 Data path of a sample: encoder + pressures -> estimator -> observer (tau_U) -> NMPC from the flatness warm
 start -> mass-flow inputs -> valve inverse -> valve voltages.

@@ -142,7 +142,8 @@ class Controller:
         The planned trajectory (``duration`` and ``sample(t)`` with the fields of
         :data:`pam_axis.control.flatness.REF_COLUMNS`).
     model : NominalModel, optional
-        The controller's model; default :meth:`NominalModel.nominal`.
+        The controller's model; default
+        :meth:`NominalModel.nominal <pam_axis.control.model.NominalModel.nominal>`.
     """
 
     def __init__(
@@ -242,7 +243,10 @@ class Controller:
 
     @property
     def grid(self) -> np.ndarray:
-        """The sampled reference (rows t_k = k t_s, columns :data:`REF_COLUMNS`); read-only view."""
+        """Return the sampled reference, a read-only view.
+
+        Rows t_k = k t_s, columns :data:`~pam_axis.control.flatness.REF_COLUMNS`.
+        """
         v = self._grid.view()
         v.setflags(write=False)
         return v

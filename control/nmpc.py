@@ -246,7 +246,7 @@ def chain_jacobian(
     entries of A_i and B_i that are zero by structure (:func:`pam_axis.control.model.stage_jacobian`) and
     keep the order of the remaining terms, so for finite P they give the same bits as the full products
     (a sum started at +0 is never -0, so leaving out its +-0 terms changes nothing). Returns False when a
-    P is not finite: the full products (:func:`_horizon_jacobian_dense`) must be used then, since a skipped
+    P is not finite: the full products (``_horizon_jacobian_dense``) must be used then, since a skipped
     inf * 0 would have been NaN.
     """
     m = ab.shape[0]
@@ -533,7 +533,7 @@ class NmpcOptions(NamedTuple):
     project : bool
         Project the inputs onto what the nominal valve can deliver.
     jac_mode : int
-        :data:`JAC_EXACT` or :data:`JAC_FD`.
+        ``JAC_EXACT`` or ``JAC_FD``.
     """
 
     ts: float

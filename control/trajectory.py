@@ -13,7 +13,7 @@ boundaries (the value of the phase that starts there). The flat output of the co
 y1 = phi = atan(z / l) (:func:`pam_axis.twin.physics.kinematics.rocker_angle`), and its derivatives up to the
 third follow by the chain rule (:func:`rocker_angle_derivatives`).
 
-Before t = 0 and after :attr:`Reference.duration` the reference holds its end points at rest.
+Before t = 0 and after ``Reference.duration`` the reference holds its end points at rest.
 """
 
 from __future__ import annotations
@@ -376,7 +376,7 @@ class Reference:
         """Sample the reference at the times ``t`` (s): a dict of arrays with the :class:`RefPoint` fields.
 
         Vectorised: evaluate a whole control grid (plus horizon padding) at once. Times before 0 and after
-        :attr:`duration` give the end points at rest.
+        ``duration`` give the end points at rest.
 
         Parameters
         ----------
@@ -448,7 +448,7 @@ class Reference:
         waypoints_m : sequence of float
             Carriage positions to visit, m, each inside [-workspace, workspace]; at least one.
         dwell_s : float
-            Rest after each move, s, >= 0. :attr:`duration` = end of the last move + ``dwell_s``.
+            Rest after each move, s, >= 0. ``duration`` = end of the last move + ``dwell_s``.
         max_velocity, max_acceleration, max_jerk : float
             Limits of the carriage motion, m/s, m/s^2, m/s^3, positive and finite.
         mean_pressure : float
@@ -593,7 +593,7 @@ class Reference:
         ramp_cycles : float
             Length of the amplitude ramp at each end, in periods, positive.
         lead_in_s, dwell_s : float
-            Rest before and after the sinusoid, s, >= 0. :attr:`duration` = lead_in + cycles * period + dwell.
+            Rest before and after the sinusoid, s, >= 0. ``duration`` = lead_in + cycles * period + dwell.
         max_velocity, max_acceleration, max_jerk : float, optional
             If given, a ValueError is raised when the sinusoid's peak exceeds them.
         """

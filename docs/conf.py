@@ -35,12 +35,16 @@ root_doc = "index"
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
 
-# Every reference into pam_axis must resolve (a broken one is a warning, and the build runs with -W);
-# references to other libraries' objects (numpy.ndarray, mujoco.MjModel ...) stay plain text: the build is
-# offline.
+# Every reference must resolve (a broken one is a warning, and the build runs with -W), but those to the
+# standard library's and other libraries' objects: the build is offline, they stay plain text.
+EXTERNAL = [
+    "builtins", "collections", "concurrent", "dataclasses", "enum", "math", "pathlib", "tomllib", "typing",
+    "distributed", "matplotlib", "mujoco", "numpy", "pyarrow", "rerun", "scipy", "tqdm",
+]  # fmt: skip
 nitpicky = True
 nitpick_ignore_regex = [
-    (r"py:.*", r"(?!pam_axis\.).*"),
+    (r"py:.*", rf"({'|'.join(EXTERNAL)})(\..*)?"),
+    (r"py:func", r"repr"),
     # private objects (a base class such as pam_axis.twin.params._Validated) are not documented
     (r"py:.*", r"pam_axis\.(.*\.)?_[A-Za-z].*"),
 ]

@@ -157,7 +157,7 @@ def _make_temp(target: Path, kind: Kind) -> Path:
 
 
 class PendingFile:
-    """A new file under a unique temporary name next to ``target``; :meth:`commit` renames it into place.
+    """A new file under a unique temporary name next to ``target``; :meth:`PendingFile.commit` moves it there.
 
     For writers that need a path rather than an open file (a Rerun ``.rrd`` recording). The temporary file
     exists (empty) from construction on; :meth:`discard` removes it.
@@ -509,7 +509,7 @@ class Reservation:
 
     @contextlib.contextmanager
     def directory(self) -> Iterator[Path]:
-        """Give a temporary directory to fill, put at :attr:`path` when the block ends without error.
+        """Give a temporary directory to fill, put at ``path`` when the block ends without error.
 
         A previous result there is replaced (``existing="replace"``) only once the new one is complete; on an
         error the temporary directory is removed and the previous result is left as it was.
@@ -524,7 +524,7 @@ class Reservation:
             raise
 
     def pending_file(self) -> PendingFile:
-        """Start a :class:`PendingFile` for :attr:`path` (its commit replaces a previous file atomically)."""
+        """Start a :class:`PendingFile` for ``path`` (its commit replaces a previous file atomically)."""
         return PendingFile(self.path)
 
 

@@ -135,7 +135,7 @@ def check_number(
     outside : str
         What an out-of-range value is called (``"outside the workspace"``).
     error : type
-        The :class:`InputError` subclass raised.
+        The :class:`~pam_axis.errors.InputError` subclass raised.
     """
     if integer:
         whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)

@@ -5,7 +5,7 @@
   5-7), pressure dynamics (eq. 6), ISO 6358 valve flow, spool, friction;
 - :mod:`~pam_axis.twin.model` - the MJCF builder and the MuJoCo callbacks that make tendon actuators of the
   muscles;
-- :mod:`~pam_axis.twin.plant` - :class:`Twin`, the plant a controller is closed around;
+- :mod:`~pam_axis.twin.plant` - :class:`~pam_axis.twin.plant.Twin`, the plant a controller is closed around;
 - :mod:`~pam_axis.twin.sensors` / :mod:`~pam_axis.twin.readings` - what the rig's sensors report;
 - :mod:`~pam_axis.twin.identification` - fitting the characteristics to a rig's bench data.
 

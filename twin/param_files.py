@@ -343,7 +343,7 @@ def dump_parameters(
     Every field (or the ``table.key`` paths in ``keys``), in the order of the parameter classes, each with a
     comment ``<unit>; <source> (<description>)``; ``sources`` replaces the declared source of some paths (an
     identified value says where it comes from: :func:`identified_source`). The file starts with
-    :data:`HEADER` and ``header``; each table with the first line of its class's description.
+    ``HEADER`` and ``header``; each table with the first line of its class's description.
     """
     sources = dict(sources or {})
     entries: dict[str, dict[str, Entry]] = {}

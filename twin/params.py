@@ -6,7 +6,7 @@ MPYE data, or engineering estimates (EST) checked for consistency with the resul
 ``docs/parameters.md`` documents every number with its source and the reasoning behind each estimate.
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param`, which records the unit, the source
-and the accepted range; :meth:`_Validated.__post_init__` checks every field against that range
+and the accepted range; ``_Validated.__post_init__`` checks every field against that range
 (:mod:`pam_axis.validation`) and raises a ``ValueError`` (:class:`pam_axis.errors.InputError`) that names the
 field, the bad value and the accepted range. Variations are applied with :func:`dataclasses.replace` so that
 the nominal set is never mutated and a reset is exact.
@@ -43,7 +43,7 @@ def param(
 
 
 def field_bounds(meta: Any) -> Bounds:
-    """Return the accepted range declared with :func:`param` (field metadata) as :class:`Bounds`."""
+    """Return the range declared with :func:`param` as a :class:`~pam_axis.validation.Bounds`."""
     return Bounds(
         meta.get("lo"), meta.get("hi"), lo_open=meta.get("lo_open", False), unit=meta.get("unit", "")
     )

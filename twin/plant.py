@@ -465,7 +465,7 @@ class Twin:
 
     # ------------------------------------------------------------------ scenario events
     def set_carriage_mass(self, mass: float) -> None:
-        """Change the carriage mass now (a payload step), kg; the state is kept and :attr:`params` follows.
+        """Change the carriage mass now (a payload step), kg; the state is kept and ``params`` follows.
 
         Parameters
         ----------
@@ -486,7 +486,7 @@ class Twin:
     def set_supply_pressure(self, pressure: float) -> None:
         """Change the supply pressure now, Pa (absolute): within the supply range and above the exhaust.
 
-        :attr:`params` follows (mass and supply changes are reflected there, so it describes the plant now).
+        ``params`` follows (mass and supply changes are reflected there, so it describes the plant now).
 
         Parameters
         ----------

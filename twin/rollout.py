@@ -12,7 +12,7 @@ controller), from given initial states, through :func:`mujoco.rollout.rollout` w
 Each control period holds its voltages over ``Simulation.substeps`` plant steps, exactly as
 :meth:`pam_axis.twin.plant.Twin.step` does (same clipping to the valve range, same callbacks): a rollout
 gives the states of sequential ``Twin.step`` calls. Unlike ``Twin.step`` it does not stop at a fault; a
-trajectory whose state became non-finite is flagged in :attr:`RolloutResult.finite`.
+trajectory whose state became non-finite is flagged in ``RolloutResult.finite``.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class RolloutResult:
     p_left, p_right : absolute muscle pressures, Pa.
     spool_left, spool_right : valve spool positions, V.
     state : the full MuJoCo states (``mjSTATE_FULLPHYSICS``), (trajectories, periods, nstate): the
-        initial state of a further rollout or of :meth:`Twin.set_physics_state`.
+        initial state of a further rollout or of :meth:`pam_axis.twin.plant.Twin.set_physics_state`.
     finite : (trajectories,) True where the whole trajectory stayed finite.
     """
 
@@ -79,9 +79,9 @@ def rollout(
     twins : one twin for every trajectory, or a single twin for all (its model and parameters are used; its
         own data is not touched). Their models must have the same structure (any parameter values).
     initial_state : ``mjSTATE_FULLPHYSICS`` state(s), (nstate,) or (trajectories, nstate), e.g.
-        :meth:`Twin.physics_state` after :meth:`Twin.reset`.
+        :meth:`pam_axis.twin.plant.Twin.physics_state` after :meth:`pam_axis.twin.plant.Twin.reset`.
     voltages : valve voltages (left, right) per control period, V: (periods, 2) for every trajectory or
-        (trajectories, periods, 2); clipped to the valve range like :meth:`Twin.step`.
+        (trajectories, periods, 2); clipped to the valve range like :meth:`pam_axis.twin.plant.Twin.step`.
     nthread : native threads (default: one per core; 1 runs on the calling thread's pool of one).
 
     Raises

@@ -27,7 +27,8 @@ class RtiController(Controller):
     reference : ReferenceLike
         The planned trajectory, as for :class:`pam_axis.control.controller.Controller`.
     model : NominalModel, optional
-        The controller's model; default :meth:`NominalModel.nominal`.
+        The controller's model; default
+        :meth:`NominalModel.nominal <pam_axis.control.model.NominalModel.nominal>`.
     """
 
     def __init__(
@@ -72,14 +73,23 @@ class RtiController(Controller):
         self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
 
     def reset(self, reading) -> None:
-        """Start from a reading as :meth:`Controller.reset` does; the input-rate memory starts there too."""
+        """Start from a reading as :meth:`pam_axis.control.controller.Controller.reset` does.
+
+        The input-rate memory starts there too.
+        """
         super().reset(reading)
         self._u_prev[:] = self._u[0]
         self._qp_iterations = 0
         self._qp_max_iter_hits = 0
 
     def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
-        """Compute the NMPC part of a sample by one RTI QP (see :class:`Controller`)."""
+        """Compute the NMPC part of a sample by one RTI QP.
+
+        Parameters
+        ----------
+        x0, tau_hat, k
+            As for :meth:`pam_axis.control.controller.Controller.nmpc_step`.
+        """
         self._rti(x0, tau_hat, k, self._u, self._ws, self._info, self._u_applied)
         self._u_prev[:] = self._u_applied
         self._qp_iterations += int(self._info[INFO_QP_ITER])
@@ -88,7 +98,7 @@ class RtiController(Controller):
 
     @property
     def stats(self) -> dict:
-        """Return the statistics of :attr:`Controller.stats` and those of the QP.
+        """Return the statistics of :attr:`pam_axis.control.controller.Controller.stats` and those of the QP.
 
         Added: ``mean_qp_iterations`` (interior-point iterations per sample, 0 when the unconstrained optimum
         was feasible) and ``qp_iteration_limit_hits``.

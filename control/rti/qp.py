@@ -97,7 +97,7 @@ def solve_box_qp(
     tol : float
         Tolerance on mu and on the relative stationarity residual.
     max_iter : int
-        Interior-point iterations at most (status :data:`QP_MAX_ITER` when reached; x, u then hold the
+        Interior-point iterations at most (status ``QP_MAX_ITER`` when reached; x, u then hold the
         last, strictly feasible iterate).
     """
     n = a.shape[0]

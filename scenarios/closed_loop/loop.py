@@ -80,7 +80,7 @@ class LoopResult:
     series : dict[str, numpy.ndarray]
         One 1-D array per column of :data:`COLUMNS`, one row per sample.
     diverged : bool
-        The twin raised :class:`TwinError`.
+        The twin raised :class:`~pam_axis.twin.plant.TwinError`.
     error : str | None
         Its message (with the sim time), else None.
     wall_time_s : float

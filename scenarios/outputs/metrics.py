@@ -8,7 +8,7 @@ Phases of the reference
 -----------------------
 The reference is *at rest* at sample i when neither ``z_ref_m`` nor ``p_mean_ref_pa`` changed from sample
 i - 1 to sample i. The comparison is exact by default (tolerances :data:`REST_TOLERANCE_M`,
-:data:`REST_TOLERANCE_PA` = 0): the planner holds its end points exactly, while a jerk-limited move changes
+``REST_TOLERANCE_PA`` = 0): the planner holds its end points exactly, while a jerk-limited move changes
 z_ref by only j dt^3 / 6 (0.2 nm for a sample 0.33 ms after the start of a 30 m/s^3 move). Recomputing from
 ``timeseries.csv`` therefore needs the values written with round-trip precision (``%.17g`` or ``repr``).
 A non-finite reference is never at rest. The first sample counts as at rest. Each sample is then one of

@@ -4,8 +4,9 @@ A scenario is a TOML file (stdlib :mod:`tomllib`) with SI, unit-suffixed keys. E
 optional; the defaults are those of the project's parameter set. Each key is declared once, with its type,
 unit and accepted range, by :func:`pam_axis.scenarios.schema.keys.key` (events:
 :mod:`pam_axis.scenarios.schema.events`); :func:`parse_scenario` rejects unknown keys, wrong types, values out
-of range, waypoints outside the workspace and events out of time order with a :class:`ScenarioError` whose
-one-line message names the key and the accepted range.
+of range, waypoints outside the workspace and events out of time order with a
+:class:`~pam_axis.scenarios.schema.keys.ScenarioError` whose one-line message names the key and the accepted
+range.
 
 Example::
 

@@ -112,7 +112,7 @@ def load_base_scenario(spec: SweepSpec, files: ParameterFiles | None = None) -> 
 def build_tasks(
     spec: SweepSpec, scenario: Scenario | None = None, files: ParameterFiles | None = None
 ) -> list[SampleTask]:
-    """Every sample of ``spec`` as a task, each checked: :class:`SpecError` before anything runs.
+    """Every sample of ``spec`` as a task, each checked (:class:`~pam_axis.scenarios.sweeps.spec.SpecError`).
 
     The spec's ``duration_s`` (if given) overrides the scenario's.
     """

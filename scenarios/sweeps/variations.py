@@ -57,7 +57,8 @@ class Variation:
     kind : type
         ``float``, ``int``, ``bool`` or ``str``.
     target : str
-        ``"plant"`` (changes :class:`PlantParameters`) or ``"controller"`` (an override of the controller).
+        ``"plant"`` (changes :class:`~pam_axis.twin.params.PlantParameters`) or ``"controller"`` (an
+        override of the controller).
     doc : str
         What the variation does, with its unit.
     lo, hi : float or None

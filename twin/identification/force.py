@@ -59,7 +59,9 @@ def n_coefficients(degrees: tuple[int, int]) -> int:
 def read_force_bench(
     path: str | Path, muscle: Muscle | None = None, degrees: tuple[int, int] = DEFAULT_DEGREES
 ) -> BenchData:
-    """Read and validate a force-bench file (see the module docstring); raises :class:`BenchDataError`.
+    """Read and validate a force-bench file (see the module docstring).
+
+    Raises :class:`~pam_axis.twin.identification.bench.BenchDataError` if it is not valid.
 
     Parameters
     ----------

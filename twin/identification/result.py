@@ -106,7 +106,7 @@ class FitResult:
 
     @property
     def fitted(self) -> tuple[Estimate, ...]:
-        """The fitted estimates, in the order of :attr:`covariance`."""
+        """The fitted estimates, in the order of ``covariance``."""
         return tuple(e for e in self.estimates if e.kind == "fitted")
 
     @property
@@ -121,12 +121,12 @@ class FitResult:
 
     @property
     def residual_rms(self) -> float:
-        """Root mean square of the residuals, in :attr:`residual_unit`."""
+        """Root mean square of the residuals, in ``residual_unit``."""
         return float(np.sqrt(np.mean(self.residuals**2)))
 
     @property
     def residual_max(self) -> float:
-        """Largest absolute residual, in :attr:`residual_unit`."""
+        """Largest absolute residual, in ``residual_unit``."""
         return float(np.max(np.abs(self.residuals)))
 
     def value(self, table: str, key: str) -> float | tuple[float, ...]:

@@ -107,8 +107,8 @@ def simulate_windows(params: PlantParameters, batch: WindowBatch) -> np.ndarray:
     Column order :data:`WINDOW_OUTPUTS`. All windows run as one batched rollout
     (:func:`pam_axis.twin.rollout.rollout`, on the calling thread: the sweep engines parallelise over
     pieces of the batch). A window whose carriage reaches an end stop or whose state becomes non-finite
-    holds its last state before that from then on (as :meth:`Twin.step` would have stopped there): a large
-    but finite prediction error.
+    holds its last state before that from then on (as :meth:`pam_axis.twin.plant.Twin.step` would have
+    stopped there): a large but finite prediction error.
     """
     twin = Twin(params)
     x0 = start_states(twin, batch)

@@ -71,7 +71,13 @@ class UnregisteredModelError(RunError):
 
 
 def check_physics(physics: str) -> str:
-    """``physics`` if it names an implementation (:data:`PHYSICS`), else :class:`InputError`."""
+    """Return ``physics`` if it names an implementation (:data:`PHYSICS`).
+
+    Raises
+    ------
+    pam_axis.errors.InputError
+        If it does not.
+    """
     if physics not in PHYSICS:
         raise InputError(f"physics = {physics!r} must be one of {', '.join(PHYSICS)}")
     return physics
