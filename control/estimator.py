@@ -13,7 +13,7 @@ while the carriage accelerates (about 14 mm/s at 3 m/s^2). Given the acceleratio
 torque from the measured pressures and the observer's tau_U in eq. 1), the prediction w_pred removes that lag,
 and the a t_s / 2 term the half sample by which the backward difference (the mean rate over the sample) trails
 the rate at its end. The controller uses the prediction with alpha = 0.5 by default
-(:class:`pam_axis.control.controller.ControllerConfig`): on the twin the maximum position error while moving
+(:class:`pam_axis.control.config.ControllerConfig`): on the twin the maximum position error while moving
 fell from 1.8 mm (plain low-pass, alpha = 0.3) to about 0.4 mm.
 """
 
@@ -48,7 +48,15 @@ class VelocityEstimator:
         self.phi_dot = 0.0
 
     def reset(self, z: float, phi_dot: float = 0.0) -> None:
-        """Start at the encoder position z with the given rate (0: at rest)."""
+        """Start at the encoder position z with the given rate (0: at rest).
+
+        Parameters
+        ----------
+        z : float
+            Encoder position of the carriage, m.
+        phi_dot : float, optional
+            Rocker rate at the start, rad/s (default 0: at rest).
+        """
         self.phi = rocker_angle(z, self.lever_length)
         self.phi_dot = float(phi_dot)
 
@@ -56,6 +64,13 @@ class VelocityEstimator:
         """Take an encoder sample and return (phi, phi_dot).
 
         ``acceleration`` is the expected phi_dd over the sample.
+
+        Parameters
+        ----------
+        z : float
+            Encoder position of the carriage, m.
+        acceleration : float, optional
+            The expected phi_dd over the sample, rad/s^2 (0: none).
         """
         ts = self.sample_time
         phi = rocker_angle(z, self.lever_length)

@@ -9,7 +9,7 @@ with f = [phi_dot, (tau(phi, p_l, p_r) - tau_U_hat - k(phi, phi_dot)) / J(phi)] 
 MEASURED pressures. For e = tau_U - tau_U_hat this gives e_dot = (h_1 / J(phi)) e (eq. 33-35): the error pole
 is h_1 / J(phi), stable for h_1 < 0 (with the paper's tau - tau_U sign convention). With h_1 = -500 N m s the
 time constant is J / 500 = 22 ms at the centre and 30 ms at the ends of the stroke; the controller's default
-(:class:`pam_axis.control.controller.ControllerConfig`) is -800 N m s, 14 ms / 19 ms.
+(:class:`pam_axis.control.config.ControllerConfig`) is -800 N m s, 14 ms / 19 ms.
 
 Choice of the phi entry of h. It cancels from the error dynamics (h_0 phi_dot enters tau_U_hat_dot through h^T
 y and leaves it through -h^T f), so it does not change the observer in exact arithmetic. We set h_0 = 0: any
@@ -106,13 +106,31 @@ class DisturbanceObserver:
     def reset(
         self, phi: float, phi_dot: float, p_left: float, p_right: float, static_init: bool = True
     ) -> None:
-        """Start the estimate from the static torque balance at the current reading (or from 0)."""
+        """Start the estimate from the static torque balance at the current reading (or from 0).
+
+        Parameters
+        ----------
+        phi, phi_dot : float
+            Rocker angle (rad) and rate (rad/s) at the start.
+        p_left, p_right : float
+            Measured absolute muscle pressures, Pa.
+        static_init : bool, optional
+            Start from the static torque balance (default) instead of 0.
+        """
         tau0 = static_disturbance(self.theta, phi, p_left, p_right) if (static_init and self.enabled) else 0.0
         self.tau_hat = tau0
         self.z = tau0 - self.gain * phi_dot - self.gain_phi * phi
 
     def update(self, phi: float, phi_dot: float, p_left: float, p_right: float) -> float:
-        """Estimate at this sample from the measured angle, rate and pressures; advances the state."""
+        """Estimate at this sample from the measured angle, rate and pressures; advances the state.
+
+        Parameters
+        ----------
+        phi, phi_dot : float
+            Estimated rocker angle (rad) and rate (rad/s) at this sample.
+        p_left, p_right : float
+            Measured absolute muscle pressures, Pa.
+        """
         if not self.enabled:
             self.tau_hat = 0.0
             return 0.0

@@ -13,7 +13,7 @@ boundaries (the value of the phase that starts there). The flat output of the co
 y1 = phi = atan(z / l) (:func:`pam_axis.twin.physics.kinematics.rocker_angle`), and its derivatives up to the
 third follow by the chain rule (:func:`rocker_angle_derivatives`).
 
-Before t = 0 and after :attr:`Reference.duration` the reference holds its end points at rest.
+Before t = 0 and after ``Reference.duration`` the reference holds its end points at rest.
 """
 
 from __future__ import annotations
@@ -333,6 +333,13 @@ class Reference:
 
     Build one with :meth:`plan` (waypoints, synchronous time-optimal jerk-limited moves) or :meth:`sine`.
 
+    Parameters
+    ----------
+    z_curve, p_curve
+        The planned curves of z_C and p_M (made by :meth:`plan` or :meth:`sine`).
+    duration, segments, lever_length, workspace
+        As under Attributes.
+
     Attributes
     ----------
     duration : float
@@ -369,7 +376,12 @@ class Reference:
         """Sample the reference at the times ``t`` (s): a dict of arrays with the :class:`RefPoint` fields.
 
         Vectorised: evaluate a whole control grid (plus horizon padding) at once. Times before 0 and after
-        :attr:`duration` give the end points at rest.
+        ``duration`` give the end points at rest.
+
+        Parameters
+        ----------
+        t : array_like or float
+            Times, s.
         """
         tt = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(tt)):
@@ -381,7 +393,13 @@ class Reference:
         return dict(zip(FIELDS, values, strict=True))
 
     def at(self, t: float) -> RefPoint:
-        """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`."""
+        """Evaluate the reference at time ``t`` (s) as a :class:`RefPoint`.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        """
         t = float(t)
         if not math.isfinite(t):
             raise InputError(f"t must be finite, got {t!r}")
@@ -430,7 +448,7 @@ class Reference:
         waypoints_m : sequence of float
             Carriage positions to visit, m, each inside [-workspace, workspace]; at least one.
         dwell_s : float
-            Rest after each move, s, >= 0. :attr:`duration` = end of the last move + ``dwell_s``.
+            Rest after each move, s, >= 0. ``duration`` = end of the last move + ``dwell_s``.
         max_velocity, max_acceleration, max_jerk : float
             Limits of the carriage motion, m/s, m/s^2, m/s^3, positive and finite.
         mean_pressure : float
@@ -563,7 +581,7 @@ class Reference:
         Parameters
         ----------
         center_m, amplitude_m : float
-            Centre (m) and amplitude (m, positive) of the sinusoid; |center| + amplitude <= workspace.
+            Centre (m) and amplitude (m, positive) of the sinusoid; ``|center| + amplitude <= workspace``.
         period_s : float
             Period, s, positive.
         cycles : float
@@ -575,7 +593,7 @@ class Reference:
         ramp_cycles : float
             Length of the amplitude ramp at each end, in periods, positive.
         lead_in_s, dwell_s : float
-            Rest before and after the sinusoid, s, >= 0. :attr:`duration` = lead_in + cycles * period + dwell.
+            Rest before and after the sinusoid, s, >= 0. ``duration`` = lead_in + cycles * period + dwell.
         max_velocity, max_acceleration, max_jerk : float, optional
             If given, a ValueError is raised when the sinusoid's peak exceeds them.
         """

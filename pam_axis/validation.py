@@ -129,13 +129,16 @@ def check_number(
     bounds : Bounds
         The accepted range.
     integer : bool
-        Accept integers only (``whole_floats``: also a float with a whole value, e.g. ``75.0``).
+        Accept integers only.
+    whole_floats : bool
+        With ``integer``, also accept a float with a whole value (e.g. ``75.0``).
     show_unit : bool
         Show the unit after the value (for names without a unit suffix).
     outside : str
         What an out-of-range value is called (``"outside the workspace"``).
     error : type
-        The exception raised: an :class:`InputError` subclass (or another :class:`ValueError`).
+        The exception raised: an :class:`~pam_axis.errors.InputError` subclass (or another
+        :class:`ValueError`).
     """
     if integer:
         whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)

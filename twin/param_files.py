@@ -280,7 +280,7 @@ def format_tables(
         Table -> key -> (value, comment), written in the given order; values by :func:`toml_value`
         (floats exactly), comments after ``#`` on the value's line (``""`` for none).
     header : str, optional
-        Comment lines at the top of the file (``# `` is added).
+        Comment lines at the top of the file (``"# "`` is added).
     table_comments : Mapping[str, str], optional
         A comment line put under a table's header.
 
@@ -349,7 +349,7 @@ def dump_parameters(
     Every field (or the ``table.key`` paths in ``keys``), in the order of the parameter classes, each with a
     comment ``<unit>; <source> (<description>)``; ``sources`` replaces the declared source of some paths (an
     identified value says where it comes from: :func:`identified_source`). The file starts with
-    :data:`HEADER` and ``header``; each table with the first line of its class's description.
+    ``HEADER`` and ``header``; each table with the first line of its class's description.
     """
     sources = dict(sources or {})
     entries: dict[str, dict[str, Entry]] = {}

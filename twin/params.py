@@ -6,7 +6,7 @@ MPYE data, or engineering estimates (EST) checked for consistency with the resul
 ``docs/parameters.md`` documents every number with its source and the reasoning behind each estimate.
 
 Each concept is a frozen dataclass. Fields are declared with :func:`param` (:func:`pam_axis.fields.declare`),
-which records the unit, the source and the accepted range; :meth:`_Validated.__post_init__` checks every field
+which records the unit, the source and the accepted range; ``_Validated.__post_init__`` checks every field
 against its declaration (:func:`pam_axis.fields.check_fields`) and raises a ``ValueError``
 (:class:`pam_axis.errors.InputError`) that names the field, the bad value and the accepted range. Variations
 are applied with :func:`dataclasses.replace` so that the nominal set is never mutated and a reset is exact.
@@ -178,7 +178,15 @@ class Muscle(_Validated):
 
     @classmethod
     def with_force_map(cls, name: str, **kwargs: Any) -> Muscle:
-        """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B)."""
+        """Build the muscle with a named force map: ``"datasheet"`` (fit A) or ``"measured"`` (fit B).
+
+        Parameters
+        ----------
+        name : str
+            ``"datasheet"`` or ``"measured"``.
+        **kwargs : Any
+            Further fields of the muscle, by name.
+        """
         if name not in FORCE_MAPS:
             raise InputError(f"force_map = {name!r} is not one of {sorted(FORCE_MAPS)}")
         fm = FORCE_MAPS[name]
@@ -280,7 +288,13 @@ class Simulation(_Validated):
 
 @dataclass(frozen=True)
 class PlantParameters(_Validated):
-    """The whole plant parameter set."""
+    """The whole plant parameter set.
+
+    Parameters
+    ----------
+    mechanics, muscle, supply, valve, friction, sensors, simulation
+        The parameter classes (:class:`Mechanics`, :class:`Muscle`, ...); each defaults to its nominal set.
+    """
 
     mechanics: Mechanics = field(default_factory=Mechanics)
     muscle: Muscle = field(default_factory=Muscle)
@@ -301,7 +315,13 @@ class PlantParameters(_Validated):
             raise InputError("PlantParameters: frame mounts must lie outside the rocker mounts")
 
     def with_carriage_mass(self, mass: float) -> PlantParameters:
-        """Return the same plant with another carriage mass, kg."""
+        """Return the same plant with another carriage mass, kg.
+
+        Parameters
+        ----------
+        mass : float
+            The carriage mass, kg.
+        """
         return dataclasses.replace(self, mechanics=dataclasses.replace(self.mechanics, carriage_mass=mass))
 
     def describe(self) -> dict[str, Any]:

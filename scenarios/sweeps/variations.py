@@ -61,11 +61,14 @@ class Variation:
     kind : type
         ``float``, ``int``, ``bool`` or ``str``.
     target : str
-        ``"plant"`` (changes :class:`PlantParameters`) or ``"controller"`` (an override of the controller).
+        ``"plant"`` (changes :class:`~pam_axis.twin.params.PlantParameters`) or ``"controller"`` (an
+        override of the controller).
     doc : str
         What the variation does, with its unit.
     lo, hi : float or None
-        Accepted closed range of a number (``lo_open`` / ``hi_open`` make a bound open).
+        Accepted closed range of a number.
+    lo_open, hi_open : bool
+        Make the bound ``lo`` / ``hi`` open.
     choices : tuple of str
         Accepted values of a ``str`` variation.
     apply : callable or None

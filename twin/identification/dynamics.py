@@ -50,7 +50,7 @@ DEFAULT_FIT = (
     "mechanics.carriage_mass",
     "muscle.force_scale",
 )
-#: |correlation| above which two fitted parameters are reported as not separated by the data.
+#: ``|correlation|`` above which two fitted parameters are reported as not separated by the data.
 CORRELATION_WARNING = 0.9
 #: Relative standard error above which a parameter is reported as poorly determined.
 RELATIVE_SE_WARNING = 0.25
@@ -550,7 +550,17 @@ def identify_dynamics(
 
 @dataclass(frozen=True)
 class Validation:
-    """Replay of a held-out recording in windows with the start and the identified parameter sets."""
+    """Replay of a held-out recording in windows with the start and the identified parameter sets.
+
+    Parameters
+    ----------
+    source : str
+        The held-out recording.
+    windows : int
+        How many windows it was replayed in.
+    start, identified : ChannelErrors
+        The replay errors with the start and with the identified values.
+    """
 
     source: str
     windows: int

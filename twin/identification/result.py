@@ -20,7 +20,7 @@ from pam_axis.twin.params import PlantParameters
 
 #: How an estimate came about: fitted (in the covariance), derived from fitted ones, or given (not fitted).
 KINDS = ("fitted", "derived", "given")
-#: |correlation| above which two fitted parameters count as not separated by the data.
+#: ``|correlation|`` above which two fitted parameters count as not separated by the data.
 CORRELATION_WARNING = 0.95
 #: Relative standard error above which a fitted parameter counts as not determined by the data.
 RELATIVE_ERROR_WARNING = 0.5
@@ -107,7 +107,7 @@ class FitResult:
 
     @property
     def fitted(self) -> tuple[Estimate, ...]:
-        """The fitted estimates, in the order of :attr:`covariance`."""
+        """The fitted estimates, in the order of ``covariance``."""
         return tuple(e for e in self.estimates if e.kind == "fitted")
 
     @property
@@ -122,16 +122,22 @@ class FitResult:
 
     @property
     def residual_rms(self) -> float:
-        """Root mean square of the residuals, in :attr:`residual_unit`."""
+        """Root mean square of the residuals, in ``residual_unit``."""
         return float(np.sqrt(np.mean(self.residuals**2)))
 
     @property
     def residual_max(self) -> float:
-        """Largest absolute residual, in :attr:`residual_unit`."""
+        """Largest absolute residual, in ``residual_unit``."""
         return float(np.max(np.abs(self.residuals)))
 
     def value(self, table: str, key: str) -> float | tuple[float, ...]:
-        """Return the identified value of ``table.key``: a float, or a tuple for a tuple field."""
+        """Return the identified value of ``table.key``: a float, or a tuple for a tuple field.
+
+        Parameters
+        ----------
+        table, key : str
+            The parameter, as ``table.key`` in a parameter file.
+        """
         found = sorted((e for e in self.estimates if (e.table, e.key) == (table, key)), key=_index)
         if not found:
             raise KeyError(f"{table}.{key} is not part of this result")
@@ -140,7 +146,13 @@ class FitResult:
         return tuple(e.value for e in found)
 
     def parameters(self, start: PlantParameters | None = None) -> PlantParameters:
-        """``start`` (default: the parameter set) with the identified values put in; validated as usual."""
+        """``start`` (default: the parameter set) with the identified values put in; validated as usual.
+
+        Parameters
+        ----------
+        start : PlantParameters, optional
+            The parameter set the values are put into (default: the nominal set).
+        """
         params = start or PlantParameters()
         for table in dict.fromkeys(e.table for e in self.estimates):
             keys = dict.fromkeys(e.key for e in self.estimates if e.table == table)

@@ -11,10 +11,10 @@ point of one valve:
 
 The model is the twin's (:mod:`pam_axis.twin.physics.valve`): ISO 6358 flow through each path,
 mdot = C rho_0 p_up sqrt(T_0 / T) Psi(p_down / p_up), with the opening
-C(u) = C_max sat((|u - u_0| - overlap) / (u_max - u_0 - overlap)) and each port leaking at least ``leakage``
-C_max, the net flow into the muscle being supply -> working port minus working port -> exhaust. Fitted:
-C_max, the critical ratio b, the overlap and the leakage, by ``scipy.optimize.least_squares`` ("trf") within
-the ranges :class:`~pam_axis.twin.params.Valve` accepts. The choked rows (p_down / p_up <= b) give C(u)
+``C(u) = C_max sat((|u - u_0| - overlap) / (u_max - u_0 - overlap))`` and each port leaking at least
+``leakage`` C_max, the net flow into the muscle being supply -> working port minus working port -> exhaust.
+Fitted: C_max, the critical ratio b, the overlap and the leakage, by ``scipy.optimize.least_squares`` ("trf")
+within the ranges :class:`~pam_axis.twin.params.Valve` accepts. The choked rows (p_down / p_up <= b) give C(u)
 directly, the subsonic shape gives b, the rows near u_0 the overlap and the leakage.
 """
 
@@ -61,7 +61,15 @@ class PortPressures:
 
 
 def read_valve_bench(path: str | Path, valve: Valve | None = None) -> BenchData:
-    """Read and validate a flow-bench file (see the module docstring); raises ``BenchDataError``."""
+    """Read and validate a flow-bench file (see the module docstring); raises ``BenchDataError``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bench file.
+    valve : Valve, optional
+        The valve whose characteristic gives the start values (default nominal).
+    """
     valve = valve or Valve()
     data = read_bench(path, COLUMNS, min_rows=2 * len(FITTED))
     u, up, down = data["voltage_v"], data["upstream_pa"], data["downstream_pa"]
@@ -137,7 +145,17 @@ def _bounds(valve: Valve) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_valve(data: BenchData, valve: Valve | None = None, ports: PortPressures | None = None) -> FitResult:
-    """Least squares of the twin's valve model on validated flow-bench data; ``valve`` gives the start."""
+    """Least squares of the twin's valve model on validated flow-bench data; ``valve`` gives the start.
+
+    Parameters
+    ----------
+    data : BenchData
+        Validated flow-bench data (:func:`read_valve_bench`).
+    valve : Valve, optional
+        The valve whose characteristic gives the start values (default nominal).
+    ports : PortPressures, optional
+        The idle ports' pressures (default :meth:`PortPressures.nominal`).
+    """
     from scipy.optimize import least_squares
 
     valve = valve or Valve()
