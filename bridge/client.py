@@ -9,9 +9,9 @@ answered with the command already sent, never computed twice.
 The safety envelope ends the session with a safe stop - hold commands with :data:`~.protocol.CMD_SAFE_STOP`
 sent to the rig, the rows so far kept - when:
 
-- no valid readings came for :attr:`Envelope.stale_s` (the rig or the link died);
-- the encoder reads outside +-:attr:`Envelope.z_limit_m`;
-- a pressure reads outside :attr:`Envelope.p_min_pa` .. :attr:`Envelope.p_max_pa`;
+- no valid readings came for ``Envelope.stale_s`` (the rig or the link died);
+- the encoder reads outside +-``Envelope.z_limit_m``;
+- a pressure reads outside ``Envelope.p_min_pa`` .. ``Envelope.p_max_pa``;
 - the rig reports its safe state;
 - Ctrl-C or SIGTERM (re-raised after the stop, so the command exits 130 / 143).
 """
@@ -44,7 +44,7 @@ class Envelope:
     Attributes
     ----------
     z_limit_m : float
-        Largest encoder reading |z| accepted, m.
+        Largest encoder reading ``|z|`` accepted, m.
     p_min_pa, p_max_pa : float
         Range of accepted pressure readings, Pa.
     stale_s : float

@@ -1,7 +1,7 @@
 """A UDP endpoint that talks to one peer, and the counters of what it received and dropped.
 
 Standard-library sockets only. The socket is not ``connect``-ed, so that a datagram from another sender is
-seen, counted (:attr:`LinkCounters.foreign`) and dropped rather than silently filtered by the kernel. Every
+seen, counted (``LinkCounters.foreign``) and dropped rather than silently filtered by the kernel. Every
 receive goes into one pre-allocated buffer (no allocation per datagram beyond the ``bytes`` of the payload
 view) and waits with ``select.select`` for at most the time it is given.
 """

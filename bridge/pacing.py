@@ -1,6 +1,6 @@
 """Keeping a loop on the wall clock in CPython, and what the process may do to help it.
 
-:class:`Pacer` waits for each period's tick with a sleep that ends :attr:`Pacer.spin_s` early and a spin for
+:class:`Pacer` waits for each period's tick with a sleep that ends ``Pacer.spin_s`` early and a spin for
 the rest (``time.sleep`` alone ends late by tens of microseconds to milliseconds on a loaded machine).
 :func:`realtime_process` asks the operating system for what a real-time loop wants - the collector frozen and
 off, optionally a CPU of its own and ``SCHED_FIFO`` - and reports what it got: an ordinary user without
@@ -21,7 +21,7 @@ __all__ = ["Pacer", "realtime_process"]
 
 
 class Pacer:
-    """Ticks every ``period_s`` of wall time from :meth:`start`.
+    """Ticks every ``period_s`` of wall time from ``start``.
 
     Parameters
     ----------

@@ -8,13 +8,13 @@ and the metrics - is the offline loop's, so that a lockstep run reproduces ``pam
 Paces (``docs/rig.md``):
 
 - ``lockstep``: the twin steps only once the command that answers the last readings has arrived; the readings
-  are sent again every :attr:`RigSettings.resend_s` while it waits (a lost datagram costs time, not the run),
-  and a controller silent for :attr:`RigSettings.timeout_s` ends the run;
+  are sent again every ``RigSettings.resend_s`` while it waits (a lost datagram costs time, not the run),
+  and a controller silent for ``RigSettings.timeout_s`` ends the run;
 - ``realtime``: the readings go out at every tick of the wall clock; the command for them is waited for until
-  :attr:`RigSettings.window` of the period has passed, then the twin steps with the newest valid command it
+  ``RigSettings.window`` of the period has passed, then the twin steps with the newest valid command it
   has (a command that comes later is applied from the next period on, and counted as late). A watchdog
   holds both valves at their closed voltage once no valid command has come for
-  :attr:`RigSettings.watchdog_s`, and the hold latches until the run ends.
+  ``RigSettings.watchdog_s``, and the hold latches until the run ends.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ __all__ = ["SampleLog", "figures"]
 
 
 class SampleLog:
-    """A pre-allocated log of one timing per sample (s); :meth:`add` allocates nothing.
+    """A pre-allocated log of one timing per sample (s); ``add`` allocates nothing.
 
     Parameters
     ----------

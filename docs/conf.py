@@ -38,7 +38,8 @@ myst_heading_anchors = 3
 # Every reference must resolve (a broken one is a warning, and the build runs with -W), but those to the
 # standard library's and other libraries' objects: the build is offline, they stay plain text.
 EXTERNAL = [
-    "builtins", "collections", "concurrent", "dataclasses", "enum", "math", "pathlib", "tomllib", "typing",
+    "builtins", "collections", "concurrent", "ctypes", "dataclasses", "enum", "math", "pathlib", "select",
+    "socket", "struct", "tomllib", "typing",
     "distributed", "matplotlib", "mujoco", "numpy", "pyarrow", "rerun", "scipy", "tqdm",
 ]  # fmt: skip
 nitpicky = True

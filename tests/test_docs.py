@@ -25,6 +25,8 @@ from typing import Any
 import pytest
 from numpydoc.docscrape import ClassDoc, FunctionDoc
 
+from pam_axis.fields import FIELD
+
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"
 
@@ -128,12 +130,11 @@ def _problems(qualname: str, obj: Any, *, require_section: bool) -> list[str]:
     sections = ("Parameters", "Other Parameters") + (("Attributes",) if inspect.isclass(obj) else ())
     documented = _documented(doc, *sections)
     if dataclasses.is_dataclass(obj):
-        # a field declared with its unit and range (twin.params.param, control.config.setting,
-        # scenarios.schema.keys.key) is documented by that declaration: docs/parameters.md, `pam-axis params`
-        # and the scenario-file checks print it (tests/test_parameters_doc.py)
-        documented |= {
-            f.name for f in dataclasses.fields(obj) if "unit" in f.metadata or f.metadata.get("doc")
-        }
+        # a field declared with its unit and range (pam_axis.fields.declare, through twin.params.param,
+        # control.config.setting, scenarios.schema.keys.key) is documented by that declaration:
+        # docs/parameters.md, `pam-axis params` and the scenario-file checks print it
+        # (tests/test_parameters_doc.py)
+        documented |= {f.name for f in dataclasses.fields(obj) if FIELD in f.metadata}
     if not documented and not require_section:
         return []
     out = [f"{qualname}: parameter {p!r} is not documented" for p in params if p not in documented]

@@ -154,7 +154,7 @@ def check_layout(out: dict[str, int]) -> None:
     out : dict[str, int]
         Offsets as :func:`offsets` gives them (``"model.nu"``, ``"data.act"``, ...). Each is read through:
         an integer field must equal the bindings' value, a pointer field the address of the bindings'
-        array. So are, through :func:`field_offset`, the probe's sizes (:data:`_CHECKED_MODEL_SIZES`),
+        array. So are, through :func:`field_offset`, the probe's sizes (``_CHECKED_MODEL_SIZES``),
         ``opt.timestep``, ``time`` and the addresses of ``qpos``, ``body_mass`` and ``actuator_gainprm``.
     """
     model = _probe_model()
