@@ -19,12 +19,17 @@ from typing import Any
 
 from pam_axis.errors import InputError, input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
+from pam_axis.scenarios.cli.options import (
+    add_controller_options,
+    add_realtime_options,
+    add_recording_option,
+    apply_overrides,
+    check_recording_path,
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Declare the arguments of ``pam-axis control``."""
-    from pam_axis.control.config import METHODS
-
     p.description = __doc__.split("\n\n")[1].replace("``", "") if __doc__ else None
     p.add_argument(
         "scenario", metavar="SCENARIO|FILE.toml", help="a built-in name (see 'pam-axis list') or a file"
@@ -35,19 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", metavar="DIR", help="result directory (default runs/<name>-control-<timestamp>/)")
     p.add_argument("--overwrite", action="store_true", help="replace a previous result in --out")
-    p.add_argument(
-        "--controller-model",
-        metavar="FILE.toml",
-        help="parameter file of the controller's nominal model (e.g. identified.toml)",
-    )
-    p.add_argument("--method", choices=METHODS, help="NMPC method: paper (default) or rti")
-    p.add_argument("--mass-estimation", action="store_true", help="estimate the carriage mass online")
-    p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
-    p.add_argument(
-        "--recording",
-        metavar="FILE.csv",
-        help="also write the recording identify dynamics reads (.csv, .parquet or .mat)",
-    )
+    add_controller_options(p)
+    add_recording_option(p)
     p.add_argument(
         "--stale-ms",
         type=float,
@@ -70,12 +64,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--save", metavar="RUN.rrd", help="save the Rerun recording of the session to this file")
     p.add_argument("--spawn", action="store_true", help="show the session in a newly spawned Rerun viewer")
-    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N while it runs the loop")
-    p.add_argument(
-        "--sched-fifo",
-        action="store_true",
-        help="ask for SCHED_FIFO real-time priority (needs root or CAP_SYS_NICE; runs without it otherwise)",
-    )
+    add_realtime_options(p)
     p.set_defaults(handler=control)
 
 
@@ -100,18 +89,16 @@ def control(args: argparse.Namespace) -> int:
     if args.save and args.spawn:
         raise InputError("--save and --spawn: choose one Rerun sink")
 
-    from pam_axis.scenarios.cli.run import _apply_overrides, _check_recording_path
     from pam_axis.scenarios.closed_loop.runner import prepare
     from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
     from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
 
     scenario = resolve_source(args.scenario, ParameterFiles(controller_model=args.controller_model))
-    args.mass_kg = args.duration_s = args.seed = None  # plant options: the rig's
-    scenario = _apply_overrides(scenario, args)
+    scenario = apply_overrides(scenario, args)
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario
-    recording_path = _check_recording_path(args.recording, args.overwrite)
+    recording_path = check_recording_path(args.recording, args.overwrite)
     out = args.out if args.out is not None else default_out_dir(f"{scenario.name}-control")
     with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
         recording = _open_rerun(args, scenario.name)

@@ -22,9 +22,15 @@ from typing import Any, TextIO
 import rerun as rr
 
 from pam_axis.atomic import write_file
-from pam_axis.control.config import METHODS
 from pam_axis.errors import InputError, input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
+from pam_axis.scenarios.cli.options import (
+    add_controller_options,
+    add_plant_options,
+    add_recording_option,
+    apply_overrides,
+    check_recording_path,
+)
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
     FIGURE_FILE,
@@ -49,34 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="replace a previous result in --out (and the --save file); the old one stays until the new one "
         "is complete",
     )
-    p.add_argument("--mass-kg", type=float, metavar="X", help="carriage mass of the plant, kg")
-    p.add_argument(
-        "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
-    )
-    p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
-    p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
-    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
-    p.add_argument(
-        "--controller-model",
-        metavar="FILE.toml",
-        help="parameter file of the controller's nominal model (e.g. identified.toml)",
-    )
-    p.add_argument(
-        "--recording",
-        metavar="FILE.csv",
-        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings "
-        "(.csv, .parquet or .mat)",
-    )
-    p.add_argument(
-        "--method",
-        choices=METHODS,
-        help="NMPC method: paper (end-point Newton step, default) or rti (stage-cost real-time iteration)",
-    )
-    p.add_argument(
-        "--mass-estimation",
-        action="store_true",
-        help="estimate the carriage mass online and feed it to the control model",
-    )
+    add_plant_options(p)
+    add_controller_options(p)
+    add_recording_option(p)
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
     rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
@@ -89,35 +70,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="stream the run to a running Rerun viewer (its default address, or URL; --url URL also works)",
     )
     p.set_defaults(handler=run)
-
-
-def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
-    options = (
-        ("--mass-kg", "carriage_mass_kg", args.mass_kg),
-        ("--duration-s", "duration_s", args.duration_s),
-        ("--seed", "seed", args.seed),
-        ("--no-observer", "observer", False if args.no_observer else None),
-        ("--method", "method", args.method),
-        ("--mass-estimation", "mass_estimation", True if args.mass_estimation else None),
-    )
-    for flag, name, value in options:
-        if value is None:
-            continue
-        with input_context(flag):
-            scenario = scenario.with_overrides(**{name: value})
-    return scenario
-
-
-def _check_recording_path(value: str | None, overwrite: bool) -> Path | None:
-    """Check ``--recording FILE.csv``: a recording format, a file that may be written (or replaced)."""
-    if value is None:
-        return None
-    from pam_axis.atomic import check_output
-    from pam_axis.twin.recording import SUFFIXES
-
-    if Path(value).suffix.lower() not in SUFFIXES:
-        raise InputError(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
-    return check_output(value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse")
 
 
 def _rerun_modes(args: argparse.Namespace) -> list[str]:
@@ -176,8 +128,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{flag} {value}: no such parameter file")
     files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
     scenario = resolve_source(args.scenario, files)
-    recording_path = _check_recording_path(args.recording, args.overwrite)
-    scenario = _apply_overrides(scenario, args)
+    recording_path = check_recording_path(args.recording, args.overwrite)
+    scenario = apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
         raise InputError(f"{' and '.join(modes)}: choose one Rerun sink")

@@ -20,6 +20,7 @@ from typing import Any
 
 from pam_axis.errors import InputError, input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
+from pam_axis.scenarios.cli.options import add_plant_options, add_realtime_options, apply_overrides
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -59,18 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", metavar="DIR", help="result directory (default runs/<name>-serve-<timestamp>/)")
     p.add_argument("--overwrite", action="store_true", help="replace a previous result in --out")
-    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
-    p.add_argument("--mass-kg", type=float, metavar="X", help="carriage mass of the plant, kg")
-    p.add_argument(
-        "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
-    )
-    p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
-    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N while it runs the loop")
-    p.add_argument(
-        "--sched-fifo",
-        action="store_true",
-        help="ask for SCHED_FIFO real-time priority (needs root or CAP_SYS_NICE; runs without it otherwise)",
-    )
+    add_plant_options(p)
+    add_realtime_options(p)
     p.set_defaults(handler=serve)
 
 
@@ -104,14 +95,12 @@ def serve(args: argparse.Namespace) -> int:
 
     from pam_axis.bridge.rig import serve as serve_twin
     from pam_axis.scenarios.cli.progress import ProgressBar
-    from pam_axis.scenarios.cli.run import _apply_overrides
     from pam_axis.scenarios.closed_loop.runner import prepare
     from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
     from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
 
     scenario = resolve_source(args.scenario, ParameterFiles(plant=args.plant))
-    args.no_observer = args.method = args.mass_estimation = None  # controller options: not the rig's
-    scenario = _apply_overrides(scenario, args)
+    scenario = apply_overrides(scenario, args)
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario

@@ -59,7 +59,9 @@ def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Pat
 
 
 def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_path: Path) -> None:
-    served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep")
+    # realtime: the run lasts its 10.8 s of wall time (lockstep may finish before the kill); a lenient
+    # watchdog, so that a loaded test machine does not end the run first
+    served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
     time.sleep(1.5)
@@ -86,7 +88,9 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")],
 )
 def test_a_signal_stops_the_controller_with_hold_and_its_files(tmp_path, signum, code, cause):
-    served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep")
+    served = start_serve(
+        "nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000", "--duration-s", "4"
+    )
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
     time.sleep(1.0)

@@ -1,0 +1,160 @@
+"""Options that several commands share, declared once: the plant's, the controller's, the recording, the pace.
+
+``run`` takes the plant and the controller options, ``serve`` (the twin as a rig) the plant options and
+``control`` (the controller on a rig) the controller options; :func:`apply_overrides` puts whichever a
+command has into its scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pam_axis.errors import InputError, input_context
+from pam_axis.scenarios.schema.scenario import Scenario
+
+__all__ = [
+    "add_controller_options",
+    "add_plant_options",
+    "add_realtime_options",
+    "add_recording_option",
+    "apply_overrides",
+    "check_recording_path",
+]
+
+
+def add_plant_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--plant``, ``--mass-kg``, ``--duration-s`` and ``--seed``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
+    p.add_argument("--mass-kg", type=float, metavar="X", help="carriage mass of the plant, kg")
+    p.add_argument(
+        "--duration-s", type=float, metavar="T", help="simulated time, s (events after it are dropped)"
+    )
+    p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise")
+    p.add_argument("--plant", metavar="FILE.toml", help="plant parameter file of the twin (partial files ok)")
+
+
+def add_controller_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--no-observer``, ``--controller-model``, ``--method`` and ``--mass-estimation``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
+    from pam_axis.control.config import METHODS
+
+    p.add_argument("--no-observer", action="store_true", help="switch the disturbance observer off")
+    p.add_argument(
+        "--controller-model",
+        metavar="FILE.toml",
+        help="parameter file of the controller's nominal model (e.g. identified.toml)",
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        help="NMPC method: paper (end-point Newton step, default) or rti (stage-cost real-time iteration)",
+    )
+    p.add_argument(
+        "--mass-estimation",
+        action="store_true",
+        help="estimate the carriage mass online and feed it to the control model",
+    )
+
+
+def add_recording_option(p: argparse.ArgumentParser) -> None:
+    """Add ``--recording FILE``: what the rig's logger writes, the format ``identify dynamics`` reads.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
+    p.add_argument(
+        "--recording",
+        metavar="FILE.csv",
+        help="also write the rig logger's recording: t_s, valve voltages, encoder and pressure readings "
+        "(.csv, .parquet or .mat)",
+    )
+
+
+def add_realtime_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--cpu N`` and ``--sched-fifo`` (what a paced loop may ask of the operating system).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
+    p.add_argument("--cpu", type=int, metavar="N", help="pin the process to CPU N while it runs the loop")
+    p.add_argument(
+        "--sched-fifo",
+        action="store_true",
+        help="ask for SCHED_FIFO real-time priority (needs root or CAP_SYS_NICE; runs without it otherwise)",
+    )
+
+
+def apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    """Return the scenario with the plant and controller options the command has (and the user gave).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario as loaded.
+    args : argparse.Namespace
+        The parsed options; those the command does not have are skipped.
+
+    Returns
+    -------
+    Scenario
+        The scenario with the overrides; a bad value raises :class:`~pam_axis.errors.InputError` naming its
+        option.
+    """
+
+    def given(name: str) -> object:
+        return getattr(args, name, None)
+
+    options = (
+        ("--mass-kg", "carriage_mass_kg", given("mass_kg")),
+        ("--duration-s", "duration_s", given("duration_s")),
+        ("--seed", "seed", given("seed")),
+        ("--no-observer", "observer", False if given("no_observer") else None),
+        ("--method", "method", given("method")),
+        ("--mass-estimation", "mass_estimation", True if given("mass_estimation") else None),
+    )
+    for flag, name, value in options:
+        if value is None:
+            continue
+        with input_context(flag):
+            scenario = scenario.with_overrides(**{name: value})
+    return scenario
+
+
+def check_recording_path(value: str | None, overwrite: bool) -> Path | None:
+    """Check ``--recording FILE``: a recording format, a file that may be written (or replaced).
+
+    Parameters
+    ----------
+    value : str | None
+        The option's value (None: not given).
+    overwrite : bool
+        ``--overwrite``: an existing file may be replaced.
+
+    Returns
+    -------
+    Path | None
+        The file to write, or None.
+    """
+    if value is None:
+        return None
+    from pam_axis.atomic import check_output
+    from pam_axis.twin.recording import SUFFIXES
+
+    if Path(value).suffix.lower() not in SUFFIXES:
+        raise InputError(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
+    return check_output(value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse")
