@@ -2,7 +2,8 @@
 
 The compiled kernels of :mod:`pam_axis.control.model` use ``math``/``numpy`` and cannot be traced by CasADi,
 so the same equations are written here symbolically, reading every number from the SAME packed parameter
-vector ``NominalModel.theta`` (layout :data:`pam_axis.control.model.LAYOUT`). ``tests/test_benchmarks.py``
+vector ``NominalModel.theta`` (layout :data:`pam_axis.control.model.LAYOUT`).
+``tests/project/test_benchmarks.py``
 checks that these expressions equal :func:`pam_axis.control.model.rhs` at random states to 1e-9 relative, so
 the peer and the project's controller predict with one model.
 

@@ -2,7 +2,8 @@
 
 The pages are the Markdown files of ``docs/`` (myst-parser), the API reference is generated from the numpydoc
 docstrings of the installed ``pam_axis`` package (autosummary, recursive), the theme is the PyData theme.
-Build it with ``sphinx-build -W --keep-going -b html docs docs/_build/html`` (``tests/test_docs.py`` does).
+Build it with ``sphinx-build -W --keep-going -b html docs docs/_build/html``
+(``tests/project/test_docs.py`` does).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ measured DMSP force map (fit B of the parameter set).
   pressure ratios 0.15..0.95, 32 voltages; flow meter noise 0.5 % of the reading + 2 mg/s.
 
 Run ``python examples/make_bench_data.py [--out DIR] [--seed N]``; seeded (10 by default), so the shipped
-files are regenerated exactly (tests/test_cli_identify.py checks it).
+files are regenerated exactly (tests/scenarios/test_cli_identify.py checks it).
 """
 
 from __future__ import annotations

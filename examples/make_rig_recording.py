@@ -11,7 +11,8 @@ against): polytropic exponent 1.20 (nominal 1.26), force map x0.95, sonic conduc
   --validate``.
 
 Run ``python examples/make_rig_recording.py [--out DIR]``; the runs are deterministic, so the shipped files
-are regenerated exactly (tests/test_identify_rig.py checks it). The files are written only when both runs
+are regenerated exactly (tests/twin/identification/test_identify_rig.py checks it). The files are written
+only when both runs
 have succeeded.
 """
 

@@ -3,7 +3,8 @@
 The command line catches the base once (:func:`pam_axis.scenarios.cli.main.main`) and no command re-wraps an
 error: :class:`InputError` is reported as one line on stderr with exit code 2 and nothing written,
 :class:`RunError` as one line with exit code 1. Every exception class of the packages derives from exactly one
-of them (``tests/test_errors.py`` checks every module), and keeps a built-in base: an :class:`InputError` is a
+of them (``tests/shared/test_errors.py`` checks every module), and keeps a built-in base: an
+:class:`InputError` is a
 :class:`ValueError` (the public classes raise it for bad arguments, so ``except ValueError`` still works), a
 :class:`RunError` a :class:`RuntimeError`.
 """

@@ -98,7 +98,7 @@ def field_meta(path: str) -> FieldSpec:
 
 def _spec(f: dataclasses.Field) -> FieldSpec:
     spec = field_spec(f)
-    if spec is None:  # pragma: no cover - every parameter field is declared (tests/test_fields.py)
+    if spec is None:  # pragma: no cover - every parameter field is declared (tests/shared/test_fields.py)
         raise KeyError(f.name)
     return spec
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from valve_input import valve_input
 
 from pam_axis.control.controller import Controller, ControllerConfig, StepInfo, sample_outputs
 from pam_axis.control.estimator import VelocityEstimator
@@ -14,7 +15,6 @@ from pam_axis.control.trajectory import Reference
 from pam_axis.control.valve_inverse import valve_voltage
 from pam_axis.scenarios.outputs.bars import STEADY_BAR_M
 from pam_axis.twin.params import PlantParameters
-from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.readings import SensorReading
 
 TS = 0.002
@@ -35,22 +35,7 @@ class ModelPlant:
         self.resolution = resolution
 
     def _flow(self, voltage: float, p: float) -> float:
-        v, s = self.params.valve, self.params.supply
-        cf, cv = conductances(
-            voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage
-        )
-        mdot = muscle_mass_flow(
-            cf,
-            cv,
-            v.critical_ratio,
-            v.reference_density,
-            v.reference_temperature,
-            p,
-            s.supply_pressure,
-            s.exhaust_pressure,
-            s.temperature,
-        )
-        return s.gas_constant * s.temperature * mdot
+        return valve_input(self.params.valve, self.params.supply, voltage, p)
 
     def sensors(self) -> SensorReading:
         z = self.params.mechanics.lever_length * math.tan(self.x[0])

@@ -34,7 +34,7 @@ from pam_axis.twin.params import (
 from pam_axis.twin.physics import kinematics, valve
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, volume
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
 CONCEPTS = (Mechanics, Muscle, Supply, Valve, Friction, Sensors, Simulation)
 
 

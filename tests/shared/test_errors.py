@@ -28,7 +28,7 @@ from pam_axis.twin.model.layout import LayoutError
 from pam_axis.twin.plant import TwinError
 from pam_axis.twin.recording import RecordingError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,7 @@
 """The shipped robustness sweeps: the 64-sample Monte Carlo on both engines, the carriage-mass grid.
 
-The Monte Carlo pass rates are held to the floors of ``tests/robustness_floors.py`` (today's figures; they
+The Monte Carlo pass rates are held to the floors of ``tests/helpers/robustness_floors.py`` (today's
+figures; they
 rise as the controller improves). The mass grid is checked at every mass against the bar that applies there;
 the masses where the controller misses the paper's bar today are strict expected failures named there.
 """
@@ -23,7 +24,7 @@ from pam_axis.scenarios.sweeps.run import build_tasks, run_sweep
 from pam_axis.scenarios.sweeps.spec import load_spec
 from pam_axis.scenarios.sweeps.summary import SUMMARY_FILE, failed, pass_rates
 
-SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "builtin" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[3] / "scenarios" / "builtin" / "sweeps"
 
 
 @pytest.mark.slow
@@ -40,7 +41,8 @@ def test_monte_carlo_64_gives_identical_rows_on_local_and_dask(tmp_path: Path) -
     assert all(r["sim_time_s"] == pytest.approx(10.768, abs=0.002) for r in local.rows)
     summary = (tmp_path / "local" / SUMMARY_FILE).read_text()
     assert summary == (tmp_path / "dask" / SUMMARY_FILE).read_text()
-    # the pass rates are floors at today's figures (tests/robustness_floors.py): they may rise, never fall
+    # the pass rates are floors at today's figures (tests/helpers/robustness_floors.py): they may rise,
+    # never fall
     rates = pass_rates(local.rows)
     print("\nMonte Carlo pass rates: " + ", ".join(f"{k} {n} / {d}" for k, (n, d) in rates.items()))
     for title, floor in robustness_floors.MONTE_CARLO_PASSED.items():

@@ -2,7 +2,7 @@
 
 The benchmark block must be exactly what ``benchmarks/readme_table.py`` makes of the committed results: a
 figure edited by hand, or results regenerated without regenerating the block, fails here. The results table
-of the closed loop is checked against the runs themselves in ``tests/test_closed_loop.py`` (slow).
+of the closed loop is checked against the runs themselves in ``tests/scenarios/test_closed_loop.py`` (slow).
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from pathlib import Path
 
 from benchmarks import readme_table
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 README = REPO / "README.md"
 DOCS = REPO / "docs"
-#: The two quick-start commands, exactly: CI and tests/test_output_paths.py run them as written.
+#: The two quick-start commands, exactly: CI and tests/scenarios/test_output_paths.py run them as written.
 QUICK_START = (
     "python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/pam-axis run nominal "
     "--out runs/nominal --save runs/nominal.rrd --overwrite",

@@ -23,7 +23,7 @@ import pam_axis.atomic as atomic
 from pam_axis.scenarios.cli.main import main
 from pam_axis.twin.plant import Twin
 
-IDENTIFY_DATA = Path(__file__).resolve().parents[1] / "examples" / "bench" / "force.csv"
+IDENTIFY_DATA = Path(__file__).resolve().parents[2] / "examples" / "bench" / "force.csv"
 
 
 def replay_input(path: Path, duration: float = 0.1) -> Path:
@@ -317,7 +317,7 @@ def test_sweep_overwrite_replaces_the_previous_sweep(tmp_path, monkeypatch, caps
 @pytest.mark.slow
 def test_the_readme_main_command_runs_twice(tmp_path, monkeypatch, capsys):
     """The README's main command, as it is written there, twice in a row into a fresh directory."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
     line = next(
         x for x in readme.splitlines() if "pam-axis run nominal --out" in x and x.startswith("python3")
     )

@@ -12,7 +12,7 @@ from pam_axis.scenarios.sweeps.spec import SpecError, load_spec, parse_spec
 from pam_axis.scenarios.sweeps.variations import VARIATIONS, apply_variations
 from pam_axis.twin.params import FORCE_MAP_MEASURED, PlantParameters
 
-SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "builtin" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[3] / "scenarios" / "builtin" / "sweeps"
 
 MC = {
     "name": "mc",

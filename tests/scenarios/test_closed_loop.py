@@ -287,8 +287,8 @@ def test_valve_saturation_does_not_destabilise_the_loop():
 
 # ------------------------------------------------------------ slow: the results page and the benchmark
 # results say what the runs give
-RESULTS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "results.md"
-RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+RESULTS_PAGE = Path(__file__).resolve().parents[2] / "docs" / "results.md"
+RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 #: Rows of the results table of docs/results.md (by the start of their first cell) and the case each reports.
 RESULTS_ROWS = {
     "18 kg (paper": "nominal",

@@ -17,7 +17,7 @@ from rerun.chunk import RrdReader
 
 from pam_axis.scenarios.rerun import blueprint as bp
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 CLI = (sys.executable, "-m", "pam_axis.scenarios.cli.main")
 
 

@@ -1,6 +1,7 @@
 """Eq. (3)-(7) and the ISO 6358 valve of the product against the paper's printed form, at interior points.
 
-The reference formulas are in ``tests/paper_model.py``, written from the paper (force in kappa and gauge bar,
+The reference formulas are in ``tests/helpers/paper_model.py``, written from the paper (force in kappa and
+gauge bar,
 volume and pressure rate as printed, the ISO 6358 flow with the valve opening) without calling the product's
 formula functions. They are compared with the shared physics (:mod:`pam_axis.twin.physics`) and with the
 controller's own model (:mod:`pam_axis.control.model`), which composes it into the state equation.

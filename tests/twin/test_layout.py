@@ -21,7 +21,7 @@ from pam_axis.twin.model import block, callbacks, layout
 from pam_axis.twin.model.layout import LayoutError
 from pam_axis.twin.plant import Twin
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_offsets_read_the_twins_own_arrays() -> None:

@@ -27,12 +27,12 @@ from numpydoc.docscrape import ClassDoc, FunctionDoc
 
 from pam_axis.fields import FIELD
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DOCS = REPO / "docs"
 
 
 def _packages() -> list[str]:
-    """Every package of the distribution (tests/test_packaging.py checks that pyproject.toml has them all)."""
+    """Return every package of the distribution (tests/project/test_packaging.py checks pyproject.toml)."""
     listed = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["setuptools"]
     return listed["packages"]
 
@@ -133,7 +133,7 @@ def _problems(qualname: str, obj: Any, *, require_section: bool) -> list[str]:
         # a field declared with its unit and range (pam_axis.fields.declare, through twin.params.param,
         # control.config.setting, scenarios.schema.keys.key) is documented by that declaration:
         # docs/parameters.md, `pam-axis params` and the scenario-file checks print it
-        # (tests/test_parameters_doc.py)
+        # (tests/project/test_parameters_doc.py)
         documented |= {f.name for f in dataclasses.fields(obj) if FIELD in f.metadata}
     if not documented and not require_section:
         return []

@@ -10,7 +10,7 @@ from types import ModuleType
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 INDEX = (ROOT / "docs" / "equations.md").read_text(encoding="utf-8")
 ROWS = {int(m.group(1)): m.group(2) for m in re.finditer(r"^\| \((\d+)\) \|(.*)$", INDEX, flags=re.M)}
 FUNCTIONS = sorted(set(re.findall(r"`(pam_axis(?:\.\w+)+)`", INDEX)))

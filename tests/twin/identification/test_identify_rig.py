@@ -63,7 +63,7 @@ TOLERANCE = {
 }
 
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLE = Path(__file__).resolve().parents[3] / "examples"
 
 
 def _example_script():

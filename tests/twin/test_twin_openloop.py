@@ -4,7 +4,8 @@ The reduced model is eq. (1) (J(phi), k(phi, phi_dot)), the torque of eq. (2) wi
 out, eq. (6) for the pressures, the ISO 6358 valve and the second-order spool, integrated by scipy's
 ``solve_ivp`` (RK45, tight tolerances) segment by segment over the held voltages. Friction and hysteresis off.
 The same valve-voltage sequence (steps and ramps, 1 s) must give phi within 1e-3 rad and pressures within
-0.02 bar. The reference's pneumatics (eq. 3-7, ISO 6358 valve) come from ``tests/paper_model.py``, written
+0.02 bar. The reference's pneumatics (eq. 3-7, ISO 6358 valve) come from ``tests/helpers/paper_model.py``,
+written
 from the paper's printed form: it calls none of the product's formula functions, so a wrong formula there
 cannot agree with itself here.
 """

@@ -13,7 +13,7 @@ from pam_axis.scenarios.cli import identify
 from pam_axis.scenarios.cli.main import main
 from pam_axis.twin.identification import valve
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BENCH = REPO / "examples" / "bench"
 FILES = {"force": "force.csv", "volume": "volume.csv", "valve": "valve_flow.csv"}
 PNG = b"\x89PNG\r\n\x1a\n"

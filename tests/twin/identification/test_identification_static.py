@@ -25,7 +25,7 @@ from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
 from pam_axis.twin.physics.muscle import volume as twin_volume
 from pam_axis.twin.physics.valve import conductances, iso6358_flow
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 TRUTH_MUSCLE = Muscle.with_force_map("measured")
 TRUTH_VALVE = Valve(sonic_conductance=2.4e-8, critical_ratio=0.35)
 #: The region the fitted characteristics are held against: 0..25 % contraction, 1..7 bar absolute.

@@ -33,7 +33,8 @@ MASS_GRID_POSITION_SHORTFALL = {
     40.0: "max position error 3.05 mm at 40 kg against the 2 mm bar below 43 kg (controller model: 18 kg)",
 }
 
-#: Closed-loop cases of ``tests/test_closed_loop.py`` that miss the paper's bars today, with the measured
+#: Closed-loop cases of ``tests/scenarios/test_closed_loop.py`` that miss the paper's bars today, with the
+#: measured
 #: figures: strict expected failures, to be removed from here when the controller meets the bar.
 CLOSED_LOOP_SHORTFALL = {
     "second_trajectory_43kg": (

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from valve_input import valve_input
 
 from pam_axis.control.model import NominalModel
 from pam_axis.control.valve_inverse import inverse_valve, valve_voltage
-from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 
 
 @pytest.fixture(scope="module")
@@ -17,22 +17,7 @@ def model() -> NominalModel:
 
 def _forward(model: NominalModel, voltage: float, p: float) -> float:
     """Compute u = R_L T_0 mdot of the controller's nominal valve at the given voltage and pressure."""
-    v, s = model.valve, model.params.supply
-    c_fill, c_vent = conductances(
-        voltage, v.sonic_conductance, v.closed_voltage, v.max_voltage, v.overlap, v.leakage
-    )
-    mdot = muscle_mass_flow(
-        c_fill,
-        c_vent,
-        v.critical_ratio,
-        v.reference_density,
-        v.reference_temperature,
-        p,
-        s.supply_pressure,
-        s.exhaust_pressure,
-        s.temperature,
-    )
-    return s.gas_constant * s.temperature * mdot
+    return valve_input(model.valve, model.params.supply, voltage, p)
 
 
 def test_round_trip_over_a_grid(model):
