@@ -114,10 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         cases = [
             ("nominal", 0.002, None, args.repeats, False),
+            ("nominal", 0.002, None, args.repeats, True),
             ("mass_change", 0.002, None, args.repeats, False),
-            ("nominal", 0.002, None, 1, True),
+            ("mass_change", 0.002, None, args.repeats, True),
             ("nominal", 0.001, None, 1, False),
-            ("nominal", 0.0005, None, 1, False),
+            ("nominal", 0.001, None, 1, True),
+            ("nominal", 0.0005, None, 1, True),
         ]
     rows, results = [], []
     with tempfile.TemporaryDirectory(prefix="pam-axis-bridge-") as tmp:

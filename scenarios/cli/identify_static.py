@@ -140,7 +140,8 @@ def _identify(
 
 def run_force(args: argparse.Namespace) -> int:
     """``identify force``."""
-    from pam_axis.twin.identification import figures, force
+    from pam_axis.scenarios.outputs.identification import figures
+    from pam_axis.twin.identification import force
 
     muscle = _muscle(args)
     return _identify(
@@ -153,7 +154,8 @@ def run_force(args: argparse.Namespace) -> int:
 
 def run_volume(args: argparse.Namespace) -> int:
     """``identify volume``."""
-    from pam_axis.twin.identification import figures, volume
+    from pam_axis.scenarios.outputs.identification import figures
+    from pam_axis.twin.identification import volume
 
     muscle = _muscle(args)
     return _identify(
@@ -166,7 +168,8 @@ def run_volume(args: argparse.Namespace) -> int:
 
 def run_valve(args: argparse.Namespace) -> int:
     """``identify valve``."""
-    from pam_axis.twin.identification import figures, valve
+    from pam_axis.scenarios.outputs.identification import figures
+    from pam_axis.twin.identification import valve
     from pam_axis.twin.params import Supply, Valve
 
     with input_context("--supply-pa/--exhaust-pa"):

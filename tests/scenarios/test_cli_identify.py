@@ -11,6 +11,7 @@ import pytest
 
 from pam_axis.scenarios.cli import identify
 from pam_axis.scenarios.cli.main import main
+from pam_axis.scenarios.outputs.results import reserve_out_dir
 from pam_axis.twin.identification import valve
 
 REPO = Path(__file__).resolve().parents[2]
@@ -172,7 +173,9 @@ def test_a_failing_writer_leaves_nothing(tmp_path):
         path.write_bytes(b"half")
         raise RuntimeError("disk full")
 
-    with pytest.raises(RuntimeError, match="disk full"):
-        identify.write_outputs(out, toml_text="x = 1\n", report_text="# r\n", draw_figure=broken_figure)
+    with pytest.raises(RuntimeError, match="disk full"), reserve_out_dir(out) as reservation:
+        identify.write_outputs(
+            reservation, toml_text="x = 1\n", report_text="# r\n", draw_figure=broken_figure
+        )
     assert not out.exists()
     assert os.listdir(tmp_path) == []  # the folder made for it is removed again
