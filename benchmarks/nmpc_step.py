@@ -6,15 +6,15 @@ Run from the repository root::
     python -m benchmarks.nmpc_step --quick    # tiny configuration (keeps the script from rotting)
 
 For every horizon the controller runs closed loop on the twin (nominal plant and trajectory) and records the
-wall time of each NMPC step (end point by the flatness inverse, projected rollout, horizon Jacobian, Cholesky
-of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s` measures it. The
-same run is repeated with the paper's numerical variant (A_i, B_i by finite differences); the ratio of the
-medians is measured in the same process. The share of the parts is measured at M = 75 by re-running each
-compiled part on states recorded along the run (``repeats`` calls per state, median per part): the projected
-rollout that also gives each stage's exact A_i, B_i, the chain rule of eq. (23), the factorisation
-(S = J J^T, Cholesky, solve) and the line search (its candidate rollouts), each timed as a separate call from
-Python, beside the median of the whole step in the loop (which also holds the end point by the flatness
-inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve
+wall time of each NMPC step (end point by the flatness inverse, projected prediction, horizon Jacobian,
+Cholesky of S, Armijo line search, shift), as :attr:`pam_axis.control.controller.StepInfo.nmpc_time_s`
+measures it. The same run is repeated with the paper's numerical variant (A_i, B_i by finite differences); the
+ratio of the medians is measured in the same process. The share of the parts is measured at M = 75 by
+re-running each compiled part on states recorded along the run (``repeats`` calls per state, median per
+part): the projected prediction that also gives each stage's exact A_i, B_i, the chain rule of eq. (23), the
+factorisation (S = J J^T, Cholesky, solve) and the line search (its candidate predictions), each timed as a
+separate call from Python, beside the median of the whole step in the loop (which also holds the end point by
+the flatness inverse and the shift). The whole controller sample (velocity estimate, observer, NMPC, valve
 inverse, Python glue) is reported beside it.
 """
 
@@ -40,12 +40,14 @@ from benchmarks.common import (
 from pam_axis.control.controller import Controller, ControllerConfig
 from pam_axis.control.flatness import flat_point
 from pam_axis.control.nmpc import (
+    JAC_EXACT,
     STAGE_JAC_SIZE,
+    NmpcOptions,
     chain_jacobian,
     end_cost,
     line_search,
     min_norm_step,
-    rollout_jac,
+    predict_jac,
 )
 from pam_axis.control.trajectory import Reference
 from pam_axis.twin.params import PlantParameters
@@ -113,8 +115,13 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
     ab = np.empty((m, STAGE_JAC_SIZE))
     du = np.empty(2 * m)
     e = np.empty(4)
+    opts = tuple(
+        NmpcOptions(
+            ts, w, us, cfg.iterations, cfg.max_halvings, cfg.armijo_sigma, cfg.cond_max, True, JAC_EXACT
+        )
+    )
     parts: dict[str, list[float]] = {
-        "rollout with stage Jacobians": [],
+        "prediction with stage Jacobians": [],
         "chain rule (eq. 23)": [],
         "factorisation": [],
         "line_search": [],
@@ -124,7 +131,7 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
         xd = np.array(flat_point(th, *grid[j], tau)[:4])
         t0 = time.perf_counter()
         for _ in range(repeats):
-            rollout_jac(th, ts, x0, tau, u, x, v, lo, hi, True, ab)
+            predict_jac(th, ts, x0, tau, u, x, v, lo, hi, True, ab)
         t1 = time.perf_counter()
         u_proj = v.copy()
         cost = end_cost(x, xd, w, e)
@@ -135,29 +142,9 @@ def time_parts(ctrl: Controller, snaps: list, repeats: int) -> dict[str, float]:
             min_norm_step(jac, e, du, cfg.cond_max)
         t3 = time.perf_counter()
         for _ in range(repeats):
-            line_search(
-                th,
-                ts,
-                x0,
-                tau,
-                u_proj,
-                du,
-                us,
-                xd,
-                w,
-                cost,
-                cfg.max_halvings,
-                cfg.armijo_sigma,
-                True,
-                cand,
-                v,
-                xc,
-                lo,
-                hi,
-                e.copy(),
-            )
+            line_search(th, opts, x0, tau, u_proj, du, xd, cost, (cand, v, xc, lo, hi, e.copy()))
         t4 = time.perf_counter()
-        parts["rollout with stage Jacobians"].append((t1 - t0) / repeats)
+        parts["prediction with stage Jacobians"].append((t1 - t0) / repeats)
         parts["chain rule (eq. 23)"].append((t2 - t1) / repeats)
         parts["factorisation"].append((t3 - t2) / repeats)
         parts["line_search"].append((t4 - t3) / repeats)

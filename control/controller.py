@@ -11,9 +11,10 @@ k = round(reading.t / t_s).
 from __future__ import annotations
 
 import math
+import operator
 import time
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numba
 import numpy as np
@@ -23,23 +24,35 @@ from pam_axis.control.estimator import VelocityEstimator
 from pam_axis.control.flatness import REF_COLUMNS, flat_grid, reference_grid
 from pam_axis.control.mass_estimator import MassEstimator
 from pam_axis.control.model import MC, NominalModel, model_acceleration
-from pam_axis.control.nmpc import (
-    INFO_ACTIVE,
-    INFO_COST0,
-    INFO_COST1,
-    INFO_ETA,
-    INFO_FALLBACK,
-    INFO_HALVINGS,
-    INFO_SIZE,
-    JAC_EXACT,
-    JAC_FD,
-    NmpcOptions,
-    nmpc_track_step,
-    work_size,
-)
+from pam_axis.control.nmpc import INFO, JAC_EXACT, JAC_FD, NmpcOptions, nmpc_track_step, work_size
 from pam_axis.control.observer import DisturbanceObserver
 from pam_axis.control.valve_inverse import valve_voltage
+from pam_axis.packed import Layout
 from pam_axis.twin.readings import SensorReading
+
+#: The info entries a sample's :class:`StepInfo` reads, by name, in the order :meth:`Controller.step` takes
+#: them: cost before and after, step width, halvings, fallback solves, active inputs. A controller's
+#: :attr:`Controller.info_layout` names the entries its NMPC writes; those it does not have read 0.
+STEP_STATISTICS = ("cost0", "cost1", "eta", "halvings", "fallbacks", "active")
+
+
+def info_reader(layout: Layout) -> operator.itemgetter:
+    """Return a reader of :data:`STEP_STATISTICS` from an info vector of ``layout`` (as a list).
+
+    The reader takes the vector's list with one 0.0 appended (``info.tolist() + [0.0]``): a statistic
+    ``layout`` does not have reads that 0.0.
+
+    Parameters
+    ----------
+    layout : Layout
+        The info layout of a controller's NMPC.
+
+    Returns
+    -------
+    operator.itemgetter
+        Maps the list to the tuple of :data:`STEP_STATISTICS`.
+    """
+    return operator.itemgetter(*(layout.offset.get(name, layout.size) for name in STEP_STATISTICS))
 
 
 @numba.njit(cache=True)
@@ -88,13 +101,13 @@ class StepInfo:
     eta : float
         Accepted Armijo step width (0: no candidate decreased the cost, inputs kept).
     halvings : int
-        Halvings of the last line search.
+        Halvings of the last line search (0 for a method without one).
     fallbacks : int
-        Damped (fallback) solves of S in this sample.
+        Damped (fallback) solves of S in this sample (0 for a method without them).
     active : int
         Inputs held at a valve bound and removed from the step.
     nmpc_time_s : float
-        Wall time of the NMPC kernel (end point, rollout, Jacobian, Cholesky, Armijo, shift).
+        Wall time of the NMPC kernel (end point, prediction, Jacobian, Cholesky, Armijo, shift).
     step_time_s : float
         Wall time of the whole sample.
     carriage_mass : float
@@ -143,7 +156,15 @@ class Controller:
         :data:`pam_axis.control.flatness.REF_COLUMNS`).
     model : NominalModel, optional
         The controller's model; default :meth:`NominalModel.nominal`.
+
+    Attributes
+    ----------
+    info_layout : Layout
+        The statistics the NMPC of this class writes per sample (:data:`pam_axis.control.nmpc.INFO` here; a
+        subclass with another NMPC names its own). :meth:`step` reads :data:`STEP_STATISTICS` through it.
     """
+
+    info_layout: ClassVar[Layout] = INFO
 
     def __init__(
         self, config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
@@ -186,7 +207,8 @@ class Controller:
         )
         self._u = np.zeros((m, 2))
         self._work = np.zeros(work_size(m))
-        self._info = np.zeros(INFO_SIZE)
+        self._info = self.info_layout.zeros()
+        self._read_info = info_reader(self.info_layout)
         self._x0 = np.zeros(4)
         self._u_applied = np.zeros(2)
         self.estimator = VelocityEstimator(
@@ -247,7 +269,7 @@ class Controller:
             self._grid,
             0,
             np.zeros_like(self._work),
-            np.zeros(INFO_SIZE),
+            self.info_layout.zeros(),
             np.zeros(2),
         )
 
@@ -308,9 +330,9 @@ class Controller:
     def nmpc_step(self, x0: np.ndarray, tau_hat: float, k: int) -> tuple[float, float]:
         """Compute the NMPC part of a sample: from the estimated x0 and tau_U_hat at sample k to the input.
 
-        Fills ``self._info`` (the ``INFO_*`` statistics) and returns (u_left, u_right), Pa m^3/s. A subclass
-        may replace it to close the same estimator, observer and valve inverse around another NMPC (the
-        extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
+        Fills ``self._info`` (the statistics of :attr:`info_layout`) and returns (u_left, u_right), Pa m^3/s.
+        A subclass may replace it to close the same estimator, observer and valve inverse around another NMPC
+        (the extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
         """
         nmpc_track_step(
             self.theta, self._options, x0, tau_hat, self._u, self._grid, k, self._work, self._info,
@@ -347,8 +369,9 @@ class Controller:
         if self._velocity_prediction:
             self._acc = self._velocity_prediction * acc
         info = self._info.tolist()  # Python floats
-        eta, fb = info[INFO_ETA], int(info[INFO_FALLBACK])
-        halv, act = int(info[INFO_HALVINGS]), int(info[INFO_ACTIVE])
+        info.append(0.0)  # what this method's info layout does not have reads 0
+        cost0, cost1, eta, halv, fb, act = self._read_info(info)
+        halv, fb, act = int(halv), int(fb), int(act)
         s = self._stats
         s.steps += 1
         s.cholesky_fallbacks += fb
@@ -357,8 +380,8 @@ class Controller:
         s.active_inputs += act
         # positional, in the order of the fields (a third of the keyword call's cost)
         self.last = StepInfo(
-            reading.t, k, phi, w, tau_hat, ul, ur, vl, vr, info[INFO_COST0], info[INFO_COST1], eta, halv, fb,
-            act, nmpc_time, time.perf_counter() - t_start, th[MC].item(),
+            reading.t, k, phi, w, tau_hat, ul, ur, vl, vr, cost0, cost1, eta, halv, fb, act, nmpc_time,
+            time.perf_counter() - t_start, th[MC].item(),
         )  # fmt: skip
         return vl, vr
 

@@ -68,6 +68,7 @@ import numba
 import numpy as np
 
 from pam_axis.control.model import GRAV, JR, LA, LEV, MA, MC, MR, drive_torque
+from pam_axis.packed import Layout
 
 N_PARAM = 4
 # The raw signals of a sample (columns of the filter state).
@@ -76,28 +77,48 @@ N_SIGNAL = 5
 # Rows of the filter state: the two first-order stages, the output one and two samples ago.
 _S1, _S2, _OUT1, _OUT2 = 0, 1, 2, 3
 N_FILTER_ROWS = 4
-# Settings vector of the kernel.
-(
-    O_TS,
-    O_BETA,
-    O_WS,
-    O_FORGET,
-    O_NOISE_VAR,
-    O_EXCITATION,
-    O_MIN_RATE,
-    O_MAX_ERROR,
-    O_MAX_COV,
-    O_M_LO,
-    O_M_HI,
-    O_MASS_VAR,
-    O_CHANGE_GAIN,
-    O_CHANGE_LEVEL,
-    O_CHANGE_HOLDOFF,
-) = range(15)
-N_OPTIONS = 15
-# Change-detector state: low-passed normalised error, hold-off samples left, detected changes.
-D_LEVEL, D_HOLDOFF, D_CHANGES = 0, 1, 2
-N_DETECTOR = 3
+#: Settings vector of the kernel (built once per estimator).
+OPTIONS = Layout(
+    (
+        ("sample_time", 1),  # t_s, s
+        ("filter_gain", 1),  # beta = 1 - exp(-t_s / T_f) of each first-order stage of F
+        ("velocity_scale", 1),  # w_s, rad/s
+        ("forgetting", 1),  # lambda
+        ("noise_var", 1),  # noise_std^2, (N m)^2
+        ("excitation", 1),  # |psi_0| below which the update is frozen
+        ("min_rate", 1),  # |s F[phi]| below which the update is frozen, rad/s
+        ("max_error", 1),  # clip of the prediction error, N m
+        ("max_cov", 1),  # bound of the covariance trace
+        ("mass_lo", 1),  # bounds of m_C, kg
+        ("mass_hi", 1),
+        ("mass_var", 1),  # prior variance of m_C (also after a detected change), kg^2
+        ("change_gain", 1),  # gain of the detector's low-pass, 1 - exp(-t_s / change_time)
+        ("change_level", 1),
+        ("change_holdoff", 1),  # samples
+    )
+)
+O_TS = OPTIONS.offset["sample_time"]
+O_BETA = OPTIONS.offset["filter_gain"]
+O_WS = OPTIONS.offset["velocity_scale"]
+O_FORGET = OPTIONS.offset["forgetting"]
+O_NOISE_VAR = OPTIONS.offset["noise_var"]
+O_EXCITATION = OPTIONS.offset["excitation"]
+O_MIN_RATE = OPTIONS.offset["min_rate"]
+O_MAX_ERROR = OPTIONS.offset["max_error"]
+O_MAX_COV = OPTIONS.offset["max_cov"]
+O_M_LO = OPTIONS.offset["mass_lo"]
+O_M_HI = OPTIONS.offset["mass_hi"]
+O_MASS_VAR = OPTIONS.offset["mass_var"]
+O_CHANGE_GAIN = OPTIONS.offset["change_gain"]
+O_CHANGE_LEVEL = OPTIONS.offset["change_level"]
+O_CHANGE_HOLDOFF = OPTIONS.offset["change_holdoff"]
+N_OPTIONS = OPTIONS.size
+#: Change-detector state: low-passed normalised error, hold-off samples left, detected changes.
+DETECTOR = Layout((("level", 1), ("holdoff", 1), ("changes", 1)))
+D_LEVEL = DETECTOR.offset["level"]
+D_HOLDOFF = DETECTOR.offset["holdoff"]
+D_CHANGES = DETECTOR.offset["changes"]
+N_DETECTOR = DETECTOR.size
 
 
 @numba.njit(cache=True)
@@ -156,8 +177,9 @@ def mass_rls_update(
 ) -> bool:
     """One sample: filters, regression ``row`` = [psi, y] and (when excited) the update of theta, cov, det.
 
-    ``opts`` holds the settings (``O_*`` slots). psi and y refer to the filter output one sample ago (the
-    centre of the second difference). Returns whether the estimate was updated.
+    ``opts`` holds the settings (:data:`OPTIONS`, read through the ``O_*`` offsets), ``det`` the change
+    detector's state (:data:`DETECTOR`). psi and y refer to the filter output one sample ago (the centre of
+    the second difference). Returns whether the estimate was updated.
     """
     ts = opts[O_TS]
     beta = opts[O_BETA]
@@ -279,22 +301,25 @@ class MassEstimator:
         self.bounds = (float(bounds[0]), float(bounds[1]))
         p0 = np.diag([float(mass_std) ** 2] + [float(s) ** 2 for s in disturbance_std])
         self._cov0 = p0
-        opts = np.zeros(N_OPTIONS)
-        opts[O_TS] = sample_time
-        opts[O_BETA] = 1.0 - math.exp(-sample_time / filter_time)
-        opts[O_WS] = velocity_scale
-        opts[O_FORGET] = forgetting
-        opts[O_NOISE_VAR] = float(noise_std) ** 2
-        opts[O_EXCITATION] = excitation
-        opts[O_MIN_RATE] = min_rate
-        opts[O_MAX_ERROR] = max_error
-        opts[O_MAX_COV] = np.trace(p0)
-        opts[O_M_LO], opts[O_M_HI] = self.bounds
-        opts[O_MASS_VAR] = p0[0, 0]
-        opts[O_CHANGE_GAIN] = 1.0 - math.exp(-sample_time / change_time)
-        opts[O_CHANGE_LEVEL] = change_level
-        opts[O_CHANGE_HOLDOFF] = round(change_holdoff / sample_time)
-        self._opts = opts
+        self._opts = OPTIONS.pack(
+            {
+                "sample_time": sample_time,
+                "filter_gain": 1.0 - math.exp(-sample_time / filter_time),
+                "velocity_scale": velocity_scale,
+                "forgetting": forgetting,
+                "noise_var": float(noise_std) ** 2,
+                "excitation": excitation,
+                "min_rate": min_rate,
+                "max_error": max_error,
+                "max_cov": np.trace(p0),
+                "mass_lo": self.bounds[0],
+                "mass_hi": self.bounds[1],
+                "mass_var": p0[0, 0],
+                "change_gain": 1.0 - math.exp(-sample_time / change_time),
+                "change_level": change_level,
+                "change_holdoff": round(change_holdoff / sample_time),
+            }
+        )
         self.max_rate_step = float(max_rate_step)
         self.hold_samples = round(hold_time / sample_time)
         self.holds = 0
@@ -303,7 +328,7 @@ class MassEstimator:
         self.params = np.zeros(N_PARAM)
         self.cov = p0.copy()
         self.filt = np.zeros((N_FILTER_ROWS, N_SIGNAL))
-        self.detector = np.zeros(N_DETECTOR)
+        self.detector = DETECTOR.zeros()
         #: The last regression row: psi (4 entries), then y, N m.
         self.row = np.zeros(N_PARAM + 1)
         #: View of the regressor psi in :attr:`row`.

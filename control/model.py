@@ -10,8 +10,9 @@ States and inputs (SI):
 - ``p_l``, ``p_r`` ABSOLUTE muscle pressures, Pa;
 - ``u_l``, ``u_r`` = R_L T_0 mdot, Pa m^3/s (eq. 6).
 
-The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`;
-the compiled kernels read it through the offsets derived from that declaration. The physics formulas come from
+The parameters are packed into one float64 vector ``theta`` whose layout is declared once in :data:`LAYOUT`
+(a :class:`pam_axis.packed.Layout`); the compiled kernels read it through module-level offset constants taken
+from that declaration. The physics formulas come from
 :mod:`pam_axis.twin.physics.kinematics`, :mod:`pam_axis.twin.physics.muscle` and
 :mod:`pam_axis.twin.physics.valve` (one source for plant and controller); this module only composes them into
 the state equation, its explicit-Euler discretisation at t_s and the exact Jacobians A = df_d/dx, B = df_d/du
@@ -39,15 +40,17 @@ import numpy as np
 import pam_axis.twin.physics.kinematics
 import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.valve
-from pam_axis import _kernel_cache
+from pam_axis import _kernel_cache, packed
+from pam_axis.packed import Layout
 from pam_axis.twin.param_files import apply_tables, read_tables
 from pam_axis.twin.params import Friction, PlantParameters, Valve
 from pam_axis.twin.physics.kinematics import LEFT, RIGHT, contraction
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, pressure_rate, volume
 from pam_axis.twin.physics.valve import iso6358_flow
 
-#: Modules whose kernels numba caches on disk (``njit(cache=True)``), and the shared physics they call: the
-#: cache of every kernel is keyed on all of them (:mod:`pam_axis._kernel_cache`).
+#: Modules whose kernels numba caches on disk (``njit(cache=True)``), the shared physics they call and the
+#: layout helper their offset constants come from: the cache of every kernel is keyed on all of them
+#: (:mod:`pam_axis._kernel_cache`).
 _KERNEL_SOURCES = (
     "model.py",
     "controller.py",
@@ -60,14 +63,15 @@ _KERNEL_SOURCES = (
     "rti/qp.py",
     "rti/kernel.py",
 )
-_PHYSICS_MODULES = (
+_SHARED_MODULES = (
     pam_axis.twin.physics.kinematics,
     pam_axis.twin.physics.muscle,
     pam_axis.twin.physics.valve,
+    packed,
 )
 _kernel_cache.declare(
     [pathlib.Path(__file__).resolve().parent / name for name in _KERNEL_SOURCES]
-    + [pathlib.Path(mod.__file__) for mod in _PHYSICS_MODULES]
+    + [pathlib.Path(mod.__file__) for mod in _SHARED_MODULES]
 )
 
 #: State and input names, declared once.
@@ -76,55 +80,49 @@ INPUT_NAMES = ("u_left", "u_right")
 N_STATE = len(STATE_NAMES)
 N_INPUT = len(INPUT_NAMES)
 
-#: Layout of the packed parameter vector: (name, length).
-LAYOUT = (
-    ("carriage_mass", 1),
-    ("lever_length", 1),
-    ("rocker_mass", 1),
-    ("rocker_inertia", 1),
-    ("rod_mass", 1),
-    ("mount_height", 1),
-    ("rocker_mount_offset", 1),
-    ("frame_mount_offset", 1),
-    ("gravity", 1),
-    ("muscle_length", 1),
-    ("force_a", 4),
-    ("force_b", 5),
-    ("volume_a", 4),
-    ("volume_b0", 1),
-    ("volume_b1", 1),
-    ("polytropic_exponent", 1),
-    ("rt0", 1),
-    ("sonic_conductance", 1),
-    ("critical_ratio", 1),
-    ("reference_density", 1),
-    ("reference_temperature", 1),
-    ("temperature", 1),
-    ("supply_pressure", 1),
-    ("exhaust_pressure", 1),
-    ("closed_voltage", 1),
-    ("max_voltage", 1),
-    ("overlap", 1),
-    ("leakage", 1),
-    ("carriage_coulomb", 1),
-    ("carriage_viscous", 1),
-    ("carriage_smoothing", 1),
-    ("pivot_coulomb", 1),
-    ("pivot_smoothing", 1),
+#: Layout of the packed parameter vector ``theta``.
+LAYOUT = Layout(
+    (
+        ("carriage_mass", 1),
+        ("lever_length", 1),
+        ("rocker_mass", 1),
+        ("rocker_inertia", 1),
+        ("rod_mass", 1),
+        ("mount_height", 1),
+        ("rocker_mount_offset", 1),
+        ("frame_mount_offset", 1),
+        ("gravity", 1),
+        ("muscle_length", 1),
+        ("force_a", 4),
+        ("force_b", 5),
+        ("volume_a", 4),
+        ("volume_b0", 1),
+        ("volume_b1", 1),
+        ("polytropic_exponent", 1),
+        ("rt0", 1),
+        ("sonic_conductance", 1),
+        ("critical_ratio", 1),
+        ("reference_density", 1),
+        ("reference_temperature", 1),
+        ("temperature", 1),
+        ("supply_pressure", 1),
+        ("exhaust_pressure", 1),
+        ("closed_voltage", 1),
+        ("max_voltage", 1),
+        ("overlap", 1),
+        ("leakage", 1),
+        ("carriage_coulomb", 1),
+        ("carriage_viscous", 1),
+        ("carriage_smoothing", 1),
+        ("pivot_coulomb", 1),
+        ("pivot_smoothing", 1),
+    )
 )
 
-
-def _offsets(layout: tuple[tuple[str, int], ...]) -> dict[str, int]:
-    out, pos = {}, 0
-    for name, size in layout:
-        out[name] = pos
-        pos += size
-    out["_size"] = pos
-    return out
-
-
-OFFSET = _offsets(LAYOUT)
-THETA_SIZE = OFFSET["_size"]
+#: Index of each entry of :data:`LAYOUT` in ``theta``.
+OFFSET = LAYOUT.offset
+#: Length of ``theta``.
+THETA_SIZE = LAYOUT.size
 # Module-level integer constants: numba freezes them into the compiled kernels.
 MC = OFFSET["carriage_mass"]
 LEV = OFFSET["lever_length"]
@@ -212,10 +210,7 @@ def pack(
         "pivot_coulomb": friction.pivot_coulomb,
         "pivot_smoothing": friction.pivot_smoothing,
     }
-    theta = np.empty(THETA_SIZE)
-    for name, size in LAYOUT:
-        theta[OFFSET[name] : OFFSET[name] + size] = values[name]
-    return theta
+    return LAYOUT.pack(values)
 
 
 @dataclass(frozen=True)
@@ -326,7 +321,7 @@ class NominalModel:
 # about as much as inlining the stage too. The coefficient vectors are read into tuples (no array view per
 # call); their lengths are those of LAYOUT.
 
-if dict(LAYOUT)["force_a"] != 4 or dict(LAYOUT)["force_b"] != 5 or dict(LAYOUT)["volume_a"] != 4:
+if LAYOUT.length["force_a"] != 4 or LAYOUT.length["force_b"] != 5 or LAYOUT.length["volume_a"] != 4:
     raise RuntimeError("the compiled kernels read force_a, force_b, volume_a as 4, 5, 4 coefficients")
 
 

@@ -2,12 +2,12 @@
 
 Per sample k (eq. 10-19, 23):
 
-1. roll the Euler control model out over the horizon from the measured state x_k with the input sequence
+1. predict with the Euler control model over the horizon from the measured state x_k with the input sequence
    u_{k,M} (the observer's disturbance torque tau_U held constant over the horizon), projecting every input
    onto what the nominal valve can deliver at the predicted pressure (see *Constraints*);
 2. the end-point error e_M = W (x_{k+M} - x_d(t_k + T_P)) with the per-state weights W (see *Scaling*);
 3. the horizon Jacobian dx_{k+M}/du_{k,M} by the backward chain rule of eq. (23) with the exact A_i, B_i of
-   the Euler map (:func:`pam_axis.control.model.stage_jacobian`; the rollout of step 1 evaluates them with
+   the Euler map (:func:`pam_axis.control.model.stage_jacobian`; the prediction of step 1 evaluates them with
    the step, one model evaluation per stage, and the chain skips their structural zeros) - or, for
    comparison, A_i, B_i by finite differences of the Euler map (the paper's numerical variant,
    ``jac_mode = JAC_FD``);
@@ -31,7 +31,7 @@ neither the step nor cond(S). The end-point error is weighted per state by ``wei
 it only shapes the Armijo test - and the conditioning of S: with these weights cond(S) stays at about 10,
 with unweighted SI errors it reaches about 1e13, where the QR/SVD solve takes over.
 
-Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every rollout (initial and each
+Constraints. Inputs are constrained by PROJECTION, not by a penalty: inside every prediction (initial and each
 line-search candidate) u_i is clipped to [u_min(p_i), u_max(p_i)], the mass flow of the fully venting / fully
 filling nominal valve at the predicted pressure. Inputs held at a bound that the Newton step would push
 further out are removed from the step (their Jacobian columns are zeroed and the step is recomputed once), so
@@ -47,23 +47,35 @@ import numpy as np
 
 from pam_axis.control.flatness import flat_point
 from pam_axis.control.model import euler_step_jac, input_bounds, rhs_terms, stage_jacobian
+from pam_axis.packed import Layout
 
 JAC_EXACT = 0
 JAC_FD = 1
 
-# Layout of the info vector the step fills in.
-INFO_COST0 = 0  # weighted end-point cost before the step
-INFO_COST1 = 1  # after the step
-INFO_ETA = 2  # accepted step width (0 when no candidate improved)
-INFO_HALVINGS = 3  # halvings of the last line search
-INFO_FALLBACK = 4  # number of QR/SVD (fallback) solves in this step
-INFO_ACTIVE = 5  # inputs removed from the step because they sit at a bound
-INFO_COND = 6  # (max L_ii / min L_ii)^2 of the last factorisation
-INFO_SIZE = 7
+#: The statistics a step writes into its info vector.
+INFO = Layout(
+    (
+        ("cost0", 1),  # weighted end-point cost before the step
+        ("cost1", 1),  # after the step
+        ("eta", 1),  # accepted step width (0 when no candidate improved)
+        ("halvings", 1),  # halvings of the last line search
+        ("fallbacks", 1),  # number of QR/SVD (fallback) solves in this step
+        ("active", 1),  # inputs removed from the step because they sit at a bound
+        ("cond", 1),  # (max L_ii / min L_ii)^2 of the last factorisation
+    )
+)
+INFO_COST0 = INFO.offset["cost0"]
+INFO_COST1 = INFO.offset["cost1"]
+INFO_ETA = INFO.offset["eta"]
+INFO_HALVINGS = INFO.offset["halvings"]
+INFO_FALLBACK = INFO.offset["fallbacks"]
+INFO_ACTIVE = INFO.offset["active"]
+INFO_COND = INFO.offset["cond"]
+INFO_SIZE = INFO.size
 
 
 @numba.njit(cache=True)
-def rollout(
+def predict(
     th: np.ndarray,
     ts: float,
     x0: np.ndarray,
@@ -100,7 +112,7 @@ STAGE_JAC_SIZE = 12
 
 
 @numba.njit(cache=True)
-def rollout_jac(
+def predict_jac(
     th: np.ndarray,
     ts: float,
     x0: np.ndarray,
@@ -113,10 +125,10 @@ def rollout_jac(
     project: bool,
     ab: np.ndarray,
 ) -> None:
-    """:func:`rollout` that also keeps each stage's exact Jacobians at (x_i, projected u_i) in ``ab`` (M, 12).
+    """:func:`predict` that also keeps each stage's exact Jacobians at (x_i, projected u_i) in ``ab`` (M, 12).
 
     One evaluation of the model per stage gives both the step and its Jacobians (the same numbers as a
-    rollout followed by :func:`stage_jacobians`).
+    prediction followed by :func:`stage_jacobians`).
     """
     m = u.shape[0]
     x[0, 0], x[0, 1], x[0, 2], x[0, 3] = x0[0], x0[1], x0[2], x0[3]
@@ -454,65 +466,13 @@ def min_norm_step(jac: np.ndarray, e: np.ndarray, du: np.ndarray, cond_max: floa
     return fallback, cond
 
 
-@numba.njit(cache=True)
-def line_search(
-    th: np.ndarray,
-    ts: float,
-    x0: np.ndarray,
-    tau_u: float,
-    u: np.ndarray,
-    du: np.ndarray,
-    u_scale: np.ndarray,
-    xd: np.ndarray,
-    weights: np.ndarray,
-    cost0: float,
-    max_halvings: int,
-    sigma: float,
-    project: bool,
-    cand: np.ndarray,
-    v: np.ndarray,
-    xc: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    e: np.ndarray,
-) -> tuple[float, float, int]:
-    """Armijo halving from eta = 1. On return v / xc hold the accepted (projected) inputs and prediction.
-
-    Returns (eta, cost, halvings); eta = 0 (v = u, cost = cost0) when no candidate decreased the cost.
-    """
-    m = u.shape[0]
-    eta = 1.0
-    best_eta = 0.0
-    best_cost = cost0
-    halvings = 0
-    for h in range(max_halvings + 1):
-        halvings = h
-        for i in range(m):
-            cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
-            cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
-        rollout(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
-        c = end_cost(xc, xd, weights, e)
-        if c <= (1.0 - 2.0 * sigma * eta) * cost0:
-            return eta, c, h
-        if c < best_cost:
-            best_cost = c
-            best_eta = eta
-        eta *= 0.5
-    eta = best_eta
-    for i in range(m):
-        cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
-        cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
-    rollout(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
-    return eta, end_cost(xc, xd, weights, e), halvings
-
-
 class NmpcOptions(NamedTuple):
     """The NMPC's fixed settings, built once per controller.
 
-    They are passed to :func:`nmpc_iterate` and :func:`nmpc_track_step` as one argument. The compiled
-    kernels unpack it by position, so the plain tuple of its fields (``tuple(options)``) is accepted too, and
-    is what a caller passes once per sample: numba types a plain tuple argument on its fast path, a named
-    tuple through Python (about a microsecond a call).
+    They are passed to :func:`nmpc_iterate`, :func:`nmpc_track_step` and :func:`line_search` as one
+    argument. The compiled kernels unpack it by position, so the plain tuple of its fields
+    (``tuple(options)``) is accepted too, and is what a caller passes once per sample: numba types a plain
+    tuple argument on its fast path, a named tuple through Python (about a microsecond a call).
 
     Attributes
     ----------
@@ -545,6 +505,79 @@ class NmpcOptions(NamedTuple):
     cond_max: float
     project: bool
     jac_mode: int
+
+
+class LineSearchWork(NamedTuple):
+    """Scratch arrays of :func:`line_search` (M the horizon), passed as one argument (or its plain tuple).
+
+    Attributes
+    ----------
+    cand : numpy.ndarray
+        Candidate input sequence (M, 2).
+    v : numpy.ndarray
+        The accepted candidate after projection (M, 2), on return.
+    xc : numpy.ndarray
+        Its prediction (M+1, 4), on return.
+    lo, hi : numpy.ndarray
+        Input bounds along the prediction (M, 2).
+    e : numpy.ndarray
+        Weighted end-point error (4,).
+    """
+
+    cand: np.ndarray
+    v: np.ndarray
+    xc: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    e: np.ndarray
+
+
+@numba.njit(cache=True)
+def line_search(
+    th: np.ndarray,
+    opts: NmpcOptions,
+    x0: np.ndarray,
+    tau_u: float,
+    u: np.ndarray,
+    du: np.ndarray,
+    xd: np.ndarray,
+    cost0: float,
+    scratch: LineSearchWork,
+) -> tuple[float, float, int]:
+    """Armijo halving from eta = 1; the accepted inputs and prediction are left in ``scratch.v``, ``.xc``.
+
+    ``opts`` are the NMPC's settings (:class:`NmpcOptions` or its plain tuple: t_s, the weights, the input
+    scale, the halvings, sigma and the projection are read), ``scratch`` the arrays of
+    :class:`LineSearchWork` (or their plain tuple).
+
+    Returns (eta, cost, halvings); eta = 0 (v = u, cost = cost0) when no candidate decreased the cost.
+    """
+    ts, weights, u_scale, _iterations, max_halvings, sigma, _cond_max, project, _jac_mode = opts
+    cand, v, xc, lo, hi, e = scratch
+    m = u.shape[0]
+    eta = 1.0
+    best_eta = 0.0
+    best_cost = cost0
+    halvings = 0
+    for h in range(max_halvings + 1):
+        halvings = h
+        for i in range(m):
+            cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
+            cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
+        predict(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
+        c = end_cost(xc, xd, weights, e)
+        if c <= (1.0 - 2.0 * sigma * eta) * cost0:
+            return eta, c, h
+        if c < best_cost:
+            best_cost = c
+            best_eta = eta
+        eta *= 0.5
+    eta = best_eta
+    for i in range(m):
+        cand[i, 0] = u[i, 0] + eta * du[2 * i] * u_scale[0]
+        cand[i, 1] = u[i, 1] + eta * du[2 * i + 1] * u_scale[1]
+    predict(th, ts, x0, tau_u, cand, xc, v, lo, hi, project)
+    return eta, end_cost(xc, xd, weights, e), halvings
 
 
 @numba.njit(cache=True)
@@ -580,7 +613,7 @@ def nmpc_iterate(
     scratch array of :func:`work_size` (M) elements (no allocation per sample beyond the small kernels'
     locals).
     """
-    ts, weights, u_scale, iterations, max_halvings, sigma, cond_max, project, jac_mode = opts
+    ts, weights, u_scale, iterations, _max_halvings, _sigma, cond_max, project, jac_mode = opts
     m = u.shape[0]
     # Carve the scratch buffer (no allocation per step beyond the small kernels' locals).
     o = 0
@@ -605,9 +638,9 @@ def nmpc_iterate(
     e = work[o : o + 4]
     exact = jac_mode == JAC_EXACT
     if exact:
-        rollout_jac(th, ts, x0, tau_u, u, x, v, lo, hi, project, ab)  # the first iteration's Jacobians too
+        predict_jac(th, ts, x0, tau_u, u, x, v, lo, hi, project, ab)  # the first iteration's Jacobians too
     else:
-        rollout(th, ts, x0, tau_u, u, x, v, lo, hi, project)
+        predict(th, ts, x0, tau_u, u, x, v, lo, hi, project)
     for i in range(m):
         u[i, 0], u[i, 1] = v[i, 0], v[i, 1]
     cost = end_cost(x, xd, weights, e)
@@ -634,27 +667,7 @@ def nmpc_iterate(
                 info[INFO_FALLBACK] += 1.0 if fb else 0.0
             info[INFO_ACTIVE] = n_act
         info[INFO_COND] = cond
-        eta, cost_new, halv = line_search(
-            th,
-            ts,
-            x0,
-            tau_u,
-            u,
-            du,
-            u_scale,
-            xd,
-            weights,
-            cost,
-            max_halvings,
-            sigma,
-            project,
-            cand,
-            v,
-            xc,
-            lo,
-            hi,
-            e,
-        )
+        eta, cost_new, halv = line_search(th, opts, x0, tau_u, u, du, xd, cost, (cand, v, xc, lo, hi, e))
         info[INFO_ETA] = eta
         info[INFO_HALVINGS] = halv
         for i in range(m):

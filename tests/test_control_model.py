@@ -72,7 +72,7 @@ def _states(rng: np.random.Generator, n: int, slow: bool = False):
 def test_layout_packs_every_parameter_once(model):
     sizes = sum(size for _, size in LAYOUT)
     assert sizes == THETA_SIZE == model.theta.size
-    assert len({name for name, _ in LAYOUT}) == len(LAYOUT)
+    assert len(set(LAYOUT.names)) == len(LAYOUT.entries)
     assert not model.theta.flags.writeable
     p = PlantParameters()
     assert model.theta[OFFSET["carriage_mass"]] == p.mechanics.carriage_mass == 18.0

@@ -17,6 +17,7 @@ from pam_axis.control.nmpc import (
     JAC_EXACT,
     JAC_FD,
     STAGE_JAC_SIZE,
+    LineSearchWork,
     NmpcOptions,
     _horizon_jacobian_dense,
     chain_jacobian,
@@ -26,8 +27,8 @@ from pam_axis.control.nmpc import (
     min_norm_step,
     nmpc_iterate,
     nmpc_track_step,
-    rollout,
-    rollout_jac,
+    predict,
+    predict_jac,
     stage_jacobians,
     work_size,
 )
@@ -51,31 +52,31 @@ def _setup(model, m=M, seed=0):
     return x0, u
 
 
-def _roll(model, x0, u, tau=0.0, project=False):
+def _predict(model, x0, u, tau=0.0, project=False):
     m = u.shape[0]
     x = np.empty((m + 1, 4))
     v = np.empty((m, 2))
     lo = np.empty((m, 2))
     hi = np.empty((m, 2))
-    rollout(model.theta, TS, x0, tau, u, x, v, lo, hi, project)
+    predict(model.theta, TS, x0, tau, u, x, v, lo, hi, project)
     return x, v, lo, hi
 
 
-def test_rollout_is_repeated_euler_steps(model):
+def test_prediction_is_repeated_euler_steps(model):
     x0, u = _setup(model)
-    x, v, _, _ = _roll(model, x0, u, 2.0)
+    x, v, _, _ = _predict(model, x0, u, 2.0)
     xs = x0.copy()
     for i in range(M):
         xs = model.step(xs, u[i], 2.0, TS)
     np.testing.assert_allclose(x[-1], xs, rtol=1e-13)
-    np.testing.assert_array_equal(v, u)  # exact: without projection the rollout copies the inputs
+    np.testing.assert_array_equal(v, u)  # exact: without projection the prediction copies the inputs
 
 
 @pytest.mark.parametrize("mode", [JAC_EXACT, JAC_FD])
-def test_horizon_jacobian_matches_finite_differences_of_the_rollout(model, mode):
+def test_horizon_jacobian_matches_finite_differences_of_the_prediction(model, mode):
     x0, u = _setup(model)
     tau = 3.0
-    x, _, _, _ = _roll(model, x0, u, tau)
+    x, _, _, _ = _predict(model, x0, u, tau)
     jac = np.empty((4, 2 * M))
     horizon_jacobian(model.theta, TS, x, u, tau, W, US, jac, mode)
     fd = np.empty((4, 2 * M))
@@ -84,23 +85,23 @@ def test_horizon_jacobian_matches_finite_differences_of_the_rollout(model, mode)
             up, um = u.copy(), u.copy()
             up[i, c] += 1.0
             um[i, c] -= 1.0
-            d = (_roll(model, x0, up, tau)[0][-1] - _roll(model, x0, um, tau)[0][-1]) / 2.0
+            d = (_predict(model, x0, up, tau)[0][-1] - _predict(model, x0, um, tau)[0][-1]) / 2.0
             fd[:, 2 * i + c] = W * d * US[c]
     rtol = 1e-6 if mode == JAC_EXACT else 2e-3
     np.testing.assert_allclose(jac, fd, rtol=rtol, atol=rtol * np.abs(fd).max())
 
 
-def test_one_evaluation_per_stage_gives_the_bits_of_rollout_and_full_products(model):
-    """rollout_jac = rollout + stage Jacobians, and the structured chain = full 4x4 products, bit for bit."""
+def test_one_evaluation_per_stage_gives_the_bits_of_prediction_and_full_products(model):
+    """predict_jac = predict + stage Jacobians, and the structured chain = full 4x4 products, bit for bit."""
     th, m, tau = model.theta, 75, 1.5
     for seed in range(3):
         x0, u = _setup(model, m=m, seed=seed)
         u *= 6.0  # some inputs beyond the valve's bounds: the projection acts
-        x, v, lo, hi = _roll(model, x0, u, tau, project=True)
+        x, v, lo, hi = _predict(model, x0, u, tau, project=True)
         assert np.any(v != u)
         x2, v2, lo2, hi2 = np.empty_like(x), np.empty_like(v), np.empty_like(lo), np.empty_like(hi)
         ab = np.empty((m, STAGE_JAC_SIZE))
-        rollout_jac(th, TS, x0, tau, u, x2, v2, lo2, hi2, True, ab)
+        predict_jac(th, TS, x0, tau, u, x2, v2, lo2, hi2, True, ab)
         for a, b in ((x, x2), (v, v2), (lo, lo2), (hi, hi2)):
             np.testing.assert_array_equal(a, b)
         ab2 = np.empty_like(ab)
@@ -119,7 +120,7 @@ def test_non_finite_stage_jacobians_take_the_full_products(model):
     """A P that is not finite (a skipped inf * 0 would be NaN): the chain says so, the full products run."""
     th, m = model.theta, 20
     x0, u = _setup(model, m=m)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     x[7, 2] = np.nan  # a NaN pressure inside the prediction
     ab = np.empty((m, STAGE_JAC_SIZE))
     stage_jacobians(th, TS, x, u, 0.0, ab)
@@ -137,7 +138,7 @@ def test_non_finite_stage_jacobians_take_the_full_products(model):
 
 def test_min_norm_step_is_the_pseudo_inverse(model):
     x0, u = _setup(model)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     jac = np.empty((4, 2 * M))
     horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
     e = np.array([0.3, -1.0, 2.0, 0.5])
@@ -169,7 +170,7 @@ def test_badly_conditioned_s_uses_the_qr_svd_solve():
 def test_qr_svd_step_is_scale_free(model):
     """Unweighted SI end error (cond(S) ~ 1e13): the fallback gives the same step as with the weights."""
     x0, u = _setup(model)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     xd = x[-1] + np.array([2e-3, 0.01, 3e3, -2e3])
     steps, flags = [], []
     for w in (W, np.ones(4)):
@@ -187,7 +188,7 @@ def test_qr_svd_step_is_scale_free(model):
 def test_step_is_invariant_to_the_error_weights(model):
     """The minimum-norm step does not depend on the diagonal state weighting (it shapes only Armijo)."""
     x0, u = _setup(model)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     xd = x[-1] + np.array([2e-3, 0.01, 3e3, -2e3])
     steps = []
     for w in (W, np.array([1.0, 1.0, 1e-5, 1e-5])):
@@ -211,7 +212,7 @@ def _iterate(model, x0, u, xd, iterations, project, tau=0.0):
 
 def test_newton_iterations_reach_the_end_point(model):
     x0, u = _setup(model)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
     info1 = _iterate(model, x0, u.copy(), xd, 1, False)
     assert info1[INFO_COST1] < 0.05 * info1[INFO_COST0]
@@ -219,12 +220,12 @@ def test_newton_iterations_reach_the_end_point(model):
     u5 = u.copy()
     info5 = _iterate(model, x0, u5, xd, 4, False)
     assert info5[INFO_COST1] < 1e-8 * info5[INFO_COST0]
-    np.testing.assert_allclose(_roll(model, x0, u5)[0][-1], xd, rtol=0, atol=1e-5 * np.abs(xd).max())
+    np.testing.assert_allclose(_predict(model, x0, u5)[0][-1], xd, rtol=0, atol=1e-5 * np.abs(xd).max())
 
 
 def test_armijo_keeps_the_inputs_when_no_step_decreases_the_cost(model):
     x0, u = _setup(model)
-    x, _, _, _ = _roll(model, x0, u)
+    x, _, _, _ = _predict(model, x0, u)
     xd = x[-1] + np.array([3e-3, 0.0, 0.0, 0.0])
     jac = np.empty((4, 2 * M))
     horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
@@ -232,26 +233,26 @@ def test_armijo_keeps_the_inputs_when_no_step_decreases_the_cost(model):
     cost = end_cost(x, xd, W, e)
     du = np.empty(2 * M)
     min_norm_step(jac, e, du, 1e12)
-    bufs = [
-        np.empty((M, 2)),
-        np.empty((M, 2)),
-        np.empty((M + 1, 4)),
-        np.empty((M, 2)),
-        np.empty((M, 2)),
-        np.empty(4),
-    ]
-    eta, c, h = line_search(model.theta, TS, x0, 0.0, u, du, US, xd, W, cost, 6, 1e-4, False, *bufs)
+    pair = (M, 2)
+    bufs = LineSearchWork(
+        np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4)
+    )
+    opts = tuple(NmpcOptions(TS, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT))
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, du, xd, cost, tuple(bufs))
     # exact step lengths: eta is 1 halved h times, 0.0 when every halving fails
     assert eta == 1.0 and c <= (1 - 2e-4) * cost and h == 0
-    eta, c, h = line_search(model.theta, TS, x0, 0.0, u, -du, US, xd, W, cost, 6, 1e-4, False, *bufs)
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, -du, xd, cost, tuple(bufs))
     assert eta == 0.0 and c == pytest.approx(cost) and h == 6
-    np.testing.assert_array_equal(bufs[1], u)  # exact: the inputs kept as they were
+    np.testing.assert_array_equal(bufs.v, u)  # exact: the inputs kept as they were
+    # the named tuples are accepted as they are (numba types them through Python)
+    opts = NmpcOptions(TS, W, US, 1, 2, 1e-4, 1e12, False, JAC_EXACT)
+    assert line_search(model.theta, opts, x0, 0.0, u, -du, xd, cost, bufs)[2] == 2
 
 
 def test_projection_keeps_inputs_inside_the_valve_capacity(model):
     x0 = np.array([0.0, 0.0, 4.0e5, 4.0e5])
     u = np.full((M, 2), [5000.0, -5000.0])  # far beyond what a valve delivers
-    x, v, lo, hi = _roll(model, x0, u, project=True)
+    x, v, lo, hi = _predict(model, x0, u, project=True)
     assert np.all(v <= hi + 1e-9) and np.all(v >= lo - 1e-9)
     np.testing.assert_array_equal(v, np.column_stack([hi[:, 0], lo[:, 1]]))  # exact: clipped to the bounds
     for i in range(M):  # the bounds are the nominal valve's at the PREDICTED pressure
@@ -263,7 +264,7 @@ def test_projection_keeps_inputs_inside_the_valve_capacity(model):
     xd[3] -= 1.5e5
     u = np.zeros((M, 2))
     info = _iterate(model, x0, u, xd, 3, True)
-    x, v, lo, hi = _roll(model, x0, u, project=True)
+    x, v, lo, hi = _predict(model, x0, u, project=True)
     np.testing.assert_array_equal(v, u)  # exact: the iterate is feasible, the projection keeps it
     assert info[INFO_COST1] < info[INFO_COST0]
     assert info[INFO_ACTIVE] > 0
@@ -292,8 +293,8 @@ def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
     # replay: v = [u_applied, u[:-1]] is the improved sequence, and it drives the end point onto x_d(t_k +
     # T_P)
     v = np.vstack([u_applied, u[:-1]])
-    x_end = _roll(model, x0, v)[0][-1]
-    x_old = _roll(model, x0, ud[k : k + M])[0][-1]
+    x_end = _predict(model, x0, v)[0][-1]
+    x_old = _predict(model, x0, ud[k : k + M])[0][-1]
     err_new = np.abs(W * (x_end - np.array(r[:4]))).max()
     err_old = np.abs(W * (x_old - np.array(r[:4]))).max()
     assert err_new < 0.03 * err_old  # one Newton step; the rest is the nonlinearity

@@ -13,7 +13,7 @@ import numpy as np
 from pam_axis.control.config import ControllerConfig
 from pam_axis.control.controller import Controller, ReferenceLike
 from pam_axis.control.model import NominalModel
-from pam_axis.control.rti.kernel import INFO_QP_ITER, INFO_QP_STATUS, INFO_SIZE, RtiWorkspace, rti_step
+from pam_axis.control.rti.kernel import INFO, INFO_QP_ITER, INFO_QP_STATUS, RtiOptions, RtiWorkspace, rti_step
 from pam_axis.control.rti.qp import QP_MAX_ITER
 
 
@@ -21,47 +21,43 @@ class RtiController(Controller):
     """``method = "rti"``: stage-cost Gauss-Newton real-time iteration, one box-constrained QP per sample.
 
     Parameters are those of :class:`pam_axis.control.controller.Controller`; the weights come from
-    ``config.rti_*``.
+    ``config.rti_*``. The step's statistics are those of :data:`pam_axis.control.rti.kernel.INFO`.
     """
+
+    info_layout = INFO
 
     def __init__(
         self, config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
     ) -> None:
         self._ws = RtiWorkspace(config.horizon)
         self._wx = np.asarray(config.rti_state_weights, dtype=float)
+        # the plain tuple of the options: typed on numba's fast path at each call (see NmpcOptions)
+        self._rti_options = tuple(
+            RtiOptions(
+                config.sample_time,
+                self._wx,
+                config.rti_input_weight,
+                config.rti_rate_weight,
+                config.input_scale,
+                config.rti_qp_tol,
+                config.rti_qp_max_iter,
+            )
+        )
         self._u_prev = np.zeros(2)
         self._qp_iterations = 0
         self._qp_max_iter_hits = 0
         super().__init__(config, reference, model)
-        self._info = np.zeros(INFO_SIZE)
 
     def _rti(
         self, x0: np.ndarray, tau_hat: float, k: int, u: np.ndarray, ws: RtiWorkspace, info, out
     ) -> None:
-        cfg = self.config
         rti_step(
-            self.theta,
-            cfg.sample_time,
-            x0,
-            tau_hat,
-            u,
-            self._u_prev,
-            self._grid,
-            k,
-            self._wx,
-            cfg.rti_input_weight,
-            cfg.rti_rate_weight,
-            cfg.input_scale,
-            cfg.rti_qp_tol,
-            cfg.rti_qp_max_iter,
-            *ws.args(),
-            info,
-            out,
+            self.theta, self._rti_options, ws.arrays, x0, tau_hat, u, self._u_prev, self._grid, k, info, out
         )
 
     def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
         """Compile (or load) the RTI kernel only: the paper's NMPC is never built for this method."""
-        self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), np.zeros(INFO_SIZE), np.zeros(2))
+        self._rti(x0, 0.0, 0, u, RtiWorkspace(self.config.horizon), INFO.zeros(), np.zeros(2))
 
     def reset(self, reading) -> None:
         """Start from a reading as :meth:`Controller.reset` does; the input-rate memory starts there too."""

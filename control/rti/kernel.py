@@ -9,10 +9,9 @@ Problem at sample k (x_i = predicted state at t_{k+i}, u_i = input applied over 
 
 with u_{-1} the input applied at the previous sample, x_d and u_d from the flatness inverse (eq. 24-29) with
 the current disturbance estimate, and u_s the input scale. The real-time iteration linearises once per sample
-along
-the rollout of the shifted input sequence (x_bar, u_bar; single shooting, so the linearised dynamics have no
-defects) with the exact Jacobians A_i, B_i (eq. 21-22), evaluates the input bounds at the predicted pressures
-and holds them over the step, and takes the full Gauss-Newton step of the resulting QP in (dx, du):
+along the prediction of the shifted input sequence (x_bar, u_bar; single shooting, so the linearised dynamics
+have no defects) with the exact Jacobians A_i, B_i (eq. 21-22), evaluates the input bounds at the predicted
+pressures and holds them over the step, and takes the full Gauss-Newton step of the resulting QP in (dx, du):
 
     dx_{i+1} = A_i dx_i + B_i du_i,  dx_0 = 0,   lb_i <= du_i <= ub_i.
 
@@ -24,29 +23,107 @@ applied and the sequence is shifted by one sample with u_d appended (eq. 18-19).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 from pam_axis.control.flatness import flat_point
 from pam_axis.control.model import euler_step_jac, input_bounds
 from pam_axis.control.rti.qp import QP_NOT_CONVEX, qp_work_size, solve_box_qp
+from pam_axis.packed import Layout
 
 #: Fixed state scaling D of the QP (rad, rad/s, Pa, Pa): the scaled states are of order one.
 STATE_SCALE = np.array([0.1, 1.0, 1.0e5, 1.0e5])
 NX = 6  # 4 states + the previous input (2)
 NU = 2
 
-# Layout of the info vector (the first entries as in pam_axis.control.nmpc).
-INFO_COST0 = 0  # stage cost along the linearisation (x_bar, u_bar)
-INFO_COST1 = 1  # stage cost predicted by the linearised model after the step
-INFO_ETA = 2  # 1: full Gauss-Newton step (0: the QP failed, inputs kept)
-INFO_HALVINGS = 3  # always 0
-INFO_FALLBACK = 4  # always 0 (no factorisation fallback)
-INFO_ACTIVE = 5  # inputs at a bound in the solution
-INFO_COND = 6  # unused (0)
-INFO_QP_ITER = 7  # interior-point iterations (0: the unconstrained optimum was feasible)
-INFO_QP_STATUS = 8  # pam_axis.control.rti.qp status
-INFO_SIZE = 9
+#: The statistics an RTI step writes into its info vector: its own (no line search, no fallback solve).
+INFO = Layout(
+    (
+        ("cost0", 1),  # stage cost along the linearisation (x_bar, u_bar)
+        ("cost1", 1),  # stage cost predicted by the linearised model after the step
+        ("eta", 1),  # 1: full Gauss-Newton step (0: the QP failed, inputs kept)
+        ("active", 1),  # inputs at a bound in the solution
+        ("qp_iterations", 1),  # interior-point iterations (0: the unconstrained optimum was feasible)
+        ("qp_status", 1),  # pam_axis.control.rti.qp status
+    )
+)
+INFO_COST0 = INFO.offset["cost0"]
+INFO_COST1 = INFO.offset["cost1"]
+INFO_ETA = INFO.offset["eta"]
+INFO_ACTIVE = INFO.offset["active"]
+INFO_QP_ITER = INFO.offset["qp_iterations"]
+INFO_QP_STATUS = INFO.offset["qp_status"]
+INFO_SIZE = INFO.size
+
+
+class RtiOptions(NamedTuple):
+    """The RTI's fixed settings, built once per controller and passed to :func:`rti_step` as one argument.
+
+    As with :class:`pam_axis.control.nmpc.NmpcOptions`, the kernel unpacks it by position, and the plain
+    tuple of its fields (``tuple(options)``) is what a caller passes once per sample (numba types a plain
+    tuple on its fast path).
+
+    Attributes
+    ----------
+    ts : float
+        Sample time t_s, s.
+    wx : numpy.ndarray
+        State weights W_x (4,), SI: 1/rad, s/rad, 1/Pa, 1/Pa.
+    wu : float
+        Input weight per ``u_scale``.
+    wr : float
+        Input-rate weight per ``u_scale``.
+    u_scale : float
+        Input scale u_s, Pa m^3/s.
+    tol : float
+        Tolerance of the QP's interior-point iteration.
+    max_iter : int
+        Most interior-point iterations per QP.
+    """
+
+    ts: float
+    wx: np.ndarray
+    wu: float
+    wr: float
+    u_scale: float
+    tol: float
+    max_iter: int
+
+
+class RtiArrays(NamedTuple):
+    """The arrays :func:`rti_step` works in (M the horizon, NX = 6, NU = 2), passed as one argument.
+
+    The QP (:func:`pam_axis.control.rti.qp.solve_box_qp`): the stage matrices ``a`` (M, NX, NX), ``b``
+    (M, NX, NU), ``bvec`` (M, NX), ``q`` (M+1, NX, NX), ``s`` (M, NU, NX), ``r`` (M, NU, NU), ``qvec``
+    (M+1, NX), ``rvec`` (M, NU), the bounds ``lb``, ``ub`` (M, NU), the start ``z0`` (NX,), the solution
+    ``z`` (M+1, NX), ``du`` (M, NU) and its scratch ``work``. The linearisation: the prediction ``xbar``
+    (M+1, 4), the reference ``xd`` (M+1, 4) and ``ud`` (M+1, 2), the input bounds ``lo``, ``hi`` (M, 2)
+    and one stage's Jacobians ``jac_a`` (4, 4), ``jac_b`` (4, 2).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    bvec: np.ndarray
+    q: np.ndarray
+    s: np.ndarray
+    r: np.ndarray
+    qvec: np.ndarray
+    rvec: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    z0: np.ndarray
+    z: np.ndarray
+    du: np.ndarray
+    work: np.ndarray
+    xbar: np.ndarray
+    xd: np.ndarray
+    ud: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    jac_a: np.ndarray
+    jac_b: np.ndarray
 
 
 class RtiWorkspace:
@@ -76,63 +153,39 @@ class RtiWorkspace:
         self.jac_a = np.zeros((4, 4))
         self.jac_b = np.zeros((4, 2))
 
-    def args(self) -> tuple[np.ndarray, ...]:
-        """Return the arrays in the order :func:`rti_step` takes them."""
-        return (
-            self.a, self.b, self.bvec, self.q, self.s, self.r, self.qvec, self.rvec, self.lb, self.ub,
-            self.z0, self.z, self.du, self.work, self.xbar, self.xd, self.ud, self.lo, self.hi, self.jac_a,
-            self.jac_b,
+        #: The arrays as the plain tuple :func:`rti_step` takes (in :class:`RtiArrays` order), built once.
+        self.arrays: tuple[np.ndarray, ...] = tuple(
+            RtiArrays(
+                self.a, self.b, self.bvec, self.q, self.s, self.r, self.qvec, self.rvec, self.lb, self.ub,
+                self.z0, self.z, self.du, self.work, self.xbar, self.xd, self.ud, self.lo, self.hi,
+                self.jac_a, self.jac_b,
+            )
         )  # fmt: skip
 
 
 @numba.njit(cache=True)
 def rti_step(
     th: np.ndarray,
-    ts: float,
+    opts: RtiOptions,
+    arrays: RtiArrays,
     x0: np.ndarray,
     tau_u: float,
     u: np.ndarray,
     u_prev: np.ndarray,
     grid: np.ndarray,
     k: int,
-    wx: np.ndarray,
-    wu: float,
-    wr: float,
-    u_scale: float,
-    tol: float,
-    max_iter: int,
-    a: np.ndarray,
-    b: np.ndarray,
-    bvec: np.ndarray,
-    q: np.ndarray,
-    s: np.ndarray,
-    r: np.ndarray,
-    qvec: np.ndarray,
-    rvec: np.ndarray,
-    lb: np.ndarray,
-    ub: np.ndarray,
-    z0: np.ndarray,
-    z: np.ndarray,
-    du: np.ndarray,
-    work: np.ndarray,
-    xbar: np.ndarray,
-    xd: np.ndarray,
-    ud: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    ja: np.ndarray,
-    jb: np.ndarray,
     info: np.ndarray,
     u_applied: np.ndarray,
 ) -> None:
     """Run one RTI sample at grid index k.
 
-    ``u`` (M, 2) is the shifted guess on entry and the next sample's guess on return; the applied input goes
-    into ``u_applied``; statistics into ``info`` (``INFO_*``).
-
-    ``wx`` (4,) are the state weights W_x (SI: 1/rad, s/rad, 1/Pa, 1/Pa), ``wu``, ``wr`` the input and rate
-    weights per ``u_scale`` (Pa m^3/s).
+    ``opts`` are the settings (:class:`RtiOptions` or its plain tuple), ``arrays`` the workspace
+    (:class:`RtiArrays` or its plain tuple, :attr:`RtiWorkspace.arrays`). ``u`` (M, 2) is the shifted guess
+    on entry and the next sample's guess on return; ``u_prev`` (2,) the input applied at the previous
+    sample; the applied input goes into ``u_applied``; statistics into ``info`` (:data:`INFO`).
     """
+    ts, wx, wu, wr, u_scale, tol, max_iter = opts
+    a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, xbar, xd, ud, lo, hi, ja, jb = arrays
     m = u.shape[0]
     n = grid.shape[0]
     for i in range(m + 1):
@@ -202,9 +255,6 @@ def rti_step(
         z0[c] = 0.0
     status, iters = solve_box_qp(a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, tol, max_iter)
     info[INFO_COST0] = cost0
-    info[INFO_HALVINGS] = 0.0
-    info[INFO_FALLBACK] = 0.0
-    info[INFO_COND] = 0.0
     info[INFO_QP_ITER] = iters
     info[INFO_QP_STATUS] = status
     if status == QP_NOT_CONVEX:

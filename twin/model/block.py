@@ -8,7 +8,7 @@ model that was not registered (or a copy of a registered one) is recognised and 
 
 The block is read-only while MuJoCo steps (the per-trajectory state - pressures and spools - lives in
 ``mjData.act``), so any number of threads may step datas of one model at once. The layout is declared once in
-:data:`LAYOUT`; :data:`OFFSET` gives each entry's index.
+:data:`LAYOUT` (a :class:`pam_axis.packed.Layout`); :data:`OFFSET` gives each entry's index.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from pam_axis.packed import Layout
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.muscle import force_coefficients
 from pam_axis.twin.physics.spool import Spool
@@ -29,62 +30,55 @@ MAX_ACTUATORS = 8
 ACT_SPOOL, ACT_SPOOL_RATE, ACT_PRESSURE = 0, 1, 2
 ACT_DIM = 3
 
-#: (name, length) of each entry, in order.
-LAYOUT = (
-    ("tag", 1),
-    ("model_address", 1),
-    ("is_muscle", MAX_ACTUATORS),  # 1.0 for the muscle actuators, by actuator id
-    ("act_address", MAX_ACTUATORS),  # actuator_actadr, by actuator id
-    ("carriage_dof", 1),
-    ("hinge_dof", 1),
-    ("timestep", 1),
-    # muscle, eq. (5)-(7)
-    ("muscle_length", 1),
-    ("force_a", 4),
-    ("force_b", 5),
-    ("volume_a", 4),
-    ("volume_b0", 1),
-    ("volume_b1", 1),
-    ("polytropic_exponent", 1),
-    ("hysteresis", 1),
-    ("hysteresis_rate", 1),
-    # supply and valve (ISO 6358)
-    ("rt", 1),
-    ("temperature", 1),
-    ("supply_pressure", 1),
-    ("exhaust_pressure", 1),
-    ("sonic_conductance", 1),
-    ("critical_ratio", 1),
-    ("reference_density", 1),
-    ("reference_temperature", 1),
-    ("closed_voltage", 1),
-    ("max_voltage", 1),
-    ("overlap", 1),
-    ("leakage", 1),
-    # spool: exact step about equilibrium over the plant step (a11 a12 a21 a22) and over half of it
-    ("spool_full", 4),
-    ("spool_half", 4),
-    ("spool_stop_tolerance", 1),
-    # Coulomb friction (plant only)
-    ("carriage_coulomb", 1),
-    ("carriage_smoothing", 1),
-    ("pivot_coulomb", 1),
-    ("pivot_smoothing", 1),
+#: The block's entries: (name, length), in order.
+LAYOUT = Layout(
+    (
+        ("tag", 1),
+        ("model_address", 1),
+        ("is_muscle", MAX_ACTUATORS),  # 1.0 for the muscle actuators, by actuator id
+        ("act_address", MAX_ACTUATORS),  # actuator_actadr, by actuator id
+        ("carriage_dof", 1),
+        ("hinge_dof", 1),
+        ("timestep", 1),
+        # muscle, eq. (5)-(7)
+        ("muscle_length", 1),
+        ("force_a", 4),
+        ("force_b", 5),
+        ("volume_a", 4),
+        ("volume_b0", 1),
+        ("volume_b1", 1),
+        ("polytropic_exponent", 1),
+        ("hysteresis", 1),
+        ("hysteresis_rate", 1),
+        # supply and valve (ISO 6358)
+        ("rt", 1),
+        ("temperature", 1),
+        ("supply_pressure", 1),
+        ("exhaust_pressure", 1),
+        ("sonic_conductance", 1),
+        ("critical_ratio", 1),
+        ("reference_density", 1),
+        ("reference_temperature", 1),
+        ("closed_voltage", 1),
+        ("max_voltage", 1),
+        ("overlap", 1),
+        ("leakage", 1),
+        # spool: exact step about equilibrium over the plant step (a11 a12 a21 a22) and over half of it
+        ("spool_full", 4),
+        ("spool_half", 4),
+        ("spool_stop_tolerance", 1),
+        # Coulomb friction (plant only)
+        ("carriage_coulomb", 1),
+        ("carriage_smoothing", 1),
+        ("pivot_coulomb", 1),
+        ("pivot_smoothing", 1),
+    )
 )
 
-
-def _offsets(layout: tuple[tuple[str, int], ...]) -> dict[str, int]:
-    out, pos = {}, 0
-    for name, size in layout:
-        out[name] = pos
-        pos += size
-    return out
-
-
 #: Index of each entry of :data:`LAYOUT`.
-OFFSET = _offsets(LAYOUT)
+OFFSET = LAYOUT.offset
 #: Length of a block.
-SIZE = sum(size for _, size in LAYOUT)
+SIZE = LAYOUT.size
 #: The muscle actuators, by name.
 MUSCLES = ("muscle_left", "muscle_right")
 
