@@ -7,11 +7,19 @@ import math
 import numpy as np
 import pytest
 
-from pam_axis.control.controller import Controller, ControllerConfig, StepInfo, sample_outputs
+from pam_axis.control.controller import (
+    STEP_STATISTICS,
+    Controller,
+    ControllerConfig,
+    StepInfo,
+    info_reader,
+    sample_outputs,
+)
 from pam_axis.control.estimator import VelocityEstimator
 from pam_axis.control.model import NominalModel, model_acceleration
 from pam_axis.control.trajectory import Reference
 from pam_axis.control.valve_inverse import valve_voltage
+from pam_axis.packed import Layout
 from pam_axis.scenarios.outputs.bars import STEADY_BAR_M
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
@@ -154,6 +162,14 @@ def test_predicted_acceleration_removes_the_filter_lag():
     assert abs(true - w_pred) < 0.05 * lag
     with pytest.raises(ValueError):
         VelocityEstimator(lever, TS, 1.5)
+
+
+def test_the_step_statistics_a_layout_does_not_have_read_zero():
+    assert STEP_STATISTICS == ("cost0", "cost1", "eta", "halvings", "fallbacks", "active")
+    read = info_reader(Layout([("active", 1), ("other", 2), ("eta", 1), ("cost0", 1)]))
+    assert read([3.0, 7.0, 7.0, 0.5, 2.5, 0.0]) == (2.5, 0.0, 0.5, 0.0, 0.0, 3.0)
+    read = info_reader(Controller.info_layout)
+    assert read([float(i) for i in range(Controller.info_layout.size + 1)]) == (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 
 
 def test_step_before_reset_raises():

@@ -95,3 +95,43 @@ def test_a_layout_is_immutable():
         lay.offset["a"] = 5
     assert lay == Layout(ENTRIES) and hash(lay) == hash(Layout(ENTRIES))
     assert lay != Layout(ENTRIES[:-1])
+
+
+def test_the_kernels_offset_constants_are_their_layouts_offsets():
+    """The module-level ints the compiled kernels index with come from the declared layouts."""
+    from pam_axis.control import mass_estimator, model, nmpc
+    from pam_axis.control.rti import kernel
+    from pam_axis.twin.model import block
+
+    pairs = [
+        (model.MC, model.LAYOUT, "carriage_mass"),
+        (model.FA, model.LAYOUT, "force_a"),
+        (model.VA, model.LAYOUT, "volume_a"),
+        (model.LEAK, model.LAYOUT, "leakage"),
+        (model.FPS, model.LAYOUT, "pivot_smoothing"),
+        (mass_estimator.O_TS, mass_estimator.OPTIONS, "sample_time"),
+        (mass_estimator.O_CHANGE_HOLDOFF, mass_estimator.OPTIONS, "change_holdoff"),
+        (mass_estimator.D_CHANGES, mass_estimator.DETECTOR, "changes"),
+        (nmpc.INFO_FALLBACK, nmpc.INFO, "fallbacks"),
+        (nmpc.INFO_COND, nmpc.INFO, "cond"),
+        (kernel.INFO_ACTIVE, kernel.INFO, "active"),
+        (kernel.INFO_QP_STATUS, kernel.INFO, "qp_status"),
+    ]
+    for const, lay, name in pairs:
+        assert type(const) is int and const == lay.offset[name], name
+    assert model.THETA_SIZE == model.LAYOUT.size == model.LAYOUT.offset["pivot_smoothing"] + 1
+    assert block.SIZE == block.LAYOUT.size and block.OFFSET["tag"] == 0
+    assert mass_estimator.N_OPTIONS == 15 and mass_estimator.N_DETECTOR == 3
+    # the RTI names its own statistics: no entries kept only to match the paper NMPC's indices
+    assert kernel.INFO.names == ("cost0", "cost1", "eta", "active", "qp_iterations", "qp_status")
+    assert nmpc.INFO.size == 7 and kernel.INFO.size == 6
+
+
+def test_the_control_model_vector_unpacks_into_its_parameters():
+    from pam_axis.control.model import LAYOUT, NominalModel
+
+    theta = NominalModel.nominal().theta
+    values = LAYOUT.unpack(theta)
+    assert values["carriage_mass"] == 18.0
+    assert values["force_b"].shape == (5,)
+    np.testing.assert_array_equal(LAYOUT.pack(values), theta)

@@ -15,11 +15,22 @@ from pam_axis.control.config import ControllerConfig
 from pam_axis.control.controller import Controller
 from pam_axis.control.methods import make_controller
 from pam_axis.control.rti.controller import RtiController
-from pam_axis.control.rti.kernel import INFO_COST0, INFO_COST1, INFO_QP_STATUS, INFO_SIZE, RtiWorkspace
+from pam_axis.control.rti.kernel import (
+    INFO,
+    INFO_ACTIVE,
+    INFO_COST0,
+    INFO_COST1,
+    INFO_ETA,
+    INFO_QP_ITER,
+    INFO_QP_STATUS,
+    INFO_SIZE,
+    RtiWorkspace,
+)
 from pam_axis.control.rti.qp import QP_OK
 from pam_axis.scenarios.closed_loop.runner import build_reference, run_scenario
 from pam_axis.scenarios.schema.scenario import ScenarioError, load_builtin, loads_scenario
 from pam_axis.scenarios.sweeps.variations import VARIATIONS
+from pam_axis.twin.readings import SensorReading
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +72,30 @@ def test_one_sample_solves_its_qp_and_lowers_the_stage_cost(reference) -> None:
     assert info[INFO_QP_STATUS] == QP_OK
     assert info[INFO_COST1] < 0.5 * info[INFO_COST0]
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(out))
+
+
+def test_a_sample_reports_the_rti_statistics_through_its_own_info_layout(reference) -> None:
+    """StepInfo reads the RTI's own info entries; the paper NMPC's halvings and fallbacks read 0."""
+    ctrl = RtiController(ControllerConfig(method="rti"), reference)
+    assert ctrl.info_layout is INFO and ctrl._info.shape == (INFO_SIZE,)
+    z0 = float(reference.sample(np.array([0.0]))["z"][0])
+    ctrl.reset(SensorReading(0.0, z0, 4.0e5, 4.0e5))
+    # pressures 0.8 bar off the reference: the step drives inputs onto the valve bounds
+    seen = []
+    for k in range(3):
+        ctrl.step(SensorReading(k * 0.002, z0, 4.8e5, 3.2e5))
+        info, last = ctrl._info, ctrl.last
+        assert (last.cost_before, last.cost_after, last.eta) == (
+            info[INFO_COST0],
+            info[INFO_COST1],
+            info[INFO_ETA],
+        )
+        assert last.active == info[INFO_ACTIVE]
+        assert last.halvings == 0 and last.fallbacks == 0
+        seen.append((last.active, info[INFO_QP_ITER], info[INFO_QP_STATUS]))
+    assert all(active > 0 and iters > 0 and status == QP_OK for active, iters, status in seen), seen
+    assert ctrl.stats["mean_halvings"] == 0.0 and ctrl.stats["cholesky_fallbacks"] == 0
+    assert ctrl.stats["active_inputs"] == sum(active for active, _, _ in seen)
 
 
 def _run(name: str, mass: float | None = None, **controller):
