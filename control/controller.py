@@ -347,8 +347,8 @@ class Controller:
         """Compute the NMPC part of a sample: from the estimated x0 and tau_U_hat at sample k to the input.
 
         Fills ``self._info`` (the statistics of ``info_layout``) and returns (u_left, u_right), Pa m^3/s. A
-        subclass may replace it to close the same estimator, observer and valve inverse around another NMPC (the
-        extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
+        subclass may replace it to close the same estimator, observer and valve inverse around another NMPC
+        (the extension point for other NMPC solvers; ``benchmarks/peer_controller.py`` uses it).
 
         Parameters
         ----------
