@@ -30,6 +30,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+import pam_axis.packed
 import pam_axis.twin.physics.friction
 import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.spool
@@ -42,7 +43,7 @@ from pam_axis.twin.physics.spool import spool_step
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 
 _kernel_cache.declare(
-    [Path(__file__), Path(block.__file__), Path(layout.__file__)]
+    [Path(__file__), Path(block.__file__), Path(layout.__file__), Path(pam_axis.packed.__file__)]
     + [
         Path(mod.__file__)
         for mod in (
