@@ -140,6 +140,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "identify",
         "cold_start",
         "bridge",
+        "pacing",
     ],
 )
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):
