@@ -6,7 +6,7 @@ Run from the repository root::
     python -m benchmarks.cold_start --quick      # paper, warm only (the default cache), no cold compile
 
 Each case is a fresh Python process that imports the closed-loop runner, prepares the nominal scenario, loads
-the twin's native callbacks (:func:`pam_axis.twin.model.callbacks.callbacks_of`), builds the controller
+the twin's native callbacks (:func:`pam_axis.twin.actuators.callbacks.callbacks_of`), builds the controller
 (:func:`pam_axis.control.methods.make_controller`) and runs the whole scenario, timing each phase. ``cold``
 points ``NUMBA_CACHE_DIR`` at an empty folder, so every compiled kernel is compiled and written there;
 ``warm`` runs again on that folder and loads them. The difference is the one-time compile cost that a
@@ -45,7 +45,7 @@ t0 = time.perf_counter()
 from pam_axis.control.methods import make_controller
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import resolve_source
-from pam_axis.twin.model import callbacks
+from pam_axis.twin.actuators import callbacks
 t1 = time.perf_counter()
 prepared = prepare(resolve_source("nominal"), controller={"method": sys.argv[1]})
 t2 = time.perf_counter()

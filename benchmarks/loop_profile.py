@@ -28,7 +28,7 @@ from pam_axis.control.controller import Controller
 from pam_axis.scenarios.closed_loop.loop import LoopHooks, simulate
 from pam_axis.scenarios.closed_loop.runner import Prepared, prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import resolve_source
-from pam_axis.twin.model.callbacks import DEFAULT_PHYSICS, PHYSICS
+from pam_axis.twin.actuators.callbacks import DEFAULT_PHYSICS, PHYSICS
 from pam_axis.twin.plant import Twin
 
 #: Areas the profile's own time is summed over: (label, test on the function's file and name).

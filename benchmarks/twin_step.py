@@ -34,8 +34,8 @@ from benchmarks.common import (
     machine_info,
     report,
 )
+from pam_axis.twin.actuators.callbacks import PHYSICS
 from pam_axis.twin.model.builder import build_model
-from pam_axis.twin.model.callbacks import PHYSICS
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
 

@@ -387,7 +387,7 @@ def serve(
     """
     from pam_axis.bridge.pacing import realtime_process
     from pam_axis.scenarios.closed_loop.runner import run_with
-    from pam_axis.twin.model.callbacks import DEFAULT_PHYSICS
+    from pam_axis.twin.actuators.callbacks import DEFAULT_PHYSICS
 
     plant = prepared.plant
     period = plant.simulation.control_period

@@ -12,7 +12,7 @@ Usage::
 One control period (2 ms) is ONE call ``mj_step(model, data, nstep=Simulation.substeps)`` with the valve
 commands in ``ctrl``: the valve spools (exact over each plant step, flow at the mid-step spool position), the
 muscles' pressure dynamics and force and the Coulomb friction all run inside MuJoCo through its callbacks
-(:mod:`pam_axis.twin.model.callbacks`): compiled by default (``physics="native"``), or the readable Python
+(:mod:`pam_axis.twin.actuators.callbacks`): compiled by default (``physics="native"``), or the readable Python
 reference (``physics="python"``), which gives the same numbers.
 """
 
@@ -27,9 +27,9 @@ import mujoco
 import numpy as np
 
 from pam_axis.errors import InputError, RunError
-from pam_axis.twin.model import block, callbacks
+from pam_axis.twin.actuators import block, callbacks
+from pam_axis.twin.actuators.callbacks import MusclePhysics
 from pam_axis.twin.model.builder import build_model, split_carriage_mass
-from pam_axis.twin.model.callbacks import MusclePhysics
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics import kinematics
 from pam_axis.twin.physics.muscle import force_coefficients, muscle_force, poly
@@ -322,7 +322,7 @@ class Twin:
         if not callbacks.is_installed():
             raise TwinError(
                 f"t = {self.time:.4f} s: the muscle callbacks are not installed (use 'with twin:' or "
-                "pam_axis.twin.model.callbacks.install())"
+                "pam_axis.twin.actuators.callbacks.install())"
             )
         v_left, v_right = float(voltages[0]), float(voltages[1])
         if not (math.isfinite(v_left) and math.isfinite(v_right)):

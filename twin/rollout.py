@@ -2,7 +2,7 @@
 
 For identification windows, replays and sensitivity studies: the twin driven by given voltages (no
 controller), from given initial states, through :func:`mujoco.rollout.rollout` with the compiled callbacks
-(:mod:`pam_axis.twin.model.native`: no GIL, so the trajectories run on native threads in parallel)::
+(:mod:`pam_axis.twin.actuators.native`: no GIL, so the trajectories run on native threads in parallel)::
 
     plants = [Twin(p) for p in parameter_sets]           # one model per plant (or a single twin for all)
     x0 = plants[0].physics_state()                        # after a reset; or one row per trajectory
@@ -26,7 +26,7 @@ import mujoco.rollout
 import numpy as np
 
 from pam_axis.errors import InputError
-from pam_axis.twin.model import block, callbacks
+from pam_axis.twin.actuators import block, callbacks
 from pam_axis.twin.plant import STATE_SPEC, Twin
 
 

@@ -29,7 +29,7 @@ from pam_axis.scenarios.closed_loop.events import EventSchedule
 from pam_axis.scenarios.closed_loop.loop import simulate
 from pam_axis.scenarios.outputs.metrics import compute_metrics
 from pam_axis.scenarios.schema.scenario import FORCE_MAP_FROM_FILE, Scenario, ScenarioError
-from pam_axis.twin.model.callbacks import DEFAULT_PHYSICS
+from pam_axis.twin.actuators.callbacks import DEFAULT_PHYSICS
 from pam_axis.twin.param_files import ParameterFileError, apply_tables
 from pam_axis.twin.params import BAR, Muscle, PlantParameters
 from pam_axis.twin.plant import Twin
@@ -324,7 +324,7 @@ def run_scenario(
         starting from :func:`plant_parameters`); used as they are.
     controller : :class:`~pam_axis.control.config.ControllerConfig` field overrides.
     progress : called with the completed fraction 0..1 now and then.
-    physics : the twin's callbacks, ``"native"`` or ``"python"`` (:mod:`pam_axis.twin.model.callbacks`).
+    physics : the twin's callbacks, ``"native"`` or ``"python"`` (:mod:`pam_axis.twin.actuators.callbacks`).
 
     Raises
     ------

@@ -38,7 +38,7 @@ class EngineError(InputError, RuntimeError):
 
 def install_callbacks() -> None:
     """Install the twin's MuJoCo callbacks in this process (a pool worker's initializer)."""
-    from pam_axis.twin.model import callbacks
+    from pam_axis.twin.actuators import callbacks
 
     callbacks.install()
 

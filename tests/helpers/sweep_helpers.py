@@ -12,7 +12,7 @@ from pam_axis.scenarios.sweeps.run import TIMING_COLUMNS, SampleTask, run_sample
 
 def square_in_worker(x: int) -> dict[str, Any]:
     """Square x, with the worker's pid and whether the twin's MuJoCo callbacks are installed there."""
-    from pam_axis.twin.model import callbacks
+    from pam_axis.twin.actuators import callbacks
 
     return {"square": x * x, "pid": os.getpid(), "callbacks": callbacks.is_installed()}
 

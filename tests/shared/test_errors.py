@@ -23,8 +23,8 @@ from pam_axis.scenarios.sweeps.spec import SpecError
 from pam_axis.scenarios.sweeps.store import StoreError
 from pam_axis.tables import TableError
 from pam_axis.toml_files import TomlFileError
-from pam_axis.twin.model.callbacks import UnregisteredModelError
-from pam_axis.twin.model.layout import LayoutError
+from pam_axis.twin.actuators.callbacks import UnregisteredModelError
+from pam_axis.twin.actuators.layout import LayoutError
 from pam_axis.twin.plant import TwinError
 from pam_axis.twin.recording import RecordingError
 
@@ -109,7 +109,7 @@ def test_the_walk_sees_every_subpackage() -> None:
     """The walk reaches the folders mapped into pam_axis (else the tree test below would check nothing)."""
     names = set(_package_modules())
     for expected in (
-        "pam_axis.twin.model.layout",
+        "pam_axis.twin.actuators.layout",
         "pam_axis.twin.recording",
         "pam_axis.control.trajectory",
         "pam_axis.scenarios.cli.main",
@@ -143,7 +143,7 @@ def test_every_exception_class_of_the_package_is_in_the_tree() -> None:
         ("pam_axis.twin.recording.RecordingError", InputError),
         ("pam_axis.twin.identification.dynamics.IdentificationError", InputError),
         ("pam_axis.scenarios.outputs.compare.CompareError", InputError),
-        ("pam_axis.twin.model.layout.LayoutError", RunError),
+        ("pam_axis.twin.actuators.layout.LayoutError", RunError),
     ],
 )
 def test_the_former_outsiders_are_in_their_branch(qualname: str, branch: type[Exception]) -> None:

@@ -101,7 +101,7 @@ def test_the_kernels_offset_constants_are_their_layouts_offsets():
     """The module-level ints the compiled kernels index with come from the declared layouts."""
     from pam_axis.control import mass_estimator, model, nmpc
     from pam_axis.control.rti import kernel
-    from pam_axis.twin.model import block
+    from pam_axis.twin.actuators import block
 
     pairs = [
         (model.MC, model.LAYOUT, "carriage_mass"),

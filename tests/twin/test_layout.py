@@ -1,6 +1,7 @@
 """The native glue's struct offsets: computed from mujoco.introspect, checked at start-up, no private API.
 
-:mod:`pam_axis.twin.model.layout` lays ``mjModel`` / ``mjData`` out as ctypes structures built from MuJoCo's
+:mod:`pam_axis.twin.actuators.layout` lays ``mjModel`` / ``mjData`` out as ctypes structures built from
+MuJoCo's
 own description of them and checks the result against a probe model's structs; a model's block is tied to
 the model by the public address of its ``actuator_dynprm`` array.
 """
@@ -17,8 +18,8 @@ import numpy as np
 import pytest
 
 from pam_axis.errors import RunError
-from pam_axis.twin.model import block, callbacks, layout
-from pam_axis.twin.model.layout import LayoutError
+from pam_axis.twin.actuators import block, callbacks, layout
+from pam_axis.twin.actuators.layout import LayoutError
 from pam_axis.twin.plant import Twin
 
 REPO = Path(__file__).resolve().parents[2]

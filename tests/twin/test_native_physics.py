@@ -1,6 +1,7 @@
 """The compiled callbacks against the Python reference: every value on random states, and a whole run.
 
-The native callbacks (:mod:`pam_axis.twin.model.native`) are called through their raw function pointers with
+The native callbacks (:mod:`pam_axis.twin.actuators.native`) are called through their raw function pointers
+with
 the model's and data's addresses, exactly as MuJoCo calls them; the Python ones through their methods. Both
 must
 give
@@ -19,7 +20,7 @@ import pytest
 from pam_axis.scenarios.closed_loop.loop import COLUMNS
 from pam_axis.scenarios.closed_loop.runner import run_scenario
 from pam_axis.scenarios.schema.scenario import load_builtin
-from pam_axis.twin.model import block, callbacks, layout, native
+from pam_axis.twin.actuators import block, callbacks, layout, native
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
 

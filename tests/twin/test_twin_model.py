@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from pam_axis.twin.model import callbacks
+from pam_axis.twin.actuators import callbacks
 from pam_axis.twin.model.builder import HEAD_SLIDER_MASS, build_model
 from pam_axis.twin.model.mjcf_files import mjcf_path
 from pam_axis.twin.params import Mechanics, PlantParameters

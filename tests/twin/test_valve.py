@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from pam_axis.twin.model.block import ACT_PRESSURE, ACT_SPOOL
+from pam_axis.twin.actuators.block import ACT_PRESSURE, ACT_SPOOL
 from pam_axis.twin.params import PlantParameters, Valve
 from pam_axis.twin.physics import spool as spool_module
 from pam_axis.twin.physics.muscle import pressure_rate

@@ -13,7 +13,8 @@ number is written here from the parameter set through :class:`mujoco.MjSpec`, by
 - tension-only actuators: ``forcerange = (-F_max, 0)``; timestep and gravity.
 
 The model is compiled with the process-global actuator callbacks suspended: MuJoCo's compiler evaluates the
-actuators, and a callback of an unregistered model raises on purpose (:mod:`pam_axis.twin.model.callbacks`).
+actuators, and a callback of an unregistered model raises on purpose
+(:mod:`pam_axis.twin.actuators.callbacks`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import math
 
 import mujoco
 
-from pam_axis.twin.model import callbacks
+from pam_axis.twin.actuators import callbacks
 from pam_axis.twin.model.mjcf_files import mjcf_path
 from pam_axis.twin.params import PlantParameters
 

@@ -6,7 +6,8 @@
 - pivot: Coulomb, tanh-smoothed, tau = -tau_c tanh(phi_dot / omega_eps).
 
 The Coulomb parts are generalised forces that MuJoCo's passive callback adds to ``qfrc_passive`` of the named
-dofs in every plant step (:mod:`pam_axis.twin.model.callbacks`; explicit in the velocity: the smoothing slopes
+dofs in every plant step (:mod:`pam_axis.twin.actuators.callbacks`; explicit in the velocity: the smoothing
+slopes
 F_c / v_eps are far below the step's stability limit).
 Zero coefficients switch a part off exactly.
 """

@@ -9,7 +9,7 @@ import pytest
 import sweep_helpers
 
 from pam_axis.scenarios.engines import EngineError, open_executor
-from pam_axis.twin.model import callbacks
+from pam_axis.twin.actuators import callbacks
 
 
 @pytest.mark.parametrize("engine", ["local", "dask"])

@@ -6,9 +6,10 @@ callbacks look the model up and delegate. Two implementations of the same physic
 ``physics``:
 
 ``"native"`` (default)
-    numba ``cfunc``\\ s (:mod:`pam_axis.twin.model.native`) that read everything from the raw ``mjModel*`` /
-    ``mjData*`` they are called with and the model's parameter block (:mod:`pam_axis.twin.model.block`): no
-    Python, no GIL, safe on several threads at once (``mujoco.rollout``). A model without a block gets NaN.
+    numba ``cfunc``\\ s (:mod:`pam_axis.twin.actuators.native`) that read everything from the raw
+    ``mjModel*`` / ``mjData*`` they are called with and the model's parameter block
+    (:mod:`pam_axis.twin.actuators.block`): no Python, no GIL, safe on several threads at once
+    (``mujoco.rollout``). A model without a block gets NaN.
 ``"python"``
     the readable reference below: scalar Python calling the :mod:`pam_axis.twin.physics` formulas. A model
     with user actuators but no registered physics raises :class:`UnregisteredModelError`.
@@ -47,7 +48,7 @@ from collections.abc import Callable, Iterator
 import mujoco
 
 from pam_axis.errors import InputError, RunError
-from pam_axis.twin.model import block
+from pam_axis.twin.actuators import block
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.physics.friction import coulomb
 from pam_axis.twin.physics.muscle import (
@@ -93,8 +94,8 @@ class MusclePhysics:
 
     Attributes
     ----------
-    block : the parameter block of the native callbacks (:func:`pam_axis.twin.model.block.pack`), attached to
-        the model; kept here so that it lives as long as the physics.
+    block : the parameter block of the native callbacks (:func:`pam_axis.twin.actuators.block.pack`),
+        attached to the model; kept here so that it lives as long as the physics.
     """
 
     def __init__(self, model: mujoco.MjModel, params: PlantParameters) -> None:
@@ -287,7 +288,7 @@ def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
     from pam_axis import _kernel_cache
 
     with _kernel_cache.compile_lock():
-        from pam_axis.twin.model import native  # compiled (or loaded from the cache) on first use
+        from pam_axis.twin.actuators import native  # compiled (or loaded from the cache) on first use
 
     return native.CALLBACKS
 
@@ -315,7 +316,7 @@ def installed_physics() -> str | None:
     now = current()
     if now == _PYTHON:
         return "python"
-    native = sys.modules.get("pam_axis.twin.model.native")
+    native = sys.modules.get("pam_axis.twin.actuators.native")
     if native is not None and native.is_current(now):
         return "native"
     return None

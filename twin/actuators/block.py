@@ -1,6 +1,6 @@
 """The per-model parameter block the compiled callbacks read: one float64 vector per twin model.
 
-The native callbacks (:mod:`pam_axis.twin.model.native`) get only raw ``mjModel*`` / ``mjData*`` pointers.
+The native callbacks (:mod:`pam_axis.twin.actuators.native`) get only raw ``mjModel*`` / ``mjData*`` pointers.
 Each twin model carries the address of its block in the ``dynprm`` of its muscle actuators (MuJoCo leaves
 the dynamics parameters of ``dyntype="user"`` actuators to the user): ``dynprm[0]`` holds the address,
 ``dynprm[1]`` the tag :data:`TAG`. The block starts with the same tag and the address of the model's own

@@ -1,13 +1,14 @@
 r"""The twin's MuJoCo callbacks compiled: numba ``cfunc``\\ s installed as native function pointers.
 
-Same physics, same arithmetic as the readable Python reference (:mod:`pam_axis.twin.model.callbacks`), calling
+Same physics, same arithmetic as the readable Python reference (:mod:`pam_axis.twin.actuators.callbacks`),
+calling
 the same :mod:`pam_axis.twin.physics` formulas, compiled. Each callback gets raw ``mjModel*`` / ``mjData*``:
 
-- it finds the arrays it reads through the struct offsets of :mod:`pam_axis.twin.model.layout` (computed
+- it finds the arrays it reads through the struct offsets of :mod:`pam_axis.twin.actuators.layout` (computed
   from MuJoCo's struct description and checked at start-up; compile-time constants of this MuJoCo release,
   the compiled cache is keyed on them);
 - it finds the model's parameters through the address in the ``dynprm`` of the model's muscle actuators
-  (:mod:`pam_axis.twin.model.block`), and checks the block's tag and that the block was made for this very
+  (:mod:`pam_axis.twin.actuators.block`), and checks the block's tag and that the block was made for this very
   model (it holds the address of the model's ``actuator_dynprm`` array). A model without one (not built by
   the twin, or a copy) gets NaN from the actuator callbacks - MuJoCo then flags the step
   (``mjWARN_BADQACC``) - and no friction;
@@ -15,7 +16,7 @@ the same :mod:`pam_axis.twin.physics` formulas, compiled. Each callback gets raw
   the GIL (``mujoco.rollout``).
 
 :data:`CALLBACKS` holds the four ctypes function pointers (act_dyn, act_gain, act_bias, passive) that
-:func:`pam_axis.twin.model.callbacks.install` sets; this module is imported (and the kernels compiled, or
+:func:`pam_axis.twin.actuators.callbacks.install` sets; this module is imported (and the kernels compiled, or
 loaded from the cache) on first use of the native physics.
 """
 
@@ -36,7 +37,7 @@ import pam_axis.twin.physics.muscle
 import pam_axis.twin.physics.spool
 import pam_axis.twin.physics.valve
 from pam_axis import _kernel_cache
-from pam_axis.twin.model import block, layout
+from pam_axis.twin.actuators import block, layout
 from pam_axis.twin.physics.friction import coulomb
 from pam_axis.twin.physics.muscle import hysteresis_factor, poly, pressure_rate
 from pam_axis.twin.physics.spool import spool_step
@@ -288,7 +289,7 @@ def _address_of(callback: object) -> int | None:
 
 
 def is_current(saved: tuple[object, object, object, object]) -> bool:
-    """Tell whether ``saved`` (as :func:`pam_axis.twin.model.callbacks.current` gives it) are these."""
+    """Tell whether ``saved`` (as :func:`pam_axis.twin.actuators.callbacks.current` gives it) are these."""
     if saved == CALLBACKS:  # MuJoCo hands back the very objects it was given
         return True
     return tuple(_address_of(c) for c in saved) == ADDRESSES
