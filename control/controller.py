@@ -33,7 +33,7 @@ from pam_axis.twin.readings import SensorReading
 
 #: The info entries a sample's :class:`StepInfo` reads, by name, in the order :meth:`Controller.step` takes
 #: them: cost before and after, step width, halvings, fallback solves, active inputs. A controller's
-#: :attr:`Controller.info_layout` names the entries its NMPC writes; those it does not have read 0.
+#: ``Controller.info_layout`` names the entries its NMPC writes; those it does not have read 0.
 STEP_STATISTICS = ("cost0", "cost1", "eta", "halvings", "fallbacks", "active")
 
 

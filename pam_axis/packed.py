@@ -123,7 +123,7 @@ class Layout:
         return slice(start, start + self.length[name])
 
     def zeros(self) -> np.ndarray:
-        """Return a packed vector of zeros, float64 of :attr:`size`."""
+        """Return a packed vector of zeros, float64 of ``size``."""
         return np.zeros(self.size)
 
     def pack(self, values: Mapping[str, ArrayLike]) -> np.ndarray:
@@ -138,7 +138,7 @@ class Layout:
         Returns
         -------
         numpy.ndarray
-            The packed vector, float64 of :attr:`size`.
+            The packed vector, float64 of ``size``.
 
         Raises
         ------
@@ -165,7 +165,7 @@ class Layout:
         Parameters
         ----------
         vector : array_like
-            A packed vector of :attr:`size` entries.
+            A packed vector of ``size`` entries.
 
         Returns
         -------
@@ -176,7 +176,7 @@ class Layout:
         Raises
         ------
         ValueError
-            When ``vector`` is not one-dimensional of :attr:`size` entries.
+            When ``vector`` is not one-dimensional of ``size`` entries.
         """
         vec = np.asarray(vector, dtype=np.float64)
         if vec.shape != (self.size,):
