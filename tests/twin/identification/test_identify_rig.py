@@ -21,6 +21,7 @@ import json
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pam_axis.scenarios.cli import main as cli
@@ -92,9 +93,33 @@ def test_the_shipped_example_is_this_rig_and_regenerated_exactly(rig: dict) -> N
     # the values of rig.toml (its comments follow the parameter declarations), the recordings byte for byte
     assert read_tables(rig["rig_file"]) == read_tables(EXAMPLE / "rig" / "rig.toml")
     for name in ("rec.csv", "held_out.csv"):
-        assert (rig["root"] / name).read_bytes() == (EXAMPLE / "rig" / name).read_bytes(), (
-            f"examples/rig/{name} is stale: run python examples/make_rig_recording.py"
+        made, shipped = (_columns(path) for path in (rig["root"] / name, EXAMPLE / "rig" / name))
+        assert list(made) == list(shipped) and len(made["t_s"]) == len(shipped["t_s"]), name
+        changed = {
+            c: float(np.max(np.abs(made[c] - shipped[c])))
+            for c in shipped
+            if not np.allclose(made[c], shipped[c], rtol=SAME_RTOL, atol=SAME_ATOL)
+        }
+        assert not changed, (
+            f"examples/rig/{name} differs from what the code makes now (max abs difference by column: "
+            f"{changed}); regenerate it (python examples/make_rig_recording.py) only for a change of the "
+            "physics or the controller that is meant, never to make this test pass"
         )
+
+
+#: How close a regenerated recording must be to the shipped one. The kernels are compiled for the CPU they run
+#: on, so another processor rounds differently in the last bits (measured: valve voltages 1e-11 V, pressures
+#: 2e-8 Pa apart, encoder readings identical, over the 30 s recording); a change of the physics or the
+#: controller moves them by many orders of magnitude more.
+SAME_RTOL = 1e-9
+#: ... and in absolute terms, SI (for values at or near zero: a valve at 0 V).
+SAME_ATOL = 1e-9
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    header, *_ = path.read_text().splitlines()[:1]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {c: data[:, i] for i, c in enumerate(header.split(","))}
 
 
 def test_identified_values_within_tolerance(rig: dict) -> None:
