@@ -179,8 +179,8 @@ class RigLink:
     # ------------------------------------------------------------------ the controller interface
     @property
     def stats(self) -> dict[str, Any]:
-        """The link's counters and deadline figures (``metrics.json``'s ``controller_stats``)."""
-        return {"link": self.figures()}
+        """Nothing: the controller is remote. The link's figures go to ``metrics.json`` under ``link``."""
+        return {}
 
     def reset(self, reading: SensorReading) -> None:
         """Start of the run (the twin is built and at rest): wait for the hello, then start the clock."""
@@ -213,7 +213,7 @@ class RigLink:
             return False
         if command.status & protocol.CMD_SAFE_STOP:  # honoured whatever readings it answers
             counters.received += 1
-            self._trip("the controller asked for a safe stop", now)
+            self._trip("the controller asked for a safe stop")
             return command.seq == self.seq
         if command.seq == self.applied_seq or command.seq == 0:
             counters.duplicated += 1
@@ -237,7 +237,7 @@ class RigLink:
                 self.round_trip.add(now - self._sent_ring[command.seq % len(self._sent_ring)])
         return fresh
 
-    def _trip(self, why: str, now: float) -> None:
+    def _trip(self, why: str) -> None:
         if self.safe_state is None:
             self.safe_state = why
             self.safe_state_t = self._t
@@ -275,7 +275,7 @@ class RigLink:
                     break
                 continue
             if now - self._last_valid > settings.timeout_s:
-                self._trip(f"no command for {settings.timeout_s:g} s", now)
+                self._trip(f"no command for {settings.timeout_s:g} s")
                 break
             self._send(reading, self._status())
             self.counters.resent += 1
@@ -305,7 +305,7 @@ class RigLink:
         if not fresh and self.safe_state is None:
             self.missed += 1
         if self.safe_state is None and now - self._last_valid > settings.watchdog_s:
-            self._trip(f"watchdog: no valid command for {1e3 * settings.watchdog_s:g} ms", now)
+            self._trip(f"watchdog: no valid command for {1e3 * settings.watchdog_s:g} ms")
         if self.safe_state is not None:
             return self.hold
         return self.voltages
@@ -333,7 +333,7 @@ class RigLink:
             if command is None:
                 self.counters.malformed += 1
             elif command.status & protocol.CMD_SAFE_STOP:
-                self._trip("the controller asked for a safe stop", time.perf_counter())
+                self._trip("the controller asked for a safe stop")
             elif command.status & protocol.CMD_FINISHED:
                 return
 
@@ -409,5 +409,4 @@ def serve(
     link_figures = link.figures()
     link_figures["process"] = got
     result.metrics["link"] = link_figures
-    result.metrics["controller_stats"] = {}
     return result, link

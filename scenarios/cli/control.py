@@ -18,7 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError, input_context
-from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
+from pam_axis.scenarios.cli.main import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_TERMINATED,
+    Terminated,
+)
 from pam_axis.scenarios.cli.options import (
     add_controller_options,
     add_realtime_options,
@@ -169,7 +175,7 @@ def _control(
     )
     print(f"pam-axis: control: safe stop at {when}: {result.stop}", file=sys.stderr)
     if result.interrupted is not None:
-        return EXIT_TERMINATED if type(result.interrupted).__name__ == "Terminated" else EXIT_INTERRUPTED
+        return EXIT_TERMINATED if isinstance(result.interrupted, Terminated) else EXIT_INTERRUPTED
     return EXIT_FAILED
 
 
