@@ -130,18 +130,19 @@
   </tendon>
 
   <actuator>
-    <!-- Three activation states per muscle: valve spool position (V) and velocity (V/s), absolute muscle
-         pressure (Pa, last: MuJoCo's force is gain * the last state); ctrl = commanded valve voltage, V. The
+    <!-- Four activation states per muscle: valve spool position (V) and velocity (V/s), the Dahl hysteresis
+         state (1; stays 0 with the default rate hysteresis), absolute muscle pressure (Pa, last: MuJoCo's
+         force is gain * the last state); ctrl = commanded valve voltage, V. The
          twin's callbacks give the spool, pressure and force (twin/model/callbacks.py); force = gain * pressure
          + bias; tension only: a tendon actuator pulls with a negative force, so forcerange is (-F_max, 0). -->
-    <general name="muscle_left" tendon="muscle_left" dyntype="user" actdim="3" gaintype="user" biastype="user"
+    <general name="muscle_left" tendon="muscle_left" dyntype="user" actdim="4" gaintype="user" biastype="user"
              ctrlrange="0 10" forcerange="-1500 0"/>
-    <general name="muscle_right" tendon="muscle_right" dyntype="user" actdim="3" gaintype="user" biastype="user"
+    <general name="muscle_right" tendon="muscle_right" dyntype="user" actdim="4" gaintype="user" biastype="user"
              ctrlrange="0 10" forcerange="-1500 0"/>
   </actuator>
 
   <keyframe>
     <!-- At rest in the centre, both muscles at the 4 bar mean pressure, valves closed (spools at 5 V). -->
-    <key name="home" qpos="0 0 0" qvel="0 0 0" act="5 0 4e5 5 0 4e5" ctrl="5 5"/>
+    <key name="home" qpos="0 0 0" qvel="0 0 0" act="5 0 0 4e5 5 0 0 4e5" ctrl="5 5"/>
   </keyframe>
 </mujoco>

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError
-from pam_axis.fields import FieldSpec, field_spec
+from pam_axis.fields import FieldSpec, Style, check_field, field_spec
 from pam_axis.twin.params import (
     Friction,
     Mechanics,
@@ -79,11 +79,15 @@ def _fields(table: str) -> dict[str, dataclasses.Field]:
 
 
 def numeric_keys() -> list[str]:
-    """Every scalar numeric ``table.key`` of the parameter set (what an identification may fit)."""
+    """Every scalar numeric ``table.key`` of the parameter set (what an identification may fit).
+
+    Optional keys (``valve.vent_sonic_conductance``, ...) are among them: their value is a number when given.
+    """
     out = []
     for table, cls in TABLES.items():
         for f in dataclasses.fields(cls):
-            if isinstance(f.default, float):
+            spec = field_spec(f)
+            if isinstance(f.default, float) or (spec is not None and spec.kind == "float" and spec.optional):
                 out.append(f"{table}.{f.name}")
     return out
 
@@ -115,9 +119,14 @@ def get_value(params: PlantParameters, path: str) -> Any:
 
 
 def _check_entry(table: str, name: str, value: Any, f: dataclasses.Field) -> Any:
-    """Type- and range-check one value of the file; returns it normalised (float, or tuple of floats)."""
+    """Type- and range-check one value of the file; returns it normalised (float, tuple of floats, or str).
+
+    An optional key (``None``: not given) is given in a file by leaving it out: TOML has no ``None``.
+    """
     path = f"{table}.{name}"
     spec = _spec(f)
+    if spec.kind == "str":
+        return check_field(path, value, spec, Style(strings=True))
     if isinstance(f.default, tuple):
         if not isinstance(value, list) or not value:
             n = len(f.default)
@@ -207,13 +216,18 @@ def load_parameter_file(path: str | Path, base: PlantParameters | None = None) -
 
 
 def tables_of(params: PlantParameters, keys: Iterable[str] | None = None) -> Tables:
-    """Return the values of ``params`` as tables: every field, or only the ``table.key`` paths in ``keys``."""
+    """Return the values of ``params`` as tables: every field, or only the ``table.key`` paths in ``keys``.
+
+    An optional field that is not given (``None``) is left out: a file says "not given" by omitting the key.
+    """
     wanted = None if keys is None else set(keys)
     out: Tables = {}
     for table in TABLES:
         obj = getattr(params, table)
         for f in dataclasses.fields(obj):
             if wanted is not None and f"{table}.{f.name}" not in wanted:
+                continue
+            if getattr(obj, f.name) is None:
                 continue
             out.setdefault(table, {})[f.name] = getattr(obj, f.name)
     return out

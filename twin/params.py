@@ -36,13 +36,27 @@ def param(
     *,
     lo_open: bool = False,
     doc: str = "",
+    optional: bool = False,
 ) -> Any:
     """Declare a parameter field with its unit, provenance and accepted closed (or left-open) range.
 
-    A thin form of :func:`pam_axis.fields.declare`: a number, or a vector of numbers if the default is one.
+    A thin form of :func:`pam_axis.fields.declare`: a number, or a vector of numbers if the default is one;
+    ``optional``: ``None`` (not given) is accepted too.
     """
     kind = "floats" if isinstance(default, list | tuple) else "float"
-    return declare(default, kind, Bounds(lo, hi, lo_open=lo_open, unit=unit), source=source, doc=doc)
+    return declare(
+        default,
+        kind,
+        Bounds(lo, hi, lo_open=lo_open, unit=unit),
+        source=source,
+        doc=doc,
+        optional=optional,
+    )
+
+
+def choice(default: str, choices: tuple[str, ...], source: str, doc: str = "") -> Any:
+    """Declare a parameter field that names one of ``choices`` (a structure of the plant model; unit "-")."""
+    return declare(default, "str", Bounds(choices=choices, unit="-"), source=source, doc=doc)
 
 
 #: How the plant's concepts report a bad value: ``Mechanics.carriage_mass = -1.0 kg is out of range: ...``;
@@ -76,6 +90,12 @@ FORCE_MAP_MEASURED = {
     "beta": (2.526, 9572.35, -103092.0, 454327.0, -690984.0),
 }
 FORCE_MAPS = {"datasheet": FORCE_MAP_DATASHEET, "measured": FORCE_MAP_MEASURED}
+
+#: The muscle force hysteresis models (``Muscle.hysteresis_model``): memoryless in the contraction rate, or
+#: the rate-independent Dahl model with a state per muscle.
+HYSTERESIS_MODELS = ("rate", "dahl")
+#: The valve spool lags (``Valve.spool_model``).
+SPOOL_MODELS = ("second_order", "first_order")
 
 
 @dataclass(frozen=True)
@@ -164,7 +184,28 @@ class Muscle(_Validated):
         0.03, "1", "EST: visco-elastic effect, +-3 % of the force", 0.0, 0.5, doc="plant only"
     )
     hysteresis_rate: float = param(
-        0.005, "m/s", "EST", 0.0, 1.0, lo_open=True, doc="contraction speed of the tanh smoothing, plant only"
+        0.005,
+        "m/s",
+        "EST",
+        0.0,
+        1.0,
+        lo_open=True,
+        doc="contraction speed of the tanh smoothing (hysteresis_model 'rate'), plant only",
+    )
+    hysteresis_model: str = choice(
+        "rate",
+        HYSTERESIS_MODELS,
+        "choice: the memoryless model",
+        doc="'rate': H = 1 - h tanh(d(dl)/dt / v_h); 'dahl': H = 1 - h z, Dahl state z, plant only",
+    )
+    hysteresis_length: float = param(
+        0.002,
+        "m",
+        "EST: the loop closes within a few mm of contraction",
+        0.0,
+        0.1,
+        lo_open=True,
+        doc="contraction over which the Dahl state saturates (hysteresis_model 'dahl'), plant only",
     )
 
     def _check(self) -> None:
@@ -228,6 +269,52 @@ class Valve(_Validated):
     leakage: float = param(0.01, "1", "EST: 1 % of C_max at 5 V, each port", 0.0, 0.2)
     spool_frequency: float = param(90.0, "Hz", "EST: second-order spool", 0.0, 1e4, lo_open=True)
     spool_damping: float = param(0.7, "1", "EST", 0.0, 10.0, lo_open=True)
+    spool_model: str = choice(
+        "second_order",
+        SPOOL_MODELS,
+        "choice: the second-order spool",
+        doc="'second_order' (spool_frequency, spool_damping) or 'first_order' (spool_time_constant)",
+    )
+    spool_time_constant: float = param(
+        0.0025,
+        "s",
+        "EST: 2 zeta / omega of the default second-order spool",
+        0.0,
+        1.0,
+        lo_open=True,
+        doc="tau of the first-order spool lag (spool_model 'first_order')",
+    )
+    vent_sonic_conductance: float | None = param(
+        None,
+        "m^3/(s Pa)",
+        "not given: the filling path's",
+        0.0,
+        1e-5,
+        lo_open=True,
+        optional=True,
+        doc="C of the venting path (muscle to exhaust); None: sonic_conductance",
+    )
+    vent_critical_ratio: float | None = param(
+        None,
+        "1",
+        "not given: the filling path's",
+        0.0,
+        0.99,
+        optional=True,
+        doc="b of the venting path; None: critical_ratio",
+    )
+
+    @property
+    def vent_conductance(self) -> float:
+        """The venting path's sonic conductance C_vent, m^3/(s Pa) (the filling path's if not given)."""
+        c = self.vent_sonic_conductance
+        return self.sonic_conductance if c is None else c
+
+    @property
+    def vent_ratio(self) -> float:
+        """The venting path's critical pressure ratio b_vent (the filling path's if not given)."""
+        b = self.vent_critical_ratio
+        return self.critical_ratio if b is None else b
 
     def _check(self) -> None:
         if not 0.0 < self.closed_voltage < self.max_voltage:
@@ -245,6 +332,23 @@ class Friction(_Validated):
     carriage_coulomb: float = param(10.0, "N", "EST: roller guideways", 0.0, 1e4)
     carriage_viscous: float = param(20.0, "N s/m", "EST", 0.0, 1e5)
     carriage_smoothing: float = param(0.005, "m/s", "EST: tanh smoothing speed", 0.0, 1.0, lo_open=True)
+    carriage_stribeck: float = param(
+        0.0,
+        "N",
+        "nominal: none (Coulomb only)",
+        0.0,
+        1e4,
+        doc="F_s - F_c, static friction above the Coulomb level (Stribeck term)",
+    )
+    stribeck_velocity: float = param(
+        0.01,
+        "m/s",
+        "EST: Armstrong-Helouvry 1994, 1e-3..1e-1 m/s",
+        0.0,
+        1.0,
+        lo_open=True,
+        doc="v_s, speed over which the static excess decays",
+    )
     pivot_coulomb: float = param(0.1, "N m", "EST", 0.0, 1e3)
     pivot_smoothing: float = param(0.005, "rad/s", "EST: tanh smoothing rate", 0.0, 1.0, lo_open=True)
 

@@ -55,7 +55,7 @@ def _forget(model: mujoco.MjModel) -> None:
     block.detach(model)
 
 
-#: The MuJoCo state a twin's trajectory is carried in (time, joints, spools, pressures, ...).
+#: The MuJoCo state a twin's trajectory is carried in (time, joints, spools, hysteresis, pressures, ...).
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
@@ -100,6 +100,8 @@ class Twin:
         self._spool_adr = (adr[0] + block.ACT_SPOOL, adr[1] + block.ACT_SPOOL)
         self._spool_rate_adr = (adr[0] + block.ACT_SPOOL_RATE, adr[1] + block.ACT_SPOOL_RATE)
         self._p_adr = (adr[0] + block.ACT_PRESSURE, adr[1] + block.ACT_PRESSURE)
+        #: ... and of the Dahl hysteresis states (0 and kept there with the rate hysteresis model).
+        self._hyst_adr = (adr[0] + block.ACT_HYSTERESIS, adr[1] + block.ACT_HYSTERESIS)
         self._ten_ids = (m.tendon("muscle_left").id, m.tendon("muscle_right").id)
         self._hinge_q = m.joint("rocker_hinge").qposadr[0]
         self._slide_q = m.joint("head_slide").qposadr[0]
@@ -289,6 +291,7 @@ class Twin:
             d.act[self._p_adr[i]] = (p_left, p_right)[i]
             d.act[self._spool_adr[i]] = min(max(position, 0.0), vmax)
             d.act[self._spool_rate_adr[i]] = rate
+            d.act[self._hyst_adr[i]] = 0.0  # the Dahl hysteresis state starts on its virgin curve
         d.ctrl[:] = closed
         mujoco.mj_forward(m, d)
         err = self.chain_error()
@@ -415,10 +418,16 @@ class Twin:
         d = self.data
         fmax = self.params.muscle.max_force
         out = []
-        for p_adr, ten_id in zip(self._p_adr, self._ten_ids, strict=True):
+        for p_adr, z_adr, ten_id in zip(self._p_adr, self._hyst_adr, self._ten_ids, strict=True):
             dl = self.params.muscle.length - d.ten_length.item(ten_id)
-            out.append(self.physics.tension(dl, -d.ten_velocity.item(ten_id), d.act.item(p_adr), fmax))
+            rate = -d.ten_velocity.item(ten_id)
+            out.append(self.physics.tension(dl, rate, d.act.item(p_adr), fmax, d.act.item(z_adr)))
         return out[0], out[1]
+
+    def hysteresis_states(self) -> tuple[float, float]:
+        """Return the Dahl hysteresis states (left, right), in [-1, 1] (0 with the rate hysteresis model)."""
+        act = self._act
+        return act.item(self._hyst_adr[0]), act.item(self._hyst_adr[1])
 
     def state(self) -> TrueState:
         """Return the true state at :attr:`time` (for logging and tests; never for the controller)."""
@@ -442,7 +451,7 @@ class Twin:
         )
 
     def physics_state(self) -> np.ndarray:
-        """Return the full physical state (:data:`STATE_SPEC`: time, joints, spools, pressures)."""
+        """Return the full physical state (:data:`STATE_SPEC`: time, joints, spools, hysteresis, pressure)."""
         out = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
         mujoco.mj_getState(self.model, self.data, out, STATE_SPEC)
         return out

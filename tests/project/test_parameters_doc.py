@@ -63,13 +63,19 @@ def _rows(body: str) -> dict[str, list[str]]:
     return rows
 
 
-def _number(cell: str) -> float | tuple[float, ...]:
+def _number(cell: str) -> float | tuple[float, ...] | str | None:
+    if cell == "None":  # an optional field that is not given
+        return None
+    if cell.startswith('"') and cell.endswith('"'):  # the choice of a structure
+        return cell[1:-1]
     if cell.startswith("["):
         return tuple(float(x) for x in cell.strip("[]").split(","))
     return float(cell)
 
 
-def _same(doc_value: float | tuple[float, ...], code_value: object) -> bool:
+def _same(doc_value: float | tuple[float, ...] | str | None, code_value: object) -> bool:
+    if code_value is None or isinstance(code_value, str) or isinstance(doc_value, str | None):
+        return doc_value == code_value
     if isinstance(code_value, tuple):
         return (
             isinstance(doc_value, tuple)
@@ -102,7 +108,8 @@ def test_every_field_is_documented_with_its_default_and_unit(doc_text: str, cls:
         assert _same(_number(value), f.default), f"{cls.__name__}.{name}: doc {value}, code {f.default!r}"
         spec = field_spec(f)
         assert spec is not None, f"{cls.__name__}.{name} is not declared"
-        assert unit == spec.unit, f"{cls.__name__}.{name}: doc unit {unit!r}, code {spec.unit!r}"
+        want = spec.unit or "-"  # a choice has no unit
+        assert unit == want, f"{cls.__name__}.{name}: doc unit {unit!r}, code {spec.unit!r}"
         assert source and reasoning, f"{cls.__name__}.{name}: source and reasoning must be given"
 
 

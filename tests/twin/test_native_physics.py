@@ -6,7 +6,8 @@ the model's and data's addresses, exactly as MuJoCo calls them; the Python ones 
 must
 give
 the same numbers (1e-12 relative) on states drawn at random over the operating range, for parameter sets that
-take every branch (hysteresis and friction on and off, spool at its stops, choked and subsonic flow).
+take every branch (hysteresis and friction on and off, spool at its stops, choked and subsonic flow, the
+optional structures: Dahl hysteresis, first-order spool, venting path of its own, Stribeck friction).
 """
 
 from __future__ import annotations
@@ -43,6 +44,17 @@ PARAMS = {
         supply=dataclasses.replace(PlantParameters().supply, supply_pressure=5.0e5),
     ),
     "no_hysteresis_no_friction": _frictionless_no_hysteresis(),
+    "structures": dataclasses.replace(
+        PlantParameters(),
+        muscle=dataclasses.replace(PlantParameters().muscle, hysteresis_model="dahl"),
+        valve=dataclasses.replace(
+            PlantParameters().valve,
+            spool_model="first_order",
+            vent_sonic_conductance=1.9e-8,
+            vent_critical_ratio=0.42,
+        ),
+        friction=dataclasses.replace(PlantParameters().friction, carriage_stribeck=12.0),
+    ),
 }
 
 
@@ -62,6 +74,7 @@ def _random_state(twin: Twin, rng: np.random.Generator) -> None:
         adr = m.actuator_actadr[i]
         d.act[adr + block.ACT_SPOOL] = rng.choice([rng.uniform(0.0, vmax), 0.0, vmax, 5.0])
         d.act[adr + block.ACT_SPOOL_RATE] = rng.normal(0.0, 800.0)
+        d.act[adr + block.ACT_HYSTERESIS] = rng.uniform(-1.0, 1.0)  # read by the Dahl model only
         d.act[adr + block.ACT_PRESSURE] = rng.uniform(0.9e5, 7.5e5)
         d.ctrl[i] = rng.choice([rng.uniform(0.0, vmax), 0.0, vmax])
     with callbacks.suspended():  # lengths and velocities of the tendons, no callback involved

@@ -8,9 +8,10 @@ the dynamics parameters of ``dyntype="user"`` actuators to the user): ``dynprm[0
 long as the model and a copy gets arrays of its own), so a model that was not registered (or a copy of a
 registered one) is recognised and gets no physics.
 
-The block is read-only while MuJoCo steps (the per-trajectory state - pressures and spools - lives in
-``mjData.act``), so any number of threads may step datas of one model at once. The layout is declared once in
-:data:`LAYOUT` (a :class:`pam_axis.packed.Layout`); :data:`OFFSET` gives each entry's index.
+The block is read-only while MuJoCo steps (the per-trajectory state - pressures, spools and the Dahl
+hysteresis states - lives in ``mjData.act``), so any number of threads may step datas of one model at once.
+The layout is declared once in :data:`LAYOUT` (a :class:`pam_axis.packed.Layout`); :data:`OFFSET` gives each
+entry's index.
 """
 
 from __future__ import annotations
@@ -29,9 +30,12 @@ TAG = 7.0368744177664e13 + 1234.5
 #: Most actuators a twin model may have (per-actuator entries are indexed by actuator id).
 MAX_ACTUATORS = 8
 #: Activation states of one muscle actuator, in ``mjData.act`` order from its ``actuator_actadr``:
-#: spool position (V), spool velocity (V/s), pressure (Pa, last: MuJoCo's force is gain * the last one).
-ACT_SPOOL, ACT_SPOOL_RATE, ACT_PRESSURE = 0, 1, 2
-ACT_DIM = 3
+#: spool position (V), spool velocity (V/s), Dahl hysteresis state (1, in [-1, 1]; stays 0 with the rate
+#: hysteresis), pressure (Pa, last: MuJoCo's force is gain * the last one).
+ACT_SPOOL, ACT_SPOOL_RATE, ACT_HYSTERESIS, ACT_PRESSURE = 0, 1, 2, 3
+ACT_DIM = 4
+#: ``hysteresis_model`` in the block: the index of ``Muscle.hysteresis_model`` in :data:`HYSTERESIS_MODELS`.
+HYSTERESIS_RATE, HYSTERESIS_DAHL = 0.0, 1.0
 
 #: The block's entries: (name, length), in order.
 LAYOUT = Layout(
@@ -56,6 +60,8 @@ LAYOUT = Layout(
         ("polytropic_exponent", 1),
         ("hysteresis", 1),
         ("hysteresis_rate", 1),
+        ("hysteresis_model", 1),  # HYSTERESIS_RATE or HYSTERESIS_DAHL
+        ("hysteresis_length", 1),
         # supply and valve (ISO 6358)
         ("rt", 1),
         ("temperature", 1),
@@ -63,6 +69,8 @@ LAYOUT = Layout(
         ("exhaust_pressure", 1),
         ("sonic_conductance", 1),
         ("critical_ratio", 1),
+        ("vent_sonic_conductance", 1),  # the venting path's (the filling path's if not given)
+        ("vent_critical_ratio", 1),
         ("reference_density", 1),
         ("reference_temperature", 1),
         ("closed_voltage", 1),
@@ -76,6 +84,8 @@ LAYOUT = Layout(
         # Coulomb friction (plant only)
         ("carriage_coulomb", 1),
         ("carriage_smoothing", 1),
+        ("carriage_stribeck", 1),
+        ("stribeck_velocity", 1),
         ("pivot_coulomb", 1),
         ("pivot_smoothing", 1),
     )
@@ -120,12 +130,17 @@ def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
     blk[o["polytropic_exponent"]] = mus.polytropic_exponent
     blk[o["hysteresis"]] = mus.hysteresis
     blk[o["hysteresis_rate"]] = mus.hysteresis_rate
+    dahl = mus.hysteresis_model == "dahl"
+    blk[o["hysteresis_model"]] = HYSTERESIS_DAHL if dahl else HYSTERESIS_RATE
+    blk[o["hysteresis_length"]] = mus.hysteresis_length
     blk[o["rt"]] = sup.gas_constant * sup.temperature
     blk[o["temperature"]] = sup.temperature
     blk[o["supply_pressure"]] = sup.supply_pressure
     blk[o["exhaust_pressure"]] = sup.exhaust_pressure
     blk[o["sonic_conductance"]] = val.sonic_conductance
     blk[o["critical_ratio"]] = val.critical_ratio
+    blk[o["vent_sonic_conductance"]] = val.vent_conductance
+    blk[o["vent_critical_ratio"]] = val.vent_ratio
     blk[o["reference_density"]] = val.reference_density
     blk[o["reference_temperature"]] = val.reference_temperature
     blk[o["closed_voltage"]] = val.closed_voltage
@@ -138,6 +153,8 @@ def pack(model: mujoco.MjModel, params: PlantParameters) -> np.ndarray:
     blk[o["spool_stop_tolerance"]] = spool.stop_tolerance
     blk[o["carriage_coulomb"]] = fr.carriage_coulomb
     blk[o["carriage_smoothing"]] = fr.carriage_smoothing
+    blk[o["carriage_stribeck"]] = fr.carriage_stribeck
+    blk[o["stribeck_velocity"]] = fr.stribeck_velocity
     blk[o["pivot_coulomb"]] = fr.pivot_coulomb
     blk[o["pivot_smoothing"]] = fr.pivot_smoothing
     return blk

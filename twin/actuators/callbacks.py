@@ -16,27 +16,33 @@ callbacks look the model up and delegate. Two implementations of the same physic
 
 Both evaluate exactly the same arithmetic; the tests hold them equal to 1e-12.
 
-Per muscle actuator (on the spatial tendon; dl = l_M - tendon length; three activation states
-``act = [x, x_dot, p]`` from its ``actuator_actadr``: spool position and velocity (V, V/s), ABSOLUTE
-pressure (Pa); ``ctrl`` = the valve command, V):
+Per muscle actuator (on the spatial tendon; dl = l_M - tendon length; four activation states
+``act = [x, x_dot, z, p]`` from its ``actuator_actadr``: spool position and velocity (V, V/s), Dahl
+hysteresis state (1), ABSOLUTE pressure (Pa); ``ctrl`` = the valve command, V):
 
 - force (eq. 7 with hysteresis), MuJoCo's sign convention for tendon actuators is negative = pulling::
 
-      actuator force = gain * p + bias = -(Fbar(dl) p - f(dl)) * H,   H = 1 - h tanh(d(dl)/dt / v_h)
+      actuator force = gain * p + bias = -(Fbar(dl) p - f(dl)) * H
 
-  H < 1 while the muscle contracts (d(dl)/dt > 0) and > 1 while it is stretched: the loop is dissipative,
-  +-h of the force (3 % by default). ``forcerange = (-F_max, 0)`` makes it tension only (F >= 0);
+  with ``Muscle.hysteresis_model`` ``"rate"`` (default) H = 1 - h tanh(d(dl)/dt / v_h), or ``"dahl"``
+  H = 1 - h z, z the Dahl state (:func:`pam_axis.twin.physics.muscle.dahl_step`). H < 1 while the muscle
+  contracts (d(dl)/dt > 0) and > 1 while it is stretched: the loop is dissipative, +-h of the force (3 % by
+  default). ``forcerange = (-F_max, 0)`` makes it tension only (F >= 0);
+- Dahl state: the exact step over the plant step's contraction d(dl)/dt dt, as the rate
+  ``(z_new - z) / dt`` (0 with the rate model: z stays 0);
 - spool (:func:`pam_axis.twin.physics.spool.spool_step`): the exact zero-order-hold step of the
-  second-order lag over the plant step, written as the rate ``(x_new - x) / dt`` that MuJoCo's explicit
-  activation update turns into ``x_new``; the valve flow of the step is taken at the mid-step spool position;
+  second-order (or first-order) lag over the plant step, written as the rate ``(x_new - x) / dt`` that
+  MuJoCo's explicit activation update turns into ``x_new``; the valve flow of the step is taken at the
+  mid-step spool position;
 - pressure (eq. 6, volume eq. 5): dp/dt = pressure_rate(dl, d(dl)/dt, p, u), u = R_L T_0 mdot, with
   d(dl)/dt = -tendon velocity and mdot the ISO 6358 flow of the valve at the conductances of the mid-step
-  spool position between the supply (may change during a run) and the exhaust.
+  spool position between the supply (may change during a run) and the exhaust, the filling and the venting
+  path each with its own C and b (:func:`pam_axis.twin.physics.valve.path_mass_flow`).
 
-The act-dynamics callback writes the three rates into ``act_dot`` (MuJoCo's convention for ``actdim > 1``).
-The passive callback adds the smoothed Coulomb friction of carriage and pivot
-(:mod:`pam_axis.twin.physics.friction`) to ``qfrc_passive``; the viscous carriage friction is the joint's
-damping.
+The act-dynamics callback writes the four rates into ``act_dot`` (MuJoCo's convention for ``actdim > 1``).
+The passive callback adds the smoothed Coulomb friction (carriage: with its Stribeck term) of carriage and
+pivot (:mod:`pam_axis.twin.physics.friction`) to ``qfrc_passive``; the viscous carriage friction is the
+joint's damping.
 """
 
 from __future__ import annotations
@@ -50,8 +56,10 @@ import mujoco
 from pam_axis.errors import InputError, RunError
 from pam_axis.twin.actuators import block
 from pam_axis.twin.params import PlantParameters
-from pam_axis.twin.physics.friction import coulomb
+from pam_axis.twin.physics.friction import coulomb, stribeck
 from pam_axis.twin.physics.muscle import (
+    dahl_factor,
+    dahl_step,
     force_coefficients,
     hysteresis_factor,
     muscle_force,
@@ -59,7 +67,7 @@ from pam_axis.twin.physics.muscle import (
     pressure_rate,
 )
 from pam_axis.twin.physics.spool import Spool, spool_step
-from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
+from pam_axis.twin.physics.valve import path_conductances, path_mass_flow
 
 Callback = Callable[..., float] | object | None
 #: The two implementations of the callbacks.
@@ -108,12 +116,16 @@ class MusclePhysics:
         self.length = mus.length
         self.hysteresis = mus.hysteresis
         self.hysteresis_rate = mus.hysteresis_rate
+        self.dahl = mus.hysteresis_model == "dahl"
+        self.hysteresis_length = mus.hysteresis_length
         self.rt = sup.gas_constant * sup.temperature
         self.temperature = sup.temperature
         self._supply = sup.supply_pressure
         self.exhaust = sup.exhaust_pressure
         self.valve = val
         self.b = val.critical_ratio
+        self.c_vent = val.vent_conductance
+        self.b_vent = val.vent_ratio
         self.rho0 = val.reference_density
         self.t_ref = val.reference_temperature
         self.dt = params.simulation.timestep
@@ -123,6 +135,8 @@ class MusclePhysics:
         self.spool_stop_tol = spool.stop_tolerance
         self.carriage_coulomb = fr.carriage_coulomb
         self.carriage_smoothing = fr.carriage_smoothing
+        self.carriage_stribeck = fr.carriage_stribeck
+        self.stribeck_velocity = fr.stribeck_velocity
         self.pivot_coulomb = fr.pivot_coulomb
         self.pivot_smoothing = fr.pivot_smoothing
         #: Actuator ids of the two muscles, by name.
@@ -144,35 +158,43 @@ class MusclePhysics:
         self._supply = float(value)
         self.block[block.OFFSET["supply_pressure"]] = self._supply
 
-    def _hyst(self, dl_rate: float) -> float:
-        """H = 1 - h tanh(d(dl)/dt / v_h)."""
+    def _hyst(self, dl_rate: float, z: float) -> float:
+        """H = 1 - h tanh(d(dl)/dt / v_h) (rate model), or H = 1 - h z (Dahl model, state z)."""
+        if self.dahl:
+            return dahl_factor(self.hysteresis, z)
         return hysteresis_factor(self.hysteresis, self.hysteresis_rate, dl_rate)
+
+    def _dahl_state(self, d: mujoco.MjData, i: int) -> float:
+        """Return the Dahl hysteresis state z of actuator ``i`` (0 with the rate model)."""
+        return d.act.item(self.act_address[i] + block.ACT_HYSTERESIS)
 
     def gain(self, d: mujoco.MjData, i: int) -> float:
         """Actuator gain -Fbar(dl) H, N/Pa."""
         ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
-        return -poly(self.force_a, self.length - ten_len)[0] * self._hyst(-ten_vel)
+        return -poly(self.force_a, self.length - ten_len)[0] * self._hyst(-ten_vel, self._dahl_state(d, i))
 
     def bias(self, d: mujoco.MjData, i: int) -> float:
         """Actuator bias f(dl) H, N."""
         ten_len, ten_vel = d.actuator_length.item(i), d.actuator_velocity.item(i)
-        return poly(self.force_b, self.length - ten_len)[0] * self._hyst(-ten_vel)
+        return poly(self.force_b, self.length - ten_len)[0] * self._hyst(-ten_vel, self._dahl_state(d, i))
 
     def mass_flow(self, spool_voltage: float, p: float) -> float:
         """Net mass flow into a muscle at pressure ``p`` through its valve at the spool position, kg/s."""
         val = self.valve
-        c_fill, c_vent = conductances(
+        c_fill, c_vent = path_conductances(
             spool_voltage,
             val.sonic_conductance,
+            self.c_vent,
             val.closed_voltage,
             val.max_voltage,
             val.overlap,
             val.leakage,
         )
-        return muscle_mass_flow(
+        return path_mass_flow(
             c_fill,
             c_vent,
             self.b,
+            self.b_vent,
             self.rho0,
             self.t_ref,
             p,
@@ -182,11 +204,12 @@ class MusclePhysics:
         )
 
     def act_dot(self, d: mujoco.MjData, i: int) -> float:
-        """Write the spool and pressure rates of actuator ``i`` into ``d.act_dot``; return dp/dt, Pa/s."""
+        """Write the spool, hysteresis and pressure rates of muscle ``i`` into ``d.act_dot``; return dp/dt."""
         adr = self.act_address[i]
         act = d.act
         x = act.item(adr + block.ACT_SPOOL)
         v = act.item(adr + block.ACT_SPOOL_RATE)
+        z = act.item(adr + block.ACT_HYSTERESIS)
         p = act.item(adr + block.ACT_PRESSURE)
         mid, x_new, v_new = spool_step(
             self.spool_full, self.spool_half, 0.0, self.spool_hi, self.spool_stop_tol, x, v, d.ctrl.item(i)
@@ -199,14 +222,25 @@ class MusclePhysics:
         act_dot = d.act_dot
         act_dot[adr + block.ACT_SPOOL] = (x_new - x) / self.dt
         act_dot[adr + block.ACT_SPOOL_RATE] = (v_new - v) / self.dt
+        if self.dahl:
+            z_new = dahl_step(z, -ten_vel * self.dt, self.hysteresis_length)
+            act_dot[adr + block.ACT_HYSTERESIS] = (z_new - z) / self.dt
+        else:
+            act_dot[adr + block.ACT_HYSTERESIS] = 0.0
         act_dot[adr + block.ACT_PRESSURE] = p_dot
         return p_dot
 
     def friction(self, d: mujoco.MjData) -> tuple[float, float]:
-        """(carriage force N, pivot torque N m) of the Coulomb friction at the current velocities."""
+        """(carriage force N, pivot torque N m) of the Coulomb (and Stribeck) friction at the velocities."""
         qvel = d.qvel
         return (
-            coulomb(qvel.item(self.carriage_dof), self.carriage_coulomb, self.carriage_smoothing),
+            stribeck(
+                qvel.item(self.carriage_dof),
+                self.carriage_coulomb,
+                self.carriage_stribeck,
+                self.stribeck_velocity,
+                self.carriage_smoothing,
+            ),
             coulomb(qvel.item(self.hinge_dof), self.pivot_coulomb, self.pivot_smoothing),
         )
 
@@ -217,9 +251,12 @@ class MusclePhysics:
         qfrc[self.carriage_dof] += f_c
         qfrc[self.hinge_dof] += f_p
 
-    def tension(self, dl: float, dl_rate: float, p: float, max_force: float) -> float:
-        """Muscle tension the plant applies, N (>= 0, <= ``max_force``): what the actuator force clamps to."""
-        f = muscle_force(self.force_a, self.force_b, dl, p)[0] * self._hyst(dl_rate)
+    def tension(self, dl: float, dl_rate: float, p: float, max_force: float, z: float = 0.0) -> float:
+        """Muscle tension the plant applies, N (>= 0, <= ``max_force``): what the actuator force clamps to.
+
+        ``z`` is the muscle's Dahl hysteresis state (used by the Dahl model only).
+        """
+        f = muscle_force(self.force_a, self.force_b, dl, p)[0] * self._hyst(dl_rate, z)
         return min(max(f, 0.0), max_force)
 
 

@@ -38,10 +38,10 @@ import pam_axis.twin.physics.spool
 import pam_axis.twin.physics.valve
 from pam_axis import _kernel_cache
 from pam_axis.twin.actuators import block, layout
-from pam_axis.twin.physics.friction import coulomb
-from pam_axis.twin.physics.muscle import hysteresis_factor, poly, pressure_rate
+from pam_axis.twin.physics.friction import coulomb, stribeck
+from pam_axis.twin.physics.muscle import dahl_factor, dahl_step, hysteresis_factor, poly, pressure_rate
 from pam_axis.twin.physics.spool import spool_step
-from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
+from pam_axis.twin.physics.valve import path_conductances, path_mass_flow
 
 _kernel_cache.declare(
     [Path(__file__), Path(block.__file__), Path(layout.__file__), Path(pam_axis.packed.__file__)]
@@ -87,12 +87,17 @@ B_VB1 = _O["volume_b1"]
 B_N = _O["polytropic_exponent"]
 B_H = _O["hysteresis"]
 B_VH = _O["hysteresis_rate"]
+B_HMODEL = _O["hysteresis_model"]
+B_HLEN = _O["hysteresis_length"]
+DAHL = block.HYSTERESIS_DAHL
 B_RT = _O["rt"]
 B_TEMP = _O["temperature"]
 B_SUPPLY = _O["supply_pressure"]
 B_EXHAUST = _O["exhaust_pressure"]
 B_CMAX = _O["sonic_conductance"]
 B_B = _O["critical_ratio"]
+B_CVENT = _O["vent_sonic_conductance"]
+B_BVENT = _O["vent_critical_ratio"]
 B_RHO0 = _O["reference_density"]
 B_TREF = _O["reference_temperature"]
 B_CLOSED = _O["closed_voltage"]
@@ -104,10 +109,14 @@ B_HALF = _O["spool_half"]
 B_STOP = _O["spool_stop_tolerance"]
 B_CC = _O["carriage_coulomb"]
 B_CS = _O["carriage_smoothing"]
+B_CST = _O["carriage_stribeck"]
+B_VST = _O["stribeck_velocity"]
 B_PC = _O["pivot_coulomb"]
 B_PS = _O["pivot_smoothing"]
 S_X = block.ACT_SPOOL
 S_V = block.ACT_SPOOL_RATE
+S_Z = block.ACT_HYSTERESIS
+A_DIM = block.ACT_DIM
 S_P = block.ACT_PRESSURE
 
 
@@ -181,14 +190,24 @@ def _lengths(d: int, i: int) -> tuple[float, float]:
     return _array(d, D_LENGTH, i + 1)[i], _array(d, D_VELOCITY, i + 1)[i]
 
 
+@numba.njit(**_JIT)
+def _hyst(blk, d: int, i: int, ten_vel: float) -> float:
+    """H of muscle ``i``: 1 - h tanh(d(dl)/dt / v_h) (rate model) or 1 - h z (Dahl model, state z)."""
+    if blk[B_HMODEL] == DAHL:
+        adr = numba.int64(blk[B_ACT + i])
+        return dahl_factor(blk[B_H], _array(d, D_ACT, adr + A_DIM)[adr + S_Z])
+    return hysteresis_factor(blk[B_H], blk[B_VH], -ten_vel)
+
+
 @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), **_JIT)
 def act_gain(m_ptr, d_ptr, i):
     """Actuator gain -Fbar(dl) H, N/Pa."""
     blk = _muscle_block(_address(m_ptr), i)
     if blk.size == 0:
         return math.nan
-    ten_len, ten_vel = _lengths(_address(d_ptr), i)
-    h = hysteresis_factor(blk[B_H], blk[B_VH], -ten_vel)
+    d = _address(d_ptr)
+    ten_len, ten_vel = _lengths(d, i)
+    h = _hyst(blk, d, i, ten_vel)
     return -poly(blk[B_FA : B_FA + 4], blk[B_LM] - ten_len)[0] * h
 
 
@@ -198,34 +217,39 @@ def act_bias(m_ptr, d_ptr, i):
     blk = _muscle_block(_address(m_ptr), i)
     if blk.size == 0:
         return math.nan
-    ten_len, ten_vel = _lengths(_address(d_ptr), i)
-    h = hysteresis_factor(blk[B_H], blk[B_VH], -ten_vel)
+    d = _address(d_ptr)
+    ten_len, ten_vel = _lengths(d, i)
+    h = _hyst(blk, d, i, ten_vel)
     return poly(blk[B_FB : B_FB + 5], blk[B_LM] - ten_len)[0] * h
 
 
 @numba.cfunc(types.float64(types.voidptr, types.voidptr, types.int32), **_JIT)
 def act_dyn(m_ptr, d_ptr, i):
-    """Spool and pressure rates of muscle ``i`` into ``act_dot``; returns dp/dt, Pa/s."""
+    """Spool, hysteresis and pressure rates of muscle ``i`` into ``act_dot``; returns dp/dt, Pa/s."""
     d = _address(d_ptr)
     blk = _muscle_block(_address(m_ptr), i)
     if blk.size == 0:
         return math.nan  # the actdim of a foreign model is unknown: nothing written
     adr = numba.int64(blk[B_ACT + i])
-    act = _array(d, D_ACT, adr + 3)
-    act_dot = _array(d, D_ACT_DOT, adr + 3)
+    act = _array(d, D_ACT, adr + A_DIM)
+    act_dot = _array(d, D_ACT_DOT, adr + A_DIM)
     x = act[adr + S_X]
     v = act[adr + S_V]
+    z = act[adr + S_Z]
     p = act[adr + S_P]
     command = _array(d, D_CTRL, i + 1)[i]
     mid, x_new, v_new = spool_step(
         blk[B_FULL : B_FULL + 4], blk[B_HALF : B_HALF + 4], 0.0, blk[B_VMAX], blk[B_STOP], x, v, command
     )
     ten_len, ten_vel = _lengths(d, i)
-    c_fill, c_vent = conductances(mid, blk[B_CMAX], blk[B_CLOSED], blk[B_VMAX], blk[B_OVERLAP], blk[B_LEAK])
-    mdot = muscle_mass_flow(
+    c_fill, c_vent = path_conductances(
+        mid, blk[B_CMAX], blk[B_CVENT], blk[B_CLOSED], blk[B_VMAX], blk[B_OVERLAP], blk[B_LEAK]
+    )
+    mdot = path_mass_flow(
         c_fill,
         c_vent,
         blk[B_B],
+        blk[B_BVENT],
         blk[B_RHO0],
         blk[B_TREF],
         p,
@@ -240,13 +264,17 @@ def act_dyn(m_ptr, d_ptr, i):
     dt = blk[B_DT]
     act_dot[adr + S_X] = (x_new - x) / dt
     act_dot[adr + S_V] = (v_new - v) / dt
+    if blk[B_HMODEL] == DAHL:
+        act_dot[adr + S_Z] = (dahl_step(z, -ten_vel * dt, blk[B_HLEN]) - z) / dt
+    else:
+        act_dot[adr + S_Z] = 0.0
     act_dot[adr + S_P] = p_dot
     return p_dot
 
 
 @numba.cfunc(types.void(types.voidptr, types.voidptr), **_JIT)
 def passive(m_ptr, d_ptr):
-    """Add the Coulomb friction of carriage and pivot to ``qfrc_passive`` (twin models only)."""
+    """Add the Coulomb (carriage: and Stribeck) friction to ``qfrc_passive`` (twin models only)."""
     m = _address(m_ptr)
     if numba.carray(_i64_at(m + M_NU), 1)[0] < 1:
         return
@@ -259,7 +287,7 @@ def passive(m_ptr, d_ptr):
     n = max(cart, hinge) + 1
     qvel = _array(d, D_QVEL, n)
     qfrc = _array(d, D_QFRC_PASSIVE, n)
-    qfrc[cart] += coulomb(qvel[cart], blk[B_CC], blk[B_CS])
+    qfrc[cart] += stribeck(qvel[cart], blk[B_CC], blk[B_CST], blk[B_VST], blk[B_CS])
     qfrc[hinge] += coulomb(qvel[hinge], blk[B_PC], blk[B_PS])
 
 

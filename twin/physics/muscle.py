@@ -52,6 +52,28 @@ def hysteresis_factor(h: float, rate_scale: float, dl_rate: float) -> float:
 
 
 @register_jitable
+def dahl_step(z: float, dl_step: float, length: float) -> float:
+    """Return the Dahl hysteresis state after a contraction step ``dl_step`` (m) from ``z``, exactly.
+
+    dz/d(dl) = (1 - z sgn(d(dl))) / L_h (the Dahl model, rate independent: written in the contraction, not
+    in time). Over a monotone step it is solved exactly,
+    z_new = s + (z - s) exp(-|dl_step| / L_h) with s = sgn(dl_step), so z stays in [-1, 1] whatever the step.
+    """
+    if dl_step == 0.0:
+        return z
+    s = 1.0 if dl_step > 0.0 else -1.0
+    return s + (z - s) * math.exp(-abs(dl_step) / length)
+
+
+@register_jitable
+def dahl_factor(h: float, z: float) -> float:
+    """H = 1 - h z of the Dahl force hysteresis (exactly 1 for h = 0)."""
+    if h == 0.0:
+        return 1.0
+    return 1.0 - h * z
+
+
+@register_jitable
 def muscle_force(
     fa: tuple[float, ...], fb: tuple[float, ...], dl: float, p: float
 ) -> tuple[float, float, float]:

@@ -1,9 +1,12 @@
-"""Valve spool dynamics: a second-order lag from the commanded voltage to the spool position.
+"""Valve spool dynamics: a second-order (default) or first-order lag from the commanded voltage to the spool.
 
-x'' + 2 zeta omega x' + omega^2 x = omega^2 u, with x the spool position as its equivalent voltage (V),
-omega = 2 pi f (f = 90 Hz, zeta = 0.7 by default). The command u is held over one plant step (zero-order hold
-inside the control period), so the step is discretised EXACTLY: with A_d = expm(A dt), computed once,
-[x - u, v]_{k+1} = A_d [x - u, v]_k. Written about the equilibrium (x = u, v = 0), the update has unit
+``Valve.spool_model = "second_order"``: x'' + 2 zeta omega x' + omega^2 x = omega^2 u, with x the spool
+position as its equivalent voltage (V), omega = 2 pi f (f = 90 Hz, zeta = 0.7 by default).
+``"first_order"``: tau x' + x = u (tau = ``Valve.spool_time_constant``); the second state is then the spool
+velocity x' = (u - x) / tau, carried for the same update. The command u is held over one plant step
+(zero-order hold inside the control period), so the step is discretised EXACTLY: with A_d = expm(A dt),
+computed once, [x - u, v]_{k+1} = A_d [x - u, v]_k (first order: a11 = exp(-dt / tau), a12 = 0,
+a21 = -a11 / tau, a22 = 0). Written about the equilibrium (x = u, v = 0), the update has unit
 static gain by construction: a spool at rest at its command stays there to the last bit, whatever the rounding
 of A_d.
 The valve flow of a plant step is evaluated at the spool position in the middle of the step (second-order
@@ -40,21 +43,38 @@ def _discretise(omega: float, zeta: float, dt: float) -> tuple[float, float, flo
     return (float(ad[0, 0]), float(ad[0, 1]), float(ad[1, 0]), float(ad[1, 1]))
 
 
+def _discretise_first_order(tau: float, dt: float) -> tuple[float, float, float, float]:
+    """(a11, a12, a21, a22) of the first-order lag's exact step about equilibrium: x - u decays by a11.
+
+    The velocity after the step is x' = (u - x) / tau = -a11 (x - u)_k / tau; it carries no memory (a12 = a22
+    = 0).
+    """
+    a = math.exp(-dt / tau)
+    return (a, 0.0, -a / tau, 0.0)
+
+
+def discretise(valve: Valve, dt: float) -> tuple[float, float, float, float]:
+    """(a11, a12, a21, a22): the exact step about equilibrium of ``valve``'s spool model over ``dt``."""
+    if valve.spool_model == "first_order":
+        return _discretise_first_order(valve.spool_time_constant, dt)
+    return _discretise(2.0 * math.pi * valve.spool_frequency, valve.spool_damping, dt)
+
+
 class Spool:
     """One valve spool, advanced one plant step at a time.
 
     Parameters
     ----------
     valve : Valve
-        The valve parameters (spool frequency and damping, closed and maximum voltage).
+        The valve parameters (spool model, its frequency and damping or time constant, closed and maximum
+        voltage).
     dt : float
         The plant step, s.
     """
 
     def __init__(self, valve: Valve, dt: float) -> None:
-        omega = 2.0 * math.pi * valve.spool_frequency
-        self._full = _discretise(omega, valve.spool_damping, dt)
-        self._half = _discretise(omega, valve.spool_damping, 0.5 * dt)
+        self._full = discretise(valve, dt)
+        self._half = discretise(valve, 0.5 * dt)
         self._lo = 0.0
         self._hi = valve.max_voltage
         self._stop_tol = END_OF_TRAVEL_TOLERANCE * (self._hi - self._lo)

@@ -51,8 +51,26 @@ def conductances(
     voltage: float, c_max: float, closed: float, max_voltage: float, overlap: float, leakage: float
 ) -> tuple[float, float]:
     """Sonic conductances (fill, vent) in m^3/(s Pa); each port leaks at least ``leakage * C_max``."""
+    return path_conductances(voltage, c_max, c_max, closed, max_voltage, overlap, leakage)
+
+
+@register_jitable
+def path_conductances(
+    voltage: float,
+    c_fill_max: float,
+    c_vent_max: float,
+    closed: float,
+    max_voltage: float,
+    overlap: float,
+    leakage: float,
+) -> tuple[float, float]:
+    """Sonic conductances (fill, vent) in m^3/(s Pa) of a valve whose paths have their own full-open C.
+
+    Each path opens by :func:`opening` to its own maximum (ISO 6358-1 characterises each flow path) and
+    leaks at least ``leakage`` of it.
+    """
     fill, vent = opening(voltage, closed, max_voltage, overlap)
-    return c_max * max(fill, leakage), c_max * max(vent, leakage)
+    return c_fill_max * max(fill, leakage), c_vent_max * max(vent, leakage)
 
 
 @register_jitable
@@ -68,6 +86,27 @@ def muscle_mass_flow(
     temperature: float,
 ) -> float:
     """Net mass flow into the muscle at pressure p, kg/s: in from the supply port minus out to the exhaust."""
-    into = iso6358_flow(c_fill, b, rho0, t_ref, supply, p, temperature)
-    out = iso6358_flow(c_vent, b, rho0, t_ref, p, exhaust, temperature)
+    return path_mass_flow(c_fill, c_vent, b, b, rho0, t_ref, p, supply, exhaust, temperature)
+
+
+@register_jitable
+def path_mass_flow(
+    c_fill: float,
+    c_vent: float,
+    b_fill: float,
+    b_vent: float,
+    rho0: float,
+    t_ref: float,
+    p: float,
+    supply: float,
+    exhaust: float,
+    temperature: float,
+) -> float:
+    """Net mass flow into the muscle, kg/s, each path with its own critical ratio (ISO 6358-1).
+
+    In from the supply through the filling path (C ``c_fill``, b ``b_fill``) minus out to the exhaust
+    through the venting path (``c_vent``, ``b_vent``).
+    """
+    into = iso6358_flow(c_fill, b_fill, rho0, t_ref, supply, p, temperature)
+    out = iso6358_flow(c_vent, b_vent, rho0, t_ref, p, exhaust, temperature)
     return into - out
