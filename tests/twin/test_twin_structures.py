@@ -294,7 +294,7 @@ def test_native_equals_python_on_a_short_run(case: str) -> None:
     for physics in callbacks.PHYSICS:
         twin = Twin(OPTIONS[case], physics=physics)
         with twin:
-            twin.reset(-0.05, 4.2e5, 3.8e5)
+            twin.reset(-0.05, 3.1e5, 2.9e5)  # venting passes p_e / p = 0.3 .. 0.45
             for k in range(60):
                 twin.step((8.5, 2.0) if (k // 15) % 2 == 0 else (2.5, 9.0))
         states[physics] = twin.physics_state()

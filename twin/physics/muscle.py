@@ -57,7 +57,7 @@ def dahl_step(z: float, dl_step: float, length: float) -> float:
 
     dz/d(dl) = (1 - z sgn(d(dl))) / L_h (the Dahl model, rate independent: written in the contraction, not
     in time). Over a monotone step it is solved exactly,
-    z_new = s + (z - s) exp(-|dl_step| / L_h) with s = sgn(dl_step), so z stays in [-1, 1] whatever the step.
+    z_new = s + (z - s) exp(-abs(dl_step) / L_h), s = sgn(dl_step), so z stays in [-1, 1] whatever the step.
     """
     if dl_step == 0.0:
         return z
