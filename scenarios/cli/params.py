@@ -65,6 +65,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for name, entry in _flatten(tree):
         value = entry["value"]
-        text = ", ".join(f"{v:.6g}" for v in value) if isinstance(value, list) else f"{value:.6g}"
+        if isinstance(value, list):
+            text = ", ".join(f"{v:.6g}" for v in value)
+        elif value is None or isinstance(value, str):  # not given (an optional key), or a choice
+            text = "not given" if value is None else value
+        else:
+            text = f"{value:.6g}"
         print(f"{name:<34} {text:>24} {entry['unit']:<12} {entry['source']}")
     return 0

@@ -346,8 +346,11 @@ def _plant_properties(params: PlantParameters) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for group, fields in params.describe().items():
         for key, entry in fields.items():
+            if entry["value"] is None:  # an optional key that is not given
+                continue
             unit = entry.get("unit", "")
-            flat[f"{group}.{key} [{unit}]" if unit and unit != "1" else f"{group}.{key}"] = entry["value"]
+            shown = unit and unit not in ("1", "-")  # "-": a choice
+            flat[f"{group}.{key} [{unit}]" if shown else f"{group}.{key}"] = entry["value"]
     return flat
 
 

@@ -141,6 +141,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "cold_start",
         "bridge",
         "pacing",
+        "twin_structures",
     ],
 )
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):

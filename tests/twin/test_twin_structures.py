@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from pam_axis.errors import InputError
+from pam_axis.scenarios.cli import main as cli
 from pam_axis.twin.actuators import block, callbacks
 from pam_axis.twin.param_files import (
     ParameterFileError,
@@ -379,3 +380,14 @@ def test_the_reader_refuses_bad_structures_with_one_line(tmp_path: Path, text: s
     line = str(err.value)
     assert "\n" not in line and line.startswith(f"{path}: ")
     assert message in line
+
+
+def test_the_parameter_listing_shows_the_structures(capsys) -> None:
+    """``pam-axis params`` lists a choice by name and an optional key that is not given as such."""
+    assert cli.main(["params"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.strip()]
+    lines = {row[0]: row[1] for row in rows}
+    assert lines["muscle.hysteresis_model"] == "rate"
+    assert lines["valve.spool_model"] == "second_order"
+    assert lines["valve.vent_sonic_conductance"] == "not"  # "not given"
+    assert float(lines["friction.stribeck_velocity"]) == 0.01
