@@ -36,6 +36,7 @@ from pam_axis.twin.physics.muscle import dahl_step
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.plant import Twin
+from pam_axis.twin.rollout import rollout
 
 
 def _with(**tables: dict) -> PlantParameters:
@@ -391,3 +392,26 @@ def test_the_parameter_listing_shows_the_structures(capsys) -> None:
     assert lines["valve.spool_model"] == "second_order"
     assert lines["valve.vent_sonic_conductance"] == "not"  # "not given"
     assert float(lines["friction.stribeck_velocity"]) == 0.01
+
+
+def test_a_batched_rollout_carries_the_dahl_state() -> None:
+    """``rollout`` (native, two threads) against ``Twin.step``: the Dahl states of the last period agree."""
+    params = _with(
+        muscle={"hysteresis_model": "dahl", "hysteresis": 0.05},
+        valve={"spool_model": "first_order", "vent_critical_ratio": 0.4},
+        friction={"carriage_stribeck": 10.0},
+    )
+    twin = Twin(params)
+    twin.reset(0.0, 4e5, 4e5)
+    x0 = twin.physics_state()
+    v = np.tile(np.array([[8.0, 2.5]] * 20 + [[2.5, 8.0]] * 20), (2, 1, 1))
+    out = rollout(twin, x0, v, nthread=2)
+    twin.set_physics_state(x0)
+    with twin:
+        for k in range(v.shape[1]):
+            twin.step(v[0, k])
+    a0 = int(twin.model.actuator_actadr[twin.model.actuator("muscle_left").id])
+    z_adr = 1 + twin.model.nq + twin.model.nv + a0 + block.ACT_HYSTERESIS  # time, qpos, qvel, act
+    assert out.state[0, -1, z_adr] == pytest.approx(twin.hysteresis_states()[0], rel=1e-12, abs=1e-12)
+    assert out.state[1, -1, z_adr] == out.state[0, -1, z_adr]
+    assert abs(twin.hysteresis_states()[0]) > 0.1

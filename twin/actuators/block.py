@@ -34,7 +34,8 @@ MAX_ACTUATORS = 8
 #: hysteresis), pressure (Pa, last: MuJoCo's force is gain * the last one).
 ACT_SPOOL, ACT_SPOOL_RATE, ACT_HYSTERESIS, ACT_PRESSURE = 0, 1, 2, 3
 ACT_DIM = 4
-#: ``hysteresis_model`` in the block: the index of ``Muscle.hysteresis_model`` in :data:`HYSTERESIS_MODELS`.
+#: ``hysteresis_model`` in the block: the index of ``Muscle.hysteresis_model`` in
+#: :data:`pam_axis.twin.params.HYSTERESIS_MODELS`.
 HYSTERESIS_RATE, HYSTERESIS_DAHL = 0.0, 1.0
 
 #: The block's entries: (name, length), in order.
