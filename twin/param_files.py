@@ -81,13 +81,13 @@ def _fields(table: str) -> dict[str, dataclasses.Field]:
 def numeric_keys() -> list[str]:
     """Every scalar numeric ``table.key`` of the parameter set (what an identification may fit).
 
-    Optional keys (``valve.vent_sonic_conductance``, ...) are among them: their value is a number when given.
+    Keys whose default is a number; an optional key that is not given by default
+    (``valve.vent_sonic_conductance``, ...) is not among them.
     """
     out = []
     for table, cls in TABLES.items():
         for f in dataclasses.fields(cls):
-            spec = field_spec(f)
-            if isinstance(f.default, float) or (spec is not None and spec.kind == "float" and spec.optional):
+            if isinstance(f.default, float):
                 out.append(f"{table}.{f.name}")
     return out
 

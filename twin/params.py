@@ -338,7 +338,7 @@ class Friction(_Validated):
         "nominal: none (Coulomb only)",
         0.0,
         1e4,
-        doc="F_s - F_c, static friction above the Coulomb level (Stribeck term)",
+        doc="F_s, the excess of the static friction over the Coulomb level (Stribeck term)",
     )
     stribeck_velocity: float = param(
         0.01,

@@ -353,9 +353,10 @@ def test_parameter_files_carry_the_structures(tmp_path: Path) -> None:
     loaded = load_parameter_file(partial)
     assert loaded.muscle.hysteresis_model == "dahl" and loaded.valve.vent_ratio == 0.4
     assert loaded.valve.vent_conductance == loaded.valve.sonic_conductance
-    for key in ("valve.vent_sonic_conductance", "valve.vent_critical_ratio", "muscle.hysteresis_length"):
-        assert key in numeric_keys()
-    assert "muscle.hysteresis_model" not in numeric_keys()
+    keys = numeric_keys()  # what an identification may fit
+    fitted = {"muscle.hysteresis_length", "valve.spool_time_constant", "friction.carriage_stribeck"}
+    assert fitted <= set(keys)
+    assert "muscle.hysteresis_model" not in keys and "valve.spool_model" not in keys
 
 
 @pytest.mark.parametrize(
