@@ -341,9 +341,9 @@ class Friction(_Validated):
         doc="F_s, the excess of the static friction over the Coulomb level (Stribeck term)",
     )
     stribeck_velocity: float = param(
-        0.01,
+        0.02,
         "m/s",
-        "EST: Armstrong-Helouvry 1994, 1e-3..1e-1 m/s",
+        "EST: lubricated guideways (Armstrong-Helouvry et al. 1994), 4 v_eps",
         0.0,
         1.0,
         lo_open=True,

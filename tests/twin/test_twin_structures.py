@@ -265,6 +265,12 @@ def test_stribeck_friction_breaks_away_above_coulomb() -> None:
     assert breakaway > f_c + 0.95 * f_s  # the static level, well above Coulomb
     assert force[-1] == pytest.approx(f_c, rel=1e-12)  # kinetic: Coulomb
     assert speeds[force.argmax()] < 0.1 * v_s
+    # the default smoothing and Stribeck velocity keep 74 % of the excess (docs/parameters.md)
+    fr = Friction(carriage_stribeck=f_s)
+    force = [
+        -stribeck(v, fr.carriage_coulomb, f_s, fr.stribeck_velocity, fr.carriage_smoothing) for v in speeds
+    ]
+    assert (max(force) - f_c) / f_s == pytest.approx(0.74, abs=0.005)
     # no Stribeck excess: exactly today's Coulomb friction
     for v in (-0.1, -1e-4, 0.0, 3e-3):
         assert stribeck(v, f_c, 0.0, v_s, v_eps) == coulomb(v, f_c, v_eps)
@@ -392,7 +398,7 @@ def test_the_parameter_listing_shows_the_structures(capsys) -> None:
     assert lines["muscle.hysteresis_model"] == "rate"
     assert lines["valve.spool_model"] == "second_order"
     assert lines["valve.vent_sonic_conductance"] == "not"  # "not given"
-    assert float(lines["friction.stribeck_velocity"]) == 0.01
+    assert float(lines["friction.stribeck_velocity"]) == 0.02
 
 
 def test_a_batched_rollout_carries_the_dahl_state() -> None:
