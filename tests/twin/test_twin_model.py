@@ -27,8 +27,8 @@ def _no_warnings(data: mujoco.MjData) -> None:
 
 def test_structure_pinned() -> None:
     model = build_model(PlantParameters())
-    # act per muscle: spool position, spool velocity, pressure
-    assert (model.nq, model.nv, model.nu, model.na, model.ntendon, model.neq) == (3, 3, 2, 6, 2, 1)
+    # act per muscle: spool position, spool velocity, Dahl hysteresis state, pressure
+    assert (model.nq, model.nv, model.nu, model.na, model.ntendon, model.neq) == (3, 3, 2, 8, 2, 1)
     for name in BODIES:
         model.body(name)
     for name in JOINTS:
