@@ -61,6 +61,11 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_dynamics(args: argparse.Namespace) -> int:
     """Check everything, fit, write the three files; returns the exit code."""
+    # the options first, before SciPy, MuJoCo and numba are imported: a bad command line is refused at once
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
+    if args.scheduler is not None and args.engine != "dask":
+        raise InputError("--scheduler needs --engine dask")
     from pam_axis.scenarios.engines import open_executor
     from pam_axis.scenarios.outputs.identification import dynamics_report as report
     from pam_axis.scenarios.outputs.results import reserve_out_dir
@@ -69,10 +74,6 @@ def run_dynamics(args: argparse.Namespace) -> int:
     from pam_axis.twin.params import PlantParameters
     from pam_axis.twin.recording import read_recording
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
-    if args.scheduler is not None and args.engine != "dask":
-        raise InputError("--scheduler needs --engine dask")
     # ParameterFileError, RecordingError, IdentificationError, OutputError, EngineError: InputErrors
     base = load_parameter_file(args.plant) if args.plant else PlantParameters()
     vmax = base.valve.max_voltage

@@ -31,8 +31,6 @@ class Command:
 
     module: str
     help: str
-    #: ``"resolve"`` where the command replaces options that a library adds (``run``: Rerun's ``--save``).
-    conflict_handler: str = "error"
 
 
 #: The subcommands, in the order ``--help`` lists them. A command's module (``add_arguments(parser)`` and the
@@ -43,11 +41,7 @@ COMMANDS: dict[str, Command] = {
         "pam_axis.scenarios.cli.params", "print the plant parameter set (SI, with units and sources)"
     ),
     "list": Command("pam_axis.scenarios.cli.listing", "list the built-in scenarios"),
-    "run": Command(
-        "pam_axis.scenarios.cli.run",
-        "run a scenario headless and write its result files",
-        conflict_handler="resolve",
-    ),
+    "run": Command("pam_axis.scenarios.cli.run", "run a scenario headless and write its result files"),
     "sweep": Command(
         "pam_axis.scenarios.cli.sweep",
         "run a scenario over a grid / Monte Carlo sample of plant and controller variations",
@@ -161,7 +155,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     chosen = None if argv is None else _chosen_command(argv)
     for name, command in COMMANDS.items():
-        p = sub.add_parser(name, help=command.help, conflict_handler=command.conflict_handler)
+        p = sub.add_parser(name, help=command.help)
         if argv is None or name == chosen:
             importlib.import_module(command.module).add_arguments(p)
     return parser

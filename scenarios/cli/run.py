@@ -19,8 +19,6 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-import rerun as rr
-
 from pam_axis.atomic import write_file
 from pam_axis.errors import InputError, input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
@@ -58,8 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_options(p)
     add_controller_options(p)
     add_recording_option(p)
+    # The Rerun sinks, declared here (not by rerun.script_add_args) so that a run without one never imports
+    # Rerun; the names are those of rerun.script_add_args, which pam_axis.scenarios.rerun.sink reads.
     p.add_argument("--spawn", action="store_true", help="stream the run to a newly spawned Rerun viewer")
-    rr.script_add_args(p)  # --connect and --save are replaced below (conflict_handler="resolve" in COMMANDS)
     p.add_argument("--save", metavar="RUN.rrd", help="save the run's Rerun recording to this file")
     p.add_argument(
         "--connect",
@@ -69,6 +68,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="URL",
         help="stream the run to a running Rerun viewer (its default address, or URL; --url URL also works)",
     )
+    p.add_argument("--url", metavar="URL", help="the viewer address of --connect")
+    p.add_argument(
+        "--serve", action="store_true", help="serve the recording to a web viewer (gRPC and web server)"
+    )
+    p.add_argument(
+        "--stdout", action="store_true", help="write the recording to stdout, to be piped into a viewer"
+    )
+    p.add_argument("--headless", action="store_true", help="no viewer (the default; kept for Rerun's flags)")
     p.set_defaults(handler=run)
 
 
@@ -118,10 +125,11 @@ def _serve_until_interrupted(url: str | None, out: TextIO) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario; returns the exit code."""
-    from pam_axis.scenarios.closed_loop.runner import prepare
-    from pam_axis.scenarios.rerun import sink as rerun_sink
+    """Run the scenario; returns the exit code.
 
+    Every option is checked before the simulation's modules (MuJoCo, numba, the controller) or Rerun are
+    imported, so that a bad command line is refused at once.
+    """
     out_stream = sys.stderr if args.stdout else sys.stdout
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
         if value is not None and not Path(value).is_file():
@@ -133,12 +141,18 @@ def run(args: argparse.Namespace) -> int:
     modes = _rerun_modes(args)
     if len(modes) > 1:
         raise InputError(f"{' and '.join(modes)}: choose one Rerun sink")
+    from pam_axis.scenarios.closed_loop.runner import prepare
+
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario
     out = args.out if args.out is not None else default_out_dir(scenario.name)
     with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
-        recording = rerun_sink.open_recording(args, name=scenario.name)  # InputError for a bad --save
+        recording = None
+        if modes:
+            from pam_axis.scenarios.rerun import sink as rerun_sink
+
+            recording = rerun_sink.open_recording(args, name=scenario.name)  # InputError for a bad --save
         try:
             return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
         except BaseException:  # also Ctrl-C / SIGTERM before _run's 'with recording:': no partial file left
@@ -158,7 +172,9 @@ def _run(
 ) -> int:
     """Simulate, log, write into the reserved ``out`` (and the logger's recording); returns the exit code."""
     from pam_axis.scenarios.closed_loop.runner import run_prepared
-    from pam_axis.scenarios.rerun import log as rerun_log
+
+    if recording is not None:
+        from pam_axis.scenarios.rerun import log as rerun_log
 
     def run_and_write() -> tuple[Any, Path]:
         assert scenario.duration_s is not None
