@@ -2,7 +2,8 @@
 
 Four panels on one time axis in s: carriage position z_ref and z in m; mean pressure p_M,ref and p_M in bar
 (absolute); position error z - z_ref in mm; mean-pressure error p_M - p_M,ref in bar. Drawn with matplotlib's
-object API on the Agg canvas (no display, no global pyplot state) and written atomically.
+object API on the Agg canvas (no display, no global pyplot state), on a fixed layout (:data:`PANELS`), and
+written atomically.
 """
 
 from __future__ import annotations
@@ -29,6 +30,18 @@ FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}
 _DESIRED = dict(color="0.55", lw=2.2, label="desired")
 _ACTUAL = dict(color="tab:blue", lw=1.1, label="actual")
 _ERROR = dict(color="tab:red", lw=1.0)
+
+#: The panels' rectangles (left, bottom, width, height) in figure fractions, top to bottom, and where the
+#: legend and the title sit: the layout matplotlib's constrained layout finds for this figure, fixed, so that
+#: drawing it does not measure every tick label three times (two thirds of the figure's drawing time).
+PANELS = (
+    (0.0900, 0.6669, 0.9048, 0.2670),
+    (0.0900, 0.4724, 0.9048, 0.1780),
+    (0.0900, 0.2539, 0.9048, 0.1780),
+    (0.0900, 0.0594, 0.9048, 0.1780),
+)
+_LEGEND_ANCHOR = (0.995, 0.998)
+_TITLE_Y = 0.995
 
 
 def _columns(series: Mapping[str, Any]) -> dict[str, np.ndarray]:
@@ -74,9 +87,11 @@ def build_figure(
     """
     c = _columns(series)
     t = c["t_s"]
-    fig = Figure(figsize=(8.0, 8.0), dpi=120, layout="constrained")
+    fig = Figure(figsize=(8.0, 8.0), dpi=120)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 2]})
+    axes = fig.subplots(4, 1, sharex=True)
+    for ax, rect in zip(axes, PANELS, strict=True):
+        ax.set_position(rect)
     ax_z, ax_p, ax_ez, ax_ep = axes
     ax_z.plot(t, c["z_ref_m"], **_DESIRED)
     ax_z.plot(t, c["z_m"], **_ACTUAL)
@@ -126,9 +141,17 @@ def build_figure(
     ax_z.set_title("Desired and actual trajectories", fontsize="medium", loc="left")
     ax_ez.set_title("Tracking errors, actual - desired", fontsize="medium", loc="left")
     handles, labels = ax_z.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside upper right", ncols=2, fontsize="small", frameon=False)
+    fig.legend(
+        handles,
+        labels,
+        loc="upper right",
+        bbox_to_anchor=_LEGEND_ANCHOR,
+        ncols=2,
+        fontsize="small",
+        frameon=False,
+    )
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=_TITLE_Y)
     return fig
 
 

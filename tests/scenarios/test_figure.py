@@ -110,3 +110,39 @@ def test_events_are_marked_on_every_panel() -> None:
         marks = [line.get_xdata()[0] for line in ax.get_lines() if line.get_linestyle() == ":"]
         assert marks == [0.3, 0.6]
     assert [t.get_text() for t in fig.axes[0].texts] == ["start carriage_mass = 43 kg", "end valve_stuck"]
+
+
+def test_fixed_layout_keeps_every_label_inside_the_figure_and_off_the_other_panels() -> None:
+    s = series()
+    s["p_mean_pa"] = s["p_mean_pa"] * 30.0  # wide tick labels (e.g. 120.0) on the pressure panel
+    fig = build_figure(s, title="nominal: m_C = 18 kg at start", events=[(0.3, "payload +25 kg")])
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    ax_z, ax_p, ax_ez, ax_ep = fig.axes
+    heights = [ax.get_position().height for ax in fig.axes]
+    assert heights[0] == pytest.approx(1.5 * heights[1]) and heights[1:] == pytest.approx([heights[1]] * 3)
+    texts = [ax.yaxis.label for ax in fig.axes] + [ax_ep.xaxis.label, fig.get_suptitle() and fig._suptitle]
+    texts += [
+        t.label1
+        for ax in fig.axes
+        for t in ax.yaxis.get_major_ticks()
+        if min(ax.get_ylim()) <= t.get_loc() <= max(ax.get_ylim())  # the ticks drawn
+    ]
+    texts += [ax.title if ax.get_title() else ax._left_title for ax in (ax_z, ax_ez)]
+    for text in texts:
+        box = text.get_window_extent(renderer)
+        assert box.x0 >= 0 and box.y0 >= 0 and box.x1 <= width and box.y1 <= height, text.get_text()
+    legend = fig.legends[0].get_window_extent(renderer)
+    assert legend.y0 > ax_z.get_window_extent(renderer).y1  # above the top panel, not over the curves
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == ["desired", "actual"]
+    title_ez = ax_ez._left_title.get_window_extent(renderer)
+    assert title_ez.y0 >= ax_ez.get_window_extent(renderer).y1
+    assert title_ez.y1 <= ax_p.get_window_extent(renderer).y0  # the lower title clear of the panel above
+    # the shared time axis is labelled on the bottom panel only
+    assert [ax.xaxis.get_major_ticks()[0].label1.get_visible() for ax in fig.axes] == [
+        False,
+        False,
+        False,
+        True,
+    ]
