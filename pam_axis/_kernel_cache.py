@@ -17,6 +17,12 @@ against (entries of one kernel and of the kernels it calls can then come from di
 that compiles the kernels - building a controller, loading the native twin callbacks - does so inside
 :func:`compile_lock`, an inter-process lock: one process compiles and writes the cache, the others wait and
 load it.
+
+While the lock is held, a listener on numba's compile events (:class:`CompileLog`) tells the user when kernels
+are being compiled, not loaded: one line on stderr (:data:`COMPILE_MESSAGE`) at the first compile, then a
+count of the kernels compiled (drawn by :mod:`tqdm`, on a terminal only). A warm cache compiles nothing and
+prints nothing. The log also keeps the compile time of each module (the CPU time spent in its kernels, less
+that of the kernels they call), which ``benchmarks/cold_start.py`` reports.
 """
 
 from __future__ import annotations
@@ -24,12 +30,16 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import sys
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any, TextIO
 
 import numba
 from numba.core import caching, config
+from numba.core import event as numba_event
 from numba.core.caching import _CacheLocator
 
 # numba made its locators public (no underscore) after 0.59; the declared lower bound has the old names.
@@ -103,6 +113,100 @@ class SourceGroupLocator(_CacheLocator):
         return None
 
 
+#: The line on stderr when a process starts compiling kernels (a cold cache).
+COMPILE_MESSAGE = (
+    "compiling pam-axis kernels, once per installation: the first run of a controller or of the twin "
+    "takes a minute or more; later runs load them from the cache"
+)
+
+
+class CompileLog(numba_event.Listener):
+    """Listener on numba's ``numba:compile`` events: the message, the progress and the time per module.
+
+    numba sends the event only when it compiles a kernel (not when it loads one from the cache).
+
+    Parameters
+    ----------
+    stream : TextIO, optional
+        Where the message and the progress go (default ``sys.stderr``).
+    progress : bool, optional
+        Draw a tqdm count of the kernels compiled; default: only if ``stream`` is a terminal.
+    """
+
+    def __init__(self, stream: TextIO | None = None, progress: bool | None = None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        if progress is None:
+            isatty = getattr(self.stream, "isatty", None)
+            progress = bool(isatty and isatty())
+        self.progress = progress
+        #: Kernels compiled.
+        self.compiled = 0
+        #: Module -> CPU time compiling its kernels, without the kernels they call, s.
+        self.seconds: dict[str, float] = {}
+        self._stack: list[list[Any]] = []  # [module, start, time of the nested compiles]
+        self._bar: Any = None
+
+    def on_start(self, event: Any) -> None:
+        """Note a kernel that starts compiling (the message at the first one)."""
+        if self.compiled == 0 and not self._stack and self._bar is None:
+            print(COMPILE_MESSAGE, file=self.stream, flush=True)
+            if self.progress:
+                from tqdm import tqdm
+
+                self._bar = tqdm(
+                    desc="compiling",
+                    file=self.stream,
+                    leave=True,
+                    bar_format="{desc}: {n} kernels compiled [{elapsed}]",
+                )
+        dispatcher = event.data.get("dispatcher") if isinstance(event.data, dict) else None
+        module = getattr(getattr(dispatcher, "py_func", None), "__module__", None) or "?"
+        self._stack.append([module, time.process_time(), 0.0])
+
+    def on_end(self, event: Any) -> None:
+        """Note a kernel compiled: its own CPU time to its module, the count one up."""
+        if not self._stack:
+            return
+        module, start, nested = self._stack.pop()
+        took = time.process_time() - start
+        self.seconds[module] = self.seconds.get(module, 0.0) + took - nested
+        if self._stack:
+            self._stack[-1][2] += took
+        self.compiled += 1
+        if self._bar is not None:
+            self._bar.update(1)
+
+    def close(self) -> None:
+        """End the progress line (if one was drawn)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+#: The log of the compile lock held now (None while it is not held).
+_log: CompileLog | None = None
+#: Every kernel compiled in this process under the compile lock: module -> s (see :class:`CompileLog`).
+COMPILE_SECONDS: dict[str, float] = {}
+
+
+@contextlib.contextmanager
+def _logging_compiles() -> Iterator[None]:
+    global _log
+    if _log is not None:  # nested (a block without a lock file is not re-entrant by itself)
+        yield
+        return
+    log = CompileLog()
+    _log = log
+    try:
+        with numba_event.install_listener("numba:compile", log):
+            yield
+    finally:
+        log.close()
+        _log = None
+        for module, seconds in log.seconds.items():
+            COMPILE_SECONDS[module] = COMPILE_SECONDS.get(module, 0.0) + seconds
+
+
 #: Name of the lock file of :func:`compile_lock` (in the cache directory).
 LOCK_NAME = "pam-axis-compile.lock"
 _held = 0
@@ -117,7 +221,8 @@ def _lock_dirs() -> list[Path]:
 def compile_lock() -> Iterator[None]:
     """Hold the project's inter-process compile lock (re-entrant within a process; see the module docstring).
 
-    Where no lock file can be made (no writable directory, no ``fcntl``), the block runs without it.
+    Where no lock file can be made (no writable directory, no ``fcntl``), the block runs without it. Kernels
+    compiled in the block are announced on stderr (:class:`CompileLog`).
     """
     global _held
     if _held:
@@ -130,7 +235,8 @@ def compile_lock() -> Iterator[None]:
     try:
         import fcntl
     except ImportError:  # pragma: no cover - platforms without fcntl
-        yield
+        with _logging_compiles():
+            yield
         return
     handle = None
     for folder in _lock_dirs():
@@ -141,12 +247,14 @@ def compile_lock() -> Iterator[None]:
         except OSError:
             continue
     if handle is None:
-        yield
+        with _logging_compiles():
+            yield
         return
     try:
         fcntl.flock(handle, fcntl.LOCK_EX)
         _held = 1
-        yield
+        with _logging_compiles():
+            yield
     finally:
         _held = 0
         handle.close()  # releases the lock
