@@ -1,0 +1,195 @@
+"""The command as a user runs it: ``pam-axis run nominal --out DIR`` timed as a whole, filled kernel cache.
+
+Run from the repository root::
+
+    python -m benchmarks.command_wall            # 5 runs of each command, then one profiled run
+    python -m benchmarks.command_wall --quick    # 1 run of each, a 0.5 s scenario, no profile
+
+Each case is a fresh process started as ``python -m pam_axis ...`` from an empty working folder, timed from
+start to exit (wall) and by the CPU time the operating system charges it (user + system); the median of the
+repeats is quoted. A warm-up run first fills the kernel cache, so no case compiles. The cases:
+
+- ``python -c pass``: Python's own start-up, the floor of every command;
+- ``run nominal --out DIR``: the whole nominal scenario (10.8 s simulated) with its four result files;
+- ``run nominal --mass-kg -1`` and ``identify dynamics REC.csv --out DIR --workers 0``: refused command lines
+  (exit 2), which must not pay for importing MuJoCo, numba, SciPy or Rerun.
+
+The profile is one more run of ``run nominal --out DIR`` under :mod:`cProfile`: the cumulative time of the
+imports, of preparing the scenario (the model build and the kernels loaded from the cache), of the closed
+loop, and of writing the files and of drawing ``figure.png``; profiled times run slower than plain ones.
+``--before FILE.json`` adds the rows of an earlier run of this script (e.g. on the previous commit) to the
+table, for a before/after comparison on one machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pstats
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.common import add_output_args, fmt, machine_info, report
+
+REPO = Path(__file__).resolve().parent.parent
+
+#: The profile's rows: label -> the function (file name ending, function name) whose cumulative time it is.
+PROFILE_ROWS = {
+    "prepare (model, kernels from the cache)": ("closed_loop/runner.py", "prepare"),
+    "closed loop": ("closed_loop/runner.py", "run_prepared"),
+    "result files": ("outputs/results.py", "write_run"),
+    "figure.png": ("outputs/figure.py", "plot_run"),
+}
+
+
+def _cases(quick: bool) -> dict[str, list[str]]:
+    duration = ["--duration-s", "0.5"] if quick else []
+    return {
+        "python -c pass": ["-c", "pass"],
+        "run nominal --out DIR": ["-m", "pam_axis", "run", "nominal", "--out", "out", *duration],
+        "run nominal --mass-kg -1 (refused)": ["-m", "pam_axis", "run", "nominal", "--mass-kg", "-1"],
+        "identify dynamics --workers 0 (refused)": [
+            "-m",
+            "pam_axis",
+            "identify",
+            "dynamics",
+            "rec.csv",
+            "--out",
+            "fit",
+            "--workers",
+            "0",
+        ],
+    }
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    return env
+
+
+def time_command(args: Sequence[str]) -> tuple[float, float, int]:
+    """One fresh process ``python ARGS`` in an empty folder: wall and CPU time (user + system), exit code."""
+    with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, *args],
+            cwd=tmp,
+            env=_env(),
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    if proc.returncode not in (0, 2):
+        raise RuntimeError(f"{' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+    return wall, cpu, proc.returncode
+
+
+def profile_run(args: Sequence[str]) -> dict[str, float]:
+    """One run of ``python ARGS`` (``-m pam_axis ...``) under cProfile: :data:`PROFILE_ROWS`, s."""
+    with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
+        out = Path(tmp) / "run.prof"
+        command = [sys.executable, "-m", "cProfile", "-o", str(out), *args[1:]]
+        proc = subprocess.run(
+            command, cwd=tmp, env=_env(), capture_output=True, text=True, timeout=600, check=False
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(f"profiled run failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+        stats = pstats.Stats(str(out)).stats  # type: ignore[attr-defined]
+    rows = {"total": max(cum for (_, _, _, cum, _) in stats.values())}
+    imports = [
+        cum
+        for (file, _, name), (_, _, _, cum, _) in stats.items()
+        if name == "_find_and_load" and "importlib" in file
+    ]
+    rows["imports (all, also those inside the phases below)"] = max(imports, default=float("nan"))
+    for label, (suffix, function) in PROFILE_ROWS.items():
+        found = [
+            cum
+            for (file, _, name), (_, _, _, cum, _) in stats.items()
+            if name == function and file.endswith(suffix)
+        ]
+        rows[label] = max(found, default=float("nan"))
+    return rows
+
+
+def measure(quick: bool, repeats: int) -> dict[str, Any]:
+    """Warm up, time every case ``repeats`` times (interleaved), profile one run; medians."""
+    cases = _cases(quick)
+    time_command(cases["run nominal --out DIR"])  # fills the kernel cache if it is empty
+    samples: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
+    for _ in range(repeats):
+        for name, args in cases.items():
+            samples[name].append(time_command(args))
+    rows = []
+    for name, runs in samples.items():
+        rows.append({
+            "command": name,
+            "repeats": len(runs),
+            "wall_median_s": float(np.median([r[0] for r in runs])),
+            "wall_min_s": float(np.min([r[0] for r in runs])),
+            "cpu_median_s": float(np.median([r[1] for r in runs])),
+            "exit_code": runs[0][2],
+        })  # fmt: skip
+    profile = None if quick else profile_run(cases["run nominal --out DIR"])
+    return {"rows": rows, "profile_s": profile}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print the table, write JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one run of each, a 0.5 s scenario, no profile")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per command (default 5)")
+    parser.add_argument("--label", default="this checkout", help="name of this code in the table")
+    parser.add_argument(
+        "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
+    )
+    add_output_args(parser, "command_wall")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    repeats = 1 if args.quick else args.repeats
+    results = measure(args.quick, repeats)
+    results["label"] = args.label
+    runs = [results]
+    if args.before is not None:
+        runs.insert(0, json.loads(args.before.read_text())["results"])
+    headers = ["code", "command", "exit", "wall median [s]", "wall min [s]", "CPU median [s]", "runs"]
+    table = [
+        [
+            run["label"],
+            r["command"],
+            str(r["exit_code"]),
+            fmt(r["wall_median_s"], ".2f"),
+            fmt(r["wall_min_s"], ".2f"),
+            fmt(r["cpu_median_s"], ".2f"),
+            str(r["repeats"]),
+        ]
+        for run in runs
+        for r in run["rows"]
+    ]
+    lines = []
+    for run in runs:
+        if run.get("profile_s"):
+            parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["profile_s"].items())
+            lines.append(f"- profile of one `run nominal --out DIR` ({run['label']}, cProfile): {parts}.")
+    report(args, machine_info(), headers, table, "\n".join(lines), results)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
