@@ -103,7 +103,7 @@ def profile_run(args: Sequence[str]) -> dict[str, float]:
     """One run of ``python ARGS`` (``-m pam_axis ...``) under cProfile: :data:`PROFILE_ROWS`, s."""
     with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
         out = Path(tmp) / "run.prof"
-        command = [sys.executable, "-m", "cProfile", "-o", str(out), *args[1:]]
+        command = [sys.executable, "-m", "cProfile", "-o", str(out), *args]
         proc = subprocess.run(
             command, cwd=tmp, env=_env(), capture_output=True, text=True, timeout=600, check=False
         )
