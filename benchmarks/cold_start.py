@@ -11,7 +11,8 @@ the twin's native callbacks (:func:`pam_axis.twin.actuators.callbacks.callbacks_
 points ``NUMBA_CACHE_DIR`` at an empty folder, so every compiled kernel is compiled and written there;
 ``warm`` runs again on that folder and loads them. The difference is the one-time compile cost that a
 fresh install pays on its first run of a controller (the cache is keyed on the kernels' sources, so it is
-paid again only after those change).
+paid again only after those change). A cold case also reports the CPU time numba spent compiling, per
+module (:class:`pam_axis._kernel_cache.CompileLog`): where the compile time goes.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ PHASES = ("import", "prepare", "twin kernels", "controller", "run")
 CHILD = """
 import json, sys, time
 t0 = time.perf_counter()
+from pam_axis import _kernel_cache
 from pam_axis.control.methods import make_controller
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import resolve_source
@@ -57,12 +59,16 @@ result = run_prepared(prepared)
 t5 = time.perf_counter()
 assert not result.diverged, result.error
 print(json.dumps({"import": t1 - t0, "prepare": t2 - t1, "twin kernels": t3 - t2, "controller": t4 - t3,
-                  "run": t5 - t4}))
+                  "run": t5 - t4, "compile_cpu_s": _kernel_cache.COMPILE_SECONDS}))
 """
 
 
-def run_child(method: str, cache_dir: Path | None) -> dict[str, float]:
-    """One fresh process (``cache_dir``: the kernel cache to use; None: the default); its phase times, s."""
+def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
+    """One fresh process (``cache_dir``: the kernel cache to use; None: the default); its phase times, s.
+
+    ``compile_cpu_s``: the CPU time of the kernels it compiled, per module
+    (:data:`pam_axis._kernel_cache.COMPILE_SECONDS`; empty on a filled cache).
+    """
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     if cache_dir is None:
@@ -100,7 +106,8 @@ def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[
                 "case": case,
                 "repeats": len(runs),
                 "phases_s": phases,
-                "total_s": float(np.median([sum(r.values()) for r in runs])),
+                "total_s": float(np.median([sum(r[p] for p in PHASES) for r in runs])),
+                "compile_cpu_s": runs[0]["compile_cpu_s"],
             })  # fmt: skip
     return rows
 
@@ -134,6 +141,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             lines.append(
                 f"- {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
                 f"filled one (compiling and caching the twin's callbacks and the controller's kernels)."
+            )
+            compiled = by[(method, "cold")]["compile_cpu_s"]
+            top = sorted(compiled.items(), key=lambda kv: -kv[1])
+            parts = ", ".join(f"{module} {seconds:.1f}" for module, seconds in top if seconds >= 0.05)
+            lines.append(
+                f"  CPU s compiling, by module (its kernels without those they call; "
+                f"{sum(compiled.values()):.1f} in all): {parts}."
             )
     report(args, machine_info(), headers, table, "\n".join(lines), rows)
     return 0

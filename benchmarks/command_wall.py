@@ -15,8 +15,9 @@ repeats is quoted. A warm-up run first fills the kernel cache, so no case compil
   (exit 2), which must not pay for importing MuJoCo, numba, SciPy or Rerun.
 
 The profile is one more run of ``run nominal --out DIR`` under :mod:`cProfile`: the cumulative time of the
-imports, of preparing the scenario (the model build and the kernels loaded from the cache), of the closed
-loop, and of writing the files and of drawing ``figure.png``; profiled times run slower than plain ones.
+imports, of preparing the scenario, of the closed loop (model build, kernels loaded from the cache, the run),
+of writing the result files and, among them, of drawing ``figure.png``; profiled times run slower than plain
+ones.
 ``--before FILE.json`` adds the rows of an earlier run of this script (e.g. on the previous commit) to the
 table, for a before/after comparison on one machine.
 """
@@ -44,7 +45,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 #: The profile's rows: label -> the function (file name ending, function name) whose cumulative time it is.
 PROFILE_ROWS = {
-    "prepare (model, kernels from the cache)": ("closed_loop/runner.py", "prepare"),
+    "prepare (scenario, plant parameters)": ("closed_loop/runner.py", "prepare"),
     "closed loop": ("closed_loop/runner.py", "run_prepared"),
     "result files": ("outputs/results.py", "write_run"),
     "figure.png": ("outputs/figure.py", "plot_run"),

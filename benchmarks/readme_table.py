@@ -7,8 +7,8 @@ Run from the repository root after the benchmark scripts::
 
 The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in docs/results.md is
 replaced by a small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,
-peer_ipopt,sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result
-file that is missing leaves its rows out.
+peer_ipopt,sweep_throughput,rollout_scaling,cold_start,command_wall}.json`` and the machine each was
+measured on. A result file that is missing leaves its rows out.
 """
 
 from __future__ import annotations
@@ -107,6 +107,20 @@ def rows() -> tuple[list[list[str]], list[str]]:
             what = "fresh process: start-up and nominal run, kernel cache filled / empty"
             out.append([what, figure, "cold_start"])
             machines.append(machine_line(cold["machine"]))
+    wall = _load("command_wall")
+    if wall is not None:
+        by = {r["command"]: r for r in wall["results"]["rows"]}
+        run, refused = by.get("run nominal --out DIR"), by.get("run nominal --mass-kg -1 (refused)")
+        python = by.get("python -c pass")
+        if run is not None and refused is not None and python is not None:
+            figure = (
+                f"{run['wall_median_s']:.2f} s wall, {run['cpu_median_s']:.2f} s CPU; refused "
+                f"(--mass-kg -1) {refused['cpu_median_s']:.2f} s CPU (Python alone "
+                f"{python['cpu_median_s']:.2f} s)"
+            )
+            what = "`pam-axis run nominal --out DIR` as a whole process, kernel cache filled (median)"
+            out.append([what, figure, "command_wall"])
+            machines.append(machine_line(wall["machine"]))
     return out, machines
 
 

@@ -139,6 +139,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "rollout_scaling",
         "identify",
         "cold_start",
+        "command_wall",
         "bridge",
         "pacing",
     ],
