@@ -91,16 +91,17 @@ def serve(args: argparse.Namespace) -> int:
     if args.plant is not None and not Path(args.plant).is_file():
         raise InputError(f"--plant {args.plant}: no such parameter file")
     listen = parse_address(args.listen, "--listen")
+    from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
+
+    scenario = resolve_source(args.scenario, ParameterFiles(plant=args.plant))
+    scenario = apply_overrides(scenario, args)
     settings = _settings(args)
 
     from pam_axis.bridge.rig import serve as serve_twin
     from pam_axis.scenarios.cli.progress import ProgressBar
     from pam_axis.scenarios.closed_loop.runner import prepare
     from pam_axis.scenarios.outputs.results import default_out_dir, reserve_out_dir
-    from pam_axis.scenarios.schema.scenario import ParameterFiles, resolve_source
 
-    scenario = resolve_source(args.scenario, ParameterFiles(plant=args.plant))
-    scenario = apply_overrides(scenario, args)
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario

@@ -48,6 +48,8 @@ def _loaded(argv: list[str], cwd: Path) -> tuple[int, set[str], str]:
         (["run", "nominal", "--save", "a.rrd", "--spawn"], "choose one Rerun sink"),
         (["identify", "dynamics", "rec.csv", "--out", "fit", "--workers", "0"], "--workers"),
         (["identify", "dynamics", "rec.csv", "--out", "fit", "--scheduler", "tcp://x:1"], "--engine dask"),
+        (["sweep", "monte_carlo", "--workers", "0", "--out", "mc"], "--workers"),
+        (["serve", "nominal", "--mass-kg", "-1", "--listen", "127.0.0.1:0"], "--mass-kg"),
     ],
 )
 def test_a_refused_command_line_loads_no_heavy_library(argv: list[str], message: str, tmp_path: Path) -> None:
