@@ -7,7 +7,8 @@ Run from the repository root::
 
 Each case is a fresh process started as ``python -m pam_axis ...`` from an empty working folder, timed from
 start to exit (wall) and by the CPU time the operating system charges it (user + system); the median of the
-repeats is quoted. A warm-up run first fills the kernel cache, so no case compiles. The cases:
+repeats is quoted, with the machine's load average (a shared machine's load stretches the wall times). A
+warm-up run first fills the kernel cache, so no case compiles. The cases:
 
 - ``python -c pass``: Python's own start-up, the floor of every command;
 - ``run nominal --out DIR``: the whole nominal scenario (10.8 s simulated) with its four result files;
@@ -17,7 +18,8 @@ repeats is quoted. A warm-up run first fills the kernel cache, so no case compil
 The profile is one more run of ``run nominal --out DIR`` under :mod:`cProfile`: the cumulative time of the
 imports, of preparing the scenario, of the closed loop (model build, kernels loaded from the cache, the run),
 of writing the result files and, among them, of drawing ``figure.png``; profiled times run slower than plain
-ones.
+ones. The CPU time of each phase, unprofiled, is measured in a fresh process that does what ``run`` does
+(median of three).
 ``--before FILE.json`` adds the rows of an earlier run of this script (e.g. on the previous commit) to the
 table, for a before/after comparison on one machine.
 """
@@ -50,6 +52,49 @@ PROFILE_ROWS = {
     "result files": ("outputs/results.py", "write_run"),
     "figure.png": ("outputs/figure.py", "plot_run"),
 }
+
+
+#: One run's phases in a fresh process, by the CPU time each takes (what a loaded machine stretches least).
+PHASES_CHILD = """
+import json, sys, time
+clock = time.process_time
+t0 = clock()
+from pam_axis.scenarios.cli import run
+from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
+from pam_axis.scenarios.schema.scenario import ParameterFiles, dump_scenario, resolve_source
+t1 = clock()
+from pam_axis.scenarios.outputs import figure
+t2 = clock()
+prepared = prepare(resolve_source(sys.argv[1], ParameterFiles()))
+result = run_prepared(prepared)
+t3 = clock()
+from pam_axis.scenarios.outputs.results import write_run
+write_run("out", series=result.series, metrics=result.metrics, scenario_toml=dump_scenario(prepared.scenario),
+          figure=None)
+t4 = clock()
+figure.plot_run(result.series, "figure.png", title="nominal", events=result.events)
+t5 = clock()
+print(json.dumps({"imports (cli, runner)": t1 - t0, "imports (matplotlib)": t2 - t1,
+                  "prepare and closed loop": t3 - t2, "result files without the figure": t4 - t3,
+                  "figure.png": t5 - t4}))
+"""
+
+
+def phase_cpu(scenario: str = "nominal") -> dict[str, float]:
+    """One fresh process doing what ``run`` does, phase by phase: the CPU time of each, s."""
+    with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
+        proc = subprocess.run(
+            [sys.executable, "-c", PHASES_CHILD, scenario],
+            cwd=tmp,
+            env=_env(),
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+    if proc.returncode != 0:
+        raise RuntimeError(f"phase child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def _cases(quick: bool) -> dict[str, list[str]]:
@@ -131,6 +176,7 @@ def profile_run(args: Sequence[str]) -> dict[str, float]:
 def measure(quick: bool, repeats: int) -> dict[str, Any]:
     """Warm up, time every case ``repeats`` times (interleaved), profile one run; medians."""
     cases = _cases(quick)
+    load_before = os.getloadavg()[0]
     time_command(cases["run nominal --out DIR"])  # fills the kernel cache if it is empty
     samples: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
     for _ in range(repeats):
@@ -147,7 +193,14 @@ def measure(quick: bool, repeats: int) -> dict[str, Any]:
             "exit_code": runs[0][2],
         })  # fmt: skip
     profile = None if quick else profile_run(cases["run nominal --out DIR"])
-    return {"rows": rows, "profile_s": profile}
+    phase_runs = [phase_cpu() for _ in range(1 if quick else 3)]
+    phases = {k: float(np.median([p[k] for p in phase_runs])) for k in phase_runs[0]}
+    return {
+        "rows": rows,
+        "profile_s": profile,
+        "phases_cpu_s": phases,
+        "load_average_1min": [load_before, os.getloadavg()[0]],
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -185,6 +238,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ]
     lines = []
     for run in runs:
+        if "load_average_1min" in run:
+            start, end = run["load_average_1min"]
+            lines.append(
+                f"- {run['label']}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
+                f"({machine_info()['nproc']} CPUs); wall times grow with it, CPU times much less."
+            )
+        if run.get("phases_cpu_s"):
+            parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["phases_cpu_s"].items())
+            lines.append(f"- CPU time by phase of a nominal run in a fresh process ({run['label']}): {parts}.")
         if run.get("profile_s"):
             parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["profile_s"].items())
             lines.append(f"- profile of one `run nominal --out DIR` ({run['label']}, cProfile): {parts}.")
