@@ -246,7 +246,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         if run.get("phases_cpu_s"):
             parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["phases_cpu_s"].items())
-            lines.append(f"- CPU time by phase of a nominal run in a fresh process ({run['label']}): {parts}.")
+            lines.append(f"- CPU time by phase of a nominal run, fresh process ({run['label']}): {parts}.")
         if run.get("profile_s"):
             parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["profile_s"].items())
             lines.append(f"- profile of one `run nominal --out DIR` ({run['label']}, cProfile): {parts}.")
