@@ -14,7 +14,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["InputError", "PamAxisError", "RunError", "input_context"]
+__all__ = ["InputError", "PamAxisError", "RunError", "input_context", "one_line", "shown"]
+
+#: Longest piece of user text (a value, a key, a path) a message quotes, characters.
+MAX_SHOWN = 80
+#: Longest message the command line prints, characters.
+MAX_MESSAGE = 600
 
 
 class PamAxisError(Exception):
@@ -41,3 +46,29 @@ def input_context(prefix: str) -> Iterator[None]:
         if not str(exc).startswith(str(prefix)):
             exc.args = (f"{prefix}: {exc}",)
         raise exc from None
+
+
+def shown(text: object, limit: int = MAX_SHOWN) -> str:
+    """Quote user text for a message: escaped like :func:`repr` (a newline as backslash-n), shortened.
+
+    Parameters
+    ----------
+    text : object
+        The text (or value) as the user gave it.
+    limit : int
+        Most characters of it that are quoted; a longer text ends in ``...``.
+
+    Returns
+    -------
+    str
+        The quoted text, one line.
+    """
+    raw = str(text)
+    cut = raw if len(raw) <= limit else raw[:limit]
+    return repr(cut) + ("..." if len(raw) > limit else "")
+
+
+def one_line(message: str, limit: int = MAX_MESSAGE) -> str:
+    """Make a message one printable line: control characters escaped, at most ``limit`` characters."""
+    text = "".join(ch if ch.isprintable() or ch == " " else repr(ch)[1:-1] for ch in str(message).strip())
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."

@@ -21,3 +21,8 @@ MAX_WORKERS_PER_CORE = 1
 MAX_NAME_LENGTH = 64
 #: Deepest nesting of tables and arrays accepted in a TOML input file.
 MAX_TOML_DEPTH = 16
+#: Largest table file (a recording, bench data) accepted, bytes: a recording of MAX_SIM_TIME_S at 2 ms is
+#: about 220 MB of CSV.
+MAX_TABLE_BYTES = 256 << 20
+#: Most data rows of one table file (a recording of MAX_SIM_TIME_S at 2 ms has 1.8 million).
+MAX_TABLE_ROWS = 2_000_000

@@ -26,7 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pam_axis.errors import InputError
+from pam_axis.errors import InputError, shown
+from pam_axis.input_files import check_input_file
+from pam_axis.limits import MAX_TABLE_BYTES, MAX_TABLE_ROWS
 
 __all__ = ["FORMATS", "Table", "TableError", "read_table", "table_bytes"]
 
@@ -101,13 +103,15 @@ def read_table(path: str | Path, required: Sequence[str], *, min_rows: int = 2) 
     Raises
     ------
     TableError
-        Missing or unreadable file, unsupported format, missing column, non-numeric or non-finite value,
-        columns of different lengths, a matrix where a vector is expected, fewer than ``min_rows`` rows.
+        Missing or unreadable file, not a regular file or larger than
+        :data:`~pam_axis.limits.MAX_TABLE_BYTES` (:func:`pam_axis.input_files.check_input_file`), more rows
+        than :data:`~pam_axis.limits.MAX_TABLE_ROWS`, unsupported format, missing column, non-numeric or
+        non-finite value, a logical or complex ``.mat`` variable, columns of different lengths, a matrix where
+        a vector is expected, fewer than ``min_rows`` rows.
     """
     path = Path(path)
     suffix = _suffix(path)
-    if not path.is_file():
-        raise TableError(f"{path}: cannot read (no such file)")
+    check_input_file(path, "table file", MAX_TABLE_BYTES, TableError)
     reader = {".csv": _read_csv, ".parquet": _read_parquet, ".mat": _read_mat}[suffix]
     try:
         table = reader(path, tuple(required))
@@ -143,6 +147,8 @@ def _read_csv(path: Path, required: tuple[str, ...]) -> Table:
                 if not row or all(not cell.strip() for cell in row):
                     continue
                 line_no = reader.line_num
+                if len(lines) == MAX_TABLE_ROWS:
+                    raise TableError(f"{path}: more than {MAX_TABLE_ROWS} rows of data; at most that many")
                 lines.append(line_no)
                 for k, (col, i) in enumerate(zip(required, idx, strict=True)):
                     text = row[i].strip() if i < len(row) else ""
@@ -161,10 +167,9 @@ def _number(text: str, where: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        shown = text if len(text) <= 40 else text[:37] + "..."
-        raise TableError(f"{where} = {shown!r} is not a number") from None
+        raise TableError(f"{where} = {shown(text, 40)} is not a number") from None
     if not math.isfinite(value):
-        raise TableError(f"{where} = {text} is not finite")
+        raise TableError(f"{where} = {text if len(text) <= 40 else shown(text, 40)} is not finite")
     return value
 
 
@@ -182,6 +187,12 @@ def _read_parquet(path: Path, required: tuple[str, ...]) -> Table:
     except (pa.ArrowException, ValueError) as exc:
         raise TableError(f"{path}: not a readable Parquet file ({_first_line(exc)})") from None
     _check_columns(path, list(schema.names), required)
+    try:
+        rows = pq.ParquetFile(path).metadata.num_rows
+    except (pa.ArrowException, ValueError, OSError) as exc:
+        raise TableError(f"{path}: not a readable Parquet file ({_first_line(exc)})") from None
+    if rows > MAX_TABLE_ROWS:
+        raise TableError(f"{path}: {rows} rows of data; at most {MAX_TABLE_ROWS}")
     try:
         data = pq.read_table(path, columns=list(required))
     except (pa.ArrowException, ValueError) as exc:
@@ -212,13 +223,15 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
             f"{path}: MATLAB v7.3 (HDF5) .mat files are not supported; "
             "save with save(..., '-v7') or export CSV"
         )
-    try:
-        raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+    if not head.strip(b"\0"):
+        raise TableError(f"{path}: empty or all-zero file, not a MATLAB .mat file")
+    try:  # mat_dtype: a MATLAB logical comes back as bool (not as the uint8 it is stored as)
+        raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False, mat_dtype=True)
     except NotImplementedError:  # scipy's word for v7.3 files that lack the usual header text
         raise TableError(
             f"{path}: MATLAB v7.3 (HDF5) .mat files are not supported; save with '-v7'"
         ) from None
-    except (ValueError, TypeError, OSError) as exc:
+    except Exception as exc:  # scipy's reader raises MatReadError, IndexError, ... on bad files
         raise TableError(f"{path}: not a readable MATLAB .mat file ({_first_line(exc)})") from None
     variables = {k: v for k, v in raw.items() if not k.startswith("__")}
     source = variables
@@ -230,6 +243,11 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
     columns = {}
     for name in required:
         value = np.asarray(source[name])
+        if value.ndim == 1 and value.dtype.kind in "bc":  # logical or complex: refused as in Parquet
+            kind = "logical" if value.dtype.kind == "b" else "complex"
+            raise TableError(f"{path}: variable {name} is {kind} ({value.dtype}), expected real numbers")
+        if value.size > MAX_TABLE_ROWS:
+            raise TableError(f"{path}: variable {name} has {value.size} values; at most {MAX_TABLE_ROWS}")
         if value.ndim != 1 or not np.issubdtype(value.dtype, np.number):
             shape = "x".join(map(str, value.shape)) or "scalar"
             raise TableError(
@@ -247,7 +265,8 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
 def _check_columns(path: Path, names: Sequence[str], required: Sequence[str], kind: str = "column") -> None:
     missing = [c for c in required if c not in names]
     if missing:
-        has = ", ".join(list(names)[:20]) or "none"
+        has = ", ".join(shown(n, 40) if not n.isprintable() or len(n) > 40 else n for n in list(names)[:20])
+        has = has or "none"
         raise TableError(f"{path}: missing {kind}(s) {', '.join(missing)} (has {has})")
 
 

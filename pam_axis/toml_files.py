@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError
+from pam_axis.input_files import read_input_text
 from pam_axis.limits import MAX_TOML_DEPTH
 
 __all__ = ["TomlFileError", "load_toml", "loads_toml"]
@@ -19,12 +21,27 @@ class TomlFileError(InputError):
     """A TOML input that cannot be read; the message is one line naming the file."""
 
 
-def _depth(value: Any, level: int = 0) -> int:
-    if isinstance(value, dict):
-        return max((_depth(v, level + 1) for v in value.values()), default=level + 1)
-    if isinstance(value, list):
-        return max((_depth(v, level + 1) for v in value), default=level + 1)
-    return level
+def _depth(value: Any, limit: int = MAX_TOML_DEPTH) -> int:
+    """Nesting depth of parsed TOML, counted without recursion and only up to ``limit + 1``."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, level = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is None:
+            continue
+        deepest = max(deepest, level + 1)
+        if deepest > limit:
+            return deepest
+        stack.extend((child, level + 1) for child in children)
+    return deepest
+
+
+#: A dotted key of more parts than this is refused before parsing (the TOML parser takes time quadratic in
+#: the number of parts: 20,000 take 16 s).
+_MAX_KEY_PARTS = 4 * MAX_TOML_DEPTH
+_LONG_DOTTED_KEY = re.compile(
+    r"""(?:(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')[ \t]*\.[ \t]*)""" + f"{{{_MAX_KEY_PARTS}}}"
+)
 
 
 def loads_toml(text: str, source: str) -> dict[str, Any]:
@@ -47,6 +64,8 @@ def loads_toml(text: str, source: str) -> dict[str, Any]:
     TomlFileError
         Bad TOML, or nesting too deep.
     """
+    if _LONG_DOTTED_KEY.search(text):
+        raise TomlFileError(f"{source}: nested too deeply (at most {MAX_TOML_DEPTH} levels)")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -76,21 +95,8 @@ def load_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     Raises
     ------
     TomlFileError
-        Missing, unreadable, too large, not UTF-8, bad TOML or nested too deeply.
+        Missing, unreadable, not a regular file (:func:`pam_axis.input_files.check_input_file`), too large,
+        not UTF-8, bad TOML or nested too deeply.
     """
-    path = Path(path)
-    try:
-        if path.stat().st_size > MAX_TOML_BYTES:
-            raise TomlFileError(f"{path}: a {what} of {path.stat().st_size} bytes; at most {MAX_TOML_BYTES}")
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise TomlFileError(f"{path}: no such {what}") from None
-    except IsADirectoryError:
-        raise TomlFileError(f"{path}: is a directory, not a {what}") from None
-    except OSError as exc:
-        raise TomlFileError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise TomlFileError(f"{path}: not UTF-8 text (byte {exc.start}); save the {what} as UTF-8") from None
+    text = read_input_text(path, what, MAX_TOML_BYTES, TomlFileError)
     return loads_toml(text, str(path))

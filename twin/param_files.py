@@ -30,13 +30,13 @@ import dataclasses
 import json
 import math
 import re
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError
 from pam_axis.fields import FieldSpec, field_spec
+from pam_axis.toml_files import TomlFileError, load_toml
 from pam_axis.twin.params import (
     Friction,
     Mechanics,
@@ -187,16 +187,15 @@ def apply_tables(
 
 
 def read_tables(path: str | Path) -> Tables:
-    """Read and validate a parameter file; its tables (see :func:`parse_tables`)."""
-    path = Path(path)
+    """Read and validate a parameter file; its tables (see :func:`parse_tables`).
+
+    Read like every TOML input (:func:`pam_axis.toml_files.load_toml`): a regular file of at most 1 MB,
+    UTF-8, nested at most :data:`~pam_axis.limits.MAX_TOML_DEPTH` deep.
+    """
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ParameterFileError(f"{path}: cannot read the parameter file ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterFileError(f"{path}: not valid TOML: {exc}") from None
+        data = load_toml(path, "parameter file")
+    except TomlFileError as exc:
+        raise ParameterFileError(str(exc)) from None
     return parse_tables(data, str(path))
 
 

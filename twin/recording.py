@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from pam_axis.errors import InputError
+from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.tables import FORMATS, TableError, read_table, table_bytes
 
 #: The columns of a recording, in order.
@@ -34,6 +35,9 @@ FROM_SERIES = {
 SUFFIXES = tuple(FORMATS)
 #: Fewest rows a recording must have.
 MIN_ROWS = 50
+#: A pressure column that never reaches this, Pa, is in bar (atmosphere is 1e5 Pa; the static fits use the
+#: same test).
+MIN_PRESSURE_PA = 100.0
 
 
 class RecordingError(InputError):
@@ -107,8 +111,10 @@ def read_recording(path: str | Path, max_voltage: float = 10.0) -> Recording:
     ------
     RecordingError
         Missing file or column, a non-numeric or non-finite value (:func:`pam_axis.tables.read_table`), time
-        not strictly increasing or not on a uniform grid, a voltage outside 0..``max_voltage``, a non-positive
-        pressure, fewer than :data:`MIN_ROWS` rows.
+        not strictly increasing or not on a uniform grid, longer than
+        :data:`~pam_axis.limits.MAX_SIM_TIME_S` or more rows than :data:`~pam_axis.limits.MAX_TABLE_ROWS`, a
+        voltage outside 0..``max_voltage``, a non-positive pressure or pressures in bar, fewer than
+        :data:`MIN_ROWS` rows.
     """
     try:
         table = read_table(path, RECORDING_COLUMNS, min_rows=MIN_ROWS)
@@ -135,12 +141,23 @@ def read_recording(path: str | Path, max_voltage: float = 10.0) -> Recording:
             raise RecordingError(
                 f"{table.where(i)}: {c} = {float(cols[c][i])!r} is outside 0..{max_voltage:g} V"
             )
+    duration = float(t[-1] - t[0])
+    if duration > MAX_SIM_TIME_S:
+        raise RecordingError(
+            f"{table.path}: {duration:g} s recorded; at most {MAX_SIM_TIME_S:g} s per recording "
+            "(split it into several files)"
+        )
     for c in ("p_left_pa", "p_right_pa"):
         bad = np.flatnonzero(cols[c] <= 0.0)
         if bad.size:
             i = int(bad[0])
             raise RecordingError(
                 f"{table.where(i)}: {c} = {float(cols[c][i])!r} must be an absolute pressure > 0 Pa"
+            )
+        if float(np.max(cols[c])) < MIN_PRESSURE_PA:
+            raise RecordingError(
+                f"{table.path}: {c} goes up to {float(np.max(cols[c])):g}: that looks like bar; give Pa "
+                "(absolute)"
             )
     return Recording(
         source=str(path),

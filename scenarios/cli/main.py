@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from pam_axis.errors import InputError, PamAxisError, RunError
+from pam_axis.errors import InputError, PamAxisError, RunError, one_line
 
 
 @dataclass(frozen=True)
@@ -188,9 +188,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.handler(args))
     except PamAxisError as exc:  # every error raised on purpose: bad input (exit 2) or a failed run (exit 1)
         if isinstance(exc, RunError):
-            print(f"pam-axis: {exc}", file=sys.stderr)
+            print(f"pam-axis: {one_line(str(exc))}", file=sys.stderr)
             return EXIT_FAILED
-        print(f"pam-axis: error: {exc}", file=sys.stderr)
+        print(f"pam-axis: error: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Terminated:
         print("pam-axis: terminated (SIGTERM)", file=sys.stderr)
