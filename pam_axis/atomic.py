@@ -171,11 +171,33 @@ class PendingFile:
         self.target = Path(target)
         self.temp = _make_temp(self.target, "file")
 
-    def commit(self) -> Path:
-        """Give the file the umask's permissions and rename it to the target; returns the target."""
+    def commit(self, replace: bool = True) -> Path:
+        """Give the file the umask's permissions and rename it to the target; returns the target.
+
+        Parameters
+        ----------
+        replace : bool
+            Replace a file at the target (False: refuse one that appeared meanwhile, exclusively: of two
+            writers of one name, the second is refused instead of replacing the first one's file).
+
+        Raises
+        ------
+        OutputError
+            ``replace=False`` and the target exists (the temporary file is removed).
+        """
         try:
             os.chmod(self.temp, 0o666 & ~umask())
-            os.replace(self.temp, self.target)
+            if replace:
+                os.replace(self.temp, self.target)
+            else:
+                try:
+                    os.link(self.temp, self.target)  # fails if the target exists, atomically
+                except FileExistsError:
+                    raise OutputError(
+                        f"{self.target}: another process wrote it meanwhile; nothing written (give "
+                        "--overwrite to replace it)"
+                    ) from None
+                self.discard()
         except BaseException:
             self.discard()
             raise
@@ -188,8 +210,11 @@ class PendingFile:
 
 
 @contextlib.contextmanager
-def atomic_file(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
-    """Open a temporary file for binary writing that replaces ``path`` when the block ends without error."""
+def atomic_file(path: str | os.PathLike[str], replace: bool = True) -> Iterator[BinaryIO]:
+    """Open a temporary file for binary writing that replaces ``path`` when the block ends without error.
+
+    ``replace=False``: a file that exists at ``path`` by then is not replaced (:meth:`PendingFile.commit`).
+    """
     pending = PendingFile(path)
     try:
         with open(pending.temp, "wb") as fh:
@@ -199,12 +224,15 @@ def atomic_file(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     except BaseException:
         pending.discard()
         raise
-    pending.commit()
+    pending.commit(replace)
 
 
-def write_file(path: str | os.PathLike[str], data: str | bytes) -> Path:
-    """Write ``data`` (text as UTF-8) to ``path`` atomically; returns the path."""
-    with atomic_file(path) as fh:
+def write_file(path: str | os.PathLike[str], data: str | bytes, replace: bool = True) -> Path:
+    """Write ``data`` (text as UTF-8) to ``path`` atomically; returns the path.
+
+    ``replace=False``: refuse (:class:`OutputError`) a file that exists at ``path`` by the time it is written.
+    """
+    with atomic_file(path, replace) as fh:
         fh.write(data.encode("utf-8") if isinstance(data, str) else data)
     return Path(path)
 
@@ -234,6 +262,13 @@ def _writable(directory: Path) -> str | None:
             return "read-only file system"
     if not os.access(directory, os.W_OK | os.X_OK, effective_ids=os.access in os.supports_effective_ids):
         return "permission denied"
+    try:  # what the permission bits do not tell (/proc, /sys, a full or odd file system): try it
+        fd, name = tempfile.mkstemp(dir=directory, prefix=f".probe.{os.getpid()}.", suffix=".partial")
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(name)
     return None
 
 
@@ -244,6 +279,8 @@ def check_output(
     kind: Kind = "dir",
     existing: Existing = "refuse",
     replaceable: Collection[str] | None = None,
+    make_parents: bool = True,
+    overwrite_flag: str | None = "--overwrite",
 ) -> Path:
     """Check before any work that ``path`` can take a command's output; returns the path to write.
 
@@ -260,7 +297,14 @@ def check_output(
         replace it (``--overwrite``), or keep writing into it (``--resume``; a directory must exist).
     replaceable : collection of str, optional
         With ``existing="replace"``: the names a directory may hold to be replaced (the files the command
-        writes), so that ``--overwrite`` never deletes anything it did not write. ``None``: any.
+        writes), so that ``--overwrite`` never deletes anything it did not write. An entry of such a name that
+        is not a regular file (a folder named ``figure.png``, a symbolic link) is not the command's either and
+        is refused too. ``None``: any.
+    make_parents : bool
+        Missing folders above ``path`` may be made (False: refused, for a file written only at the end).
+    overwrite_flag : str or None
+        The option that replaces an existing result, named in the message that refuses one (None: the
+        command has none).
 
     Returns
     -------
@@ -307,6 +351,8 @@ def check_output(
     if real == Path(real.anchor):
         raise OutputError(f"{shown}: is the root directory; name a new {what}")
     ancestor = target.parent
+    if not make_parents and not ancestor.exists():
+        raise OutputError(f"{shown}: no such directory {ancestor}")
     while not ancestor.exists():
         if ancestor.is_symlink():
             raise OutputError(
@@ -335,7 +381,8 @@ def check_output(
         if not target.is_file():
             raise OutputError(f"{shown}: exists and is not a regular file")
         if existing == "refuse":
-            raise OutputError(f"{shown}: exists (give --overwrite to replace it, or choose another name)")
+            hint = f"give {overwrite_flag} to replace it, or " if overwrite_flag else ""
+            raise OutputError(f"{shown}: exists ({hint}choose another name)")
         return target
     if not target.is_dir():
         raise OutputError(f"{shown}: exists and is not a directory")
@@ -343,11 +390,14 @@ def check_output(
     if not entries or existing == "keep":
         return target
     if existing == "refuse":
-        raise OutputError(
-            f"{shown}: directory exists and is not empty (give --overwrite to replace it, or choose a new "
-            "one)"
-        )
-    foreign = [e for e in entries if replaceable is not None and e not in replaceable]
+        hint = f"give {overwrite_flag} to replace it, or " if overwrite_flag else ""
+        raise OutputError(f"{shown}: directory exists and is not empty ({hint}choose a new one)")
+    foreign = [
+        e
+        for e in entries
+        if replaceable is not None
+        and (e not in replaceable or not (target / e).is_file() or (target / e).is_symlink())
+    ]
     if foreign:
         raise OutputError(
             f"{shown}: holds files this command does not write ({', '.join(_short(e) for e in foreign[:3])}"
@@ -534,6 +584,7 @@ def reserve(
     kind: Kind = "dir",
     existing: Existing = "refuse",
     replaceable: Collection[str] | None = None,
+    make_parents: bool = True,
 ) -> Reservation:
     """Check ``path`` (:func:`check_output`) and lock it against other writers until released.
 
@@ -541,7 +592,9 @@ def reserve(
     writers left in the target's directory is removed. A path another process holds is refused with one line
     (:class:`OutputError`).
     """
-    target = check_output(path, flag=flag, kind=kind, existing=existing, replaceable=replaceable)
+    target = check_output(
+        path, flag=flag, kind=kind, existing=existing, replaceable=replaceable, make_parents=make_parents
+    )
     reservation = Reservation(target, flag, kind, existing)
     reservation.given = Path(path)
     try:  # checked again under the lock: another process may have written it in between

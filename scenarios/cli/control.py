@@ -31,6 +31,8 @@ from pam_axis.scenarios.cli.options import (
     add_recording_option,
     apply_overrides,
     check_recording_path,
+    reserve_recording,
+    write_recording,
 )
 
 
@@ -106,7 +108,10 @@ def control(args: argparse.Namespace) -> int:
     scenario = prepared.scenario
     recording_path = check_recording_path(args.recording, args.overwrite)
     out = args.out if args.out is not None else default_out_dir(f"{scenario.name}-control")
-    with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
+    with (
+        reserve_out_dir(out, overwrite=args.overwrite) as reservation,
+        reserve_recording(recording_path, args.overwrite, reservation.path) as recording_path,
+    ):
         recording = _open_rerun(args, scenario.name)
         try:
             return _control(args, prepared, rig, bind, reservation, recording_path, recording)
@@ -162,7 +167,7 @@ def _control(
         with realtime_process(args.cpu, args.sched_fifo) as got:
             result = session.run()
     result.link["process"] = got
-    written = _write(prepared, result, reservation, recording_path, recording)
+    written = _write(prepared, result, reservation, recording_path, recording, args.overwrite)
     _report(result, written, recording_path)
     if recording is not None and recording.save_path is not None:
         print(f"rerun recording: {recording.save_path} (open it with: rerun {recording.save_path})")
@@ -197,8 +202,14 @@ def control_metrics(prepared: Any, result: Any) -> dict[str, Any]:
     return metrics
 
 
-def _write(prepared: Any, result: Any, reservation: Any, recording_path: Path | None, recording: Any) -> Path:
-    from pam_axis.atomic import write_file
+def _write(
+    prepared: Any,
+    result: Any,
+    reservation: Any,
+    recording_path: Path | None,
+    recording: Any,
+    overwrite: bool = False,
+) -> Path:
     from pam_axis.bridge.client import measured_series
     from pam_axis.scenarios.outputs.results import default_figure, write_run
     from pam_axis.scenarios.schema.scenario import dump_scenario
@@ -216,9 +227,7 @@ def _write(prepared: Any, result: Any, reservation: Any, recording_path: Path | 
         ),
     )
     if recording_path is not None:
-        from pam_axis.twin.recording import recording_bytes, recording_columns
-
-        write_file(recording_path, recording_bytes(recording_columns(result.series), recording_path.suffix))
+        write_recording(recording_path, result.series, overwrite)
     if recording is not None:
         from pam_axis.scenarios.rerun.log import log_controller_side
 

@@ -1,6 +1,7 @@
 """``pam-axis identify WHAT DATA --out DIR``: fit characteristics of the plant to measurements of a rig.
 
-One subcommand per characteristic (:data:`SUBCOMMANDS`). Each writes into ``--out DIR`` (absent or empty):
+One subcommand per characteristic (:data:`SUBCOMMANDS`). Each writes into ``--out DIR`` (absent or empty; with
+``--overwrite`` a previous result of these three files is replaced):
 ``identified.toml`` (a partial plant parameter file holding what was fitted, each value with its unit and
 source ``identified from <files>, <date>, +-<standard error>``), ``report.md`` (parameters with start value,
 identified value and standard error; residuals; correlation matrix; warnings) and ``figure.png``. The data
@@ -85,6 +86,12 @@ def add_out_argument(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         required=True,
         help=f"result directory, absent or empty: {', '.join(OUTPUT_FILES)}",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous result in --out (only a folder holding these files); the old one stays "
+        "until the new one is complete",
     )
 
 

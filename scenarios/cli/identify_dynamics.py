@@ -89,7 +89,8 @@ def run_dynamics(args: argparse.Namespace) -> int:
     dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
     if held_out is not None:
         dyn.recording_windows([held_out], base, settings)
-    reservation = reserve_out_dir(args.out, files=OUTPUT_FILES)  # held against other writers during the fit
+    # held against other writers during the fit
+    reservation = reserve_out_dir(args.out, overwrite=args.overwrite, files=OUTPUT_FILES)
 
     def progress(text: str) -> None:
         print(f"identify dynamics: {text}", file=sys.stderr, flush=True)

@@ -112,7 +112,7 @@ def _identify(
     from pam_axis.scenarios.outputs.results import reserve_out_dir
 
     # --out is checked, and held against other writers, before the data are read
-    with reserve_out_dir(args.out, files=OUTPUT_FILES) as reservation:
+    with reserve_out_dir(args.out, overwrite=args.overwrite, files=OUTPUT_FILES) as reservation:
         data = read()
         result = fit(data)
 

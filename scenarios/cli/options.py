@@ -8,9 +8,12 @@ command has into its scenario.
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
-from pam_axis.errors import InputError, input_context
+from pam_axis.errors import InputError, input_context, shown
 from pam_axis.scenarios.schema.scenario import Scenario
 
 __all__ = [
@@ -20,6 +23,8 @@ __all__ = [
     "add_recording_option",
     "apply_overrides",
     "check_recording_path",
+    "reserve_recording",
+    "write_recording",
 ]
 
 
@@ -156,5 +161,60 @@ def check_recording_path(value: str | None, overwrite: bool) -> Path | None:
     from pam_axis.twin.recording import SUFFIXES
 
     if Path(value).suffix.lower() not in SUFFIXES:
-        raise InputError(f"--recording {value}: must name a {', '.join(SUFFIXES)} file")
-    return check_output(value, flag="--recording", kind="file", existing="replace" if overwrite else "refuse")
+        raise InputError(f"--recording {shown(value)}: must name a {', '.join(SUFFIXES)} file")
+    return check_output(
+        value,
+        flag="--recording",
+        kind="file",
+        existing="replace" if overwrite else "refuse",
+        make_parents=False,  # written at the end of the run: its folder must be there from the start
+    )
+
+
+@contextlib.contextmanager
+def reserve_recording(path: Path | None, overwrite: bool, out: Path) -> Iterator[Path | None]:
+    """Hold the ``--recording`` file (:func:`check_recording_path`) against other writers for the run.
+
+    A second process writing the same file is refused at once (and, should one get past the lock, the file
+    is created exclusively without ``--overwrite``: :func:`write_recording`); a file inside the result
+    directory ``out`` is refused, since it would replace the run's own files or be deleted with them.
+
+    Parameters
+    ----------
+    path : Path | None
+        The checked file (None: no recording).
+    overwrite : bool
+        ``--overwrite``.
+    out : Path
+        The run's result directory (as reserved).
+
+    Yields
+    ------
+    Path | None
+        The file to write.
+    """
+    if path is None:
+        yield None
+        return
+    from pam_axis.atomic import reserve
+
+    home = out.resolve()
+    if path.resolve().is_relative_to(home):
+        raise InputError(
+            f"--recording {shown(str(path))}: is inside --out {shown(str(out))}, which holds only the run's "
+            "own files; name a file outside it"
+        )
+    existing = "replace" if overwrite else "refuse"
+    with reserve(path, flag="--recording", kind="file", existing=existing, make_parents=False) as held:
+        yield held.path
+
+
+def write_recording(path: Path, series: Mapping[str, Any], overwrite: bool) -> None:
+    """Write the logger's recording of a run's ``series`` to ``path`` (its format by the suffix).
+
+    Without ``overwrite`` the file is created exclusively: one that appeared meanwhile is not replaced.
+    """
+    from pam_axis.atomic import write_file
+    from pam_axis.twin.recording import recording_bytes, recording_columns
+
+    write_file(path, recording_bytes(recording_columns(series), path.suffix), replace=overwrite)

@@ -36,26 +36,24 @@ def _flatten(tree: dict, prefix: str = "") -> list[tuple[str, dict]]:
 
 def run(args: argparse.Namespace) -> int:
     """Print the parameters as JSON, TOML or a table, or write the TOML file."""
-    from pam_axis.atomic import write_file
+    from pam_axis.atomic import check_output, write_file
 
-    if args.out and not args.toml:
+    if args.out is not None and not args.toml:
         raise InputError("--out goes with --toml")
     if args.json and args.toml:
         raise InputError("--json and --toml: choose one")
+    out = None
+    if args.out is not None:  # checked before the parameter file is read, like every output
+        out = check_output(args.out, flag="--out", kind="file", make_parents=False, overwrite_flag=None)
     params = PlantParameters()
     if args.plant:
         params = load_parameter_file(args.plant)  # a ParameterFileError is an InputError
     if args.toml:
         header = f"from {Path(args.plant).name} on top of the defaults" if args.plant else ""
         text = dump_parameters(params, header=header)
-        if args.out:
-            out = Path(args.out)
-            if out.exists():
-                raise InputError(f"--out {out}: exists (choose another name or remove it)")
-            if not out.parent.is_dir():
-                raise InputError(f"--out {out}: no such directory {out.parent}")
-            write_file(out, text)
-            print(f"wrote {out}")
+        if out is not None:
+            write_file(out, text, replace=False)  # created exclusively: a file that appeared is kept
+            print(f"wrote {args.out}")
         else:
             print(text, end="")
         return 0

@@ -21,7 +21,6 @@ from typing import Any, TextIO
 
 import rerun as rr
 
-from pam_axis.atomic import write_file
 from pam_axis.errors import InputError, input_context
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 from pam_axis.scenarios.cli.options import (
@@ -30,6 +29,8 @@ from pam_axis.scenarios.cli.options import (
     add_recording_option,
     apply_overrides,
     check_recording_path,
+    reserve_recording,
+    write_recording,
 )
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
@@ -137,7 +138,10 @@ def run(args: argparse.Namespace) -> int:
         prepared = prepare(scenario)
     scenario = prepared.scenario
     out = args.out if args.out is not None else default_out_dir(scenario.name)
-    with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
+    with (
+        reserve_out_dir(out, overwrite=args.overwrite) as reservation,
+        reserve_recording(recording_path, args.overwrite, reservation.path) as recording_path,
+    ):
         recording = rerun_sink.open_recording(args, name=scenario.name)  # InputError for a bad --save
         try:
             return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
@@ -197,11 +201,7 @@ def _run(
             ),
         )
         if recording_path is not None:
-            from pam_axis.twin.recording import recording_bytes, recording_columns
-
-            write_file(
-                recording_path, recording_bytes(recording_columns(result.series), recording_path.suffix)
-            )
+            write_recording(recording_path, result.series, args.overwrite)
         return result, written
 
     def report(result: Any, written: Path) -> None:
