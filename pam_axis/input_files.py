@@ -65,7 +65,7 @@ def check_input_file(
     try:
         info = os.stat(text)
     except FileNotFoundError:
-        raise error(f"{name}: no such {what}") from None
+        raise error(f"{name}: no such {what} (cannot read it)") from None
     except OSError as exc:
         raise error(f"{name}: cannot read the {what} ({exc.strerror or exc})") from None
     if stat.S_ISDIR(info.st_mode):

@@ -26,3 +26,39 @@ MAX_TOML_DEPTH = 16
 MAX_TABLE_BYTES = 256 << 20
 #: Most data rows of one table file (a recording of MAX_SIM_TIME_S at 2 ms has 1.8 million).
 MAX_TABLE_ROWS = 2_000_000
+
+
+def check_workers(workers: int | None, engine: str, scheduler: str | None) -> None:
+    """Refuse a ``--workers`` below 1, or above :data:`MAX_WORKERS_PER_CORE` per core of this machine.
+
+    With a Dask ``scheduler`` the cluster's owner sizes it, and only the lower bound applies.
+
+    Parameters
+    ----------
+    workers : int or None
+        The option's value (None: the default, one per core).
+    engine : str
+        ``--engine`` (for the message).
+    scheduler : str or None
+        ``--scheduler`` (None: the workers are started on this machine).
+
+    Raises
+    ------
+    InputError
+        One line naming the option and the bound.
+    """
+    import os
+
+    from pam_axis.errors import InputError
+
+    if workers is None:
+        return
+    if workers < 1:
+        raise InputError(f"--workers = {workers} is out of range: must be >= 1")
+    cores = os.cpu_count() or 1
+    if scheduler is None and workers > cores * MAX_WORKERS_PER_CORE:
+        where = "a local Dask cluster" if engine == "dask" else "the local engine"
+        raise InputError(
+            f"--workers = {workers} is more than the {cores * MAX_WORKERS_PER_CORE} this machine has "
+            f"cores for ({where}); give --scheduler to use a Dask cluster's workers"
+        )

@@ -161,8 +161,55 @@ def parse_tables(data: Any, source: str) -> Tables:
             except (InputError, ValueError) as exc:
                 raise ParameterFileError(f"{source}: {exc}") from None
         out[table] = clean
-    apply_tables(PlantParameters(), out, source)  # the dataclasses' cross-field checks
+    params = apply_tables(PlantParameters(), out, source)  # the dataclasses' cross-field checks
+    problem = physical_problem(params.muscle)
+    if problem is not None:
+        raise ParameterFileError(f"{source}: {problem}")
     return out
+
+
+#: Points of the contraction range where :func:`physical_problem` evaluates the characteristics.
+_CHECK_POINTS = 101
+
+
+def physical_problem(muscle: Muscle) -> str | None:
+    """Say what makes a muscle physically meaningless for the twin and the controller (``None``: nothing).
+
+    Over the contraction range 0 .. ``max_contraction`` the pressure term of the force map, eq. (7),
+    Fbar(kappa) = sum alpha_m kappa^m [N/bar], must be positive (more pressure pulls harder; a zero or
+    negated map makes the muscle push, and the equilibrium pressures and the controller's model divide by
+    it), and the volume A(dl) = sum a_j dl^j of eq. (5) must be positive (the thermodynamics, eq. (6),
+    divide by the volume).
+
+    Parameters
+    ----------
+    muscle : Muscle
+        The muscle of a parameter set.
+
+    Returns
+    -------
+    str or None
+        One line naming the key and the point, or None.
+    """
+    import numpy as np
+
+    kappa = np.linspace(0.0, muscle.max_contraction, _CHECK_POINTS)
+    fbar = np.polynomial.polynomial.polyval(kappa, muscle.force_alpha)
+    if not np.all(fbar > 0.0):
+        i = int(np.argmax(~(fbar > 0.0)))
+        return (
+            f"muscle.force_alpha gives Fbar = {float(fbar[i]):.4g} N/bar at kappa = {float(kappa[i]):.3g}: "
+            "the force map must pull harder with more pressure (Fbar > 0) over 0..max_contraction"
+        )
+    dl = kappa * muscle.length
+    volume = np.polynomial.polynomial.polyval(dl, muscle.volume_a)
+    if not np.all(volume > 0.0):
+        i = int(np.argmax(~(volume > 0.0)))
+        return (
+            f"muscle.volume_a gives a volume of {float(volume[i]):.4g} m^3 at dl = {float(dl[i]):.3g} m: the "
+            "muscle's volume must be positive over 0..max_contraction"
+        )
+    return None
 
 
 def apply_tables(

@@ -18,6 +18,7 @@ reference (``physics="python"``), which gives the same numbers.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import weakref
@@ -47,6 +48,17 @@ _FATAL_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
 _FATAL_WARNING_INDEX = tuple((int(w), w.name) for w in _FATAL_WARNINGS)
+#: MuJoCo's last warning texts in this process (newest last). MuJoCo would print each on stderr and append it
+#: to ``MUJOCO_LOG.TXT`` in the working directory; the plant reports a failed step itself, from the warning
+#: counters of its data (:data:`_FATAL_WARNINGS`), as one line naming the sim time.
+MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=16)
+
+
+def _keep_warning(message: str) -> None:
+    MUJOCO_WARNINGS.append(str(message))
+
+
+mujoco.set_mju_user_warning(_keep_warning)
 
 
 def _forget(model: mujoco.MjModel) -> None:

@@ -12,9 +12,13 @@ excitation) exits 2 with one line and writes nothing.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from collections.abc import Sequence
+from typing import Any
 
-from pam_axis.errors import InputError
+from pam_axis.errors import InputError, shown
+from pam_axis.limits import check_workers
 from pam_axis.scenarios.cli.identify import OUTPUT_FILES, add_out_argument, write_outputs
 from pam_axis.scenarios.cli.main import EXIT_OK
 
@@ -69,8 +73,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
     from pam_axis.twin.params import PlantParameters
     from pam_axis.twin.recording import read_recording
 
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
+    check_workers(args.workers, args.engine, args.scheduler)
     if args.scheduler is not None and args.engine != "dask":
         raise InputError("--scheduler needs --engine dask")
     # ParameterFileError, RecordingError, IdentificationError, OutputError, EngineError: InputErrors
@@ -84,8 +87,18 @@ def run_dynamics(args: argparse.Namespace) -> int:
         position_scale_m=args.position_scale_m,
         max_evaluations=args.max_evaluations,
     )
-    paths = [k.strip() for k in args.fit.split(",") if k.strip()] if args.fit else list(dyn.DEFAULT_FIT)
-    dyn.fit_parameters(base, paths)
+    paths = fit_paths(args.fit, dyn.DEFAULT_FIT)
+    if args.validate is not None:
+        same = [f for f in args.recordings if _same_file(f, args.validate)]
+        if same:
+            raise InputError(
+                f"--validate {shown(args.validate)}: is also a recording of the fit ({shown(same[0])}); a "
+                "held-out recording must not be fitted"
+            )
+    twice = [f for i, f in enumerate(args.recordings) if any(_same_file(f, g) for g in args.recordings[:i])]
+    if twice:
+        raise InputError(f"{shown(twice[0])}: given twice; each recording counts once")
+    check_fit_ranges(base, dyn.fit_parameters(base, paths))
     dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
     if held_out is not None:
         dyn.recording_windows([held_out], base, settings)
@@ -109,6 +122,65 @@ def run_dynamics(args: argparse.Namespace) -> int:
     print(summary(fit, validation))
     print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")
     return EXIT_OK
+
+
+#: Tables whose keys ``--fit`` does not take: the integration settings and the sensors are not properties of
+#: the dynamics a prediction error can identify.
+NOT_FITTED_TABLES = ("simulation", "sensors")
+
+
+def fit_paths(text: str | None, default: Sequence[str]) -> list[str]:
+    """Return the keys of ``--fit KEY,...`` (``default`` when the option is not given).
+
+    Raises
+    ------
+    InputError
+        An empty list, or a key of :data:`NOT_FITTED_TABLES` (the keys themselves are checked by
+        :func:`pam_axis.twin.identification.dynamics.fit_parameters`).
+    """
+    if text is None:
+        return list(default)
+    paths = [k.strip() for k in text.split(",") if k.strip()]
+    if not paths:
+        raise InputError(f"--fit {shown(text)}: name at least one parameter (e.g. {', '.join(default[:2])})")
+    for path in paths:
+        if path.partition(".")[0] in NOT_FITTED_TABLES:
+            raise InputError(
+                f"--fit {shown(path)}: the {path.partition('.')[0]} settings are not fitted (fit keys of "
+                "mechanics, muscle, valve, supply or friction)"
+            )
+    return paths
+
+
+def check_fit_ranges(base: Any, parameters: Sequence[Any]) -> None:
+    """Refuse a fitted key whose range leaves the parameter set invalid (before the fit, not during it).
+
+    Each parameter is set to each end of its range with the others at their start values; a combination the
+    parameter set refuses (a rocker mass above what its inertia allows, ...) would stop the fit midway.
+    """
+    import numpy as np
+
+    from pam_axis.twin.identification import dynamics as dyn
+
+    start = np.array([p.start for p in parameters], float)
+    for i, p in enumerate(parameters):
+        for end in (p.lower, p.upper):
+            x = start.copy()
+            x[i] = end
+            try:
+                dyn.with_values(base, parameters, x)
+            except InputError as exc:
+                raise InputError(
+                    f"--fit {p.path}: its range {p.lower:.4g}..{p.upper:.4g} {p.unit} leaves the parameter "
+                    f"set invalid at {end:.4g} ({exc}); fit it together with what it depends on, or leave it"
+                ) from None
+
+
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
 
 
 def summary(fit, validation) -> str:

@@ -22,6 +22,7 @@ from typing import Any, TextIO
 import rerun as rr
 
 from pam_axis.errors import InputError, input_context
+from pam_axis.input_files import check_input_file
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 from pam_axis.scenarios.cli.options import (
     add_controller_options,
@@ -41,6 +42,7 @@ from pam_axis.scenarios.outputs.results import (
     write_run,
 )
 from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, dump_scenario, resolve_source
+from pam_axis.toml_files import MAX_TOML_BYTES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -125,8 +127,9 @@ def run(args: argparse.Namespace) -> int:
 
     out_stream = sys.stderr if args.stdout else sys.stdout
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
-        if value is not None and not Path(value).is_file():
-            raise InputError(f"{flag} {value}: no such parameter file")
+        if value is not None:
+            with input_context(flag):
+                check_input_file(value, "parameter file", MAX_TOML_BYTES)
     files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
     scenario = resolve_source(args.scenario, files)
     recording_path = check_recording_path(args.recording, args.overwrite)
@@ -206,7 +209,9 @@ def _run(
 
     def report(result: Any, written: Path) -> None:
         print(metrics_table(result.metrics), file=out_stream)
-        print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+        figure = written / FIGURE_FILE
+        drawn = f" (figure: {figure})" if figure.is_file() else " (no figure: too few samples)"
+        print(f"results: {written}/{drawn}", file=out_stream)
         if recording_path is not None:
             print(f"recording: {recording_path}", file=out_stream)
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError, input_context
-from pam_axis.limits import MAX_SIM_TIME_S, MAX_WORKERS_PER_CORE
+from pam_axis.limits import MAX_SIM_TIME_S, check_workers
 from pam_axis.scenarios.cli.main import EXIT_OK
 from pam_axis.scenarios.engines import ENGINES
 from pam_axis.scenarios.schema.scenario import MIN_DURATION_S, ParameterFiles
@@ -83,15 +83,7 @@ def _check_args(args: argparse.Namespace) -> None:
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
         if value is not None and not Path(value).is_file():
             raise InputError(f"{flag} {value}: no such parameter file")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers = {args.workers} is out of range: must be >= 1")
-    cores = os.cpu_count() or 1
-    if args.workers is not None and args.scheduler is None and args.workers > cores * MAX_WORKERS_PER_CORE:
-        where = "a local Dask cluster" if args.engine == "dask" else "the local engine"
-        raise InputError(
-            f"--workers = {args.workers} is more than the {cores * MAX_WORKERS_PER_CORE} this machine has "
-            f"cores for ({where}); give --scheduler to use a Dask cluster's workers"
-        )
+    check_workers(args.workers, args.engine, args.scheduler)
     if args.scheduler is not None and args.engine != "dask":
         raise InputError("--scheduler needs --engine dask")
     if args.scheduler is not None and SCHEDULER_PATTERN.fullmatch(args.scheduler) is None:

@@ -77,6 +77,7 @@ def read_force_bench(
     data = read_bench(path, COLUMNS, min_rows=2 * n_coefficients(degrees))
     check_contraction(data, muscle)
     check_pressure(data)
+    check_force_sign(data)
     levels = data.distinct("pressure_pa", PRESSURE_RESOLUTION_PA)
     if levels < 2:
         raise data.error(
@@ -111,6 +112,17 @@ def check_pressure(data: BenchData) -> None:
     data.require("pressure_pa", p > 0.0, "Pa: the pressure must be absolute and positive")
     if p.max() < 100.0:
         raise data.error(f"pressure_pa goes up to {p.max():g}: that looks like bar; give Pa (absolute)")
+
+
+def check_force_sign(data: BenchData) -> None:
+    """Refuse a negated force column: a muscle pulls, so most rows must read a tension (> 0 N)."""
+    force = data["force_n"]
+    slack = int(np.count_nonzero(force <= 0.0))
+    if 2 * slack > len(force):
+        raise data.error(
+            f"force_n is 0 N or less in {slack} of {len(force)} rows: a muscle pulls (tension > 0 N); is the "
+            "column negated?"
+        )
 
 
 def kappa_and_gauge_bar(dl: np.ndarray, p: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:

@@ -83,6 +83,7 @@ def read_valve_bench(path: str | Path, valve: Valve | None = None) -> BenchData:
     data.require(
         "downstream_pa", down <= up, "Pa is above upstream_pa (upstream is where the flow comes from)"
     )
+    check_flow_sign(data, valve)
     open_u = u[np.abs(u - valve.closed_voltage) > OPEN_STROKE_V]
     n_open = len(np.unique(np.round(open_u, 3)))
     if n_open < 2:
@@ -97,6 +98,25 @@ def read_valve_bench(path: str | Path, valve: Valve | None = None) -> BenchData:
             "throttle the downstream side (ISO 6358-1)"
         )
     return data
+
+
+def check_flow_sign(data: BenchData, valve: Valve) -> None:
+    """Refuse a negated flow column: positive into the muscle, so filling rows mostly > 0, venting rows < 0.
+
+    A column with the sign the other way round in both (or in the only kind measured) is refused.
+    """
+    u, flow = data["voltage_v"], data["mass_flow_kg_s"]
+    filling = flow[u > valve.closed_voltage + OPEN_STROKE_V]
+    venting = flow[u < valve.closed_voltage - OPEN_STROKE_V]
+    wrong_fill = filling.size > 0 and 2 * np.count_nonzero(filling < 0.0) > filling.size
+    wrong_vent = venting.size > 0 and 2 * np.count_nonzero(venting > 0.0) > venting.size
+    measured = filling.size or venting.size
+    if measured and (wrong_fill or not filling.size) and (wrong_vent or not venting.size):
+        raise data.error(
+            "mass_flow_kg_s has the wrong sign: filling rows (voltage above the closed "
+            f"{valve.closed_voltage:g} V) must flow into the muscle (> 0), venting rows out of it (< 0); is "
+            "the column negated?"
+        )
 
 
 def valve_flow(
