@@ -225,8 +225,8 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
         )
     if not head.strip(b"\0"):
         raise TableError(f"{path}: empty or all-zero file, not a MATLAB .mat file")
-    try:  # mat_dtype: a MATLAB logical comes back as bool (not as the uint8 it is stored as)
-        raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False, mat_dtype=True)
+    try:
+        raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
     except NotImplementedError:  # scipy's word for v7.3 files that lack the usual header text
         raise TableError(
             f"{path}: MATLAB v7.3 (HDF5) .mat files are not supported; save with '-v7'"
@@ -240,6 +240,8 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
         if len(structs) == 1:
             source = {f: getattr(structs[0], f) for f in structs[0]._fieldnames}
     _check_columns(path, list(source), required, kind="variable")
+    if any(np.asarray(source[name]).dtype == np.uint8 for name in required):
+        source = _logicals_as_bool(path, source, required)
     columns = {}
     for name in required:
         value = np.asarray(source[name])
@@ -255,6 +257,23 @@ def _read_mat(path: Path, required: tuple[str, ...]) -> Table:
             )
         columns[name] = value.astype(float)
     return _checked(Table(path, columns))
+
+
+def _logicals_as_bool(path: Path, source: dict, required: tuple[str, ...]) -> dict:
+    """Tell MATLAB logicals (stored as uint8) from uint8 columns: read again in MATLAB's classes."""
+    import scipy.io
+
+    again = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False, mat_dtype=True)
+    variables = {k: v for k, v in again.items() if not k.startswith("__")}
+    if not all(c in variables for c in required):
+        structs = [v for v in variables.values() if isinstance(v, scipy.io.matlab.mat_struct)]
+        if len(structs) == 1:
+            variables = {f: getattr(structs[0], f) for f in structs[0]._fieldnames}
+    out = dict(source)
+    for name in required:
+        if np.asarray(source[name]).dtype == np.uint8 and np.asarray(variables.get(name)).dtype == bool:
+            out[name] = np.asarray(variables[name])
+    return out
 
 
 # ----------------------------------------------------------------------------------------------------------

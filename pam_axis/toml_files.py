@@ -37,10 +37,12 @@ def _depth(value: Any, limit: int = MAX_TOML_DEPTH) -> int:
 
 
 #: A dotted key of more parts than this is refused before parsing (the TOML parser takes time quadratic in
-#: the number of parts: 20,000 take 16 s).
+#: the number of parts: 20,000 take 16 s). Possessive, and started only where a bare key can start, so that
+#: the search stays linear in the text.
 _MAX_KEY_PARTS = 4 * MAX_TOML_DEPTH
 _LONG_DOTTED_KEY = re.compile(
-    r"""(?:(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')[ \t]*\.[ \t]*)""" + f"{{{_MAX_KEY_PARTS}}}"
+    r"""(?<![A-Za-z0-9_-])(?:(?:[A-Za-z0-9_-]++|"[^"\n]*+"|'[^'\n]*+')[ \t]*+\.[ \t]*+)"""
+    + f"{{{_MAX_KEY_PARTS}}}"
 )
 
 

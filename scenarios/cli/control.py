@@ -106,7 +106,7 @@ def control(args: argparse.Namespace) -> int:
     with input_context(scenario.name):
         prepared = prepare(scenario)
     scenario = prepared.scenario
-    recording_path = check_recording_path(args.recording, args.overwrite)
+    recording_path = check_recording_path(args.recording, args.overwrite, args.out)
     out = args.out if args.out is not None else default_out_dir(f"{scenario.name}-control")
     with (
         reserve_out_dir(out, overwrite=args.overwrite) as reservation,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -140,7 +141,17 @@ def apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return scenario
 
 
-def check_recording_path(value: str | None, overwrite: bool) -> Path | None:
+def _refuse_inside(recording: str | Path, out: str | Path) -> None:
+    if Path(os.path.abspath(recording)).is_relative_to(Path(os.path.abspath(out))) or Path(
+        recording
+    ).resolve().is_relative_to(Path(out).resolve()):
+        raise InputError(
+            f"--recording {shown(str(recording))}: is inside --out {shown(str(out))}, which holds only the "
+            "run's own files; name a file outside it"
+        )
+
+
+def check_recording_path(value: str | None, overwrite: bool, out: str | None = None) -> Path | None:
     """Check ``--recording FILE``: a recording format, a file that may be written (or replaced).
 
     Parameters
@@ -149,6 +160,9 @@ def check_recording_path(value: str | None, overwrite: bool) -> Path | None:
         The option's value (None: not given).
     overwrite : bool
         ``--overwrite``: an existing file may be replaced.
+    out : str | None
+        ``--out`` if given: a recording inside it is refused (it would replace the run's own files, or be
+        deleted with them).
 
     Returns
     -------
@@ -162,6 +176,8 @@ def check_recording_path(value: str | None, overwrite: bool) -> Path | None:
 
     if Path(value).suffix.lower() not in SUFFIXES:
         raise InputError(f"--recording {shown(value)}: must name a {', '.join(SUFFIXES)} file")
+    if out is not None:
+        _refuse_inside(value, out)
     return check_output(
         value,
         flag="--recording",
@@ -198,12 +214,7 @@ def reserve_recording(path: Path | None, overwrite: bool, out: Path) -> Iterator
         return
     from pam_axis.atomic import reserve
 
-    home = out.resolve()
-    if path.resolve().is_relative_to(home):
-        raise InputError(
-            f"--recording {shown(str(path))}: is inside --out {shown(str(out))}, which holds only the run's "
-            "own files; name a file outside it"
-        )
+    _refuse_inside(path, out)
     existing = "replace" if overwrite else "refuse"
     with reserve(path, flag="--recording", kind="file", existing=existing, make_parents=False) as held:
         yield held.path

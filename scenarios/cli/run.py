@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
                 check_input_file(value, "parameter file", MAX_TOML_BYTES)
     files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
     scenario = resolve_source(args.scenario, files)
-    recording_path = check_recording_path(args.recording, args.overwrite)
+    recording_path = check_recording_path(args.recording, args.overwrite, args.out)
     scenario = apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
