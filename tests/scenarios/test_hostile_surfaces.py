@@ -144,7 +144,8 @@ def test_parameter_file_not_utf8_names_the_parameter_file(workdir, capsys):
     (workdir / "p.toml").write_bytes(b"[muscle]\nlength = 0.8 # \xff\xfe\n")
     refuse(["params", "--plant", "p.toml"], "p.toml: not UTF-8 text", capsys, workdir.parent)
     (workdir / "sc.toml").write_text(
-        'name = "x"\n[trajectory]\nstart_m = 0.0\nwaypoints_m = [0.1]\n[plant]\nparameters = "p.toml"\n', encoding="utf-8"
+        'name = "x"\n[trajectory]\nstart_m = 0.0\nwaypoints_m = [0.1]\n[plant]\nparameters = "p.toml"\n',
+        encoding="utf-8",
     )
     refuse(["run", "sc.toml"], "p.toml: not UTF-8 text", capsys, workdir.parent)
 
@@ -152,7 +153,7 @@ def test_parameter_file_not_utf8_names_the_parameter_file(workdir, capsys):
 @pytest.mark.parametrize(
     "text",
     [
-        "a" + ".a" * 5000 + " = 1\n",
+        "a" + ".a" * 50_000 + " = 1\n",  # the parser alone takes minutes: refused before it
         "x = " + "[" * 5000 + "]" * 5000 + "\n",
         "[muscle]\nx = " + "{a = " * 2000 + "1" + "}" * 2000 + "\n",
     ],
