@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from pam_axis.errors import InputError, shown
+from pam_axis.errors import InputError, input_context, shown
 from pam_axis.limits import check_workers
 from pam_axis.scenarios.cli.identify import OUTPUT_FILES, add_out_argument, write_outputs
 from pam_axis.scenarios.cli.main import EXIT_OK
@@ -167,13 +167,9 @@ def check_fit_ranges(base: Any, parameters: Sequence[Any]) -> None:
         for end in (p.lower, p.upper):
             x = start.copy()
             x[i] = end
-            try:
+            where = f"--fit {p.path} = {end:.4g} {p.unit} (an end of its range {p.lower:.4g}..{p.upper:.4g})"
+            with input_context(where):
                 dyn.with_values(base, parameters, x)
-            except InputError as exc:
-                raise InputError(
-                    f"--fit {p.path}: its range {p.lower:.4g}..{p.upper:.4g} {p.unit} leaves the parameter "
-                    f"set invalid at {end:.4g} ({exc}); fit it together with what it depends on, or leave it"
-                ) from None
 
 
 def _same_file(a: str, b: str) -> bool:

@@ -348,7 +348,7 @@ def test_identify_dynamics_recordings_are_bounded_and_in_pa(workdir, capsys):
         (["--fit", " , "], "name at least one parameter"),
         (["--fit", "simulation.timestep"], "the simulation settings are not fitted"),
         (["--fit", "sensors.encoder_resolution"], "the sensors settings are not fitted"),
-        (["--fit", "mechanics.rocker_mass"], "leaves the parameter set invalid"),
+        (["--fit", "mechanics.rocker_mass"], "an end of its range"),
         (["--validate", str(REC)], "is also a recording of the fit"),
         (["--workers", "100000"], "is more than the"),
         (["--workers", "100000", "--engine", "dask"], "a local Dask cluster"),
