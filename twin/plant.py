@@ -50,7 +50,7 @@ _FATAL_WARNINGS = (
 _FATAL_WARNING_INDEX = tuple((int(w), w.name) for w in _FATAL_WARNINGS)
 #: MuJoCo's last warning texts in this process (newest last). MuJoCo would print each on stderr and append it
 #: to ``MUJOCO_LOG.TXT`` in the working directory; the plant reports a failed step itself, from the warning
-#: counters of its data (:data:`_FATAL_WARNINGS`), as one line naming the sim time.
+#: counters of its data (``_FATAL_WARNINGS``), as one line naming the sim time.
 MUJOCO_WARNINGS: collections.deque[str] = collections.deque(maxlen=16)
 
 
