@@ -30,13 +30,13 @@ import dataclasses
 import json
 import math
 import re
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from pam_axis.errors import InputError
 from pam_axis.fields import FieldSpec, Style, check_field, field_spec
+from pam_axis.toml_files import TomlFileError, load_toml
 from pam_axis.twin.params import (
     Friction,
     Mechanics,
@@ -170,8 +170,55 @@ def parse_tables(data: Any, source: str) -> Tables:
             except (InputError, ValueError) as exc:
                 raise ParameterFileError(f"{source}: {exc}") from None
         out[table] = clean
-    apply_tables(PlantParameters(), out, source)  # the dataclasses' cross-field checks
+    params = apply_tables(PlantParameters(), out, source)  # the dataclasses' cross-field checks
+    problem = physical_problem(params.muscle)
+    if problem is not None:
+        raise ParameterFileError(f"{source}: {problem}")
     return out
+
+
+#: Points of the contraction range where :func:`physical_problem` evaluates the characteristics.
+_CHECK_POINTS = 101
+
+
+def physical_problem(muscle: Muscle) -> str | None:
+    """Say what makes a muscle physically meaningless for the twin and the controller (``None``: nothing).
+
+    Over the contraction range 0 .. ``max_contraction`` the pressure term of the force map, eq. (7),
+    Fbar(kappa) = sum alpha_m kappa^m [N/bar], must be positive (more pressure pulls harder; a zero or
+    negated map makes the muscle push, and the equilibrium pressures and the controller's model divide by
+    it), and the volume A(dl) = sum a_j dl^j of eq. (5) must be positive (the thermodynamics, eq. (6),
+    divide by the volume).
+
+    Parameters
+    ----------
+    muscle : Muscle
+        The muscle of a parameter set.
+
+    Returns
+    -------
+    str or None
+        One line naming the key and the point, or None.
+    """
+    import numpy as np
+
+    kappa = np.linspace(0.0, muscle.max_contraction, _CHECK_POINTS)
+    fbar = np.polynomial.polynomial.polyval(kappa, muscle.force_alpha)
+    if not np.all(fbar > 0.0):
+        i = int(np.argmax(~(fbar > 0.0)))
+        return (
+            f"muscle.force_alpha gives Fbar = {float(fbar[i]):.4g} N/bar at kappa = {float(kappa[i]):.3g}: "
+            "the force map must pull harder with more pressure (Fbar > 0) over 0..max_contraction"
+        )
+    dl = kappa * muscle.length
+    volume = np.polynomial.polynomial.polyval(dl, muscle.volume_a)
+    if not np.all(volume > 0.0):
+        i = int(np.argmax(~(volume > 0.0)))
+        return (
+            f"muscle.volume_a gives a volume of {float(volume[i]):.4g} m^3 at dl = {float(dl[i]):.3g} m: the "
+            "muscle's volume must be positive over 0..max_contraction"
+        )
+    return None
 
 
 def apply_tables(
@@ -196,16 +243,15 @@ def apply_tables(
 
 
 def read_tables(path: str | Path) -> Tables:
-    """Read and validate a parameter file; its tables (see :func:`parse_tables`)."""
-    path = Path(path)
+    """Read and validate a parameter file; its tables (see :func:`parse_tables`).
+
+    Read like every TOML input (:func:`pam_axis.toml_files.load_toml`): a regular file of at most 1 MB,
+    UTF-8, nested at most :data:`~pam_axis.limits.MAX_TOML_DEPTH` deep.
+    """
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ParameterFileError(f"{path}: cannot read the parameter file ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterFileError(f"{path}: not valid TOML: {exc}") from None
+        data = load_toml(path, "parameter file")
+    except TomlFileError as exc:
+        raise ParameterFileError(str(exc)) from None
     return parse_tables(data, str(path))
 
 

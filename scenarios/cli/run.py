@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from pam_axis.atomic import write_file
 from pam_axis.errors import InputError, input_context
+from pam_axis.input_files import check_input_file
 from pam_axis.scenarios.cli.main import EXIT_FAILED, EXIT_OK
 from pam_axis.scenarios.cli.options import (
     add_controller_options,
@@ -28,6 +28,8 @@ from pam_axis.scenarios.cli.options import (
     add_recording_option,
     apply_overrides,
     check_recording_path,
+    reserve_recording,
+    write_recording,
 )
 from pam_axis.scenarios.cli.progress import ProgressBar
 from pam_axis.scenarios.outputs.results import (
@@ -38,6 +40,7 @@ from pam_axis.scenarios.outputs.results import (
     write_run,
 )
 from pam_axis.scenarios.schema.scenario import ParameterFiles, Scenario, dump_scenario, resolve_source
+from pam_axis.toml_files import MAX_TOML_BYTES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -132,11 +135,12 @@ def run(args: argparse.Namespace) -> int:
     """
     out_stream = sys.stderr if args.stdout else sys.stdout
     for flag, value in (("--plant", args.plant), ("--controller-model", args.controller_model)):
-        if value is not None and not Path(value).is_file():
-            raise InputError(f"{flag} {value}: no such parameter file")
+        if value is not None:
+            with input_context(flag):
+                check_input_file(value, "parameter file", MAX_TOML_BYTES)
     files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
     scenario = resolve_source(args.scenario, files)
-    recording_path = check_recording_path(args.recording, args.overwrite)
+    recording_path = check_recording_path(args.recording, args.overwrite, args.out)
     scenario = apply_overrides(scenario, args)
     modes = _rerun_modes(args)
     if len(modes) > 1:
@@ -147,7 +151,10 @@ def run(args: argparse.Namespace) -> int:
         prepared = prepare(scenario)
     scenario = prepared.scenario
     out = args.out if args.out is not None else default_out_dir(scenario.name)
-    with reserve_out_dir(out, overwrite=args.overwrite) as reservation:
+    with (
+        reserve_out_dir(out, overwrite=args.overwrite) as reservation,
+        reserve_recording(recording_path, args.overwrite, reservation.path) as recording_path,
+    ):
         recording = None
         if modes:
             from pam_axis.scenarios.rerun import sink as rerun_sink
@@ -213,16 +220,14 @@ def _run(
             ),
         )
         if recording_path is not None:
-            from pam_axis.twin.recording import recording_bytes, recording_columns
-
-            write_file(
-                recording_path, recording_bytes(recording_columns(result.series), recording_path.suffix)
-            )
+            write_recording(recording_path, result.series, args.overwrite)
         return result, written
 
     def report(result: Any, written: Path) -> None:
         print(metrics_table(result.metrics), file=out_stream)
-        print(f"results: {written}/ (figure: {written / FIGURE_FILE})", file=out_stream)
+        figure = written / FIGURE_FILE
+        drawn = f" (figure: {figure})" if figure.is_file() else " (no figure: too few samples)"
+        print(f"results: {written}/{drawn}", file=out_stream)
         if recording_path is not None:
             print(f"recording: {recording_path}", file=out_stream)
 
