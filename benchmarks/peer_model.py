@@ -43,7 +43,7 @@ def _dpoly(coeffs: Sequence[float], x: Any) -> Any:
     return _poly([i * c for i, c in enumerate(coeffs)][1:], x)
 
 
-def continuous_rhs(model: NominalModel, x: Any, u: Any, tau_u: Any) -> Any:
+def continuous_rhs(model: NominalModel, x: Any, u: Any, tau_u: Any, carriage_mass: Any = None) -> Any:
     """dx/dt = f(x, u) of eq. (1) and (6) as a CasADi expression (SX or MX).
 
     Parameters
@@ -56,6 +56,9 @@ def continuous_rhs(model: NominalModel, x: Any, u: Any, tau_u: Any) -> Any:
         Input [u_l, u_r] (2-vector expression), Pa m^3/s.
     tau_u : Any
         Disturbance torque of eq. (1), N m (scalar expression).
+    carriage_mass : Any, optional
+        The carriage mass, kg (an expression, e.g. the online estimate as a parameter); default the
+        model's.
 
     Returns
     -------
@@ -64,6 +67,8 @@ def continuous_rhs(model: NominalModel, x: Any, u: Any, tau_u: Any) -> Any:
     """
     th = model.theta
     mc, lev = _theta_slice(th, "carriage_mass"), _theta_slice(th, "lever_length")
+    if carriage_mass is not None:
+        mc = carriage_mass
     mr, jr = _theta_slice(th, "rocker_mass"), _theta_slice(th, "rocker_inertia")
     ma, la = _theta_slice(th, "rod_mass"), _theta_slice(th, "mount_height")
     b, a = _theta_slice(th, "rocker_mount_offset"), _theta_slice(th, "frame_mount_offset")
@@ -113,13 +118,20 @@ def rhs_function(model: NominalModel) -> ca.Function:
     )
 
 
-def euler_function(model: NominalModel, ts: float) -> ca.Function:
-    """CasADi function ``F(x, u, tau_u) -> x + t_s f(x, u)``: the explicit-Euler model at t_s (eq. 8)."""
+def euler_function(model: NominalModel, ts: float, mass_input: bool = False) -> ca.Function:
+    """CasADi function ``F(x, u, tau_u) -> x + t_s f(x, u)``: the explicit-Euler model at t_s (eq. 8).
+
+    With ``mass_input`` the carriage mass is a fourth input, ``F(x, u, tau_u, m_c)`` (the online estimate).
+    """
     if not ts > 0.0:
         raise ValueError(f"ts = {ts!r} s must be > 0")
     x = ca.SX.sym("x", N_STATE)
     u = ca.SX.sym("u", N_INPUT)
     tau_u = ca.SX.sym("tau_u")
+    if mass_input:
+        mc = ca.SX.sym("m_c")
+        x_next = x + ts * continuous_rhs(model, x, u, tau_u, mc)
+        return ca.Function("euler", [x, u, tau_u, mc], [x_next], ["x", "u", "tau_u", "m_c"], ["x_next"])
     x_next = x + ts * continuous_rhs(model, x, u, tau_u)
     return ca.Function("euler", [x, u, tau_u], [x_next], ["x", "u", "tau_u"], ["x_next"])
 

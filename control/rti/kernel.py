@@ -37,6 +37,7 @@ from pam_axis.packed import Layout
 STATE_SCALE = np.array([0.1, 1.0, 1.0e5, 1.0e5])
 NX = 6  # 4 states + the previous input (2)
 NU = 2
+NA = 4  # the QP's A_i is zero outside its leading 4 x 4 block (the previous input is not propagated by A_i)
 
 #: The statistics an RTI step writes into its info vector: its own (no line search, no fallback solve).
 INFO = Layout(
@@ -253,7 +254,9 @@ def rti_step(
                 rvec[i, c] = wu2 * eu + wr2 * dc
     for c in range(6):
         z0[c] = 0.0
-    status, iters = solve_box_qp(a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, tol, max_iter)
+    status, iters = solve_box_qp(
+        a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, tol, max_iter, NA, NX, NU
+    )
     info[INFO_COST0] = cost0
     info[INFO_QP_ITER] = iters
     info[INFO_QP_STATUS] = status

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pam_axis.control.rti.riccati import leading_block, riccati_factor, riccati_solve
+from pam_axis.control.rti.riccati import riccati_factor, riccati_solve
 
 #: Status codes returned by :func:`solve_box_qp`.
 QP_OK = 0
@@ -80,6 +80,9 @@ def solve_box_qp(
     work: np.ndarray,
     tol: float,
     max_iter: int,
+    na: int,
+    nx: int,
+    nu: int,
 ) -> tuple[int, int]:
     """Solve the box-constrained OCP-QP; returns (status, interior-point iterations).
 
@@ -99,10 +102,17 @@ def solve_box_qp(
     max_iter : int
         Interior-point iterations at most (status ``QP_MAX_ITER`` when reached; x, u then hold the
         last, strictly feasible iterate).
+    na : int
+        Every A_k is zero outside its leading na x na block
+        (:func:`~pam_axis.control.rti.riccati.leading_block`; na = nx in general).
+    nx, nu : int
+        The state and input dimensions. ``na``, ``nx``, ``nu`` are compile-time constants (see
+        :func:`~pam_axis.control.rti.riccati.riccati_factor`).
     """
+    numba.literally(na)
+    numba.literally(nx)
+    numba.literally(nu)
     n = a.shape[0]
-    nx = a.shape[1]
-    nu = b.shape[2]
     o = 0
     p = work[o : o + (n + 1) * nx * nx].reshape((n + 1, nx, nx))
     o += (n + 1) * nx * nx
@@ -143,11 +153,10 @@ def solve_box_qp(
     )
     v = work[o : o + nx]
 
-    na = leading_block(a)
     # 1. unconstrained LQ optimum
-    if not riccati_factor(a, b, q, s, r, p, gain, lfac, pa, pb, rt, st, na):
+    if not riccati_factor(a, b, q, s, r, p, gain, lfac, pa, pb, rt, st, na, nx, nu):
         return QP_NOT_CONVEX, 0
-    riccati_solve(a, b, bvec, qvec, rvec, x0, p, gain, lfac, x, u, pvec, kff, v, na)
+    riccati_solve(a, b, bvec, qvec, rvec, x0, p, gain, lfac, x, u, pvec, kff, v, na, nx, nu)
     feasible = True
     for k in range(n):
         for i in range(nu):
@@ -185,13 +194,13 @@ def solve_box_qp(
                 for j in range(nu):
                     rm[k, i, j] = r[k, i, j]
                 rm[k, i, i] += sig[k, i]
-        if not riccati_factor(a, b, q, s, rm, p, gain, lfac, pa, pb, rt, st, na):
+        if not riccati_factor(a, b, q, s, rm, p, gain, lfac, pa, pb, rt, st, na, nx, nu):
             return QP_NOT_CONVEX, it
         # predictor (affine scaling)
         for k in range(n):
             for i in range(nu):
                 rv[k, i] = rvec[k, i] - sig[k, i] * u[k, i]
-        riccati_solve(a, b, bvec, qvec, rv, x0, p, gain, lfac, xc, uc, pvec, kff, v, na)
+        riccati_solve(a, b, bvec, qvec, rv, x0, p, gain, lfac, xc, uc, pvec, kff, v, na, nx, nu)
         for k in range(n):
             for i in range(nu):
                 d = uc[k, i] - u[k, i]
@@ -225,7 +234,7 @@ def solve_box_qp(
                 rv[k, i] = rvec[k, i] - sig[k, i] * u[k, i] - cl / tl[k, i] + cu / tu[k, i]
                 dzl_aff[k, i] = cl  # keep the targets for the multiplier step
                 dzu_aff[k, i] = cu
-        riccati_solve(a, b, bvec, qvec, rv, x0, p, gain, lfac, xc, uc, pvec, kff, v, na)
+        riccati_solve(a, b, bvec, qvec, rv, x0, p, gain, lfac, xc, uc, pvec, kff, v, na, nx, nu)
         for k in range(n):
             for i in range(nu):
                 d = uc[k, i] - u[k, i]
@@ -258,11 +267,13 @@ def solve_box_qp(
         infeas *= 1.0 - alpha
         if mu <= tol and infeas <= tol:
             _simulate(a, b, bvec, x0, u, x)
-            if _polish(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, tl, tu, zl, zu, work, tol):
+            if _polish(
+                a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, tl, tu, zl, zu, work, tol, na, nx, nu
+            ):
                 return QP_OK, it
             return QP_OK, it
     _simulate(a, b, bvec, x0, u, x)
-    _polish(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, tl, tu, zl, zu, work, tol)
+    _polish(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, tl, tu, zl, zu, work, tol, na, nx, nu)
     return QP_MAX_ITER, max_iter
 
 
@@ -353,6 +364,9 @@ def _polish(
     zu: np.ndarray,
     work: np.ndarray,
     tol: float,
+    na: int,
+    nx: int,
+    nu: int,
 ) -> bool:
     """Polish an interior-point iterate by an active-set step.
 
@@ -362,9 +376,10 @@ def _polish(
     the multipliers recovered from the costates have the right signs (all within ``tol`` relative); then x, u
     and z_l, z_u are replaced. Returns whether it was accepted.
     """
+    numba.literally(na)
+    numba.literally(nx)
+    numba.literally(nu)
     n = a.shape[0]
-    nx = a.shape[1]
-    nu = b.shape[2]
     fix = np.zeros((n, nu))
     val = np.zeros((n, nu))
     for k in range(n):
@@ -417,7 +432,9 @@ def _polish(
         np.empty((nx, nu)),
         np.empty((nu, nu)),
         np.empty((nu, nx)),
-        leading_block(a),
+        na,
+        nx,
+        nu,
     ):
         return False
     riccati_solve(
@@ -435,7 +452,9 @@ def _polish(
         np.empty((n + 1, nx)),
         np.empty((n, nu)),
         np.empty(nx),
-        leading_block(a),
+        na,
+        nx,
+        nu,
     )
     grad = np.empty((n, nu))
     for k in range(n):

@@ -82,6 +82,8 @@ def riccati_factor(
     rt: np.ndarray,
     st: np.ndarray,
     na: int,
+    nx: int,
+    nu: int,
 ) -> bool:
     """Backward Riccati factorisation.
 
@@ -100,14 +102,22 @@ def riccati_factor(
         Scratch, (nx, nx), (nx, nu), (nu, nu) and (nu, nx).
     na : int
         Every A_k is zero outside its leading na x na block (:func:`leading_block`; na = nx in general).
+    nx, nu : int
+        The state and input dimensions (``a.shape[1]``, ``b.shape[2]``).
 
     Returns
     -------
     False when some Rt_k is not positive definite (the problem is not strictly convex in u).
+
+    Notes
+    -----
+    ``na``, ``nx`` and ``nu`` are compile-time constants (:func:`numba.literally`): each set of dimensions
+    gets its own machine code with the small loops unrolled, 2-3x faster than loops over run-time sizes.
     """
+    numba.literally(na)
+    numba.literally(nx)
+    numba.literally(nu)
     n = a.shape[0]
-    nx = a.shape[1]
-    nu = b.shape[2]
     for i in range(nx):
         for j in range(nx):
             p[n, i, j] = q[n, i, j]
@@ -188,6 +198,8 @@ def riccati_solve(
     kff: np.ndarray,
     v: np.ndarray,
     na: int,
+    nx: int,
+    nu: int,
 ) -> None:
     """Backward vector pass and forward simulation with the factorisation of :func:`riccati_factor`.
 
@@ -211,12 +223,13 @@ def riccati_solve(
         Out: the feed-forward terms k_k, (N, nu).
     v : numpy.ndarray
         Scratch, (nx,).
-    na : int
-        As for :func:`riccati_factor`.
+    na, nx, nu : int
+        As for :func:`riccati_factor` (compile-time constants).
     """
+    numba.literally(na)
+    numba.literally(nx)
+    numba.literally(nu)
     n = a.shape[0]
-    nx = a.shape[1]
-    nu = b.shape[2]
     for i in range(nx):
         pvec[n, i] = qvec[n, i]
     for k in range(n - 1, -1, -1):

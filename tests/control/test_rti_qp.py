@@ -8,6 +8,7 @@ from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import lsq_linear
 
 from pam_axis.control.rti.qp import QP_OK, multipliers, qp_work_size, solve_box_qp
+from pam_axis.control.rti.riccati import leading_block
 
 
 def random_problem(rng: np.random.Generator, n: int, nx: int, nu: int, cond: float) -> dict[str, np.ndarray]:
@@ -91,6 +92,9 @@ def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float 
         work,
         tol,
         100,
+        leading_block(pr["a"]),
+        nx,
+        nu,
     )
     return status, iters, x, u, work
 
