@@ -18,7 +18,7 @@ Run from the repository root::
 
     python -m benchmarks.peers                   # both cases in full (several minutes: the NLP peers)
     python -m benchmarks.peers --duration-s 3.0  # every run shortened to 3 s simulated
-    python -m benchmarks.peers --quick           # a few hundred samples (what the tests run)
+    python -m benchmarks.peers --quick           # 100 samples of the nominal case (what the tests run)
 """
 
 from __future__ import annotations
@@ -80,10 +80,10 @@ def _load() -> float:
     return os.getloadavg()[0]
 
 
-def run(duration: float | None, kinds: Sequence[str]) -> list[dict[str, Any]]:
+def run(duration: float | None, kinds: Sequence[str], cases=CASES) -> list[dict[str, Any]]:
     """Every controller on every case; one row each (numbers SI)."""
     out = []
-    for case, mass, estimate in CASES:
+    for case, mass, estimate in cases:
         sc = load_builtin("nominal")
         if mass is not None:
             sc = sc.with_overrides(carriage_mass_kg=mass)
@@ -94,9 +94,9 @@ def run(duration: float | None, kinds: Sequence[str]) -> list[dict[str, Any]]:
         for label, kind in CONTROLLERS:
             if kind not in kinds:
                 continue
-            run_case(warm, _controller(kind, prepared.config, prepared.reference))
-            load0 = _load()
             ctrl = _controller(kind, prepared.config, prepared.reference)
+            run_case(warm, ctrl)  # kernels loaded, caches warm; the run resets the controller
+            load0 = _load()
             res = run_case(prepared, ctrl)
             stats = res["controller_stats"]
             m = res["metrics"]
@@ -172,7 +172,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--duration-s", type=float, default=None, help="shorten every run to this simulated time, s"
     )
-    p.add_argument("--quick", action="store_true", help=f"{QUICK_DURATION_S} s of each run")
+    p.add_argument("--quick", action="store_true", help=f"{QUICK_DURATION_S} s of the nominal case only")
     p.add_argument(
         "--only", nargs="+", default=[k for _, k in CONTROLLERS], choices=[k for _, k in CONTROLLERS],
         help="run only these controllers",
@@ -182,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     duration = QUICK_DURATION_S if args.quick else args.duration_s
     info = machine_info()
     t0 = time.perf_counter()
-    rows = run(duration, args.only)
+    rows = run(duration, args.only, CASES[:1] if args.quick else CASES)
     rat = ratios(rows)
     tab = table(rows)
     loads = [r["load_1min_before"] for r in rows] + [r["load_1min_after"] for r in rows]

@@ -7,8 +7,8 @@ Run from the repository root after the benchmark scripts::
 
 The block between ``<!-- BENCHMARKS:START -->`` and ``<!-- BENCHMARKS:END -->`` in docs/results.md is
 replaced by a small table of the headline figures of ``benchmarks/results/{nmpc_step,twin_step,closed_loop,
-peer_ipopt,sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A result
-file that is missing leaves its rows out.
+peer_ipopt,peers,sweep_throughput,rollout_scaling,cold_start}.json`` and the machine each was measured on. A
+result file that is missing leaves its rows out.
 """
 
 from __future__ import annotations
@@ -82,6 +82,28 @@ def rows() -> tuple[list[list[str]], list[str]]:
         figure = f"{_errors_mm(peer['project']['metrics'])} vs {_errors_mm(peer['peer']['metrics'])}"
         out.append(["max position error moving / steady: this project vs peer", figure, "peer_ipopt"])
         machines.append(machine_line(peer["machine"]))
+    peers = _load("peers")
+    if peers is not None:
+        for case in dict.fromkeys(r["case"] for r in peers["rows"]):
+            rows_c = [r for r in peers["rows"] if r["case"] == case]
+            names = " / ".join(r["kind"] for r in rows_c)
+            calls = " / ".join(f"{1e6 * r['nmpc_time']['median_s']:.0f}" for r in rows_c)
+            errs = " / ".join(f"{1e3 * r['max_moving_m']:.3f}" for r in rows_c)
+            solver = [
+                f"{r['kind']} {1e6 * r['solver_time']['median_s']:.0f}"
+                for r in rows_c
+                if r.get("solver_time")
+            ]
+            out.append([f"{case}: NMPC call median, {names}", f"{calls} us", "peers"])
+            out.append([f"{case}: peers' solver call alone, median", ", ".join(solver) + " us", "peers"])
+            out.append([f"{case}: max position error moving, {names}", f"{errs} mm", "peers"])
+            ratio = peers["ratios"].get(case, {})
+            if "rti_over_paper_median" in ratio:
+                figure = f"{ratio['rti_over_paper_median']:.2f}"
+                if "rti_over_hpipm_solver_median" in ratio:
+                    figure += f"; {ratio['rti_over_hpipm_solver_median']:.3f}"
+                out.append([f"{case}: rti median / paper median; / HPIPM solver median", figure, "peers"])
+        machines.append(machine_line(peers["machine"]))
     sweep = _load("sweep_throughput")
     if sweep is not None:
         r = sweep["results"]["median_samples_per_min"]

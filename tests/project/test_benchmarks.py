@@ -134,6 +134,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "nmpc_step",
         "peer_ipopt",
         "peer_tuning",
+        "peers",
         "closed_loop",
         "loop_profile",
         "rollout_scaling",
@@ -210,3 +211,57 @@ def test_common_helpers_summarise_and_refuse_bad_input(tmp_path: Path):
     path = common.write_json(tmp_path / "sub" / "r.json", {"x": float("nan"), "y": np.float64(2.0)})
     assert json.loads(path.read_text()) == {"x": None, "y": 2.0}
     assert [p.name for p in path.parent.iterdir()] == ["r.json"]
+
+
+def test_peer_mass_input_equals_the_control_model_at_that_mass(model):
+    """With the carriage mass as an input the peer's Euler step is the control model's at that mass."""
+    from pam_axis.control.model import MC, rhs
+
+    peer_model = _bench_module("peer_model")
+    ts = 0.002
+    step = peer_model.euler_function(model, ts, mass_input=True)
+    heavy = model.theta.copy()
+    heavy[MC] = 43.0
+    rng = np.random.default_rng(7)
+    x, u, tau_u = _random_states(rng, 50)
+    for xi, ui, ti in zip(x, u, tau_u, strict=True):
+        got = np.asarray(step(xi, ui, ti, 43.0)).ravel()
+        np.testing.assert_allclose(got, xi + ts * rhs(heavy, xi, ui, float(ti)), rtol=1e-9, atol=0.0)
+
+
+@pytest.mark.parametrize("offset", [0.0002, 0.005])
+def test_hpipm_peer_takes_the_rti_step(model, offset: float):
+    """From the same state, guess and reference, HPIPM's QP step equals the rti kernel's (same OCP).
+
+    0.2 mm from the set point no bound is active; 5 mm away the valves saturate (HPIPM's interior point
+    against the kernel's interior point and polish).
+    """
+    from pam_axis.control.config import ControllerConfig
+    from pam_axis.control.flatness import flat_grid
+    from pam_axis.control.model import MC
+    from pam_axis.control.rti.kernel import INFO, INFO_ACTIVE, RtiOptions, RtiWorkspace, rti_step
+
+    peer_nmpc = _bench_module("peer_nmpc")
+    cfg = ControllerConfig(method="rti")
+    m = cfg.horizon
+    grid = np.tile([0.0, 0.0, 0.0, 0.0, 4.0e5, 0.0], (m + 1, 1))
+    xd, ud = np.empty((m + 1, 4)), np.empty((m + 1, 2))
+    flat_grid(model.theta, grid, 0.0, xd, ud)
+    x0 = xd[0] + np.array([offset, 0.0, 0.0, 0.0])
+    opts = RtiOptions(
+        cfg.sample_time,
+        np.asarray(cfg.rti_state_weights, dtype=float),
+        cfg.rti_input_weight,
+        cfg.rti_rate_weight,
+        cfg.input_scale,
+        cfg.rti_qp_tol,
+        cfg.rti_qp_max_iter,
+    )
+    u = ud[:m].copy()
+    out, info = np.zeros(2), INFO.zeros()
+    rti_step(model.theta, tuple(opts), RtiWorkspace(m).arrays, x0, 0.0, u, ud[0].copy(), grid, 0, info, out)
+    peer = peer_nmpc.HpipmRti(model, peer_nmpc.StageCost.from_config(cfg))
+    got = peer.solve_horizon(x0, xd, ud, 0.0, float(model.theta[MC]))
+    assert peer.last.success
+    np.testing.assert_allclose(got, out, rtol=0.0, atol=1e-4 * cfg.input_scale)
+    assert (info[INFO_ACTIVE] > 0) == (offset > 0.001)  # the bounds matter only in the second case
