@@ -65,7 +65,7 @@ HEADERS = [
     "moving / steady mm",
     "NMPC call median / p99 us",
     "solver alone median / p99 us",
-    "iterations median / max",
+    "iterations median / max (rti: mean)",
     "failures / limit",
 ]
 
@@ -149,6 +149,8 @@ def table(rows: list[dict[str, Any]]) -> list[list[str]]:
     out = []
     for r in rows:
         its = "-" if r["iterations_median"] is None else fmt(r["iterations_median"], ".1f")
+        if r["kind"] == "rti" and r["iterations_median"] is not None:
+            its = f"mean {r['iterations_median']:.2f}"  # the rti reports the mean of its IP iterations
         if r["iterations_max"] is not None:
             its += f" / {r['iterations_max']}"
         fails = "-" if r["failures"] is None else f"{r['failures']} / {r['iteration_limit']}"

@@ -134,7 +134,8 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "nmpc_step",
         "peer_ipopt",
         "peer_tuning",
-        "peers",
+        # five controllers, three of them CasADi builds: about 30 s on a quiet machine
+        pytest.param("peers", marks=pytest.mark.slow),
         "closed_loop",
         "loop_profile",
         "rollout_scaling",
