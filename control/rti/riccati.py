@@ -111,7 +111,7 @@ def riccati_factor(
 
     Notes
     -----
-    ``na``, ``nx`` and ``nu`` are compile-time constants (:func:`numba.literally`): each set of dimensions
+    ``na``, ``nx`` and ``nu`` are compile-time constants (``numba.literally``): each set of dimensions
     gets its own machine code with the small loops unrolled, 2-3x faster than loops over run-time sizes.
     """
     numba.literally(na)
