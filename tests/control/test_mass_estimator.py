@@ -170,3 +170,69 @@ def test_config_validation() -> None:
         ControllerConfig(mass_forgetting=0.0)
     assert not ControllerConfig().mass_estimation
     assert dataclasses.replace(ControllerConfig(), mass_estimation=True).mass_estimation
+
+
+def _moving_estimator(seconds: float = 1.0, **options) -> tuple[MassEstimator, np.ndarray]:
+    """Return an estimator that has followed ``seconds`` of the 43 kg motion, and the rows that come next."""
+    rows = model_motion((HEAVY,), seconds + 0.2)
+    est = MassEstimator(NominalModel.nominal().theta.copy(), TS, **options)
+    est.reset(0.0, 0.0, 4.0e5, 4.0e5)
+    n = round(seconds / TS)
+    for phi, w, pl, pr in rows[:n]:
+        est.update(phi, w, pl, pr)
+    assert est.updates > 100
+    return est, rows[n:]
+
+
+def test_a_glitch_moves_the_estimate_by_the_clipped_error_only() -> None:
+    """One encoder reading 5 mrad off mid-motion: the update is that of an error clipped to ``max_error``.
+
+    The same estimator without the clip (``max_error`` = inf) moves by the unclipped error; the step of the
+    clipped one is that step scaled by max_error / |e| (the Kalman gain is the same: it does not depend on e).
+    The change detector is off in both, so that the covariance does not depend on e either, and the bounds
+    are wide, so that the projection does not cut the unclipped step.
+    """
+    options = {"change_level": np.inf, "bounds": (1.0, 1.0e4)}
+    clipped, rows = _moving_estimator(max_error=60.0, **options)
+    free, _ = _moving_estimator(max_error=np.inf, **options)
+    phi, w, pl, pr = rows[0]
+    before = clipped.params.copy()
+    m_clipped = clipped.update(phi + 5e-3, w, pl, pr)
+    m_free = free.update(phi + 5e-3, w, pl, pr)
+    e = clipped.row[-1] - clipped.psi @ before
+    assert abs(e) > 10 * 60.0  # N m: the glitch is far beyond the clip
+    step_free = m_free - before[0]
+    assert abs(step_free) > 1.0  # kg: unclipped, one glitch moves the estimate by kilograms
+    assert m_clipped - before[0] == pytest.approx(step_free * 60.0 / abs(e), rel=1e-9)
+
+
+def test_an_encoder_glitch_holds_the_update_for_hold_time() -> None:
+    """A rate step beyond ``max_rate_step``: no update for ``hold_time`` (50 samples), then updates again."""
+    est, rows = _moving_estimator(hold_time=0.1)
+    mass, updates = est.mass, est.updates
+    phi, w, pl, pr = rows[0]
+    est.update(phi, w + 1.0, pl, pr)  # the rate jumps by 1 rad/s in one sample
+    assert est.holds == 1
+    for phi, w, pl, pr in rows[1:50]:
+        est.update(phi, w, pl, pr)
+    assert est.updates == updates and est.mass == mass  # held: neither an update nor a move
+    for phi, w, pl, pr in rows[50:60]:
+        est.update(phi, w, pl, pr)
+    assert est.updates > updates and est.mass != mass
+    assert est.holds == 2  # the jump back from the glitch was implausible too
+
+
+def test_a_frozen_pressure_sensor_holds_the_update() -> None:
+    """A pressure reading repeated exactly (5 mbar noise never repeats) holds the update while it lasts."""
+    est, rows = _moving_estimator(hold_time=0.02)
+    est.update(*rows[0])
+    updates, mass = est.updates, est.mass
+    for phi, w, pl, _ in rows[1:40]:
+        est.update(phi, w, pl, rows[0, 3])  # the right sensor stuck at its last reading
+    assert est.updates == updates and est.mass == mass and est.holds == 39
+    for phi, w, pl, pr in rows[40:49]:  # readings again: held for hold_time (10 samples) from the last repeat
+        est.update(phi, w, pl, pr)
+    assert est.updates == updates
+    for phi, w, pl, pr in rows[49:60]:
+        est.update(phi, w, pl, pr)
+    assert est.updates > updates

@@ -74,6 +74,98 @@ def test_one_sample_solves_its_qp_and_lowers_the_stage_cost(reference) -> None:
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(out))
 
 
+def _dense_rti_solution(ctrl, x0, u_in, u_prev, ws, k):
+    """Write the RTI step's QP out densely and solve it by bounded linear least squares.
+
+    The kernel's stated cost (module docstring of :mod:`pam_axis.control.rti.kernel`) linearised along the
+    prediction of the clipped guess: the states by finite differences of the model's Euler step, the inputs'
+    bounds, the reference x_d, u_d taken from the step's workspace. Returns (inputs, cost before, cost after).
+    """
+    from scipy.optimize import lsq_linear
+
+    cfg, model = ctrl.config, ctrl.model
+    m, ts, us = cfg.horizon, cfg.sample_time, cfg.input_scale
+    wx, wu, wr = np.asarray(cfg.rti_state_weights), cfg.rti_input_weight, cfg.rti_rate_weight
+    xd, ud, lo, hi = ws.xd, ws.ud, ws.lo, ws.hi
+    ubar = np.clip(u_in, lo, hi)
+    xbar = [np.asarray(x0, float)]
+    for i in range(m):
+        xbar.append(model.step(xbar[i], ubar[i], 0.0, ts))
+    # sensitivities dx_i / du_j, by central differences of the Euler map along (xbar, ubar)
+    hx, hu = np.array([1e-6, 1e-5, 1.0, 1.0]), 1e-3 * us
+
+    def step(i, dx, du):
+        return model.step(xbar[i] + dx, ubar[i] + du, 0.0, ts)
+
+    jac_a, jac_b, no_x, no_u = [], [], np.zeros(4), np.zeros(2)
+    for i in range(m):
+        jac_a.append(
+            np.column_stack(
+                [
+                    (step(i, h * e, no_u) - step(i, -h * e, no_u)) / (2 * h)
+                    for h, e in zip(hx, np.eye(4), strict=True)
+                ]
+            )
+        )
+        jac_b.append(
+            np.column_stack([(step(i, no_x, hu * e) - step(i, no_x, -hu * e)) / (2 * hu) for e in np.eye(2)])
+        )
+    sens = np.zeros((m + 1, 4, 2 * m))
+    for i in range(m):
+        sens[i + 1] = jac_a[i] @ sens[i]
+        sens[i + 1][:, 2 * i : 2 * i + 2] += jac_b[i]
+    rows, rhs = [], []
+    for i in range(1, m + 1):  # 0.5 |W_x (x_i - x_d,i)|^2
+        rows.append(wx[:, None] * sens[i])
+        rhs.append(-wx * (xbar[i] - xd[i]))
+    for i in range(m):  # 0.5 |w_u (u_i - u_d,i) / u_s|^2 + 0.5 |w_r (u_i - u_i-1) / u_s|^2
+        sel = np.zeros((2, 2 * m))
+        sel[:, 2 * i : 2 * i + 2] = np.eye(2)
+        rows.append(wu / us * sel)
+        rhs.append(-wu / us * (ubar[i] - ud[i]))
+        before = np.zeros((2, 2 * m))
+        if i > 0:
+            before[:, 2 * i - 2 : 2 * i] = np.eye(2)
+        rows.append(wr / us * (sel - before))
+        rhs.append(-wr / us * (ubar[i] - (u_prev if i == 0 else ubar[i - 1])))
+    mat, vec = np.vstack(rows), np.concatenate(rhs)
+    sol = lsq_linear(mat, vec, bounds=((lo - ubar).ravel(), (hi - ubar).ravel()), method="bvls", tol=1e-14)
+    return ubar + sol.x.reshape(m, 2), 0.5 * vec @ vec, 0.5 * np.sum((mat @ sol.x - vec) ** 2)
+
+
+@pytest.mark.parametrize(
+    ("offset", "bounds_active"),
+    [((2e-3, 0.02, 0.1e5, -0.1e5), False), ((0.0, 0.0, 0.8e5, -0.8e5), True)],
+)
+def test_one_sample_is_the_dense_solve_of_its_stated_cost(reference, offset, bounds_active) -> None:
+    """An RTI sample on a short horizon equals an independent dense solve of the QP of its stated cost.
+
+    Off the reference while accelerating, with the previous input away from the guess (the rate term pulls):
+    the applied input, the shifted sequence and the two costs; once unconstrained, once with inputs on the
+    valves' bounds.
+    """
+    cfg = ControllerConfig(method="rti", horizon=8)
+    ctrl = RtiController(cfg, reference)
+    k = 300
+    x0 = ctrl._xd0[k] + np.array(offset)
+    u_in = ctrl._ud0[k : k + cfg.horizon].copy()
+    u_prev = u_in[0] + np.array([0.3, -0.2]) * cfg.input_scale
+    ctrl._u_prev[:] = u_prev
+    ws, info, out, u = RtiWorkspace(cfg.horizon), np.zeros(INFO_SIZE), np.zeros(2), u_in.copy()
+    ctrl._rti(x0, 0.0, k, u, ws, info, out)
+    assert info[INFO_QP_STATUS] == QP_OK
+    want, cost0, cost1 = _dense_rti_solution(ctrl, x0, u_in, u_prev, ws, k)
+    on_bound = np.isclose(want, ws.lo, rtol=0, atol=1e-9 * cfg.input_scale) | np.isclose(
+        want, ws.hi, rtol=0, atol=1e-9 * cfg.input_scale
+    )
+    assert bool(on_bound.any()) == bounds_active
+    tol = 1e-5 * cfg.input_scale
+    np.testing.assert_allclose(out, want[0], rtol=0, atol=tol)
+    np.testing.assert_allclose(u[:-1], want[1:], rtol=0, atol=tol)
+    assert info[INFO_COST0] == pytest.approx(cost0, rel=1e-6)
+    assert info[INFO_COST1] == pytest.approx(cost1, rel=1e-4, abs=1e-9 * cost0)
+
+
 def test_a_sample_reports_the_rti_statistics_through_its_own_info_layout(reference) -> None:
     """StepInfo reads the RTI's own info entries; the paper NMPC's halvings and fallbacks read 0."""
     ctrl = RtiController(ControllerConfig(method="rti"), reference)

@@ -10,6 +10,10 @@ length) and ``mass_grid.toml`` (seed 0).
 
 from __future__ import annotations
 
+import math
+
+import pytest
+
 #: Monte Carlo: samples (of 64) that pass, per bar title of :data:`pam_axis.scenarios.sweeps.summary.BARS`
 #: and ``"all"`` (every bar met). Measured: all 37, position moving 37, position steady 64, mean pressure
 #: moving 63, mean pressure steady 64.
@@ -43,3 +47,29 @@ CLOSED_LOOP_SHORTFALL = {
         "arrival"
     ),
 }
+
+#: Ceilings of the strict expected failures above: the worst each may get and still count as the known
+#: shortfall (about 25 % above the measured figure, m). Worse than that, or diverged, it is a regression: the
+#: test fails (:class:`BeyondCeiling` is not the AssertionError the expected failure accepts).
+MASS_GRID_POSITION_CEILING_M = {35.0: 2.9e-3, 40.0: 3.8e-3}
+CLOSED_LOOP_CEILING_M = {"second_trajectory_43kg": 80e-3}
+
+
+class BeyondCeiling(Exception):
+    """A known shortfall got worse than its ceiling, or the run diverged: a failure, never an expected one."""
+
+
+def expected_shortfall(reason: str) -> pytest.MarkDecorator:
+    """Mark a strict expected failure of a bar that only an ``AssertionError`` (the bar itself) satisfies."""
+    return pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason)
+
+
+def check_ceiling(what: str, error_m: float, ceiling_m: float, diverged: bool) -> None:
+    """Raise :class:`BeyondCeiling` if a known shortfall diverged or its error exceeds its ceiling."""
+    if diverged or not math.isfinite(error_m):
+        raise BeyondCeiling(f"{what}: the run diverged (a known shortfall must still run to its end)")
+    if error_m > ceiling_m:
+        raise BeyondCeiling(
+            f"{what}: max position error {1e3 * error_m:.3g} mm above the ceiling of the known shortfall "
+            f"({1e3 * ceiling_m:.3g} mm): a regression"
+        )

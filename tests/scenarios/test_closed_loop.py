@@ -229,7 +229,7 @@ def test_paper_bars_hold_for_other_noise_seeds(seed, mass):
 
 def _second(case: str):
     reason = robustness_floors.CLOSED_LOOP_SHORTFALL.get(case)
-    return pytest.param(case, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else case
+    return pytest.param(case, marks=robustness_floors.expected_shortfall(reason)) if reason else case
 
 
 @pytest.mark.slow
@@ -238,6 +238,9 @@ def test_paper_bars_hold_on_a_second_trajectory(case):
     """Strokes of 0.45, 0.32, 0.53, 0.38 and 0.28 m, rest inside the workspace: not the tuning trajectory."""
     mass = 43.0 if case.endswith("_43kg") else 18.0
     m, result, _ = _case(case)
+    ceiling = robustness_floors.CLOSED_LOOP_CEILING_M.get(case)
+    if ceiling is not None:  # a known shortfall: no worse than its ceiling
+        robustness_floors.check_ceiling(case, m["max_position_error_m"], ceiling, result.diverged)
     assert m["samples_steady"] > 5 * 400  # five dwells, each steady for 1 s at 2 ms
     assert_paper_bars(m, result, mass)
 

@@ -10,6 +10,7 @@ step is wrapped): the test sees the hidden temporary directory appear, then kill
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import subprocess
@@ -270,6 +271,50 @@ def test_overwrite_replaces_a_directory(tmp_path, monkeypatch, exchange):
             (tmp / "f.txt").write_text(content)
     assert (out / "f.txt").read_text() == "new"
     assert sorted(os.listdir(tmp_path)) == ["o"]
+
+
+@pytest.mark.parametrize("exchange", ["renameat2", "two renames"])
+def test_overwrite_keeps_the_old_directory_until_the_new_one_is_in_place(tmp_path, monkeypatch, exchange):
+    """Nothing of the old result is removed before the new one sits at the path, on either replace path.
+
+    Every removal and rename is watched: when anything is deleted, the path already holds the new result;
+    and when the last rename fails, the old result is still on disk (beside the path, under the name it was
+    moved to).
+    """
+    if exchange == "two renames":
+        monkeypatch.setattr(atomic, "exchange_paths", None)
+    out = tmp_path / "o"
+    with atomic.reserve(out, existing="replace") as reservation, reservation.directory() as tmp:
+        (tmp / "f.txt").write_text("old")
+    real_rmtree, real_rename, seen = atomic.shutil.rmtree, atomic.os.rename, []
+
+    def watched_rmtree(path, *args, **kwargs):
+        seen.append((out / "f.txt").read_text())  # what the path holds when something is deleted
+        return real_rmtree(path, *args, **kwargs)
+
+    monkeypatch.setattr(atomic.shutil, "rmtree", watched_rmtree)
+    with atomic.reserve(out, existing="replace") as reservation, reservation.directory() as tmp:
+        (tmp / "f.txt").write_text("new")
+    assert (out / "f.txt").read_text() == "new"
+    assert seen and set(seen) == {"new"}
+    assert sorted(os.listdir(tmp_path)) == ["o"]
+    if exchange == "renameat2":
+        return
+
+    # the new result cannot be moved in: the old one survives
+    def failing_rename(src, dst, *args, **kwargs):
+        if Path(dst) == out and Path(src).name.startswith(".o."):
+            raise OSError(errno.EIO, "no rename")
+        return real_rename(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(atomic.shutil, "rmtree", real_rmtree)
+    monkeypatch.setattr(atomic.os, "rename", failing_rename)
+    with pytest.raises(OSError), atomic.reserve(out, existing="replace") as reservation:
+        with reservation.directory() as tmp:
+            (tmp / "f.txt").write_text("newer")
+    monkeypatch.setattr(atomic.os, "rename", real_rename)
+    kept = [f.read_text() for f in tmp_path.rglob("f.txt")]
+    assert "new" in kept, kept
 
 
 def test_overwrite_never_deletes_what_the_command_did_not_write(workdir, capsys):

@@ -93,13 +93,20 @@ def test_mass_grid_steady_and_pressure_bars_at_every_mass(mass: float, mass_grid
 
 def _position_param(mass: float):
     reason = robustness_floors.MASS_GRID_POSITION_SHORTFALL.get(mass)
-    return pytest.param(mass, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else mass
+    return pytest.param(mass, marks=robustness_floors.expected_shortfall(reason)) if reason else mass
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mass", [_position_param(m) for m in MASSES])
 def test_mass_grid_position_bar_at_every_mass(mass: float, mass_grid) -> None:
-    """The bar that applies at this mass (2 mm below 43 kg, 6 mm from 43 kg), over the whole run."""
+    """The bar that applies at this mass (2 mm below 43 kg, 6 mm from 43 kg), over the whole run.
+
+    A mass that misses it today (a strict expected failure) is held to its ceiling instead.
+    """
     row = mass_grid[0][mass]
+    ceiling = robustness_floors.MASS_GRID_POSITION_CEILING_M.get(mass)
+    if ceiling is not None:
+        worst = max(row["max_position_error_moving_m"], row["max_position_error_m"])
+        robustness_floors.check_ceiling(f"mass grid, {mass:g} kg", worst, ceiling, failed(row))
     assert row["max_position_error_moving_m"] <= moving_bar_m(mass)
     assert row["max_position_error_m"] <= moving_bar_m(mass)

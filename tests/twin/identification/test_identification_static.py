@@ -1,18 +1,22 @@
 """Static identification: the fits of eq. (7), eq. (5) and the ISO 6358 valve model against known truths.
 
-Synthetic bench files come from examples/make_bench_data.py (fit B of the parameter set with 5 N noise, the
-parameter set's volume characteristic, a valve with C = 2.4e-8, b = 0.35) with seeds other than the shipped
-files'; the truths are evaluated with the twin's own physics formulas.
+Synthetic bench files come from tests/helpers/paper_bench.py (fit B of the parameter set with 5 N noise, the
+parameter set's volume characteristic, a valve with C = 2.4e-8, b = 0.35), which writes the paper's equations
+out again (tests/helpers/paper_model.py) instead of calling the product's formulas: a wrong formula in the
+product fits these data badly instead of agreeing with itself. The flow bench has subsonic filling rows and
+venting rows whose downstream (exhaust) port is throttled above the atmosphere. The truths are evaluated with
+paper_model too; the fitted values with what the twin uses.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import tomllib
 from pathlib import Path
 
 import numpy as np
+import paper_bench
+import paper_model
 import pytest
 
 from pam_axis.scenarios.outputs.identification.report import format_report
@@ -25,7 +29,6 @@ from pam_axis.twin.physics.muscle import force_coefficients, muscle_force
 from pam_axis.twin.physics.muscle import volume as twin_volume
 from pam_axis.twin.physics.valve import conductances, iso6358_flow
 
-REPO = Path(__file__).resolve().parents[3]
 TRUTH_MUSCLE = Muscle.with_force_map("measured")
 TRUTH_VALVE = Valve(sonic_conductance=2.4e-8, critical_ratio=0.35)
 #: The region the fitted characteristics are held against: 0..25 % contraction, 1..7 bar absolute.
@@ -33,16 +36,9 @@ GRID_DL = np.linspace(0.0, 0.25, 51) * Muscle().length
 GRID_P = np.linspace(1.0, 7.0, 31) * BAR
 
 
-def _bench_module():
-    spec = importlib.util.spec_from_file_location("make_bench_data", REPO / "examples" / "make_bench_data.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def make_bench():
-    return _bench_module().make
+    return paper_bench.make
 
 
 def _write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
@@ -57,6 +53,16 @@ def _write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
 def _forces(muscle: Muscle) -> np.ndarray:
     a, b = force_coefficients(muscle)
     return np.array([[muscle_force(a, b, dl, p)[0] for p in GRID_P] for dl in GRID_DL])
+
+
+def _paper_forces(muscle: Muscle) -> np.ndarray:
+    params = dataclasses.replace(PlantParameters(), muscle=muscle)
+    return np.array([[paper_model.force(params, dl, p) for p in GRID_P] for dl in GRID_DL])
+
+
+def _paper_volumes(muscle: Muscle) -> np.ndarray:
+    params = dataclasses.replace(PlantParameters(), muscle=muscle)
+    return np.array([[paper_model.volume(params, dl, p) for p in GRID_P] for dl in GRID_DL])
 
 
 def _volumes(muscle: Muscle) -> np.ndarray:
@@ -78,7 +84,7 @@ def test_force_from_fit_b_with_5n_noise_within_1_percent_of_fmax(make_bench, tmp
     make_bench(tmp_path, seed)
     result = force.fit_force(force.read_force_bench(tmp_path / "force.csv"))
     fitted = result.parameters().muscle
-    truth, got = _forces(TRUTH_MUSCLE), _forces(fitted)
+    truth, got = _paper_forces(TRUTH_MUSCLE), _forces(fitted)
     f_max = Muscle().max_force
     # What the twin uses (a tendon cannot push: F >= 0) over the whole region ...
     assert np.max(np.abs(np.maximum(got, 0.0) - np.maximum(truth, 0.0))) <= 0.01 * f_max
@@ -90,8 +96,8 @@ def test_force_from_fit_b_with_5n_noise_within_1_percent_of_fmax(make_bench, tmp
 def test_force_fit_is_exact_on_noiseless_data(tmp_path):
     kappa, p_g = np.meshgrid(np.linspace(0.0, 0.25, 11), np.arange(1.0, 7.0))
     dl, p = kappa.ravel() * TRUTH_MUSCLE.length, ATMOSPHERE_PA + p_g.ravel() * BAR
-    a, b = force_coefficients(TRUTH_MUSCLE)
-    f = np.array([muscle_force(a, b, x, y)[0] for x, y in zip(dl, p, strict=True)])
+    truth = dataclasses.replace(PlantParameters(), muscle=TRUTH_MUSCLE)
+    f = np.array([paper_model.force(truth, x, y) for x, y in zip(dl, p, strict=True)])
     path = _write_csv(tmp_path / "f.csv", {"contraction_m": dl, "pressure_pa": p, "force_n": f})
     result = force.fit_force(force.read_force_bench(path))
     np.testing.assert_allclose(result.value("muscle", "force_alpha"), TRUTH_MUSCLE.force_alpha, rtol=1e-7)
@@ -135,16 +141,14 @@ def test_volume_within_1_percent(make_bench, tmp_path, seed):
     result = volume.fit_volume(volume.read_volume_bench(tmp_path / "volume.csv"))
     fitted = result.parameters().muscle
     assert fitted.volume_b0 + fitted.volume_b1 * BAR == pytest.approx(1.0, abs=1e-12)  # B(1 bar) = 1
-    rel = np.abs(_volumes(fitted) / _volumes(Muscle()) - 1.0)
+    rel = np.abs(_volumes(fitted) / _paper_volumes(Muscle()) - 1.0)
     assert rel.max() <= 0.01
 
 
 def test_volume_fit_is_exact_on_noiseless_data(tmp_path):
     m = Muscle()
     dl, p = (g.ravel() for g in np.meshgrid(np.linspace(0.0, 0.2, 9), np.linspace(2e5, 7e5, 6)))
-    v = np.array(
-        [twin_volume(m.volume_a, m.volume_b0, m.volume_b1, x, y)[0] for x, y in zip(dl, p, strict=True)]
-    )
+    v = np.array([paper_model.volume(PlantParameters(), x, y) for x, y in zip(dl, p, strict=True)])
     path = _write_csv(tmp_path / "v.csv", {"contraction_m": dl, "pressure_pa": p, "volume_m3": v})
     result = volume.fit_volume(volume.read_volume_bench(path))
     np.testing.assert_allclose(result.value("muscle", "volume_a"), m.volume_a, rtol=1e-6)
@@ -175,6 +179,18 @@ def test_valve_flow_is_the_twins_model_per_path():
     assert got == pytest.approx(v.sonic_conductance * v.reference_density * 7e5 - leak, rel=1e-12)
     vent = valve.valve_flow(v, np.array([0.0]), np.array([7e5]), np.array([1e5]), ports)[0]
     assert vent == pytest.approx(-v.sonic_conductance * v.reference_density * 7e5, rel=1e-12)
+
+
+def test_valve_flow_is_the_paper_model_on_every_kind_of_bench_row(tmp_path):
+    """Every row of a flow bench, the subsonic ones and the venting ones against a throttled exhaust too."""
+    data = read_bench(paper_bench.make(tmp_path, 7)["valve_flow.csv"], valve.COLUMNS, min_rows=8)
+    u, up, down = data["voltage_v"], data["upstream_pa"], data["downstream_pa"]
+    venting, r = u < 5.0, down / up
+    assert np.count_nonzero(venting & (down > 1.5 * ATMOSPHERE_PA) & (r > TRUTH_VALVE.critical_ratio)) > 20
+    assert np.count_nonzero(~venting & (r > TRUTH_VALVE.critical_ratio)) > 20
+    got = valve.valve_flow(paper_bench.RIG_VALVE, u, up, down, valve.PortPressures.nominal())
+    want = [paper_bench.bench_flow(paper_bench.RIG, *row) for row in zip(u, up, down, strict=True)]
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("seed", [1, 2])
