@@ -10,8 +10,10 @@ recordings are made by the script of the shipped example, ``examples/make_rig_re
 the files in ``examples/rig/``.
 
 Tolerances (relative to the truth): n, conductance and force scale 3 %, carriage mass 5 %, critical ratio
-10 %, carriage Coulomb friction 25 %, viscous friction 50 %; the pivot friction (0.2 N m next to the
-carriage's 20 N x 0.75 m) is only reported.
+10 %, carriage Coulomb friction 25 %, viscous friction 10 %; each is tighter than the start's error, so a
+parameter left at its start fails. The pivot friction (0.2 N m next to the carriage's 20 N x 0.75 m) is more
+than the data resolve: the fit must say so (a "poorly determined" warning) and its standard error must cover
+the truth within three.
 """
 
 from __future__ import annotations
@@ -60,8 +62,10 @@ TOLERANCE = {
     "mechanics.carriage_mass": 0.05,
     "valve.critical_ratio": 0.10,
     "friction.carriage_coulomb": 0.25,
-    "friction.carriage_viscous": 0.50,
+    "friction.carriage_viscous": 0.10,
 }
+#: The one fitted parameter the recording cannot resolve (measured here: 0.337 +- 0.112 N m, truth 0.2).
+UNRESOLVED = "friction.pivot_coulomb"
 
 
 EXAMPLE = Path(__file__).resolve().parents[3] / "examples"
@@ -129,15 +133,22 @@ def test_identified_values_within_tolerance(rig: dict) -> None:
     assert sorted(found) == sorted(DEFAULT_FIT)
     text = (rig["out"] / "identified.toml").read_text()
     assert "identified from rec.csv" in text and "+-" in text
+    assert sorted([*TOLERANCE, UNRESOLVED]) == sorted(DEFAULT_FIT)
     rows = []
     for path, value in found.items():
         true = get_value(truth, path)
         rel = (value - true) / true
         rows.append(f"{path}: {value:.5g} (truth {true:.5g}, {100 * rel:+.2f} %)")
         if path in TOLERANCE:
+            start = get_value(PlantParameters(), path)
+            assert TOLERANCE[path] < abs(start - true) / true, path  # the start itself must fail
             assert abs(rel) <= TOLERANCE[path], "\n".join(rows)
     print("\n".join(rows))
     report = (rig["out"] / "report.md").read_text()
+    assert f"{UNRESOLVED} is poorly determined" in report
+    line = next(x for x in text.splitlines() if x.startswith(UNRESOLVED.split(".")[1] + " = "))
+    std_error = float(line.rsplit("+-", 1)[1].split()[0].rstrip(",;"))
+    assert abs(found[UNRESOLVED] - get_value(truth, UNRESOLVED)) <= 3.0 * std_error, line
     assert "| parameter | start | identified | standard error | unit |" in report
     assert "## Correlation matrix" in report and "optimistic" in report
     assert (rig["out"] / "figure.png").stat().st_size > 10_000
