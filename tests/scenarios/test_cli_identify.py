@@ -7,6 +7,8 @@ import os
 import tomllib
 from pathlib import Path
 
+import numpy as np
+import paper_bench
 import pytest
 
 from pam_axis.scenarios.cli import identify
@@ -20,13 +22,52 @@ FILES = {"force": "force.csv", "volume": "volume.csv", "valve": "valve_flow.csv"
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    header = path.read_text(encoding="utf-8").splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {c: data[:, i] for i, c in enumerate(header)}
+
+
+def what_changed(made: Path, shipped: Path) -> str:
+    """Say how a regenerated bench file differs from the shipped one: rows, columns, by how much."""
+    a, b = _columns(made), _columns(shipped)
+    if list(a) != list(b):
+        return f"columns {list(a)} instead of {list(b)}"
+    if len(a[next(iter(a))]) != len(b[next(iter(b))]):
+        return f"{len(a[next(iter(a))])} rows instead of {len(b[next(iter(b))])}"
+    moved = []
+    for c in b:
+        diff = np.abs(a[c] - b[c])
+        if diff.max() > 0.0:
+            rel = float(np.max(diff / np.maximum(np.abs(b[c]), 1e-300)))
+            moved.append(f"{c}: {np.count_nonzero(diff)} rows, max {diff.max():.3g} ({100 * rel:.3g} %)")
+    return "; ".join(moved) or "the same values, written differently"
+
+
 def test_example_files_are_regenerated_exactly_by_their_script(tmp_path):
     spec = importlib.util.spec_from_file_location("make_bench_data", REPO / "examples" / "make_bench_data.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     module.make(tmp_path)  # the default seed
     for name in FILES.values():
-        assert (tmp_path / name).read_bytes() == (BENCH / name).read_bytes(), name
+        made, shipped = tmp_path / name, BENCH / name
+        assert made.read_bytes() == shipped.read_bytes(), (
+            f"examples/bench/{name} differs from what examples/make_bench_data.py makes now "
+            f"({what_changed(made, shipped)}). These files are the product's own formulas on a known rig: a "
+            "difference means a formula changed. Regenerate them only for a change of the physics that is "
+            "meant (and say so in the commit), never to make this test pass."
+        )
+
+
+def test_a_changed_bench_file_is_described_by_column(tmp_path):
+    shipped = BENCH / "valve_flow.csv"
+    cols = _columns(shipped)
+    cols["mass_flow_kg_s"] = cols["mass_flow_kg_s"] * np.where(cols["voltage_v"] < 5.0, 1.1, 1.0)
+    made = paper_bench.write_csv(tmp_path / "valve_flow.csv", cols)
+    text = what_changed(made, shipped)
+    n_vent = int(np.count_nonzero(cols["voltage_v"] < 5.0))
+    assert text.startswith(f"mass_flow_kg_s: {n_vent} rows, max ") and text.endswith("(10 %)")
+    assert what_changed(shipped, shipped) == "the same values, written differently"
 
 
 @pytest.mark.parametrize("what", list(FILES))
