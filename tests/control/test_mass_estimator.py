@@ -218,7 +218,7 @@ def test_an_encoder_glitch_holds_the_update_for_hold_time() -> None:
     assert est.updates == updates and est.mass == mass  # held: neither an update nor a move
     for phi, w, pl, pr in rows[50:60]:
         est.update(phi, w, pl, pr)
-    assert est.updates > updates and est.mass != mass
+    assert est.updates == updates + 9 and est.mass != mass  # the hold ends at rows[51]: 9 updates
     assert est.holds == 2  # the jump back from the glitch was implausible too
 
 
@@ -235,4 +235,4 @@ def test_a_frozen_pressure_sensor_holds_the_update() -> None:
     assert est.updates == updates
     for phi, w, pl, pr in rows[49:60]:
         est.update(phi, w, pl, pr)
-    assert est.updates > updates
+    assert est.updates == updates + 11  # every one of them: the motion excites the estimate

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
 import numpy as np
+import paper_model
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
@@ -15,7 +17,7 @@ from pam_axis.twin.params import PlantParameters, Valve
 from pam_axis.twin.physics import spool as spool_module
 from pam_axis.twin.physics.muscle import pressure_rate
 from pam_axis.twin.physics.spool import Spool
-from pam_axis.twin.physics.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow
+from pam_axis.twin.physics.valve import conductances, flow_function, iso6358_flow, muscle_mass_flow, opening
 from pam_axis.twin.plant import Twin
 
 P = PlantParameters()
@@ -166,6 +168,28 @@ def test_opening_is_linear_past_the_overlap() -> None:
     assert c == pytest.approx([0.0, 0.5, 1.0])
     c = [conductances(u, 1.0, 5.0, 10.0, 0.1, 0.0)[1] for u in (4.9, 2.45, 0.0)]
     assert c == pytest.approx([0.0, 0.5, 1.0])
+
+
+def test_opening_saturates_beyond_the_stroke_and_the_idle_side_is_shut() -> None:
+    """Past the end of the stroke (a spool beyond 10 V or 0 V) the port is fully open, never more."""
+    assert opening(11.0, 5.0, 10.0, 0.1) == (1.0, 0.0)
+    assert opening(-1.0, 5.0, 10.0, 0.1) == (0.0, 1.0)
+    assert opening(7.55, 5.0, 10.0, 0.1) == (pytest.approx(0.5), 0.0)
+    assert opening(2.45, 5.0, 10.0, 0.1) == (0.0, pytest.approx(0.5))
+    assert opening(5.05, 5.0, 10.0, 0.1) == (0.0, 0.0)  # inside the overlap: shut, not negative
+
+
+@pytest.mark.parametrize("temperature", [253.15, 333.15])
+def test_flow_scales_with_the_root_of_the_temperature_ratio(temperature: float) -> None:
+    """The flow goes with sqrt(T_0 / T_up): at air temperatures other than the reference, both ways."""
+    params = dataclasses.replace(P, supply=dataclasses.replace(S, temperature=temperature))
+    for p1, p2 in ((7e5, 1.4e5), (7e5, 5e5), (2e5, 6e5)):
+        got = iso6358_flow(
+            2e-8, V.critical_ratio, V.reference_density, V.reference_temperature, p1, p2, temperature
+        )
+        want = paper_model.iso6358(params, 2e-8, max(p1, p2), min(p1, p2)) * (1.0 if p1 >= p2 else -1.0)
+        assert got == pytest.approx(want, rel=1e-12)
+    assert math.sqrt(V.reference_temperature / temperature) != pytest.approx(1.0, abs=0.05)
 
 
 def test_spool_exact_discretisation_matches_the_ode() -> None:
