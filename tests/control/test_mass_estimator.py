@@ -222,13 +222,16 @@ def test_an_encoder_glitch_holds_the_update_for_hold_time() -> None:
     assert est.holds == 2  # the jump back from the glitch was implausible too
 
 
-def test_a_frozen_pressure_sensor_holds_the_update() -> None:
+@pytest.mark.parametrize("side", [2, 3])
+def test_a_frozen_pressure_sensor_holds_the_update(side: int) -> None:
     """A pressure reading repeated exactly (5 mbar noise never repeats) holds the update while it lasts."""
     est, rows = _moving_estimator(hold_time=0.02)
     est.update(*rows[0])
     updates, mass = est.updates, est.mass
-    for phi, w, pl, _ in rows[1:40]:
-        est.update(phi, w, pl, rows[0, 3])  # the right sensor stuck at its last reading
+    for row in rows[1:40]:
+        stuck = row.copy()
+        stuck[side] = rows[0, side]  # the left (2) or right (3) sensor stuck at its last reading
+        est.update(*stuck)
     assert est.updates == updates and est.mass == mass and est.holds == 39
     for phi, w, pl, pr in rows[40:49]:  # readings again: held for hold_time (10 samples) from the last repeat
         est.update(phi, w, pl, pr)
