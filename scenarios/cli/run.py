@@ -145,16 +145,17 @@ def run(args: argparse.Namespace) -> int:
     modes = _rerun_modes(args)
     if len(modes) > 1:
         raise InputError(f"{' and '.join(modes)}: choose one Rerun sink")
-    from pam_axis.scenarios.closed_loop.runner import prepare
-
-    with input_context(scenario.name):
-        prepared = prepare(scenario)
-    scenario = prepared.scenario
     out = args.out if args.out is not None else default_out_dir(scenario.name)
+    # the outputs are checked and held before the plant is built: a refused --out costs no simulation import
     with (
         reserve_out_dir(out, overwrite=args.overwrite) as reservation,
         reserve_recording(recording_path, args.overwrite, reservation.path) as recording_path,
     ):
+        from pam_axis.scenarios.closed_loop.runner import prepare
+
+        with input_context(scenario.name):
+            prepared = prepare(scenario)
+        scenario = prepared.scenario
         recording = None
         if modes:
             from pam_axis.scenarios.rerun import sink as rerun_sink
