@@ -17,6 +17,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,7 +25,9 @@ from pam_axis.errors import InputError
 from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.scenarios.outputs import columns
 from pam_axis.tables import TableError, read_table
-from pam_axis.twin.plant import Twin, TwinError
+
+if TYPE_CHECKING:  # reading and checking an input needs no MuJoCo: the plant is imported by who builds it
+    from pam_axis.twin.plant import Twin
 
 #: Columns the input must have.
 INPUT_COLUMNS = columns.REPLAY_INPUT
@@ -130,6 +133,8 @@ def replay(
     progress : Callable[[float], None], optional
         Called with the fraction done, now and then.
     """
+    from pam_axis.twin.plant import TwinError
+
     period = twin.params.simulation.control_period
     t0 = float(inputs.t[0])
     periods = math.floor((float(inputs.t[-1]) - t0) / period + 1e-9)

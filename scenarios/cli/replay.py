@@ -13,6 +13,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pam_axis.atomic import Reservation, write_file
 from pam_axis.errors import InputError
@@ -27,7 +28,9 @@ from pam_axis.scenarios.replay import read_input, replay
 from pam_axis.tables import table_bytes
 from pam_axis.twin.param_files import load_parameter_file
 from pam_axis.twin.params import ATMOSPHERE_PA, BAR, PlantParameters
-from pam_axis.twin.plant import Twin
+
+if TYPE_CHECKING:
+    from pam_axis.twin.plant import Twin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,6 +81,8 @@ def _plant(args: argparse.Namespace) -> PlantParameters:
 
 def _twin(args: argparse.Namespace, params: PlantParameters) -> Twin:
     # The parameters and the twin refuse bad values with an InputError, which main reports.
+    from pam_axis.twin.plant import Twin  # MuJoCo and the compiled callbacks: only once the input is checked
+
     if args.mass_kg is not None:
         params = params.with_carriage_mass(args.mass_kg)
     twin = Twin(params, seed=args.seed)
