@@ -105,6 +105,13 @@ def _muscle(args: argparse.Namespace) -> Any:
     return muscle
 
 
+def _figures() -> Any:
+    """Return the figure module (matplotlib), imported once the data are fitted, not for a refusal."""
+    from pam_axis.scenarios.outputs.identification import figures
+
+    return figures
+
+
 def _identify(
     args: argparse.Namespace, read: Callable[[], Any], fit: Callable[[Any], Any], figure: Any
 ) -> int:
@@ -140,7 +147,6 @@ def _identify(
 
 def run_force(args: argparse.Namespace) -> int:
     """``identify force``."""
-    from pam_axis.scenarios.outputs.identification import figures
     from pam_axis.twin.identification import force
 
     muscle = _muscle(args)
@@ -148,13 +154,12 @@ def run_force(args: argparse.Namespace) -> int:
         args,
         read=lambda: force.read_force_bench(args.bench, muscle, args.degrees),
         fit=lambda data: force.fit_force(data, muscle, args.degrees),
-        figure=lambda data, result: figures.force_figure(data, result, muscle),
+        figure=lambda data, result: _figures().force_figure(data, result, muscle),
     )
 
 
 def run_volume(args: argparse.Namespace) -> int:
     """``identify volume``."""
-    from pam_axis.scenarios.outputs.identification import figures
     from pam_axis.twin.identification import volume
 
     muscle = _muscle(args)
@@ -162,13 +167,12 @@ def run_volume(args: argparse.Namespace) -> int:
         args,
         read=lambda: volume.read_volume_bench(args.bench, muscle),
         fit=lambda data: volume.fit_volume(data, muscle),
-        figure=lambda data, result: figures.volume_figure(data, result, muscle),
+        figure=lambda data, result: _figures().volume_figure(data, result, muscle),
     )
 
 
 def run_valve(args: argparse.Namespace) -> int:
     """``identify valve``."""
-    from pam_axis.scenarios.outputs.identification import figures
     from pam_axis.twin.identification import valve
     from pam_axis.twin.params import Supply, Valve
 
@@ -186,5 +190,5 @@ def run_valve(args: argparse.Namespace) -> int:
         args,
         read=lambda: valve.read_valve_bench(args.bench, start),
         fit=lambda data: valve.fit_valve(data, start, ports),
-        figure=lambda data, result: figures.valve_figure(data, result, start, ports),
+        figure=lambda data, result: _figures().valve_figure(data, result, start, ports),
     )
