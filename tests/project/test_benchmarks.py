@@ -146,7 +146,8 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "twin_structures",
     ],
 )
-@pytest.mark.slow  # a child process per script, 5-60 s each: the whole suite (CI's readme environment) runs them
+# a child process per script, 5-60 s each: the whole suite (CI's readme environment) runs them
+@pytest.mark.slow
 def test_benchmark_script_runs_quick(script: str, tmp_path: Path):
     """Each benchmark script runs end to end with --quick, exits 0 and writes its JSON and markdown."""
     json_out = tmp_path / f"{script}.json"
