@@ -23,6 +23,7 @@ whether normalised values are written back, what a list may be - is its :class:`
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -70,6 +71,11 @@ class FieldSpec:
         Position among the controller variations of a sweep (0: not a sweep variation).
     noun : str
         What a value of the wrong type should have been, in the message (a string's default: ``"a string"``).
+    fit_range : tuple of float or None
+        The closed range a physical rig's value plausibly lies in, where it is narrower than ``bounds``: what
+        an identification searches (``pam-axis identify dynamics``); None: ``bounds``.
+    fit_source : str
+        Where ``fit_range`` comes from (components' data, the physics of the rig).
     """
 
     kind: str
@@ -83,17 +89,34 @@ class FieldSpec:
     key_range: tuple[float, float] | None = None
     sweep: int = 0
     noun: str = ""
+    fit_range: tuple[float, float] | None = None
+    fit_source: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"field kind {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.bounds.choices and self.kind != "str":
             raise ValueError(f"a {self.kind} field cannot have choices {self.bounds.choices!r}")
+        if self.fit_range is not None:
+            lo, hi = self.fit_range
+            if not (lo < hi and self.bounds.contains(lo) and self.bounds.contains(hi)):
+                raise ValueError(f"fit range {self.fit_range!r} is not a range inside {self.bounds.text()}")
+            if not self.fit_source:
+                raise ValueError(f"fit range {self.fit_range!r} without its source")
 
     @property
     def unit(self) -> str:
         """The field's unit (``"1"``: dimensionless, ``""``: none declared)."""
         return self.bounds.unit
+
+    @property
+    def search_range(self) -> tuple[float, float]:
+        """The closed range an identification searches: ``fit_range``, else ``bounds`` (inf: open-ended)."""
+        if self.fit_range is not None:
+            return self.fit_range
+        lo = -math.inf if self.bounds.lo is None else float(self.bounds.lo)
+        hi = math.inf if self.bounds.hi is None else float(self.bounds.hi)
+        return lo, hi
 
     @property
     def file_bounds(self) -> Bounds:
@@ -151,6 +174,8 @@ def declare(
     key_range: tuple[float, float] | None = None,
     sweep: int = 0,
     noun: str = "",
+    fit_range: tuple[float, float] | None = None,
+    fit_source: str = "",
 ) -> Any:
     """Declare a validated dataclass field (the arguments are those of :class:`FieldSpec`).
 
@@ -162,7 +187,7 @@ def declare(
         One of :data:`KINDS`.
     bounds : Bounds, optional
         The accepted values and their unit.
-    doc, source, key, length, optional, outside, key_range, sweep, noun
+    doc, source, key, length, optional, outside, key_range, sweep, noun, fit_range, fit_source
         See :class:`FieldSpec`.
 
     Returns
@@ -170,7 +195,21 @@ def declare(
     dataclasses.Field
         The field, its :class:`FieldSpec` in the metadata under :data:`FIELD`.
     """
-    spec = FieldSpec(kind, bounds, doc, source, key, length, optional, outside, key_range, sweep, noun)
+    spec = FieldSpec(
+        kind,
+        bounds,
+        doc,
+        source,
+        key,
+        length,
+        optional,
+        outside,
+        key_range,
+        sweep,
+        noun,
+        fit_range,
+        fit_source,
+    )
     if isinstance(default, list):
         default = tuple(default)
     return dataclasses.field(default=default, metadata={FIELD: spec})

@@ -36,13 +36,25 @@ def param(
     *,
     lo_open: bool = False,
     doc: str = "",
+    fit: tuple[float, float] | None = None,
+    fit_source: str = "",
 ) -> Any:
     """Declare a parameter field with its unit, provenance and accepted closed (or left-open) range.
 
     A thin form of :func:`pam_axis.fields.declare`: a number, or a vector of numbers if the default is one.
+    ``fit`` is the range a physical rig's value plausibly lies in where the accepted range is wider (what
+    ``identify dynamics`` searches), ``fit_source`` where it comes from (``docs/parameters.md``, fit ranges).
     """
     kind = "floats" if isinstance(default, list | tuple) else "float"
-    return declare(default, kind, Bounds(lo, hi, lo_open=lo_open, unit=unit), source=source, doc=doc)
+    return declare(
+        default,
+        kind,
+        Bounds(lo, hi, lo_open=lo_open, unit=unit),
+        source=source,
+        doc=doc,
+        fit_range=fit,
+        fit_source=fit_source,
+    )
 
 
 #: How the plant's concepts report a bad value: ``Mechanics.carriage_mass = -1.0 kg is out of range: ...``;
@@ -82,7 +94,17 @@ FORCE_MAPS = {"datasheet": FORCE_MAP_DATASHEET, "measured": FORCE_MAP_MEASURED}
 class Mechanics(_Validated):
     """Rigid-body parameters of carriage, rocker and lateral connecting rods (paper, Fig. 2 and eq. 1)."""
 
-    carriage_mass: float = param(18.0, "kg", "paper", 0.0, 500.0, lo_open=True, doc="m_C")
+    carriage_mass: float = param(
+        18.0,
+        "kg",
+        "paper",
+        0.0,
+        500.0,
+        lo_open=True,
+        doc="m_C",
+        fit=(2.0, 120.0),
+        fit_source="an empty carriage plate to the heaviest load a pair of DMSP-20 moves at 1 m/s^2",
+    )
     lever_length: float = param(
         0.75, "m", "EST: phi(+-0.33 m) = +-23.75 deg", 0.1, 5.0, doc="l, pivot to carriage guide at z_C = 0"
     )
@@ -150,6 +172,8 @@ class Muscle(_Validated):
         0.5,
         1.5,
         doc="s_F: eq. (7) force times s_F (a rig's muscles against the map)",
+        fit=(0.6, 1.4),
+        fit_source="muscles of one type differ by up to about 20 % in force; margin for an aged muscle",
     )
     volume_a: tuple[float, ...] = param(
         (2.7080e-4, 2.5903e-3, -4.5457e-3, -1.3762e-3),
@@ -159,9 +183,25 @@ class Muscle(_Validated):
     )
     volume_b0: float = param(0.99, "1", "EST", 0.0, 10.0, lo_open=True, doc="b_0 of eq. (5)")
     volume_b1: float = param(1.0e-7, "1/Pa", "EST", 0.0, 1e-5, doc="b_1 of eq. (5), p absolute")
-    polytropic_exponent: float = param(1.26, "1", "paper", 1.0, 1.4, doc="n")
+    polytropic_exponent: float = param(
+        1.26,
+        "1",
+        "paper",
+        1.0,
+        1.4,
+        doc="n",
+        fit=(1.0, 1.4),
+        fit_source="isothermal (1) to adiabatic (1.4 for air)",
+    )
     hysteresis: float = param(
-        0.03, "1", "EST: visco-elastic effect, +-3 % of the force", 0.0, 0.5, doc="plant only"
+        0.03,
+        "1",
+        "EST: visco-elastic effect, +-3 % of the force",
+        0.0,
+        0.5,
+        doc="plant only",
+        fit=(0.0, 0.15),
+        fit_source="PAM hysteresis papers measure 2 to 10 % of the force; margin",
     )
     hysteresis_rate: float = param(
         0.005, "m/s", "EST", 0.0, 1.0, lo_open=True, doc="contraction speed of the tanh smoothing, plant only"
@@ -217,16 +257,48 @@ class Valve(_Validated):
     """FESTO MPYE-5-1/8-HF proportional valve, one per muscle, flow by ISO 6358."""
 
     sonic_conductance: float = param(
-        2.75e-8, "m^3/(s Pa)", "EST from catalogue nominal flow (about 700 l/min)", 0.0, 1e-5, lo_open=True
+        2.75e-8,
+        "m^3/(s Pa)",
+        "EST from catalogue nominal flow (about 700 l/min)",
+        0.0,
+        1e-5,
+        lo_open=True,
+        fit=(3.0e-9, 1.2e-7),
+        fit_source="FESTO MPYE sizes M5 to 3/8 (100 to 2000 l/min nominal flow), with a 50 % margin",
     )
-    critical_ratio: float = param(0.30, "1", "EST: spool valves 0.25..0.4", 0.0, 0.99)
+    critical_ratio: float = param(
+        0.30,
+        "1",
+        "EST: spool valves 0.25..0.4",
+        0.0,
+        0.99,
+        fit=(0.05, 0.75),
+        fit_source="ISO 6358 catalogue values of spool and poppet valves (0.1 to 0.6), with a margin",
+    )
     reference_density: float = param(1.185, "kg/m^3", "ISO 6358 reference air", 0.0, 10.0, lo_open=True)
     reference_temperature: float = param(293.15, "K", "ISO 6358 reference", 0.0, 500.0, lo_open=True)
     closed_voltage: float = param(5.0, "V", "FESTO MPYE: closed at 5 V", 0.0, 10.0)
     max_voltage: float = param(10.0, "V", "FESTO MPYE: 0..10 V", 0.0, 24.0, lo_open=True)
     overlap: float = param(0.1, "V", "EST: spool overlap", 0.0, 1.0)
-    leakage: float = param(0.01, "1", "EST: 1 % of C_max at 5 V, each port", 0.0, 0.2)
-    spool_frequency: float = param(90.0, "Hz", "EST: second-order spool", 0.0, 1e4, lo_open=True)
+    leakage: float = param(
+        0.01,
+        "1",
+        "EST: 1 % of C_max at 5 V, each port",
+        0.0,
+        0.2,
+        fit=(0.0, 0.05),
+        fit_source="a closed spool valve in use leaks below a few % of its nominal flow",
+    )
+    spool_frequency: float = param(
+        90.0,
+        "Hz",
+        "EST: second-order spool",
+        0.0,
+        1e4,
+        lo_open=True,
+        fit=(10.0, 400.0),
+        fit_source="FESTO MPYE datasheet: 65 to 125 Hz corner frequency by size; margin both sides",
+    )
     spool_damping: float = param(0.7, "1", "EST", 0.0, 10.0, lo_open=True)
 
     def _check(self) -> None:
@@ -242,10 +314,34 @@ class Valve(_Validated):
 class Friction(_Validated):
     """Friction of carriage and rocker pivot. The paper's controller model has none: the observer finds it."""
 
-    carriage_coulomb: float = param(10.0, "N", "EST: roller guideways", 0.0, 1e4)
-    carriage_viscous: float = param(20.0, "N s/m", "EST", 0.0, 1e5)
+    carriage_coulomb: float = param(
+        10.0,
+        "N",
+        "EST: roller guideways",
+        0.0,
+        1e4,
+        fit=(0.0, 300.0),
+        fit_source="roller to plain guideways under a 120 kg carriage (friction coefficient to 0.25)",
+    )
+    carriage_viscous: float = param(
+        20.0,
+        "N s/m",
+        "EST",
+        0.0,
+        1e5,
+        fit=(0.0, 1000.0),
+        fit_source="1000 N at 1 m/s: two thirds of one muscle's maximum force, lost to the guideways",
+    )
     carriage_smoothing: float = param(0.005, "m/s", "EST: tanh smoothing speed", 0.0, 1.0, lo_open=True)
-    pivot_coulomb: float = param(0.1, "N m", "EST", 0.0, 1e3)
+    pivot_coulomb: float = param(
+        0.1,
+        "N m",
+        "EST",
+        0.0,
+        1e3,
+        fit=(0.0, 5.0),
+        fit_source="the rocker's ball bearings with their seals under the muscles' pull (friction torque)",
+    )
     pivot_smoothing: float = param(0.005, "rad/s", "EST: tanh smoothing rate", 0.0, 1.0, lo_open=True)
 
 

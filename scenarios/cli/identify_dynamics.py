@@ -107,14 +107,20 @@ def run_dynamics(args: argparse.Namespace) -> int:
         )
     print(summary(fit, validation))
     print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")
+    if fit.bound_flags:
+        print(f"at a bound ({len(fit.bound_flags)}): " + "; ".join(fit.bound_flags))
     return EXIT_OK
 
 
 def summary(fit, validation) -> str:
     """Format the short table printed after a fit."""
-    rows = [f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}  unit"]
-    for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
-        rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g}  {p.unit}")
+    iv = fit.intervals
+    head = f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}"
+    rows = [f"{head} {'interval (recommended)':>24}  unit"]
+    for i, p in enumerate(fit.parameters):
+        x, se = float(fit.value[i]), float(fit.standard_error[i])
+        band = "" if iv is None else f"[{iv.lower[i]:.5g}, {iv.upper[i]:.5g}]"
+        rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g} {band:>24}  {p.unit}")
     e0, e1 = fit.start_errors, fit.final_errors
     rows.append(
         f"window errors: position rms {1e3 * e0.position_rms_m:.3g} -> {1e3 * e1.position_rms_m:.3g} mm, "
@@ -127,5 +133,5 @@ def summary(fit, validation) -> str:
             f"{1e3 * v1.position_rms_m:.3g} mm, pressure rms {v0.pressure_rms_pa / 100:.3g} -> "
             f"{v1.pressure_rms_pa / 100:.3g} mbar, scaled {validation.improvement:.3g}x smaller"
         )
-    rows += [f"warning: {w}" for w in fit.warnings]
+    rows += [f"warning: {w}" for w in fit.warnings if w not in fit.bound_flags]
     return "\n".join(rows)

@@ -16,7 +16,13 @@ engines (:func:`pam_axis.scenarios.engines.open_executor`).
 
 Standard errors and correlations come from the Jacobian at the solution, cov = s^2 (J^T J)^-1 with s^2 the
 residual variance. They assume white residuals; the residuals of a window are correlated in time (a start
-error persists through the window), so the standard errors are optimistic - treat them as a lower bound.
+error persists through the window), so the standard errors are optimistic - treat them as a lower bound. The
+intervals the report recommends do not assume it: a block sandwich covariance and the spread between the
+halves of the recordings (:mod:`pam_axis.twin.identification.intervals`).
+
+The bounds of the fit are the parameters' declared fit ranges (the range a physical rig's value plausibly lies
+in, :attr:`pam_axis.fields.FieldSpec.fit_range`); a value within 1 % of its range's width of a bound is
+flagged (:func:`at_bounds`).
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ from scipy.signal import savgol_filter
 
 from pam_axis.errors import InputError
 from pam_axis.fields import Style, check_fields, declare
+from pam_axis.twin.identification.intervals import Intervals, intervals
 from pam_axis.twin.identification.windows import WindowBatch, simulate_parameter_sets
 from pam_axis.twin.param_files import apply_tables, field_meta, get_value, numeric_keys
 from pam_axis.twin.params import PlantParameters
@@ -54,6 +61,8 @@ DEFAULT_FIT = (
 CORRELATION_WARNING = 0.9
 #: Relative standard error above which a parameter is reported as poorly determined.
 RELATIVE_SE_WARNING = 0.25
+#: A value closer to a bound than this fraction of its fit range's width is flagged as at that bound.
+BOUND_MARGIN = 0.01
 
 
 class IdentificationError(InputError):
@@ -80,6 +89,9 @@ class DynamicsSettings:
     max_evaluations : bound on the optimiser's cost evaluations (``max_nfev``; a Jacobian on top of each).
     relative_step : forward-difference step relative to the parameter (or to its range if it is 0).
     cost_tolerance : stop when an iteration lowers the cost by less than this fraction.
+    block_s : length of the blocks of consecutive windows of the block sandwich covariance, s
+        (:mod:`pam_axis.twin.identification.intervals`).
+    level : coverage level of the recommended intervals.
     """
 
     window_s: float = declare(0.2, "float", Bounds(0.02, 1.0, unit="s"), doc="window length")
@@ -111,6 +123,12 @@ class DynamicsSettings:
     cost_tolerance: float = declare(
         1.0e-3, "float", Bounds(1e-12, 0.1), doc="relative cost decrease below which the fit stops"
     )
+    block_s: float = declare(
+        1.0, "float", Bounds(0.02, 100.0, unit="s"), doc="block length of the sandwich covariance"
+    )
+    level: float = declare(
+        0.95, "float", Bounds(0.5, 0.999), doc="coverage level of the recommended intervals"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self, "", DYNAMICS_STYLE)
@@ -130,8 +148,10 @@ class FitParameter:
 def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParameter]:
     """Declare the fitted parameters with their start values (from ``base``) and bounds.
 
-    The bounds are the declared range of the key, narrowed to 1/4 .. 4 times the start value (a rig is not
-    an order of magnitude off its components' data); a key with a 0 start keeps its declared range.
+    The bounds are the range a physical rig's value plausibly lies in, declared with the key
+    (:attr:`pam_axis.fields.FieldSpec.fit_range`, documented with its source in ``docs/parameters.md``), else
+    the key's accepted range; they do not depend on the start value. A start outside the plausible range (a
+    user's plant file) widens it to include the start.
 
     Raises
     ------
@@ -147,12 +167,11 @@ def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParam
             )
         if any(p.path == path for p in out):
             raise IdentificationError(f"--fit {path}: named twice")
-        declared = field_meta(path).bounds
+        spec = field_meta(path)
+        declared = spec.bounds
         start = float(get_value(base, path))
-        lo = -math.inf if declared.lo is None else float(declared.lo)
-        hi = math.inf if declared.hi is None else float(declared.hi)
-        if start > 0.0:
-            lo, hi = max(lo, 0.25 * start), min(hi, 4.0 * start)
+        lo, hi = spec.search_range
+        lo, hi = min(lo, start), max(hi, start)
         if declared.lo_open and lo == declared.lo:
             lo = lo + 1e-9 * max(abs(hi - lo), 1e-12)
         if not lo <= start <= hi:
@@ -343,6 +362,8 @@ class DynamicsFit:
     parameters : the fitted parameters (start values, bounds).
     value : identified values (SI), in the order of ``parameters``.
     standard_error : their standard errors from the Jacobian (optimistic: see the module docstring).
+    intervals : standard errors that do not assume white residuals and the recommended intervals
+        (:mod:`pam_axis.twin.identification.intervals`).
     correlation : their correlation matrix.
     start_errors, final_errors : prediction errors over the windows with the start and identified values.
     plant : the start parameter set with the identified values.
@@ -353,7 +374,8 @@ class DynamicsFit:
     simulated_windows : windows simulated in all.
     wall_time_s : wall time of the fit, s.
     status : the optimiser's message.
-    warnings : plain warnings (inseparable or poorly determined parameters, values at a bound).
+    warnings : plain warnings (values at a bound first, inseparable or poorly determined parameters).
+    bound_flags : the values at a bound (:func:`at_bounds`), also the first of ``warnings``.
     start_prediction, final_prediction : (W, N, 3) predictions, for the figure.
     data : the windows and their measurements.
     """
@@ -373,7 +395,9 @@ class DynamicsFit:
     simulated_windows: int
     wall_time_s: float
     status: str
+    intervals: Intervals | None = None
     warnings: list[str] = field(default_factory=list)
+    bound_flags: list[str] = field(default_factory=list)
     start_prediction: np.ndarray | None = None
     final_prediction: np.ndarray | None = None
     data: WindowData | None = None
@@ -408,11 +432,31 @@ def covariance(jac: np.ndarray, s2: float) -> np.ndarray:
     return s2 * cov / np.outer(scale, scale)
 
 
+def at_bounds(parameters: Sequence[FitParameter], value: np.ndarray) -> list[str]:
+    """One line per value within :data:`BOUND_MARGIN` of its fit range's width of a bound.
+
+    Such a value is what the range allowed, not what the data asked for: the rig's value may lie outside
+    (or the model lacks what the data show, and the parameter makes up for it).
+    """
+    out = []
+    for p, x in zip(parameters, np.asarray(value, float).tolist(), strict=True):
+        span = p.upper - p.lower
+        if not math.isfinite(span):
+            continue
+        for side, bound in (("lower", p.lower), ("upper", p.upper)):
+            if abs(x - bound) <= BOUND_MARGIN * span:
+                out.append(
+                    f"{p.path} = {x:.4g} {p.unit} is at its {side} bound {bound:.4g} (fit range "
+                    f"[{p.lower:.4g}, {p.upper:.4g}] {p.unit}): the rig's value may lie beyond it"
+                )
+    return out
+
+
 def fit_warnings(
     parameters: Sequence[FitParameter], value: np.ndarray, se: np.ndarray, corr: np.ndarray
 ) -> list[str]:
-    """Plain warnings: pairs the data do not separate, poorly determined values, values at a bound."""
-    out = []
+    """Plain warnings: values at a bound, pairs the data do not separate, poorly determined values."""
+    out = at_bounds(parameters, value)
     n = len(parameters)
     for i in range(n):
         for j in range(i + 1, n):
@@ -426,9 +470,6 @@ def fit_warnings(
     for p, x, s in zip(parameters, value.tolist(), se.tolist(), strict=True):
         if not math.isfinite(s) or (x != 0.0 and s / abs(x) > RELATIVE_SE_WARNING) or (x == 0.0 and s > 0.0):
             out.append(f"{p.path} is poorly determined by these recordings (+-{s:.3g} {p.unit} on {x:.4g})")
-        span = p.upper - p.lower
-        if math.isfinite(span) and min(x - p.lower, p.upper - x) <= 1e-4 * span:
-            out.append(f"{p.path} = {x:.4g} {p.unit} ended at its bound [{p.lower:.4g}, {p.upper:.4g}]")
     return out
 
 
@@ -541,7 +582,9 @@ def identify_dynamics(
         simulated_windows=evaluator.simulated_windows,
         wall_time_s=time.perf_counter() - t_start,
         status=str(result.message),
+        intervals=intervals(jm, r, x, se, data.t_start, data.source, settings.block_s, settings.level),
         warnings=fit_warnings(parameters, x, se, corr),
+        bound_flags=at_bounds(parameters, x),
         start_prediction=pred[0],
         final_prediction=pred[1],
         data=data,
@@ -603,6 +646,7 @@ __all__ = [
     "Validation",
     "WindowData",
     "WindowEvaluator",
+    "at_bounds",
     "fit_parameters",
     "identify_dynamics",
     "recording_windows",

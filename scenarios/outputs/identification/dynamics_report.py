@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from pam_axis.twin.identification.dynamics import DynamicsFit, DynamicsSettings, Validation
+from pam_axis.twin.identification.intervals import METHOD
 from pam_axis.twin.param_files import dump_parameters, identified_source
 
 IDENTIFIED_FILE = "identified.toml"
@@ -22,6 +23,11 @@ SE_NOTE = (
     "through it), so they are optimistic: read them as lower bounds."
 )
 
+RANGE_NOTE = (
+    "The fit range of each parameter is the range a physical rig's value plausibly lies in, declared with "
+    "the parameter (docs/parameters.md, fit ranges, with their sources), widened to include the start value. "
+    "A value at a bound is what the range allowed, not what the data asked for."
+)
 
 ERRORS_HEADER = (
     "| parameters | position rms [mm] | position max [mm] | pressure rms [mbar] | pressure max [mbar] "
@@ -37,9 +43,9 @@ def today() -> str:
 def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
     """Write the partial parameter file of the fitted values; each source says where it comes from."""
     names = [Path(f).name for f in files]
+    se = fit.standard_error if fit.intervals is None else fit.intervals.recommended
     sources = {
-        p.path: identified_source(names, date, se)
-        for p, se in zip(fit.parameters, fit.standard_error.tolist(), strict=True)
+        p.path: identified_source(names, date, s) for p, s in zip(fit.parameters, se.tolist(), strict=True)
     }
     header = (
         f"Identified by pam-axis identify dynamics from {' + '.join(names)} ({date}).\n"
@@ -82,15 +88,43 @@ def report_md(
         f"evaluations, {fit.simulated_windows} windows simulated, {fit.wall_time_s:.1f} s wall time"
         f"{f' on the {engine} engine' if engine else ''}; {fit.status}",
         "",
-        "| parameter | start | identified | standard error | unit |",
-        "|---|---|---|---|---|",
+        "| parameter | start | identified | standard error | fit range | unit |",
+        "|---|---|---|---|---|---|",
     ]
     for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
-        lines.append(f"| {p.path} | {_g(p.start)} | {_g(x)} | {_g(se)} | {p.unit} |")
+        lines.append(
+            f"| {p.path} | {_g(p.start)} | {_g(x)} | {_g(se)} | [{_g(p.lower)}, {_g(p.upper)}] | {p.unit} |"
+        )
+    lines += ["", RANGE_NOTE]
+    if fit.bound_flags:
+        lines += ["", "**At a bound** (within 1 % of the fit range's width):", ""]
+        lines += [f"- {w}" for w in fit.bound_flags]
+    lines += ["", SE_NOTE, ""]
+    iv = fit.intervals
+    if iv is not None:
+        level = f"{100 * iv.level:g} %"
+        lines += [
+            f"## Recommended intervals ({level})",
+            "",
+            f"| parameter | identified | {level} interval | se recommended | se block sandwich | "
+            "se Jacobian | first half | second half | unit |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for i, p in enumerate(fit.parameters):
+            lines.append(
+                f"| {p.path} | {_g(fit.value[i])} | [{_g(iv.lower[i])}, {_g(iv.upper[i])}] | "
+                f"{_g(iv.recommended[i])} | {_g(iv.block[i])} | {_g(iv.white[i])} | {_g(iv.halves[0, i])} | "
+                f"{_g(iv.halves[1, i])} | {p.unit} |"
+            )
+        lines += [
+            "",
+            f"How they are made: {METHOD} ({iv.blocks} blocks of {iv.block_s:g} s). They allow residuals "
+            "correlated within a block and a model that needs its parameters differently under other motion; "
+            "a bias the same in every part of the recordings (a structure the model lacks, everywhere) they "
+            "cannot see: compare structures for that.",
+            "",
+        ]
     lines += [
-        "",
-        SE_NOTE,
-        "",
         "## Prediction errors over the windows",
         "",
         ERRORS_HEADER,

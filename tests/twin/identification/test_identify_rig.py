@@ -138,7 +138,7 @@ def test_identified_values_within_tolerance(rig: dict) -> None:
             assert abs(rel) <= TOLERANCE[path], "\n".join(rows)
     print("\n".join(rows))
     report = (rig["out"] / "report.md").read_text()
-    assert "| parameter | start | identified | standard error | unit |" in report
+    assert "| parameter | start | identified | standard error | fit range | unit |" in report
     assert "## Correlation matrix" in report and "optimistic" in report
     assert (rig["out"] / "figure.png").stat().st_size > 10_000
 
