@@ -67,7 +67,8 @@ class Intervals:
 
 def window_blocks(t_start: np.ndarray, source: np.ndarray, block_s: float) -> np.ndarray:
     """Return the block of each window: consecutive windows of one recording, ``block_s`` of start times."""
-    keys = np.column_stack([source, np.floor(np.asarray(t_start, float) / block_s)])
+    # a start on a block's edge belongs to the block it starts (0.6 / 0.2 is 2.9999999999999996)
+    keys = np.column_stack([source, np.floor(np.asarray(t_start, float) / block_s + 1e-9)])
     _, index = np.unique(keys, axis=0, return_inverse=True)
     return index.ravel()
 
