@@ -37,6 +37,13 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
         "--validate", metavar="REC.csv", help="a held-out recording replayed with start and result"
     )
     p.add_argument(
+        "--structure",
+        metavar="auto|KEY=VALUE,...",
+        help="the plant's structure: muscle.hysteresis_model=rate|dahl, valve.spool_model=second_order|"
+        "first_order (also fits the hysteresis size, the valve's bandwidth and leakage); auto: every "
+        "combination, chosen by the held-out error of --validate and BIC",
+    )
+    p.add_argument(
         "--plant", metavar="FILE.toml", help="start values: a plant parameter file (default: defaults)"
     )
     p.add_argument("--window-s", type=float, default=0.2, metavar="T", help="window length, s (0.2)")
@@ -65,6 +72,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.outputs.identification import dynamics_report as report
     from pam_axis.scenarios.outputs.results import reserve_out_dir
     from pam_axis.twin.identification import dynamics as dyn
+    from pam_axis.twin.identification import structure as st
     from pam_axis.twin.param_files import load_parameter_file
     from pam_axis.twin.params import PlantParameters
     from pam_axis.twin.recording import read_recording
@@ -85,6 +93,12 @@ def run_dynamics(args: argparse.Namespace) -> int:
         max_evaluations=args.max_evaluations,
     )
     paths = [k.strip() for k in args.fit.split(",") if k.strip()] if args.fit else list(dyn.DEFAULT_FIT)
+    structure = st.parse_structure(args.structure) if args.structure else None
+    if structure == "auto" and held_out is None:
+        raise dyn.IdentificationError("--structure auto needs a held-out recording (--validate REC.csv)")
+    if isinstance(structure, dict):
+        base = st.with_structure(base, structure)
+        paths += [k for k in st.structure_keys(structure, base) if k not in paths]
     dyn.fit_parameters(base, paths)
     dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
     if held_out is not None:
@@ -96,16 +110,28 @@ def run_dynamics(args: argparse.Namespace) -> int:
 
     with reservation:
         with open_executor(args.engine, args.workers, args.scheduler) as executor:
-            fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
-            validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
+            choice = None
+            if structure == "auto":
+                choice = st.identify_structure(
+                    recordings, base, paths, held_out, settings, executor, progress
+                )
+                fit, validation = choice.best.fit, choice.best.validation
+            else:
+                fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
+                validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
+        chosen = choice.best.structure if choice is not None else structure or {}
         date = report.today()
         written = write_outputs(
             reservation,
-            toml_text=report.identified_toml(fit, args.recordings, date),
-            report_text=report.report_md(fit, args.recordings, date, settings, validation, args.engine),
+            toml_text=report.identified_toml(fit, args.recordings, date, chosen),
+            report_text=report.report_md(
+                fit, args.recordings, date, settings, validation, args.engine, choice, chosen
+            ),
             draw_figure=lambda path: report.plot_fit(fit, path, validation),
         )
     print(summary(fit, validation))
+    if choice is not None:
+        print(f"structure: {choice.reason}")
     print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")
     if fit.bound_flags:
         print(f"at a bound ({len(fit.bound_flags)}): " + "; ".join(fit.bound_flags))

@@ -582,7 +582,9 @@ def identify_dynamics(
         simulated_windows=evaluator.simulated_windows,
         wall_time_s=time.perf_counter() - t_start,
         status=str(result.message),
-        intervals=intervals(jm, r, x, se, data.t_start, data.source, settings.block_s, settings.level),
+        intervals=intervals(
+            jm, r, x, se, data.t_start, data.source, settings.block_s, settings.level, (lower, upper)
+        ),
         warnings=fit_warnings(parameters, x, se, corr),
         bound_flags=at_bounds(parameters, x),
         start_prediction=pred[0],

@@ -144,6 +144,7 @@ def intervals(
     source: np.ndarray,
     block_s: float,
     level: float = 0.95,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Intervals:
     """All three standard errors and the recommended interval of a window fit (module docstring).
 
@@ -154,6 +155,7 @@ def intervals(
     t_start, source : start time and recording of each window.
     block_s : length of the sandwich's blocks, s.
     level : coverage level of the interval.
+    bounds : the fit's (lower, upper): the interval is cut to them (the value cannot lie outside).
     """
     windows = len(t_start)
     blocks = window_blocks(t_start, source, block_s)
@@ -163,13 +165,16 @@ def intervals(
     spread = 0.5 * np.abs(halves[0] - halves[1])
     recommended = np.sqrt(block**2 + np.where(np.isfinite(spread), spread, np.inf) ** 2)
     z = z_of(level)
+    lower, upper = x - z * recommended, x + z * recommended
+    if bounds is not None:
+        lower, upper = np.maximum(lower, bounds[0]), np.minimum(upper, bounds[1])
     return Intervals(
         white=np.asarray(white, float),
         block=block,
         halves=halves,
         recommended=recommended,
-        lower=x - z * recommended,
-        upper=x + z * recommended,
+        lower=lower,
+        upper=upper,
         level=level,
         blocks=int(blocks.max()) + 1,
         block_s=block_s,

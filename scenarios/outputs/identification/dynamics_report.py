@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from pam_axis.twin.identification import structure as st
 from pam_axis.twin.identification.dynamics import DynamicsFit, DynamicsSettings, Validation
 from pam_axis.twin.identification.intervals import METHOD
+from pam_axis.twin.identification.structure import StructureChoice
 from pam_axis.twin.param_files import dump_parameters, identified_source
 
 IDENTIFIED_FILE = "identified.toml"
@@ -40,8 +42,10 @@ def today() -> str:
     return _dt.datetime.now(_dt.UTC).date().isoformat()
 
 
-def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
-    """Write the partial parameter file of the fitted values; each source says where it comes from."""
+def identified_toml(
+    fit: DynamicsFit, files: Sequence[str], date: str, structure: Mapping[str, str] | None = None
+) -> str:
+    """Write the partial parameter file of the fitted values (and the structure's options, if one was set)."""
     names = [Path(f).name for f in files]
     se = fit.standard_error if fit.intervals is None else fit.intervals.recommended
     sources = {
@@ -52,7 +56,9 @@ def identified_toml(fit: DynamicsFit, files: Sequence[str], date: str) -> str:
         "Use it as the twin's plant (--plant, [plant] parameters) or as the controller's model\n"
         "(--controller-model, [controller] model)."
     )
-    return dump_parameters(fit.plant, keys=fit.paths, sources=sources, header=header)
+    chosen = dict(structure or {})
+    sources |= {k: f"chosen by pam-axis identify dynamics --structure, {date}" for k in chosen}
+    return dump_parameters(fit.plant, keys=[*chosen, *fit.paths], sources=sources, header=header)
 
 
 def _g(x: float) -> str:
@@ -73,8 +79,10 @@ def report_md(
     settings: DynamicsSettings,
     validation: Validation | None = None,
     engine: str = "",
+    choice: StructureChoice | None = None,
+    structure: Mapping[str, str] | None = None,
 ) -> str:
-    """Write the fit's report (Markdown)."""
+    """Write the fit's report (Markdown); with the structure comparison of ``--structure auto``."""
     names = ", ".join(Path(f).name for f in files)
     lines = [
         "# Identified plant dynamics",
@@ -151,6 +159,29 @@ def report_md(
         lines.append("|---" * (len(short) + 1) + "|")
         for name, row in zip(short, fit.correlation.tolist(), strict=True):
             lines.append(f"| {name} | " + " | ".join(f"{r:+.2f}" for r in row) + " |")
+    if structure:
+        lines += [
+            "",
+            "## Structure",
+            "",
+            f"Fitted with {', '.join(f'{k} = {v}' for k, v in structure.items())}.",
+        ]
+    if choice is not None:
+        lines += [
+            "",
+            "Candidates (each fitted with its hysteresis size, valve bandwidth and leakage), the held-out "
+            "recording replayed in windows with each:",
+            "",
+            "| structure | parameters | window scaled rms | held-out scaled rms | BIC |",
+            "|---|---|---|---|---|",
+        ]
+        for i, c in enumerate(choice.candidates):
+            mark = " (chosen)" if i == choice.chosen else ""
+            lines.append(
+                f"| {st.describe(c.structure)}{mark} | {len(c.fit.parameters)} | "
+                f"{c.fit.final_errors.scaled_rms:.4g} | {c.held_out:.4g} | {c.bic:.6g} |"
+            )
+        lines += ["", f"Chosen: {choice.reason}"]
     lines += ["", "## Warnings", ""]
     lines += [f"- {w}" for w in fit.warnings] or ["- none"]
     lines += ["", f"![windows]({FIGURE_FILE})", ""]
