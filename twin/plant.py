@@ -241,6 +241,7 @@ class Twin:
         p_right: float = 4.0e5,
         z_dot: float = 0.0,
         spools: tuple[tuple[float, float], tuple[float, float]] | None = None,
+        hysteresis: tuple[float, float] | None = None,
     ) -> None:
         """Put the plant at carriage position ``z`` with the given absolute muscle pressures.
 
@@ -260,6 +261,8 @@ class Twin:
         spools : tuple, optional
             ((position, rate), (position, rate)) of the left and right spool, V and V/s
             (default at rest at the closed voltage).
+        hysteresis : tuple, optional
+            The Dahl hysteresis states (left, right), each in [-1, 1] (default 0: on the virgin curve).
         """
         self._check_position(z)
         for name, p in (("p_left", p_left), ("p_right", p_right)):
@@ -291,7 +294,10 @@ class Twin:
             d.act[self._p_adr[i]] = (p_left, p_right)[i]
             d.act[self._spool_adr[i]] = min(max(position, 0.0), vmax)
             d.act[self._spool_rate_adr[i]] = rate
-            d.act[self._hyst_adr[i]] = 0.0  # the Dahl hysteresis state starts on its virgin curve
+            # the Dahl hysteresis state: on its virgin curve unless given
+            d.act[self._hyst_adr[i]] = (
+                0.0 if hysteresis is None else min(max(float(hysteresis[i]), -1.0), 1.0)
+            )
         d.ctrl[:] = closed
         mujoco.mj_forward(m, d)
         err = self.chain_error()

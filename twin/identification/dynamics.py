@@ -92,6 +92,7 @@ class DynamicsSettings:
     block_s : length of the blocks of consecutive windows of the block sandwich covariance, s
         (:mod:`pam_axis.twin.identification.intervals`).
     level : coverage level of the recommended intervals.
+    path_s : length of the measured path before each window that sets its Dahl hysteresis state, s.
     """
 
     window_s: float = declare(0.2, "float", Bounds(0.02, 1.0, unit="s"), doc="window length")
@@ -128,6 +129,9 @@ class DynamicsSettings:
     )
     level: float = declare(
         0.95, "float", Bounds(0.5, 0.999), doc="coverage level of the recommended intervals"
+    )
+    path_s: float = declare(
+        0.5, "float", Bounds(0.002, 10.0, unit="s"), doc="measured path that sets a window's Dahl state"
     )
 
     def __post_init__(self) -> None:
@@ -247,7 +251,8 @@ def recording_windows(
     stride = max(1, round((settings.stride_s or settings.window_s) / period))
     h = settings.history_periods
     half = max(2, round(0.5 * settings.rate_window_s / period))
-    starts, hist, volts, meas, t0, src = [], [], [], [], [], []
+    m = round(settings.path_s / period)
+    starts, hist, volts, meas, t0, src, path = [], [], [], [], [], [], []
     for i, rec in enumerate(recordings):
         if not math.isclose(rec.period, period, rel_tol=1e-6):
             raise IdentificationError(
@@ -266,11 +271,16 @@ def recording_windows(
         for k in range(first, last + 1, stride):
             starts.append((rec.z[k], z_dot[k], rec.p_left[k], rec.p_right[k]))
             hist.append(v[k - h : k])
+            path.append(
+                np.concatenate([np.full(max(0, m - 1 - k), rec.z[0]), rec.z[max(0, k + 1 - m) : k + 1]])
+            )
             volts.append(v[k : k + n])
             meas.append(y[k + 1 : k + n + 1])
             t0.append(rec.t[k])
             src.append(i)
-    batch = WindowBatch(np.asarray(starts, float), np.asarray(hist, float), np.asarray(volts, float))
+    batch = WindowBatch(
+        np.asarray(starts, float), np.asarray(hist, float), np.asarray(volts, float), np.asarray(path, float)
+    )
     return WindowData(
         batch=batch,
         measured=np.asarray(meas, float),

@@ -20,6 +20,8 @@ import numpy as np
 
 from pam_axis.errors import InputError
 from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.physics import kinematics
+from pam_axis.twin.physics.muscle import dahl_step
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.plant import Twin
 from pam_axis.twin.rollout import rollout
@@ -37,11 +39,14 @@ class WindowBatch:
     starts : (W, 4) start states: z (m), z_dot (m/s), p_left, p_right (Pa absolute).
     history : (W, H, 2) the commands (V) of the H periods before each window (the spools' past).
     voltages : (W, N, 2) the commands (V) of the N periods of each window, held one period each.
+    positions : (W, M) the encoder's positions (m) of the M samples up to each window's start (the last is
+        the start), the path that sets a Dahl hysteresis state at the start; None: the state starts at 0.
     """
 
     starts: np.ndarray
     history: np.ndarray
     voltages: np.ndarray
+    positions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         w = self.starts.shape[0]
@@ -67,7 +72,12 @@ class WindowBatch:
         """Split the batch into up to ``parts`` contiguous pieces of nearly equal size."""
         bounds = np.linspace(0, len(self), min(parts, len(self)) + 1).round().astype(int)
         return [
-            WindowBatch(self.starts[a:b], self.history[a:b], self.voltages[a:b])
+            WindowBatch(
+                self.starts[a:b],
+                self.history[a:b],
+                self.voltages[a:b],
+                None if self.positions is None else self.positions[a:b],
+            )
             for a, b in itertools.pairwise(bounds.tolist())
             if b > a
         ]
@@ -78,7 +88,9 @@ def start_states(twin: Twin, batch: WindowBatch) -> np.ndarray:
 
     Carriage position and rate and the muscle pressures as measured; the spools where the H commands before
     the window put them (from rest at the first of them, advanced plant step by plant step with the twin's
-    spool model; no plant motion is needed for that).
+    spool model; no plant motion is needed for that); with the Dahl hysteresis model and the batch's
+    ``positions``, each muscle's Dahl state where the measured path before the window put it (from 0 at the
+    first position, :func:`pam_axis.twin.physics.muscle.dahl_step` over each change of its contraction).
     """
     params = twin.params
     spools = (
@@ -86,6 +98,9 @@ def start_states(twin: Twin, batch: WindowBatch) -> np.ndarray:
         Spool(params.valve, params.simulation.timestep),
     )
     substeps = twin.substeps
+    dahl = None
+    if params.muscle.hysteresis_model == "dahl" and batch.positions is not None:
+        dahl = dahl_states(twin, batch.positions)
     states = []
     for w in range(len(batch)):
         z, z_dot, p_l, p_r = batch.starts[w].tolist()
@@ -97,9 +112,27 @@ def start_states(twin: Twin, batch: WindowBatch) -> np.ndarray:
                 spools[0].advance(v_l)
                 spools[1].advance(v_r)
         (x_l, r_l), (x_r, r_r) = ((s.position, s.velocity) for s in spools)
-        twin.reset(z, p_l, p_r, z_dot=z_dot, spools=((x_l, r_l), (x_r, r_r)))
+        hysteresis = None if dahl is None else (float(dahl[w, 0]), float(dahl[w, 1]))
+        twin.reset(z, p_l, p_r, z_dot=z_dot, spools=((x_l, r_l), (x_r, r_r)), hysteresis=hysteresis)
         states.append(twin.physics_state())
     return np.stack(states)
+
+
+def dahl_states(twin: Twin, positions: np.ndarray) -> np.ndarray:
+    """Return the Dahl states (W, 2) (left, right) after each carriage path ``positions`` (W, M), from 0."""
+    lever, length = twin.params.mechanics.lever_length, twin.params.muscle.hysteresis_length
+    values, index = np.unique(positions, return_inverse=True)
+    dl = np.array([twin.contractions(kinematics.rocker_angle(float(z), lever)) for z in values.tolist()])
+    steps = np.diff(dl[index.reshape(positions.shape)], axis=1)  # (W, M - 1, 2)
+    out = np.zeros((positions.shape[0], 2))
+    for w in range(positions.shape[0]):
+        moved = steps[w][np.any(steps[w] != 0.0, axis=1)].tolist()
+        for side in (0, 1):
+            y = 0.0
+            for step in moved:
+                y = dahl_step(y, step[side], length)
+            out[w, side] = y
+    return out
 
 
 def simulate_windows(params: PlantParameters, batch: WindowBatch) -> np.ndarray:

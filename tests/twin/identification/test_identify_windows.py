@@ -73,7 +73,7 @@ def test_fit_keys_and_bounds() -> None:
     n = ps[0]
     assert (n.start, n.lower, n.upper) == (1.26, 1.0, 1.4)  # declared range
     c = ps[1]
-    assert c.lower == pytest.approx(0.25 * c.start) and c.upper == pytest.approx(4.0 * c.start)
+    assert (c.lower, c.upper) == (3.0e-9, 1.2e-7)  # its fit range (docs/parameters.md), not a multiple
     for bad, needle in (
         (["valve.nope"], "not a numeric key"),
         (["muscle.force_alpha"], "not a numeric key"),
