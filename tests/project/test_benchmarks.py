@@ -138,6 +138,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "loop_profile",
         "rollout_scaling",
         "identify",
+        "identify_coverage",
         "cold_start",
         "bridge",
         "pacing",

@@ -1,0 +1,238 @@
+"""Coverage of the intervals of ``identify dynamics`` on plants that are not the twin; the closed loop.
+
+Run from the repository root::
+
+    python -m benchmarks.identify_coverage           # 4 plants, 20 s of the identification scenario each
+    python -m benchmarks.identify_coverage --quick   # 1 plant, 2 s, 1 parameter, 2 evaluations
+
+The plants are the independent simulator of the tests (``tests/helpers/paper_plant.py``: the paper's
+equations, its own Runge-Kutta integrator, Dahl hysteresis with memory, a first-order valve lag, its own
+leakage, atan friction smoothing), with parameters and structure drawn from a seeded generator
+(``paper_plant.plants``).
+Each is closed with the project's controller on the ``identification`` scenario and recorded in the
+``identify dynamics`` format; the default fit set is identified from the defaults (2 local workers). For every
+plant and parameter: the error, the Jacobian's interval, the block sandwich's and the recommended one at 95 %,
+and whether the truth lies inside; the coverage over all plants and parameters of each. Then the ``nominal``
+scenario on each plant, with the controller's default model and with the identified one: the position metrics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import (
+    add_output_args,
+    fmt,
+    machine_info,
+    machine_line,
+    markdown_table,
+    text_table,
+    write_json,
+    write_text,
+)
+from pam_axis.scenarios.engines import open_executor
+from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml
+from pam_axis.twin.identification.dynamics import DEFAULT_FIT, DynamicsSettings, identify_dynamics
+from pam_axis.twin.identification.structure import identify_structure
+from pam_axis.twin.param_files import get_value
+from pam_axis.twin.params import PlantParameters
+from pam_axis.twin.recording import read_recording
+
+# the independent plant lives with the tests (it must share nothing with the twin but parameter values)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "helpers"))
+import paper_plant
+
+POSITION = ("rms_position_error_m", "max_position_error_moving_m", "max_position_error_steady_m")
+METHODS = ("white", "block", "recommended")
+
+
+def _rows(fit, params: PlantParameters) -> list[dict]:
+    iv = fit.intervals
+    assert iv is not None
+    z = 1.959963984540054
+    rows = []
+    for i, p in enumerate(fit.parameters):
+        truth = get_value(params, p.path)
+        if isinstance(truth, str) or truth is None:
+            continue
+        truth = float(truth)
+        x = float(fit.value[i])
+        se = {"white": iv.white[i], "block": iv.block[i], "recommended": iv.recommended[i]}
+        rows.append(
+            {
+                "path": p.path,
+                "truth": truth,
+                "value": x,
+                "error_rel": (x - truth) / truth if truth else float("nan"),
+                "se": {k: float(v) for k, v in se.items()},
+                "inside": {k: bool(abs(x - truth) <= z * v) for k, v in se.items()},
+                "halves": [float(iv.halves[0, i]), float(iv.halves[1, i])],
+            }
+        )
+    return rows
+
+
+def one_plant(
+    index: int, plant: tuple, duration_s: float, quick: bool, folder: Path, structure: bool
+) -> dict:
+    """Record, identify and close the loop on one plant (``structure``: also with auto); returns its rows."""
+    params, plant_structure, seed = plant
+    t0 = time.perf_counter()
+    series = paper_plant.record(params, plant_structure, "identification", duration_s=duration_s, seed=seed)
+    rec_path = folder / f"rec{index}.csv"
+    rec_path.write_text(paper_plant.recording(series))
+    record_s = time.perf_counter() - t0
+    paths = DEFAULT_FIT[:1] if quick else DEFAULT_FIT
+    settings = DynamicsSettings(max_evaluations=2) if quick else DynamicsSettings()
+    with open_executor("local", 2) as executor:
+        fit = identify_dynamics([read_recording(rec_path)], PlantParameters(), paths, settings, executor)
+    rows = _rows(fit, params)
+    model = folder / f"identified{index}.toml"
+    model.write_text(identified_toml(fit, [rec_path.name], "benchmark"))
+    loops = {}
+    loop_s = 0.0 if quick else None
+    auto: dict = {}
+    if not quick:
+        t1 = time.perf_counter()
+        models = [("default", None), ("identified", str(model))]
+        for label, file in models:
+            run = paper_plant.record(params, plant_structure, "nominal", seed=seed + 50, model_file=file)
+            if file is None:  # the default model's run is the held-out recording of --structure auto
+                held = folder / f"held{index}.csv"
+                held.write_text(paper_plant.recording(run))
+            m = paper_plant.metrics(run)
+            loops[label] = {k: float(m[k]) for k in POSITION}
+            if label == "identified" and structure:
+                choice = auto_fit(rec_path, held, params, folder, index)
+                auto = {"rows": _rows(choice.best.fit, params), "reason": choice.reason}
+                run = paper_plant.record(params, plant_structure, "nominal", seed=seed + 50,
+                                         model_file=str(folder / f"auto{index}.toml"))  # fmt: skip
+                m = paper_plant.metrics(run)
+                loops["identified, --structure auto"] = {k: float(m[k]) for k in POSITION}
+        loop_s = time.perf_counter() - t1
+    return {
+        "plant": index,
+        "structure": plant_structure.__dict__,
+        "parameters": rows,
+        "closed_loop": loops,
+        "structure_auto": auto,
+        "fit_wall_time_s": fit.wall_time_s,
+        "evaluations": fit.evaluations,
+        "windows": fit.windows,
+        "record_wall_time_s": record_s,
+        "closed_loop_wall_time_s": loop_s,
+    }
+
+
+def auto_fit(rec_path: Path, held: Path, params: PlantParameters, folder: Path, index: int):
+    """``--structure auto`` on the plant's recording with its held-out one; writes ``auto<index>.toml``."""
+    with open_executor("local", 2) as executor:
+        choice = identify_structure(
+            [read_recording(rec_path)], PlantParameters(), DEFAULT_FIT, read_recording(held),
+            DynamicsSettings(), executor,
+        )  # fmt: skip
+    best = choice.best
+    text = identified_toml(best.fit, [rec_path.name], "benchmark", best.structure)
+    (folder / f"auto{index}.toml").write_text(text)
+    return choice
+
+
+def measure(quick: bool, count: int, duration_s: float, structure: bool = False) -> dict:
+    """Every plant of :func:`paper_plant.plants`, and the coverage over all of them."""
+    plants = paper_plant.plants(count)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [
+            one_plant(i, plant, duration_s, quick, Path(tmp), structure) for i, plant in enumerate(plants)
+        ]
+    every = [r for run in runs for r in run["parameters"]]
+    coverage = {m: float(np.mean([r["inside"][m] for r in every])) for m in METHODS}
+    auto = [r for run in runs for r in run["structure_auto"].get("rows", [])]
+    if auto:
+        coverage |= {f"auto {m}": float(np.mean([r["inside"][m] for r in auto])) for m in METHODS}
+    return {"runs": runs, "coverage": coverage, "level": 0.95, "cases": len(every), "duration_s": duration_s}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the tables, write JSON and markdown."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1 plant, 2 s, 1 parameter, 2 evaluations")
+    parser.add_argument("--plants", type=int, default=4, help="how many plants (4)")
+    parser.add_argument("--duration-s", type=float, default=20.0, help="recording per plant, s (20)")
+    parser.add_argument(
+        "--structure-auto", action="store_true", help="also identify with --structure auto (4 fits a plant)"
+    )
+    add_output_args(parser, "identify_coverage")
+    args = parser.parse_args(argv)
+    res = measure(
+        args.quick,
+        1 if args.quick else args.plants,
+        2.0 if args.quick else args.duration_s,
+        args.structure_auto,
+    )
+    headers = ["plant", "parameter", "truth", "identified", "error [%]", "se Jacobian", "se block",
+               "se recommended", "inside (J / block / rec.)"]  # fmt: skip
+    rows = []
+    for run in res["runs"]:
+        for r in run["parameters"]:
+            inside = " / ".join("yes" if r["inside"][m] else "no" for m in METHODS)
+            rows.append([str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
+                         fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["white"], ".2g"),
+                         fmt(r["se"]["block"], ".2g"), fmt(r["se"]["recommended"], ".2g"),
+                         inside])  # fmt: skip
+    cov = res["coverage"]
+    line = (
+        f"coverage at 95 % over {res['cases']} plant x parameter cases: Jacobian {100 * cov['white']:.0f} %, "
+        f"block sandwich {100 * cov['block']:.0f} %, recommended {100 * cov['recommended']:.0f} %"
+    )
+    auto_rows = [
+        [str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
+         fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["recommended"], ".2g"),
+         "yes" if r["inside"]["recommended"] else "no"]
+        for run in res["runs"]
+        for r in run["structure_auto"].get("rows", [])
+    ]  # fmt: skip
+    auto_headers = ["plant", "parameter", "truth", "identified", "error [%]", "se recommended", "inside"]
+    reasons = [f"plant {run['plant']}: {run['structure_auto']['reason']}" for run in res["runs"]
+               if run["structure_auto"]]  # fmt: skip
+    loop_headers = ["plant", "model", "rms [mm]", "max moving [mm]", "max steady [mm]"]
+    loop_rows = [
+        [str(run["plant"]), label] + [fmt(1e3 * m[k], ".3f") for k in POSITION]
+        for run in res["runs"]
+        for label, m in run["closed_loop"].items()
+    ]
+    timing = "; ".join(
+        f"plant {r['plant']}: record {r['record_wall_time_s']:.0f} s, fit {r['fit_wall_time_s']:.0f} s "
+        f"({r['evaluations']} evaluations of {r['windows']} windows)"
+        for r in res["runs"]
+    )
+    info = machine_info()
+    print(text_table(headers, rows))
+    print(line)
+    if auto_rows:
+        print(text_table(auto_headers, auto_rows))
+        print("\n".join(reasons))
+    if loop_rows:
+        print(text_table(loop_headers, loop_rows))
+    print(timing)
+    print(machine_line(info))
+    write_json(args.json_out, {"machine": info, "results": res})
+    md = markdown_table(headers, rows) + f"\n\n{line}\n"
+    if auto_rows:
+        md += "\nWith --structure auto:\n\n" + markdown_table(auto_headers, auto_rows) + "\n\n"
+        md += "\n".join(f"- {r}" for r in reasons) + "\n"
+    if loop_rows:
+        md += "\nThe nominal scenario on each plant, true carriage position:\n\n"
+        md += markdown_table(loop_headers, loop_rows) + "\n"
+    md += f"\n{timing}\n\n{machine_line(info)}\n"
+    write_text(args.md_out, md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
