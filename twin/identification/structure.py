@@ -183,8 +183,9 @@ def identify_structure(
     settings: DynamicsSettings | None = None,
     executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
+    candidates: Sequence[Mapping[str, str]] = CANDIDATES,
 ) -> StructureChoice:
-    """Fit every candidate structure and choose one (module docstring).
+    """Fit every candidate structure (default :data:`CANDIDATES`) and choose one (module docstring).
 
     Raises
     ------
@@ -196,7 +197,7 @@ def identify_structure(
     settings = settings or DynamicsSettings()
     out: list[Candidate] = []
     start = base
-    for structure in CANDIDATES:
+    for structure in (dict(c) for c in candidates):
         keys = [*paths, *(k for k in structure_keys(structure, base) if k not in paths)]
         plant = with_structure(start, structure)
         if progress is not None:

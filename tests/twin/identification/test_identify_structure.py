@@ -1,32 +1,37 @@
 """``identify dynamics --structure``: the options, the keys they add to the fit, the choice, the Dahl start.
 
-The slow test records the twin with Dahl hysteresis and a first-order spool (the structures of
-``twin-structures``) and checks that ``--structure auto`` chooses them by the held-out error, and says so in
-report.md, identified.toml and on the command line.
+The slow test records the twin with Dahl hysteresis and a first-order spool and checks that the structure
+choice of ``--structure auto`` picks them against the twin's default structure by the held-out error, fits
+their size and time constant, and says so in report.md and identified.toml.
 """
 
 from __future__ import annotations
 
 import math
+import tomllib
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from pam_axis.scenarios.cli import main as cli
-from pam_axis.twin.identification.dynamics import IdentificationError
+from pam_axis.scenarios.engines import open_executor
+from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml, report_md
+from pam_axis.twin.identification.dynamics import DynamicsSettings, IdentificationError
 from pam_axis.twin.identification.structure import (
     CANDIDATES,
     Candidate,
     choose,
+    identify_structure,
     parse_structure,
     structure_keys,
     with_structure,
 )
 from pam_axis.twin.identification.windows import dahl_states
-from pam_axis.twin.param_files import apply_tables, dump_parameters, read_tables
+from pam_axis.twin.param_files import apply_tables, dump_parameters
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.plant import Twin
+from pam_axis.twin.recording import read_recording
 
 
 def test_parse_structure() -> None:
@@ -112,22 +117,36 @@ def test_auto_chooses_the_rigs_structure(tmp_path, capsys) -> None:
     rig.write_text(dump_parameters(apply_tables(PlantParameters(), DAHL_RIG), keys=keys))
     plant = ["--plant", str(rig)]
     rec, val = tmp_path / "rec.csv", tmp_path / "val.csv"
-    run = ["run", "identification", *plant, "--duration-s", "6", "--recording", str(rec)]
+    run = ["run", "identification", *plant, "--duration-s", "4", "--recording", str(rec)]
     assert cli.main([*run, "--out", str(tmp_path / "r1")]) == 0
-    run = ["run", "nominal", *plant, "--duration-s", "3", "--seed", "7", "--recording", str(val)]
+    run = ["run", "nominal", *plant, "--duration-s", "2.5", "--seed", "7", "--recording", str(val)]
     assert cli.main([*run, "--out", str(tmp_path / "r2")]) == 0
-    capsys.readouterr()
-    out = tmp_path / "ident"
-    fit = "muscle.polytropic_exponent,valve.sonic_conductance,mechanics.carriage_mass,muscle.force_scale"
-    argv = ["identify", "dynamics", str(rec), "--validate", str(val), "--structure", "auto", "--fit", fit]
-    argv += ["--workers", "2", "--stride-s", "0.4", "--max-evaluations", "6", "--out", str(out)]
-    assert cli.main(argv) == 0
-    printed = capsys.readouterr().out
-    print(printed)
-    line = next(s for s in printed.splitlines() if s.startswith("structure: "))
-    assert line.startswith("structure: hysteresis dahl, spool first_order: "), line
-    tables = read_tables(out / "identified.toml")
+    # the twin's default structure against the rig's (the command line fits all four candidates; two keep
+    # the test short), the mass and the force scale fitted with them
+    paths = ["mechanics.carriage_mass", "muscle.force_scale"]
+    settings = DynamicsSettings(stride_s=0.4, max_evaluations=4)
+    with open_executor("local", 2) as executor:
+        choice = identify_structure(
+            [read_recording(rec)],
+            PlantParameters(),
+            paths,
+            read_recording(val),
+            settings,
+            executor,
+            candidates=(CANDIDATES[0], CANDIDATES[3]),
+        )
+    print(choice.reason)
+    assert choice.best.structure == {"muscle.hysteresis_model": "dahl", "valve.spool_model": "first_order"}
+    assert choice.reason.startswith("hysteresis dahl, spool first_order: lowest held-out error")
+    fit = choice.best.fit
+    found = dict(zip(fit.paths, fit.value.tolist(), strict=True))
+    print(found)
+    assert found["valve.spool_time_constant"] == pytest.approx(0.004, rel=0.15)
+    assert found["muscle.hysteresis"] == pytest.approx(0.03, rel=0.4)  # 0.040 measured: with the mass
+    text = identified_toml(fit, [rec.name], "today", choice.best.structure)
+    tables = tomllib.loads(text)
     assert tables["muscle"]["hysteresis_model"] == "dahl" and tables["valve"]["spool_model"] == "first_order"
-    assert tables["muscle"]["hysteresis_length"] > 0 and "spool_time_constant" in tables["valve"]
-    report = (out / "report.md").read_text()
+    report = report_md(
+        fit, [rec.name], "today", settings, choice.best.validation, "", choice, choice.best.structure
+    )
     assert "| hysteresis dahl, spool first_order (chosen) |" in report and "Chosen: hysteresis dahl" in report
