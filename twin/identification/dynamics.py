@@ -21,7 +21,7 @@ intervals the report recommends do not assume it: a block sandwich covariance an
 halves of the recordings (:mod:`pam_axis.twin.identification.intervals`).
 
 The bounds of the fit are the parameters' declared fit ranges (the range a physical rig's value plausibly lies
-in, :attr:`pam_axis.fields.FieldSpec.fit_range`); a value within 1 % of its range's width of a bound is
+in, ``FieldSpec.fit_range`` of :mod:`pam_axis.fields`); a value within 1 % of its range's width of a bound is
 flagged (:func:`at_bounds`).
 """
 
@@ -153,9 +153,9 @@ def fit_parameters(base: PlantParameters, paths: Sequence[str]) -> list[FitParam
     """Declare the fitted parameters with their start values (from ``base``) and bounds.
 
     The bounds are the range a physical rig's value plausibly lies in, declared with the key
-    (:attr:`pam_axis.fields.FieldSpec.fit_range`, documented with its source in ``docs/parameters.md``), else
-    the key's accepted range; they do not depend on the start value. A start outside the plausible range (a
-    user's plant file) widens it to include the start.
+    (``FieldSpec.fit_range`` of :mod:`pam_axis.fields`, documented with its source in
+    ``docs/parameters.md``), else the key's accepted range; they do not depend on the start value. A start
+    outside the plausible range (a user's plant file) widens it to include the start.
 
     Raises
     ------

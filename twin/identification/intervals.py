@@ -151,6 +151,7 @@ def intervals(
     Parameters
     ----------
     jac, residuals : the Jacobian (W n, P) and the residuals (W n,) at the solution ``x``.
+    x : the solution.
     white : the Jacobian's standard errors.
     t_start, source : start time and recording of each window.
     block_s : length of the sandwich's blocks, s.

@@ -112,7 +112,15 @@ def describe(structure: Mapping[str, str]) -> str:
 
 @dataclass(frozen=True)
 class Candidate:
-    """One fitted structure: its options, fit, held-out replay and information criterion."""
+    """One fitted structure: its options, fit, held-out replay and information criterion.
+
+    Attributes
+    ----------
+    structure : the options (``table.key`` -> choice).
+    fit : the fit with them.
+    validation : the held-out recording replayed with the fit.
+    bic : the fit's information criterion (:func:`bic`).
+    """
 
     structure: dict[str, str]
     fit: DynamicsFit
@@ -127,7 +135,14 @@ class Candidate:
 
 @dataclass(frozen=True)
 class StructureChoice:
-    """The candidates of ``--structure auto``, the one chosen and why."""
+    """The candidates of ``--structure auto``, the one chosen and why.
+
+    Attributes
+    ----------
+    candidates : every fitted structure, in the order of the candidates.
+    chosen : the index of the one chosen.
+    reason : why, in words (:func:`choose`).
+    """
 
     candidates: tuple[Candidate, ...]
     chosen: int
