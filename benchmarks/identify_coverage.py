@@ -52,13 +52,27 @@ POSITION = ("rms_position_error_m", "max_position_error_moving_m", "max_position
 METHODS = ("white", "block", "recommended")
 
 
-def _rows(fit, params: PlantParameters) -> list[dict]:
+#: The twin's keys of the plant's own structure: what a structure fit's values are compared with.
+STRUCTURE_TRUTH = {
+    "muscle.hysteresis": "hysteresis",
+    "muscle.hysteresis_length": "hysteresis_length",
+    "valve.spool_time_constant": "valve_lag_s",
+    "valve.leakage": "leakage",
+}
+
+
+def _rows(fit, params: PlantParameters, structure: paper_plant.Structure) -> list[dict]:
     iv = fit.intervals
     assert iv is not None
     z = 1.959963984540054
     rows = []
     for i, p in enumerate(fit.parameters):
-        truth = get_value(params, p.path)
+        if p.path in STRUCTURE_TRUTH:
+            truth = getattr(structure, STRUCTURE_TRUTH[p.path])
+        elif p.path.startswith(("muscle.hysteresis", "valve.spool")):
+            continue  # no counterpart in the plant (the rate model's speed, a second-order spool)
+        else:
+            truth = get_value(params, p.path)
         if isinstance(truth, str) or truth is None:
             continue
         truth = float(truth)
@@ -92,7 +106,7 @@ def one_plant(
     settings = DynamicsSettings(max_evaluations=2) if quick else DynamicsSettings()
     with open_executor("local", 2) as executor:
         fit = identify_dynamics([read_recording(rec_path)], PlantParameters(), paths, settings, executor)
-    rows = _rows(fit, params)
+    rows = _rows(fit, params, plant_structure)
     model = folder / f"identified{index}.toml"
     model.write_text(identified_toml(fit, [rec_path.name], "benchmark"))
     loops = {}
@@ -110,7 +124,7 @@ def one_plant(
             loops[label] = {k: float(m[k]) for k in POSITION}
             if label == "identified" and structure:
                 choice = auto_fit(rec_path, held, params, folder, index)
-                auto = {"rows": _rows(choice.best.fit, params), "reason": choice.reason}
+                auto = {"rows": _rows(choice.best.fit, params, plant_structure), "reason": choice.reason}
                 run = paper_plant.record(params, plant_structure, "nominal", seed=seed + 50,
                                          model_file=str(folder / f"auto{index}.toml"))  # fmt: skip
                 m = paper_plant.metrics(run)
