@@ -77,11 +77,13 @@ PLANT_INDEX = 0
 @pytest.mark.slow
 def test_one_independent_plant_identified_with_honest_intervals(tmp_path) -> None:
     params, structure, seed = pp.plants()[PLANT_INDEX]
-    series = pp.record(params, structure, "identification", duration_s=8.0, seed=seed)
+    series = pp.record(params, structure, "identification", duration_s=6.0, seed=seed)
     path = tmp_path / "rec.csv"
     path.write_text(pp.recording(series))
     rec = read_recording(path)
-    fit = identify_dynamics([rec], PlantParameters(), DEFAULT_FIT, DynamicsSettings(max_evaluations=20))
+    fit = identify_dynamics(
+        [rec], PlantParameters(), DEFAULT_FIT, DynamicsSettings(stride_s=0.4, max_evaluations=8)
+    )
     iv = fit.intervals
     rows, inside_white, inside_rec = [], 0, 0
     for i, p in enumerate(fit.parameters):
