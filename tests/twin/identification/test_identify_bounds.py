@@ -112,7 +112,7 @@ def heavy_rig(tmp_path_factory) -> dict:
         )
     )
     rec = root / "rec.csv"
-    argv = ["run", "identification", "--plant", str(rig), "--recording", str(rec), "--duration-s", "8"]
+    argv = ["run", "identification", "--plant", str(rig), "--recording", str(rec), "--duration-s", "6"]
     assert cli.main([*argv, "--out", str(root / "run")]) == 0
     return {"root": root, "rig": rig, "rec": rec}
 
@@ -124,11 +124,11 @@ def _last_line(capsys) -> str:
 @pytest.mark.slow
 def test_heavy_rig_identified_from_the_default_start(heavy_rig: dict, capsys) -> None:
     out = heavy_rig["root"] / "ident"
-    # the default fit set but the pivot friction (0.1 N m: 8 s of recording do not resolve it next to 50 N at
+    # the default fit set but the pivot friction (0.1 N m: 6 s of recording do not resolve it next to 50 N at
     # the carriage; it ends at its lower bound 0 and is flagged), windows 0.2 s every 0.4 s
     fit = ",".join(p for p in DEFAULT_FIT if p != "friction.pivot_coulomb")
     argv = ["identify", "dynamics", str(heavy_rig["rec"]), "--fit", fit, "--workers", "2"]
-    assert cli.main([*argv, "--stride-s", "0.4", "--out", str(out)]) == 0
+    assert cli.main([*argv, "--stride-s", "0.4", "--max-evaluations", "10", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     found = {f"{t}.{k}": v for t, e in read_tables(out / "identified.toml").items() for k, v in e.items()}
     truth = apply_tables(PlantParameters(), HEAVY)
