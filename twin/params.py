@@ -424,14 +424,14 @@ class Friction(_Validated):
         "nominal: none (Coulomb only)",
         0.0,
         1e4,
-        doc="F_s - F_c, static friction above the Coulomb level (Stribeck term)",
+        doc="F_s, the excess of the static friction over the Coulomb level (Stribeck term)",
         fit=(0.0, 200.0),
         fit_source="static friction of guideways up to about twice the kinetic level",
     )
     stribeck_velocity: float = param(
-        0.01,
+        0.02,
         "m/s",
-        "EST: Armstrong-Helouvry 1994, 1e-3..1e-1 m/s",
+        "EST: lubricated guideways (Armstrong-Helouvry et al. 1994), 4 v_eps",
         0.0,
         1.0,
         lo_open=True,

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from pam_axis.errors import InputError
+from pam_axis.scenarios.cli import main as cli
 from pam_axis.twin.actuators import block, callbacks
 from pam_axis.twin.param_files import (
     ParameterFileError,
@@ -35,6 +36,7 @@ from pam_axis.twin.physics.muscle import dahl_step
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.plant import Twin
+from pam_axis.twin.rollout import rollout
 
 
 def _with(**tables: dict) -> PlantParameters:
@@ -263,6 +265,12 @@ def test_stribeck_friction_breaks_away_above_coulomb() -> None:
     assert breakaway > f_c + 0.95 * f_s  # the static level, well above Coulomb
     assert force[-1] == pytest.approx(f_c, rel=1e-12)  # kinetic: Coulomb
     assert speeds[force.argmax()] < 0.1 * v_s
+    # the default smoothing and Stribeck velocity keep 74 % of the excess (docs/parameters.md)
+    fr = Friction(carriage_stribeck=f_s)
+    force = [
+        -stribeck(v, fr.carriage_coulomb, f_s, fr.stribeck_velocity, fr.carriage_smoothing) for v in speeds
+    ]
+    assert (max(force) - f_c) / f_s == pytest.approx(0.74, abs=0.005)
     # no Stribeck excess: exactly today's Coulomb friction
     for v in (-0.1, -1e-4, 0.0, 3e-3):
         assert stribeck(v, f_c, 0.0, v_s, v_eps) == coulomb(v, f_c, v_eps)
@@ -294,7 +302,7 @@ def test_native_equals_python_on_a_short_run(case: str) -> None:
     for physics in callbacks.PHYSICS:
         twin = Twin(OPTIONS[case], physics=physics)
         with twin:
-            twin.reset(-0.05, 4.2e5, 3.8e5)
+            twin.reset(-0.05, 3.1e5, 2.9e5)  # venting passes p_e / p = 0.3 .. 0.45
             for k in range(60):
                 twin.step((8.5, 2.0) if (k // 15) % 2 == 0 else (2.5, 9.0))
         states[physics] = twin.physics_state()
@@ -351,9 +359,10 @@ def test_parameter_files_carry_the_structures(tmp_path: Path) -> None:
     loaded = load_parameter_file(partial)
     assert loaded.muscle.hysteresis_model == "dahl" and loaded.valve.vent_ratio == 0.4
     assert loaded.valve.vent_conductance == loaded.valve.sonic_conductance
-    for key in ("valve.vent_sonic_conductance", "valve.vent_critical_ratio", "muscle.hysteresis_length"):
-        assert key in numeric_keys()
-    assert "muscle.hysteresis_model" not in numeric_keys()
+    keys = numeric_keys()  # what an identification may fit
+    fitted = {"muscle.hysteresis_length", "valve.spool_time_constant", "friction.carriage_stribeck"}
+    assert fitted <= set(keys)
+    assert "muscle.hysteresis_model" not in keys and "valve.spool_model" not in keys
 
 
 @pytest.mark.parametrize(
@@ -379,3 +388,37 @@ def test_the_reader_refuses_bad_structures_with_one_line(tmp_path: Path, text: s
     line = str(err.value)
     assert "\n" not in line and line.startswith(f"{path}: ")
     assert message in line
+
+
+def test_the_parameter_listing_shows_the_structures(capsys) -> None:
+    """``pam-axis params`` lists a choice by name and an optional key that is not given as such."""
+    assert cli.main(["params"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.strip()]
+    lines = {row[0]: row[1] for row in rows}
+    assert lines["muscle.hysteresis_model"] == "rate"
+    assert lines["valve.spool_model"] == "second_order"
+    assert lines["valve.vent_sonic_conductance"] == "not"  # "not given"
+    assert float(lines["friction.stribeck_velocity"]) == 0.02
+
+
+def test_a_batched_rollout_carries_the_dahl_state() -> None:
+    """``rollout`` (native, two threads) against ``Twin.step``: the Dahl states of the last period agree."""
+    params = _with(
+        muscle={"hysteresis_model": "dahl", "hysteresis": 0.05},
+        valve={"spool_model": "first_order", "vent_critical_ratio": 0.4},
+        friction={"carriage_stribeck": 10.0},
+    )
+    twin = Twin(params)
+    twin.reset(0.0, 4e5, 4e5)
+    x0 = twin.physics_state()
+    v = np.tile(np.array([[8.0, 2.5]] * 20 + [[2.5, 8.0]] * 20), (2, 1, 1))
+    out = rollout(twin, x0, v, nthread=2)
+    twin.set_physics_state(x0)
+    with twin:
+        for k in range(v.shape[1]):
+            twin.step(v[0, k])
+    a0 = int(twin.model.actuator_actadr[twin.model.actuator("muscle_left").id])
+    z_adr = 1 + twin.model.nq + twin.model.nv + a0 + block.ACT_HYSTERESIS  # time, qpos, qvel, act
+    assert out.state[0, -1, z_adr] == pytest.approx(twin.hysteresis_states()[0], rel=1e-12, abs=1e-12)
+    assert out.state[1, -1, z_adr] == out.state[0, -1, z_adr]
+    assert abs(twin.hysteresis_states()[0]) > 0.1
