@@ -41,6 +41,13 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
         "--validate", metavar="REC.csv", help="a held-out recording replayed with start and result"
     )
     p.add_argument(
+        "--structure",
+        metavar="auto|KEY=VALUE,...",
+        help="the plant's structure: muscle.hysteresis_model=rate|dahl, valve.spool_model=second_order|"
+        "first_order (also fits the hysteresis size, the valve's bandwidth and leakage); auto: every "
+        "combination, chosen by the held-out error of --validate and BIC",
+    )
+    p.add_argument(
         "--plant", metavar="FILE.toml", help="start values: a plant parameter file (default: defaults)"
     )
     p.add_argument("--window-s", type=float, default=0.2, metavar="T", help="window length, s (0.2)")
@@ -73,6 +80,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
     from pam_axis.scenarios.outputs.identification import dynamics_report as report
     from pam_axis.scenarios.outputs.results import reserve_out_dir
     from pam_axis.twin.identification import dynamics as dyn
+    from pam_axis.twin.identification import structure as st
     from pam_axis.twin.param_files import load_parameter_file
     from pam_axis.twin.params import PlantParameters
     from pam_axis.twin.recording import read_recording
@@ -99,6 +107,12 @@ def run_dynamics(args: argparse.Namespace) -> int:
     twice = [f for i, f in enumerate(args.recordings) if any(_same_file(f, g) for g in args.recordings[:i])]
     if twice:
         raise InputError(f"{shown(twice[0])}: given twice; each recording counts once")
+    structure = st.parse_structure(args.structure) if args.structure else None
+    if structure == "auto" and held_out is None:
+        raise dyn.IdentificationError("--structure auto needs a held-out recording (--validate REC.csv)")
+    if isinstance(structure, dict):
+        base = st.with_structure(base, structure)
+        paths += [k for k in st.structure_keys(structure, base) if k not in paths]
     check_fit_ranges(base, dyn.fit_parameters(base, paths))
     dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
     if held_out is not None:
@@ -111,17 +125,31 @@ def run_dynamics(args: argparse.Namespace) -> int:
 
     with reservation:
         with open_executor(args.engine, args.workers, args.scheduler) as executor:
-            fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
-            validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
+            choice = None
+            if structure == "auto":
+                choice = st.identify_structure(
+                    recordings, base, paths, held_out, settings, executor, progress
+                )
+                fit, validation = choice.best.fit, choice.best.validation
+            else:
+                fit = dyn.identify_dynamics(recordings, base, paths, settings, executor, progress=progress)
+                validation = dyn.validate(fit, held_out, settings, executor) if held_out is not None else None
+        chosen = choice.best.structure if choice is not None else structure or {}
         date = report.today()
         written = write_outputs(
             reservation,
-            toml_text=report.identified_toml(fit, args.recordings, date),
-            report_text=report.report_md(fit, args.recordings, date, settings, validation, args.engine),
+            toml_text=report.identified_toml(fit, args.recordings, date, chosen),
+            report_text=report.report_md(
+                fit, args.recordings, date, settings, validation, args.engine, choice, chosen
+            ),
             draw_figure=lambda path: report.plot_fit(fit, path, validation),
         )
     print(summary(fit, validation))
+    if choice is not None:
+        print(f"structure: {choice.reason}")
     print(f"results: {written}/ ({report.IDENTIFIED_FILE}, {report.REPORT_FILE}, {report.FIGURE_FILE})")
+    if fit.bound_flags:
+        print(f"at a bound ({len(fit.bound_flags)}): " + "; ".join(fit.bound_flags))
     return EXIT_OK
 
 
@@ -182,9 +210,13 @@ def _same_file(a: str, b: str) -> bool:
 
 def summary(fit, validation) -> str:
     """Format the short table printed after a fit."""
-    rows = [f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}  unit"]
-    for p, x, se in zip(fit.parameters, fit.value.tolist(), fit.standard_error.tolist(), strict=True):
-        rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g}  {p.unit}")
+    iv = fit.intervals
+    head = f"{'parameter':<30} {'start':>11} {'identified':>11} {'+-se':>10}"
+    rows = [f"{head} {'interval (recommended)':>24}  unit"]
+    for i, p in enumerate(fit.parameters):
+        x, se = float(fit.value[i]), float(fit.standard_error[i])
+        band = "" if iv is None else f"[{iv.lower[i]:.5g}, {iv.upper[i]:.5g}]"
+        rows.append(f"{p.path:<30} {p.start:>11.5g} {x:>11.5g} {se:>10.3g} {band:>24}  {p.unit}")
     e0, e1 = fit.start_errors, fit.final_errors
     rows.append(
         f"window errors: position rms {1e3 * e0.position_rms_m:.3g} -> {1e3 * e1.position_rms_m:.3g} mm, "
@@ -197,5 +229,5 @@ def summary(fit, validation) -> str:
             f"{1e3 * v1.position_rms_m:.3g} mm, pressure rms {v0.pressure_rms_pa / 100:.3g} -> "
             f"{v1.pressure_rms_pa / 100:.3g} mbar, scaled {validation.improvement:.3g}x smaller"
         )
-    rows += [f"warning: {w}" for w in fit.warnings]
+    rows += [f"warning: {w}" for w in fit.warnings if w not in fit.bound_flags]
     return "\n".join(rows)

@@ -149,7 +149,7 @@ def test_identified_values_within_tolerance(rig: dict) -> None:
     line = next(x for x in text.splitlines() if x.startswith(UNRESOLVED.split(".")[1] + " = "))
     std_error = float(line.rsplit("+-", 1)[1].split()[0].rstrip(",;"))
     assert abs(found[UNRESOLVED] - get_value(truth, UNRESOLVED)) <= 3.0 * std_error, line
-    assert "| parameter | start | identified | standard error | unit |" in report
+    assert "| parameter | start | identified | standard error | fit range | unit |" in report
     assert "## Correlation matrix" in report and "optimistic" in report
     assert (rig["out"] / "figure.png").stat().st_size > 10_000
 
