@@ -76,26 +76,9 @@ def run_dynamics(args: argparse.Namespace) -> int:
     check_workers(args.workers, args.engine, args.scheduler)
     if args.scheduler is not None and args.engine != "dask":
         raise InputError("--scheduler needs --engine dask")
-    from pam_axis.scenarios.engines import open_executor
-    from pam_axis.scenarios.outputs.identification import dynamics_report as report
-    from pam_axis.scenarios.outputs.results import reserve_out_dir
     from pam_axis.twin.identification import dynamics as dyn
     from pam_axis.twin.identification import structure as st
-    from pam_axis.twin.param_files import load_parameter_file
-    from pam_axis.twin.params import PlantParameters
-    from pam_axis.twin.recording import read_recording
 
-    # ParameterFileError, RecordingError, IdentificationError, OutputError, EngineError: InputErrors
-    base = load_parameter_file(args.plant) if args.plant else PlantParameters()
-    vmax = base.valve.max_voltage
-    recordings = [read_recording(f, vmax) for f in args.recordings]
-    held_out = read_recording(args.validate, vmax) if args.validate else None
-    settings = dyn.DynamicsSettings(
-        window_s=args.window_s,
-        stride_s=args.stride_s,
-        position_scale_m=args.position_scale_m,
-        max_evaluations=args.max_evaluations,
-    )
     paths = fit_paths(args.fit, dyn.DEFAULT_FIT)
     if args.validate is not None:
         same = [f for f in args.recordings if _same_file(f, args.validate)]
@@ -108,17 +91,39 @@ def run_dynamics(args: argparse.Namespace) -> int:
     if twice:
         raise InputError(f"{shown(twice[0])}: given twice; each recording counts once")
     structure = st.parse_structure(args.structure) if args.structure else None
-    if structure == "auto" and held_out is None:
+    if structure == "auto" and args.validate is None:
         raise dyn.IdentificationError("--structure auto needs a held-out recording (--validate REC.csv)")
+    settings = dyn.DynamicsSettings(
+        window_s=args.window_s,
+        stride_s=args.stride_s,
+        position_scale_m=args.position_scale_m,
+        max_evaluations=args.max_evaluations,
+    )
+    from pam_axis.scenarios.outputs.results import reserve_out_dir
+    from pam_axis.twin.param_files import load_parameter_file
+    from pam_axis.twin.params import PlantParameters
+    from pam_axis.twin.recording import read_recording
+
+    # ParameterFileError, RecordingError, IdentificationError, OutputError, EngineError: InputErrors
+    base = load_parameter_file(args.plant) if args.plant else PlantParameters()
     if isinstance(structure, dict):
         base = st.with_structure(base, structure)
         paths += [k for k in st.structure_keys(structure, base) if k not in paths]
     check_fit_ranges(base, dyn.fit_parameters(base, paths))
-    dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
-    if held_out is not None:
-        dyn.recording_windows([held_out], base, settings)
-    # held against other writers during the fit
+    # --out is checked, and held against other writers, before the recordings are read and during the fit
     reservation = reserve_out_dir(args.out, overwrite=args.overwrite, files=OUTPUT_FILES)
+    try:
+        vmax = base.valve.max_voltage
+        recordings = [read_recording(f, vmax) for f in args.recordings]
+        held_out = read_recording(args.validate, vmax) if args.validate else None
+        dyn.recording_windows(recordings, base, settings)  # checks periods, lengths, excitation
+        if held_out is not None:
+            dyn.recording_windows([held_out], base, settings)
+    except BaseException:
+        reservation.release()
+        raise
+    from pam_axis.scenarios.engines import open_executor
+    from pam_axis.scenarios.outputs.identification import dynamics_report as report
 
     def progress(text: str) -> None:
         print(f"identify dynamics: {text}", file=sys.stderr, flush=True)

@@ -32,15 +32,17 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
 
 from pam_axis.errors import InputError
 from pam_axis.fields import Style, check_fields, declare
 from pam_axis.twin.identification.intervals import Intervals, intervals
-from pam_axis.twin.identification.windows import WindowBatch, simulate_parameter_sets
+
+if TYPE_CHECKING:  # SciPy, MuJoCo and the compiled plant are imported where they are used, not at import:
+    # checking a command line's keys and recordings needs none of them
+    from pam_axis.twin.identification.windows import WindowBatch
 from pam_axis.twin.param_files import apply_tables, field_meta, get_value, numeric_keys
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import Recording
@@ -246,6 +248,10 @@ def recording_windows(
         A recording sampled at another period than the plant's control period, too short for one window, or
         without excitation.
     """
+    from scipy.signal import savgol_filter
+
+    from pam_axis.twin.identification.windows import WindowBatch
+
     period = params.simulation.control_period
     n = round(settings.window_s / period)
     stride = max(1, round((settings.stride_s or settings.window_s) / period))
@@ -315,6 +321,8 @@ class WindowEvaluator:
 
     def predict(self, param_sets: Sequence[PlantParameters]) -> np.ndarray:
         """Predictions (P, W, N, 3) for each parameter set."""
+        from pam_axis.twin.identification.windows import simulate_parameter_sets
+
         t0 = time.perf_counter()
         if self.executor is None:
             parts = [simulate_parameter_sets(param_sets, piece) for piece in self.pieces]
@@ -551,6 +559,8 @@ def identify_dynamics(
         return np.column_stack(
             [(ri - r[0]) / (xi[i] - x[i]) for i, (ri, xi) in enumerate(zip(r[1:], shifted, strict=True))]
         )
+
+    from scipy.optimize import least_squares
 
     result = least_squares(
         fun,

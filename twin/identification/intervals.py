@@ -21,9 +21,9 @@ is measured by ``benchmarks/identify_coverage.py`` (docs/identification.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
-from scipy.stats import norm
 
 #: How the recommended interval is made, for the report.
 METHOD = (
@@ -186,7 +186,7 @@ def z_of(level: float) -> float:
     """Return the normal quantile of a two-sided ``level`` (1.96 at 0.95)."""
     if not 0.0 < level < 1.0:
         raise ValueError(f"level = {level!r} must lie in (0, 1)")
-    return float(norm.ppf(0.5 + 0.5 * level))
+    return NormalDist().inv_cdf(0.5 + 0.5 * level)
 
 
 __all__ = [
