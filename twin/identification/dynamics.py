@@ -473,7 +473,11 @@ def at_bounds(parameters: Sequence[FitParameter], value: np.ndarray) -> list[str
 def fit_warnings(
     parameters: Sequence[FitParameter], value: np.ndarray, se: np.ndarray, corr: np.ndarray
 ) -> list[str]:
-    """Plain warnings: values at a bound, pairs the data do not separate, poorly determined values."""
+    """Plain warnings: values at a bound, pairs the data do not separate, poorly determined values.
+
+    ``se`` are the standard errors a value is judged by: the recommended ones (:mod:`.intervals`), which allow
+    for correlated residuals and a missing structure, not the Jacobian's alone.
+    """
     out = at_bounds(parameters, value)
     n = len(parameters)
     for i in range(n):
@@ -586,6 +590,10 @@ def identify_dynamics(
     np.fill_diagonal(corr, 1.0)
     plant = with_values(base, parameters, x)
     pred = evaluator.predict([base, plant])
+    # a value is judged by the interval that allows for correlated residuals, not by the Jacobian's alone
+    honest = intervals(
+        jm, r, x, se, data.t_start, data.source, settings.block_s, settings.level, (lower, upper)
+    )
     return DynamicsFit(
         parameters=parameters,
         value=x,
@@ -602,10 +610,8 @@ def identify_dynamics(
         simulated_windows=evaluator.simulated_windows,
         wall_time_s=time.perf_counter() - t_start,
         status=str(result.message),
-        intervals=intervals(
-            jm, r, x, se, data.t_start, data.source, settings.block_s, settings.level, (lower, upper)
-        ),
-        warnings=fit_warnings(parameters, x, se, corr),
+        intervals=honest,
+        warnings=fit_warnings(parameters, x, honest.recommended, corr),
         bound_flags=at_bounds(parameters, x),
         start_prediction=pred[0],
         final_prediction=pred[1],

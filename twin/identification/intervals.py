@@ -11,7 +11,7 @@ both from the Jacobian J and the residuals r at the solution (no refit):
   White 1980 and Newey & West 1987);
 - **halves**: one Gauss-Newton step from the solution on each half of every recording (the first and the
   second half in time), x_A and x_B; a parameter whose value the model needs differently in the two halves
-  (because it makes up for a missing structure, under other motion) shows it as a spread |x_A - x_B| / 2.
+  (because it makes up for a missing structure, under other motion) shows it as a spread ``|x_A - x_B| / 2``.
 
 The recommended standard error is sqrt(se_block^2 + (x_A - x_B)^2 / 4); the interval is the value +- z of the
 level (1.96 at 95 %) times it. How well it covers the truth on plants whose structure differs from the twin's
@@ -61,7 +61,7 @@ class Intervals:
 
     @property
     def spread(self) -> np.ndarray:
-        """|x_A - x_B| / 2 of the halves."""
+        """``|x_A - x_B| / 2`` of the halves."""
         return 0.5 * np.abs(self.halves[0] - self.halves[1])
 
 
