@@ -104,15 +104,16 @@ def _check_args(args: argparse.Namespace) -> None:
 def handle(args: argparse.Namespace) -> int:
     """Run the sweep; returns the exit code."""
     _check_args(args)  # before the simulation's modules are imported: a bad command line is refused at once
+    with input_context(args.spec):  # the spec file too
+        spec = load_spec(args.spec)
+        if args.duration_s is not None:
+            spec = dataclasses.replace(spec, duration_s=args.duration_s)
     from pam_axis.atomic import reserve
     from pam_axis.scenarios.sweeps.run import SweepInterrupted, build_tasks, run_sweep
     from pam_axis.scenarios.sweeps.store import CSV_FILE, PARQUET_FILE, SPEC_FILE, ResultsStore
     from pam_axis.scenarios.sweeps.summary import FIGURE_FILE, SUMMARY_FILE, failed, pass_rates
 
     with input_context(args.spec):
-        spec = load_spec(args.spec)
-        if args.duration_s is not None:
-            spec = dataclasses.replace(spec, duration_s=args.duration_s)
         files = ParameterFiles(plant=args.plant, controller_model=args.controller_model)
         tasks = build_tasks(spec, files=files)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"

@@ -66,3 +66,51 @@ def test_a_plain_run_loads_no_rerun(tmp_path: Path) -> None:
     assert {"numba", "mujoco", "matplotlib"} <= loaded  # it did simulate and draw
     assert "rerun" not in loaded
     assert (tmp_path / "r" / "figure.png").is_file()
+
+
+#: A recording with its pressures in bar (the rig example's first rows, p / 1e5).
+_BAR_RECORDING = "t_s,valve_left_v,valve_right_v,z_m,p_left_pa,p_right_pa\n" + "".join(
+    f"{0.002 * k:.3f},5.5,4.5,0.0,{4.0 + 0.01 * k:.2f},{4.0 - 0.01 * k:.2f}\n" for k in range(50)
+)
+
+
+@pytest.mark.parametrize(
+    ("argv", "name", "content", "message"),
+    [
+        (["sweep", "{file}", "--out", "mc"], "spec.toml", b"not toml at all\n", "not valid TOML"),
+        (["sweep", "{file}", "--out", "mc"], "spec.toml", b"\xff\xfe", "UTF-8"),
+        (
+            ["identify", "dynamics", "{file}", "--out", "fit"],
+            "rec.csv",
+            _BAR_RECORDING.encode(),
+            "looks like bar",
+        ),
+        (["identify", "force", "{file}", "--out", "fit"], "force.csv", b"a,b\n1,2\n", "missing column"),
+        (
+            ["replay", "{file}", "--out", "r"],
+            "in.csv",
+            b"t_s,valve_left_v,valve_right_v\n0,5,5\n",
+            "two rows",
+        ),
+        (
+            ["run", "nominal", "--plant", "{file}", "--out", "r"],
+            "plant.toml",
+            b"[muscle]\nlength = -1\n",
+            "length",
+        ),
+    ],
+)
+def test_a_refused_input_file_loads_no_heavy_library(
+    argv: list[str], name: str, content: bytes, message: str, tmp_path: Path
+) -> None:
+    """A file the user gives is checked before the simulation's libraries load; nothing is written."""
+    given = tmp_path / "given"
+    given.mkdir()
+    (given / name).write_bytes(content)
+    work = tmp_path / "work"
+    work.mkdir()
+    code, loaded, err = _loaded([a.format(file=given / name) for a in argv], work)
+    assert code == 2, err
+    assert message in err, err
+    assert loaded == set(), f"{argv} loaded {sorted(loaded)} before refusing"
+    assert sorted(p.name for p in work.iterdir()) == []
