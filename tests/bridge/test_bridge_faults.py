@@ -36,7 +36,10 @@ def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Pat
     )
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
-    time.sleep(1.0)
+    # killed in the dwell after the first stroke (1.2-2.7 s): the last command, held for the watchdog's
+    # 100 ms, then keeps the carriage in place; killed while it brakes at the stroke's end, it would run it
+    # into the end stop first (a safe stop of its own, before the watchdog's)
+    time.sleep(1.8)
     control.send_signal(signal.SIGKILL)
     control.wait()
     code, _, err = served.wait()
