@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 
 import pytest
+from hostile_helpers import refuse
 
 from pam_axis.limits import MAX_GRID_VALUES, MAX_NAME_LENGTH, MAX_SWEEP_SAMPLES, MAX_TOML_DEPTH
 from pam_axis.scenarios.cli.main import EXIT_CODES, EXIT_INTERNAL, main
@@ -31,22 +32,6 @@ def workdir(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Twin, "step", no_step)
     return work
-
-
-def everything_under(path: Path) -> list[str]:
-    return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
-
-
-def refuse(argv: list[str], message: str, capsys, root: Path, keep: tuple[str, ...] = ()) -> str:
-    """Run the CLI: exit 2, one line containing ``message``, nothing written anywhere under ``root``."""
-    before = set(everything_under(root))
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("pam-axis: error: "), err
-    assert message in err, err
-    assert "Traceback" not in err
-    assert set(everything_under(root)) == before | set(keep)
-    return err
 
 
 def spec(path: Path, body: str, name: str = '"s"') -> Path:
