@@ -64,10 +64,13 @@ def loads_toml(text: str, source: str) -> dict[str, Any]:
     Raises
     ------
     TomlFileError
-        Bad TOML, or nesting too deep.
+        Bad TOML, a dotted key of too many parts, or nesting too deep.
     """
     if _LONG_DOTTED_KEY.search(text):
-        raise TomlFileError(f"{source}: nested too deeply (at most {MAX_TOML_DEPTH} levels)")
+        raise TomlFileError(
+            f"{source}: more than {_MAX_KEY_PARTS} dot-separated parts in a row "
+            "(a dotted key that long is refused before parsing)"
+        )
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -98,7 +101,7 @@ def load_toml(path: str | Path, what: str = "file") -> dict[str, Any]:
     ------
     TomlFileError
         Missing, unreadable, not a regular file (:func:`pam_axis.input_files.check_input_file`), too large,
-        not UTF-8, bad TOML or nested too deeply.
+        not UTF-8, bad TOML, a dotted key of too many parts or nested too deeply.
     """
     text = read_input_text(path, what, MAX_TOML_BYTES, TomlFileError)
     return loads_toml(text, str(path))

@@ -151,20 +151,19 @@ def test_parameter_file_not_utf8_names_the_parameter_file(workdir, capsys):
 
 
 @pytest.mark.parametrize(
-    "text",
+    ("text", "reason"),
     [
-        "a" + ".a" * 50_000 + " = 1\n",  # the parser alone takes minutes: refused before it
-        "x = " + "[" * 5000 + "]" * 5000 + "\n",
-        "[muscle]\nx = " + "{a = " * 2000 + "1" + "}" * 2000 + "\n",
+        # the parser alone takes minutes: refused before it, for what it is
+        ("a" + ".a" * 50_000 + " = 1\n", "more than 64 dot-separated parts in a row"),
+        ("x = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+        ("[muscle]\nx = " + "{a = " * 2000 + "1" + "}" * 2000 + "\n", "nested too deeply"),
     ],
 )
-def test_deeply_nested_parameter_file_is_refused(text, workdir, capsys):
+def test_deeply_nested_parameter_file_is_refused(text, reason, workdir, capsys):
     (workdir / "deep.toml").write_text(text, encoding="utf-8")
     with deadline():
-        refuse(["params", "--plant", "deep.toml"], "nested too deeply", capsys, workdir.parent)
-        refuse(
-            ["run", "nominal", "--controller-model", "deep.toml"], "nested too deeply", capsys, workdir.parent
-        )
+        refuse(["params", "--plant", "deep.toml"], reason, capsys, workdir.parent)
+        refuse(["run", "nominal", "--controller-model", "deep.toml"], reason, capsys, workdir.parent)
 
 
 def test_parameter_file_size_is_bounded(workdir, capsys):
