@@ -9,10 +9,11 @@ Each case is a fresh Python process that imports the closed-loop runner, prepare
 the twin's native callbacks (:func:`pam_axis.twin.actuators.callbacks.callbacks_of`), builds the controller
 (:func:`pam_axis.control.methods.make_controller`) and runs the whole scenario, timing each phase. ``cold``
 points ``NUMBA_CACHE_DIR`` at an empty folder, so every compiled kernel is compiled and written there;
-``warm`` runs again on that folder and loads them. The difference is the one-time compile cost that a
-fresh install pays on its first run of a controller (the cache is keyed on the kernels' sources, so it is
-paid again only after those change). A cold case also reports the CPU time numba spent compiling, per
-module (:class:`pam_axis._kernel_cache.CompileLog`): where the compile time goes.
+``warm`` runs again on that folder and loads them. Every phase is timed by the wall clock and by the CPU time
+of the process (``time.process_time``; what a loaded machine stretches least). The difference is the one-time
+compile cost that a fresh install pays on its first run of a controller (the cache is keyed on the kernels'
+sources, so it is paid again only after those change). A cold case also reports the CPU time numba spent
+compiling, per module (:class:`pam_axis._kernel_cache.CompileLog`): where the compile time goes.
 """
 
 from __future__ import annotations
@@ -42,24 +43,29 @@ PHASES = ("import", "prepare", "twin kernels", "controller", "run")
 
 CHILD = """
 import json, sys, time
-t0 = time.perf_counter()
+wall, cpu = [time.perf_counter()], [time.process_time()]
+def mark():
+    wall.append(time.perf_counter())
+    cpu.append(time.process_time())
 from pam_axis import _kernel_cache
 from pam_axis.control.methods import make_controller
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import resolve_source
 from pam_axis.twin.actuators import callbacks
-t1 = time.perf_counter()
+mark()
 prepared = prepare(resolve_source("nominal"), controller={"method": sys.argv[1]})
-t2 = time.perf_counter()
+mark()
 callbacks.callbacks_of("native")
-t3 = time.perf_counter()
+mark()
 make_controller(prepared.config, prepared.reference, prepared.model)
-t4 = time.perf_counter()
+mark()
 result = run_prepared(prepared)
-t5 = time.perf_counter()
+mark()
 assert not result.diverged, result.error
-print(json.dumps({"import": t1 - t0, "prepare": t2 - t1, "twin kernels": t3 - t2, "controller": t4 - t3,
-                  "run": t5 - t4, "compile_cpu_s": _kernel_cache.COMPILE_SECONDS}))
+phases = ("import", "prepare", "twin kernels", "controller", "run")
+print(json.dumps({**{p: wall[i + 1] - wall[i] for i, p in enumerate(phases)},
+                  "cpu_s": {p: cpu[i + 1] - cpu[i] for i, p in enumerate(phases)},
+                  "compile_cpu_s": _kernel_cache.COMPILE_SECONDS}))
 """
 
 
@@ -107,6 +113,8 @@ def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[
                 "repeats": len(runs),
                 "phases_s": phases,
                 "total_s": float(np.median([sum(r[p] for p in PHASES) for r in runs])),
+                "cpu_s": {p: float(np.median([r["cpu_s"][p] for r in runs])) for p in PHASES},
+                "cpu_total_s": float(np.median([sum(r["cpu_s"].values()) for r in runs])),
                 "compile_cpu_s": runs[0]["compile_cpu_s"],
             })  # fmt: skip
     return rows
@@ -122,25 +130,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     methods, repeats, cold = (("paper",), 1, False) if args.quick else (METHODS, args.repeats, True)
+    load = [os.getloadavg()[0]]
     rows = measure(methods, repeats, cold)
-    headers = ["controller", "kernel cache", *(f"{p} [s]" for p in PHASES), "total [s]"]
+    load.append(os.getloadavg()[0])
+    headers = [
+        "controller",
+        "kernel cache",
+        *(f"{p} [s]" for p in PHASES),
+        "total [s]",
+        "CPU total [s]",
+        "CPU twin kernels [s]",
+        "CPU controller [s]",
+    ]
     table = [
         [
             r["method"],
             "empty" if r["case"] == "cold" else "filled",
             *(fmt(r["phases_s"][p], ".2f") for p in PHASES),
             fmt(r["total_s"], ".2f"),
+            fmt(r["cpu_total_s"], ".2f"),
+            fmt(r["cpu_s"]["twin kernels"], ".2f"),
+            fmt(r["cpu_s"]["controller"], ".2f"),
         ]
         for r in rows
     ]
-    lines = []
+    start, end = load
+    lines = [
+        f"- 1-minute load average {start:.1f} at the start, {end:.1f} at the end ({machine_info()['nproc']} "
+        "CPUs): wall times stretch with the load; the CPU times (user, this process) much less."
+    ]
     by = {(r["method"], r["case"]): r for r in rows}
     for method in methods:
         if (method, "cold") in by:
             extra = by[(method, "cold")]["total_s"] - by[(method, "warm")]["total_s"]
+            extra_cpu = by[(method, "cold")]["cpu_total_s"] - by[(method, "warm")]["cpu_total_s"]
             lines.append(
                 f"- {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
-                f"filled one (compiling and caching the twin's callbacks and the controller's kernels)."
+                f"filled one, {extra_cpu:.1f} s more CPU (compiling and caching the twin's callbacks and the "
+                f"controller's kernels)."
             )
             compiled = by[(method, "cold")]["compile_cpu_s"]
             top = sorted(compiled.items(), key=lambda kv: -kv[1])

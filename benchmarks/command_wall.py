@@ -19,7 +19,7 @@ The profile is one more run of ``run nominal --out DIR`` under :mod:`cProfile`: 
 imports, of preparing the scenario, of the closed loop (model build, kernels loaded from the cache, the run),
 of writing the result files and, among them, of drawing ``figure.png``; profiled times run slower than plain
 ones. The CPU time of each phase, unprofiled, is measured in a fresh process that does what ``run`` does
-(median of three).
+(median of three), with the kernels it loads from numba's cache and the CPU time of each load.
 ``--before FILE.json`` adds the rows of an earlier run of this script (e.g. on the previous commit) to the
 table, for a before/after comparison on one machine.
 """
@@ -63,6 +63,15 @@ from pam_axis.scenarios.cli import run
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.schema.scenario import ParameterFiles, dump_scenario, resolve_source
 t1 = clock()
+from numba.core import caching  # imported by the runner already: the kernels loaded from the cache, timed
+loads = []
+_load_overload = caching.Cache.load_overload
+def load_overload(self, sig, target_context):
+    start = clock()
+    found = _load_overload(self, sig, target_context)
+    loads.append((self._py_func.__module__ + "." + self._py_func.__qualname__, clock() - start))
+    return found
+caching.Cache.load_overload = load_overload
 from pam_axis.scenarios.outputs import figure
 t2 = clock()
 prepared = prepare(resolve_source(sys.argv[1], ParameterFiles()))
@@ -76,7 +85,8 @@ figure.plot_run(result.series, "figure.png", title="nominal", events=result.even
 t5 = clock()
 print(json.dumps({"imports (cli, runner)": t1 - t0, "imports (matplotlib)": t2 - t1,
                   "prepare and closed loop": t3 - t2, "result files without the figure": t4 - t3,
-                  "figure.png": t5 - t4}))
+                  "figure.png": t5 - t4,
+                  "kernels loaded": [name for name, _ in loads], "kernel load CPU s": [s for _, s in loads]}))
 """
 
 
@@ -194,11 +204,22 @@ def measure(quick: bool, repeats: int) -> dict[str, Any]:
         })  # fmt: skip
     profile = None if quick else profile_run(cases["run nominal --out DIR"])
     phase_runs = [phase_cpu() for _ in range(1 if quick else 3)]
-    phases = {k: float(np.median([p[k] for p in phase_runs])) for k in phase_runs[0]}
+    loads = phase_runs[0]
+    phases = {
+        k: float(np.median([p[k] for p in phase_runs])) for k in phase_runs[0] if not k.startswith("kernel")
+    }
+    kernels = {
+        "loaded": loads["kernels loaded"],
+        "cpu_s_median": [
+            float(np.median([p["kernel load CPU s"][i] for p in phase_runs]))
+            for i in range(len(loads["kernels loaded"]))
+        ],
+    }
     return {
         "rows": rows,
         "profile_s": profile,
         "phases_cpu_s": phases,
+        "kernels_loaded": kernels,
         "load_average_1min": [load_before, os.getloadavg()[0]],
     }
 
@@ -247,6 +268,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if run.get("phases_cpu_s"):
             parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["phases_cpu_s"].items())
             lines.append(f"- CPU time by phase of a nominal run, fresh process ({run['label']}): {parts}.")
+        if run.get("kernels_loaded"):
+            k = run["kernels_loaded"]
+            names = sorted({name.rsplit(".", 1)[0] for name in k["loaded"]})
+            lines.append(
+                f"- kernels loaded from the cache by a nominal run ({run['label']}): {len(k['loaded'])} "
+                f"specialisations, {sum(k['cpu_s_median']):.2f} s CPU in all, the first "
+                f"{k['cpu_s_median'][0]:.2f} s (it also initialises numba's compiler context); modules: "
+                f"{', '.join(names)}."
+            )
         if run.get("profile_s"):
             parts = "; ".join(f"{k} {v:.2f} s" for k, v in run["profile_s"].items())
             lines.append(f"- profile of one `run nominal --out DIR` ({run['label']}, cProfile): {parts}.")

@@ -1,11 +1,12 @@
-"""Progress of long runs on a terminal, drawn by :mod:`tqdm`; silent when the output is not a terminal."""
+"""Progress of long runs on a terminal, drawn by :mod:`tqdm`; silent when the output is not a terminal.
+
+:mod:`tqdm` is imported only when a bar is drawn: a run whose output is not a terminal does not load it.
+"""
 
 from __future__ import annotations
 
 import sys
-from typing import TextIO
-
-from tqdm import tqdm
+from typing import Any, TextIO
 
 
 class ProgressBar:
@@ -46,11 +47,15 @@ class ProgressBar:
             isatty = getattr(stream, "isatty", None)
             enabled = bool(isatty and isatty())
         self.enabled = enabled
+        self._bar: Any = None
+        if not enabled:
+            return
+        from tqdm import tqdm
+
         self._bar = tqdm(
             total=float(total),
             desc=label or None,
             file=stream,
-            disable=not enabled,
             unit=unit,
             mininterval=min_interval_s,
             bar_format="{desc} [{bar:30}] {percentage:5.1f} % {n:.2f}/{total:.2f} "
@@ -66,13 +71,16 @@ class ProgressBar:
 
     def update(self, done: float, total: float | None = None) -> None:
         """Set the progress to ``done`` (of ``total``, if it changed)."""
+        if self._bar is None:
+            return
         if total is not None:
             self._bar.total = float(total)
         self._bar.update(float(done) - self._bar.n)
 
     def close(self) -> None:
         """Finish the line (if anything was drawn)."""
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
 
     def __enter__(self) -> ProgressBar:
         """Use as a context manager: the bar is closed on exit."""

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-HEAVY = ("numba", "mujoco", "rerun", "matplotlib", "scipy")
+HEAVY = ("numba", "mujoco", "rerun", "matplotlib", "scipy", "tqdm")
 
 DRIVER = """
 import sys
@@ -65,6 +65,7 @@ def test_a_plain_run_loads_no_rerun(tmp_path: Path) -> None:
     assert code == 0, err
     assert {"numba", "mujoco", "matplotlib"} <= loaded  # it did simulate and draw
     assert "rerun" not in loaded
+    assert "tqdm" not in loaded  # its output is not a terminal: no progress bar, and tqdm is not imported
     assert (tmp_path / "r" / "figure.png").is_file()
 
 
