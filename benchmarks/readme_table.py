@@ -122,10 +122,18 @@ def rows() -> tuple[list[list[str]], list[str]]:
         machines.append(machine_line(roll["machine"]))
     cold = _load("cold_start")
     if cold is not None:
-        by = {(r["method"], r["case"]): r["total_s"] for r in cold["results"]}
+        by = {(r["method"], r["case"]): r for r in cold["results"]}
         methods = [m for m in ("paper", "rti") if (m, "cold") in by and (m, "warm") in by]
         if methods:
-            figure = "; ".join(f"{m} {by[(m, 'warm')]:.1f} / {by[(m, 'cold')]:.1f} s" for m in methods)
+
+            def _cold_figure(m: str) -> str:
+                warm, empty = by[(m, "warm")], by[(m, "cold")]
+                text = f"{m} {warm['total_s']:.1f} / {empty['total_s']:.1f} s"
+                if "cpu_total_s" in warm and "cpu_total_s" in empty:
+                    text += f" wall, {warm['cpu_total_s']:.1f} / {empty['cpu_total_s']:.1f} s CPU"
+                return text
+
+            figure = "; ".join(_cold_figure(m) for m in methods)
             what = "fresh process: start-up and nominal run, kernel cache filled / empty"
             out.append([what, figure, "cold_start"])
             machines.append(machine_line(cold["machine"]))
