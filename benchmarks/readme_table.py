@@ -143,8 +143,10 @@ def rows() -> tuple[list[list[str]], list[str]]:
         run, refused = by.get("run nominal --out DIR"), by.get("run nominal --mass-kg -1 (refused)")
         python = by.get("python -c pass")
         if run is not None and refused is not None and python is not None:
+            load = wall["results"].get("load_average_1min")
+            at = f" at a 1-minute load of {max(load):.0f}" if load else ""
             figure = (
-                f"{run['wall_median_s']:.2f} s wall, {run['cpu_median_s']:.2f} s CPU; refused "
+                f"{run['wall_median_s']:.2f} s wall{at}, {run['cpu_median_s']:.2f} s CPU; refused "
                 f"(--mass-kg -1) {refused['cpu_median_s']:.2f} s CPU (Python alone "
                 f"{python['cpu_median_s']:.2f} s)"
             )
