@@ -157,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     start, end = load
     lines = [
         f"- 1-minute load average {start:.1f} at the start, {end:.1f} at the end ({machine_info()['nproc']} "
-        "CPUs): wall times stretch with the load; the CPU times (user, this process) much less."
+        "CPUs): wall times stretch with the load; the CPU times (user + system, this process) much less."
     ]
     by = {(r["method"], r["case"]): r for r in rows}
     for method in methods:
