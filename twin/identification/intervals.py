@@ -16,11 +16,16 @@ both from the Jacobian J and the residuals r at the solution (no refit):
 The recommended standard error is sqrt(se_block^2 + (x_A - x_B)^2 / 4); the interval is the value +- z of the
 level (1.96 at 95 %) times it. How well it covers the truth on plants whose structure differs from the twin's
 is measured by ``benchmarks/identify_coverage.py`` (docs/identification.md).
+
+A bias that a missing structure causes alike in both halves neither estimate sees. When several structures are
+fitted (``--structure auto``), :func:`model_averaged` widens the chosen one's interval by the others' values,
+weighted by how well each explains the data (Buckland et al. 1997).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from statistics import NormalDist
 
 import numpy as np
@@ -47,6 +52,9 @@ class Intervals:
     level : its coverage level.
     blocks : the number of blocks of the sandwich.
     block_s : their length, s.
+    structures : how many fitted structures ``recommended`` is averaged over (1: this fit's alone;
+        :func:`model_averaged`).
+    within : this fit's own recommended standard error when ``recommended`` is averaged over structures.
     """
 
     white: np.ndarray
@@ -58,6 +66,8 @@ class Intervals:
     level: float
     blocks: int
     block_s: float
+    structures: int = 1
+    within: np.ndarray | None = None
 
     @property
     def spread(self) -> np.ndarray:
@@ -182,6 +192,51 @@ def intervals(
     )
 
 
+def model_averaged(
+    fit: Intervals,
+    value: np.ndarray,
+    others: Sequence[tuple[np.ndarray, np.ndarray]],
+    weights: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Intervals:
+    """Widen the recommended interval of one structure's fit by the other structures' values.
+
+    The model-averaged standard error of Buckland, Burnham & Augustin (1997) (Burnham & Anderson 2002,
+    sec. 4.3.2), about the value this fit reports (the chosen structure's, the one ``identified.toml`` holds):
+    se = sum_i w_i sqrt(se_i^2 + (x_i - x)^2) over the structures i (this one among them), w_i their weights
+    (:func:`pam_axis.twin.identification.structure.structure_weights`), se_i their recommended standard
+    errors. Where the structures disagree about a parameter by more than their own intervals, the interval
+    widens to cover the disagreement in proportion to the weights. It is never narrower than this
+    structure's own.
+
+    Parameters
+    ----------
+    fit : this structure's intervals.
+    value : this structure's values (P,).
+    others : for every structure, this one included in the order of ``weights``: (values, standard errors),
+        each (P,) with NaN where that structure does not fit the parameter (it is then left out of the
+        average and the weights of the rest renormalised).
+    weights : the structures' weights (summing to 1).
+    bounds : the fit's (lower, upper): the interval is cut to them.
+    """
+    x = np.asarray(value, float)
+    vals = np.array([o[0] for o in others], float)
+    ses = np.array([o[1] for o in others], float)
+    w = np.asarray(weights, float)[:, None] * np.isfinite(vals)
+    w = w / np.where(w.sum(axis=0) > 0.0, w.sum(axis=0), 1.0)
+    terms = np.sqrt(np.where(np.isfinite(vals), ses, 0.0) ** 2 + np.nan_to_num(vals - x) ** 2)
+    with np.errstate(invalid="ignore"):
+        se = np.where(w > 0.0, w * terms, 0.0).sum(axis=0)
+    se = np.maximum(se, fit.recommended)  # never narrower than the structure's own interval
+    z = z_of(fit.level)
+    lower, upper = x - z * se, x + z * se
+    if bounds is not None:
+        lower, upper = np.maximum(lower, bounds[0]), np.minimum(upper, bounds[1])
+    return replace(
+        fit, recommended=se, lower=lower, upper=upper, structures=len(others), within=fit.recommended
+    )
+
+
 def z_of(level: float) -> float:
     """Return the normal quantile of a two-sided ``level`` (1.96 at 0.95)."""
     if not 0.0 < level < 1.0:
@@ -195,6 +250,7 @@ __all__ = [
     "block_sandwich",
     "half_values",
     "intervals",
+    "model_averaged",
     "window_blocks",
     "window_halves",
     "z_of",

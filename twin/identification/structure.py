@@ -11,10 +11,20 @@ recording (``--validate``) in windows, and by an information criterion of the fi
 k ln(n) over the n residuals (k fitted parameters; the residuals are correlated, so n overstates what the data
 know and BIC penalises too little - it is reported, the held-out error decides). The lowest held-out error
 wins; within :data:`TIE` of each other, the lower BIC. The candidates start from the first candidate's fit.
+
+The chosen structure's recommended intervals are then averaged over the candidates (Buckland, Burnham &
+Augustin 1997; :func:`pam_axis.twin.identification.intervals.model_averaged`), so that a parameter the
+structures disagree about gets an interval that covers the disagreement. The weights are those of a
+quasi-likelihood BIC (Burnham & Anderson 2002, sec. 6.2: the log-likelihood divided by the variance inflation
+c of correlated residuals), w_i proportional to exp(-QBIC_i / 2), QBIC = n ln(RSS / n) / c + k ln(n / c):
+the data carry about n / c independent residuals. c is the median, over the candidates and their
+parameters, of (se_block / se_Jacobian)^2, the variance inflation the block sandwich finds
+(:func:`structure_weights`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -28,9 +38,11 @@ from pam_axis.twin.identification.dynamics import (
     DynamicsSettings,
     IdentificationError,
     Validation,
+    fit_warnings,
     identify_dynamics,
     validate,
 )
+from pam_axis.twin.identification.intervals import model_averaged
 from pam_axis.twin.param_files import apply_tables, get_value
 from pam_axis.twin.params import HYSTERESIS_MODELS, SPOOL_MODELS, PlantParameters
 from pam_axis.twin.recording import Recording
@@ -139,14 +151,19 @@ class StructureChoice:
 
     Attributes
     ----------
-    candidates : every fitted structure, in the order of the candidates.
+    candidates : every fitted structure, in the order of the candidates; the chosen one's fit carries the
+        intervals averaged over all of them.
     chosen : the index of the one chosen.
     reason : why, in words (:func:`choose`).
+    weights : the candidates' weights in the averaged intervals (:func:`structure_weights`).
+    inflation : the variance inflation c of those weights.
     """
 
     candidates: tuple[Candidate, ...]
     chosen: int
     reason: str
+    weights: tuple[float, ...] = ()
+    inflation: float = 1.0
 
     @property
     def best(self) -> Candidate:
@@ -154,13 +171,63 @@ class StructureChoice:
         return self.candidates[self.chosen]
 
 
-def bic(fit: DynamicsFit) -> float:
-    """Return BIC = n ln(RSS / n) + k ln(n) of a fit's scaled residuals (module docstring)."""
+def _residuals(fit: DynamicsFit) -> tuple[int, float]:
+    """(n, RSS) of a fit's scaled residuals at its solution."""
     assert fit.final_prediction is not None and fit.data is not None
     scales = np.array([fit.scales[0], fit.scales[1], fit.scales[1]])
     r = ((fit.final_prediction - fit.data.measured) / scales).ravel()
-    n, k = r.size, len(fit.parameters)
-    return float(n * math.log(float(r @ r) / n) + k * math.log(n))
+    return r.size, float(r @ r)
+
+
+def bic(fit: DynamicsFit, inflation: float = 1.0) -> float:
+    """Return BIC = n ln(RSS / n) + k ln(n) of a fit's scaled residuals (module docstring).
+
+    ``inflation`` c > 1: the quasi-likelihood form n ln(RSS / n) / c + k ln(n / c).
+    """
+    n, rss = _residuals(fit)
+    k = len(fit.parameters)
+    return float(n * math.log(rss / n) / inflation + k * math.log(n / inflation))
+
+
+def variance_inflation(fits: Sequence[DynamicsFit]) -> float:
+    """c: the median over the fits and their parameters of (se_block / se_Jacobian)^2, at least 1."""
+    ratios = []
+    for fit in fits:
+        assert fit.intervals is not None
+        white, block = fit.intervals.white, fit.intervals.block
+        ok = np.isfinite(white) & np.isfinite(block) & (white > 0.0)
+        ratios += ((block[ok] / white[ok]) ** 2).tolist()
+    return max(1.0, float(np.median(ratios))) if ratios else 1.0
+
+
+def structure_weights(fits: Sequence[DynamicsFit]) -> tuple[np.ndarray, float]:
+    """Return the candidates' weights by their quasi-likelihood BIC and the inflation c (module docstring)."""
+    c = variance_inflation(fits)
+    q = np.array([bic(f, c) for f in fits])
+    w = np.exp(-0.5 * (q - q.min()))
+    return w / w.sum(), c
+
+
+def averaged_fit(fits: Sequence[DynamicsFit], chosen: int, weights: np.ndarray) -> DynamicsFit:
+    """Return the chosen fit with its recommended intervals averaged over all (:func:`model_averaged`)."""
+    fit = fits[chosen]
+    assert fit.intervals is not None
+    others = []
+    for f in fits:
+        assert f.intervals is not None
+        where = {p: i for i, p in enumerate(f.paths)}
+        idx = [where.get(p) for p in fit.paths]
+        others.append(
+            (
+                np.array([np.nan if i is None else f.value[i] for i in idx]),
+                np.array([np.nan if i is None else f.intervals.recommended[i] for i in idx]),
+            )
+        )
+    bounds = (np.array([p.lower for p in fit.parameters]), np.array([p.upper for p in fit.parameters]))
+    iv = model_averaged(fit.intervals, fit.value, others, weights, bounds)
+    return dataclasses.replace(
+        fit, intervals=iv, warnings=fit_warnings(fit.parameters, fit.value, iv.recommended, fit.correlation)
+    )
 
 
 def choose(candidates: Sequence[Candidate]) -> tuple[int, str]:
@@ -222,7 +289,10 @@ def identify_structure(
             start = fit.plant
         out.append(Candidate(structure, fit, validate(fit, held_out, settings, executor), bic(fit)))
     chosen, reason = choose(out)
-    return StructureChoice(tuple(out), chosen, reason)
+    weights, inflation = structure_weights([c.fit for c in out])
+    averaged = averaged_fit([c.fit for c in out], chosen, weights)
+    out[chosen] = dataclasses.replace(out[chosen], fit=averaged)
+    return StructureChoice(tuple(out), chosen, reason, tuple(weights.tolist()), inflation)
 
 
 __all__ = [
@@ -230,10 +300,13 @@ __all__ = [
     "OPTIONS",
     "Candidate",
     "StructureChoice",
+    "averaged_fit",
     "bic",
     "choose",
     "identify_structure",
     "parse_structure",
     "structure_keys",
+    "structure_weights",
+    "variance_inflation",
     "with_structure",
 ]

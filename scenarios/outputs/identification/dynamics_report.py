@@ -172,16 +172,33 @@ def report_md(
             "Candidates (each fitted with its hysteresis size, valve bandwidth and leakage), the held-out "
             "recording replayed in windows with each:",
             "",
-            "| structure | parameters | window scaled rms | held-out scaled rms | BIC |",
-            "|---|---|---|---|---|",
+            "| structure | parameters | window scaled rms | held-out scaled rms | BIC | weight |",
+            "|---|---|---|---|---|---|",
         ]
-        for i, c in enumerate(choice.candidates):
+        weights = choice.weights or (float("nan"),) * len(choice.candidates)
+        for i, (c, w) in enumerate(zip(choice.candidates, weights, strict=True)):
             mark = " (chosen)" if i == choice.chosen else ""
             lines.append(
                 f"| {st.describe(c.structure)}{mark} | {len(c.fit.parameters)} | "
-                f"{c.fit.final_errors.scaled_rms:.4g} | {c.held_out:.4g} | {c.bic:.6g} |"
+                f"{c.fit.final_errors.scaled_rms:.4g} | {c.held_out:.4g} | {c.bic:.6g} | {w:.3g} |"
             )
         lines += ["", f"Chosen: {choice.reason}"]
+        if iv is not None and iv.within is not None:
+            lines += [
+                "",
+                f"The recommended intervals above are averaged over the {iv.structures} structures "
+                "(Buckland et al. 1997): se = sum_i w_i sqrt(se_i^2 + (x_i - x)^2), x the chosen "
+                "structure's value, w_i the weights of the table (quasi-likelihood BIC, variance inflation "
+                f"c = {choice.inflation:.3g}), never narrower than the chosen structure's own; so a "
+                "parameter the structures disagree about gets an interval that covers the disagreement.",
+                "",
+                "| parameter | se averaged over structures | se of the chosen structure alone |",
+                "|---|---|---|",
+            ]
+            lines += [
+                f"| {p.path} | {_g(a)} | {_g(b)} |"
+                for p, a, b in zip(fit.parameters, iv.recommended.tolist(), iv.within.tolist(), strict=True)
+            ]
     lines += ["", "## Warnings", ""]
     lines += [f"- {w}" for w in fit.warnings] or ["- none"]
     lines += ["", f"![windows]({FIGURE_FILE})", ""]

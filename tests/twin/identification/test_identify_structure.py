@@ -17,14 +17,23 @@ import pytest
 from pam_axis.scenarios.cli import main as cli
 from pam_axis.scenarios.engines import open_executor
 from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml, report_md
-from pam_axis.twin.identification.dynamics import DynamicsSettings, IdentificationError
+from pam_axis.twin.identification.dynamics import (
+    ChannelErrors,
+    DynamicsFit,
+    DynamicsSettings,
+    IdentificationError,
+    fit_parameters,
+)
+from pam_axis.twin.identification.intervals import Intervals
 from pam_axis.twin.identification.structure import (
     CANDIDATES,
     Candidate,
+    averaged_fit,
     choose,
     identify_structure,
     parse_structure,
     structure_keys,
+    structure_weights,
     with_structure,
 )
 from pam_axis.twin.identification.windows import dahl_states
@@ -80,6 +89,68 @@ def test_the_lowest_held_out_error_wins_and_a_tie_goes_to_the_lower_bic() -> Non
     assert "BIC prefers hysteresis dahl, spool second_order" in reason
     chosen, reason = choose([_candidate(a, 1.504, -3.0), _candidate(b, 1.5, 10.0), _candidate(d, 3.0, 0.0)])
     assert chosen == 0 and "within 1 %, lower BIC" in reason
+
+
+def _fit(paths: list[str], value: list[float], se: list[float], rss: float, n: int = 3000) -> DynamicsFit:
+    """Make a fit of ``paths``: recommended standard errors ``se`` (the block's, 10x the Jacobian's).
+
+    Its n scaled residuals have the sum of squares ``rss``: all that the weights and the averaging read.
+    """
+    k = len(paths)
+    se_arr = np.array(se)
+    iv = Intervals(
+        white=se_arr / 10.0, block=se_arr, halves=np.tile(value, (2, 1)), recommended=se_arr,
+        lower=np.array(value) - 1.96 * se_arr, upper=np.array(value) + 1.96 * se_arr, level=0.95,
+        blocks=10, block_s=1.0,
+    )  # fmt: skip
+    scales = (1e-4, 500.0)
+    measured = np.zeros((n // 3, 1, 3))
+    residual = np.full_like(measured, math.sqrt(rss / n)) * np.array([scales[0], scales[1], scales[1]])
+    errors = ChannelErrors(0.0, 0.0, 0.0, 0.0, 0.0)
+    base = PlantParameters()
+    return DynamicsFit(
+        parameters=fit_parameters(base, paths), value=np.array(value), standard_error=se_arr / 10.0,
+        correlation=np.eye(k), start_errors=errors, final_errors=errors, plant=base, base=base,
+        windows=n // 3, steps=1, scales=scales, evaluations=1, simulated_windows=1, wall_time_s=0.0,
+        status="", intervals=iv, final_prediction=residual,
+        data=SimpleNamespace(measured=measured),  # type: ignore[arg-type]
+    )  # fmt: skip
+
+
+def test_the_recommended_interval_of_auto_covers_the_disagreement_between_structures() -> None:
+    mass, scale, length = "mechanics.carriage_mass", "muscle.force_scale", "muscle.hysteresis_length"
+    # the chosen structure (with a Dahl length) and another that puts mass and force scale elsewhere
+    chosen = _fit([mass, scale, length], [18.0, 1.0, 1e-3], [0.1, 0.005, 1e-4], rss=3000.0)
+    other = _fit([mass, scale], [24.0, 1.3], [0.1, 0.005], rss=3000.0 * 1.15)
+    weights, inflation = structure_weights([chosen, other])
+    # the quasi-likelihood BIC: 1000 n ln(RSS / n) / c + k ln(n / c), c = (se_block / se_Jacobian)^2 = 100
+    assert inflation == pytest.approx(100.0)
+    q = np.array([3.0 * math.log(30.0), 30.0 * math.log(1.15) + 2.0 * math.log(30.0)])
+    expected = np.exp(-0.5 * (q - q.min())) / np.exp(-0.5 * (q - q.min())).sum()
+    np.testing.assert_allclose(weights, expected, rtol=1e-9)
+    assert 0.3 < weights[1] < 0.5
+    iv = averaged_fit([chosen, other], 0, weights).intervals
+    assert iv is not None and iv.structures == 2
+    np.testing.assert_array_equal(iv.within, [0.1, 0.005, 1e-4])
+    # Buckland et al. (1997) about the chosen value: sum_i w_i sqrt(se_i^2 + (x_i - x)^2)
+    w0, w1 = weights
+    assert iv.recommended[0] == pytest.approx(w0 * 0.1 + w1 * math.hypot(0.1, 6.0), rel=1e-12)
+    assert iv.recommended[1] == pytest.approx(w0 * 0.005 + w1 * math.hypot(0.005, 0.3), rel=1e-12)
+    # the interval reaches towards the other structure's values by their weight (its own: 0.2 kg, 0.01)
+    assert iv.upper[0] - 18.0 > 1.96 * w1 * 6.0 > 10 * (chosen.intervals.upper[0] - 18.0)
+    assert iv.upper[1] - 1.0 > 1.96 * w1 * 0.3 > 10 * (chosen.intervals.upper[1] - 1.0)
+    # a key only the chosen structure fits keeps its own interval
+    assert iv.recommended[2] == pytest.approx(1e-4, rel=1e-12)
+    # structures that agree leave the interval as it was; one far less likely barely widens it
+    same = _fit([mass, scale], [18.0, 1.0], [0.1, 0.005], rss=3000.0)
+    iv = averaged_fit([chosen, same], 0, structure_weights([chosen, same])[0]).intervals
+    assert iv is not None
+    np.testing.assert_allclose(iv.recommended, [0.1, 0.005, 1e-4], rtol=1e-12)
+    unlikely = _fit([mass, scale], [24.0, 1.3], [0.1, 0.005], rss=3000.0 * 2.0)
+    weights = structure_weights([chosen, unlikely])[0]
+    assert weights[1] < 1e-3
+    iv = averaged_fit([chosen, unlikely], 0, weights).intervals
+    assert iv is not None and iv.recommended[0] < 0.102
 
 
 def test_the_dahl_state_at_a_window_start_follows_the_measured_path() -> None:
@@ -150,3 +221,7 @@ def test_auto_chooses_the_rigs_structure(tmp_path, capsys) -> None:
         fit, [rec.name], "today", settings, choice.best.validation, "", choice, choice.best.structure
     )
     assert "| hysteresis dahl, spool first_order (chosen) |" in report and "Chosen: hysteresis dahl" in report
+    # the chosen fit's intervals are averaged over both candidates, with the weights the report lists
+    assert fit.intervals is not None and fit.intervals.structures == 2 and fit.intervals.within is not None
+    assert sum(choice.weights) == pytest.approx(1.0) and "| se averaged over structures |" in report
+    assert np.all(fit.intervals.recommended >= fit.intervals.within)
