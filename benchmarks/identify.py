@@ -1,4 +1,4 @@
-"""Wall time of ``identify dynamics``: 7 parameters from 30 s of recording, local engine and Dask, 2 workers.
+"""Wall time of ``identify dynamics``: 7 and 12 parameters from 30 s of recording, 2 workers.
 
 Run from the repository root::
 
@@ -10,8 +10,11 @@ with the example rig's parameter file, ``examples/rig/rig.toml`` (n = 1.20, cond
 friction x2, carriage 24 kg, force scale 0.95) and sensor noise. Then
 :func:`pam_axis.twin.identification.dynamics.identify_dynamics` fits the default fit set without the pivot
 friction (7 parameters) from the defaults, once on the local process pool and once on a Dask LocalCluster,
-2 workers each. Wall time includes starting the engine. Goal: <= 2 min on
-2 cores. The 1-minute load average is recorded with each case: the machine is shared.
+2 workers each. Then the larger fit of ``--structure muscle.hysteresis_model=dahl,valve.spool_model=
+first_order`` (:data:`STRUCTURE`): the whole default fit set and the keys the structure adds (hysteresis size
+and length, spool time constant, leakage), on the local pool - one candidate of ``--structure auto``, which
+fits four. Wall time includes starting the engine. Goal: <= 2 min on 2 cores. The 1-minute load average is
+recorded with each case: the machine is shared.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
 from pam_axis.scenarios.engines import open_executor
 from pam_axis.scenarios.schema.scenario import ParameterFiles, load_builtin
 from pam_axis.twin.identification.dynamics import DEFAULT_FIT, DynamicsSettings, identify_dynamics
+from pam_axis.twin.identification.structure import structure_keys, with_structure
 from pam_axis.twin.param_files import get_value, load_parameter_file
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import read_recording, recording_columns, recording_to_csv
@@ -44,7 +48,10 @@ from pam_axis.twin.recording import read_recording, recording_columns, recording
 #: The example rig (its parameter file is the truth the fit is checked against).
 RIG_FILE = Path(__file__).resolve().parents[1] / "examples" / "rig" / "rig.toml"
 FIT = tuple(p for p in DEFAULT_FIT if p != "friction.pivot_coulomb")
-CASES = (("local", 2), ("dask", 2))
+#: The structure of the larger fit.
+STRUCTURE = {"muscle.hysteresis_model": "dahl", "valve.spool_model": "first_order"}
+#: (engine, workers, structure or None).
+CASES = (("local", 2, None), ("dask", 2, None), ("local", 2, STRUCTURE))
 
 
 def record(folder: Path, duration_s: float | None) -> tuple[Path, Path]:
@@ -59,6 +66,11 @@ def record(folder: Path, duration_s: float | None) -> tuple[Path, Path]:
     return rig, rec
 
 
+def _truth(truth: PlantParameters, path: str) -> float:
+    """Return the rig's value of a key (for a structure's key: the rig's, which has the default structure)."""
+    return float(get_value(truth, path))
+
+
 def measure(quick: bool) -> dict:
     """Wall time of every case of :data:`CASES`."""
     paths = FIT[1:2] if quick else FIT
@@ -68,16 +80,22 @@ def measure(quick: bool) -> dict:
         truth = load_parameter_file(rig)
         rec = read_recording(rec_path)
         runs = []
-        for engine, workers in CASES:
+        for engine, workers, structure in CASES:
+            base, keys = PlantParameters(), list(paths)
+            if structure is not None:
+                base = with_structure(base, structure)
+                extra = structure_keys(structure, base)
+                keys = list(extra[:1]) if quick else [*DEFAULT_FIT, *extra]
             start = time.perf_counter()
             with open_executor(engine, workers) as executor:
-                fit = identify_dynamics([rec], PlantParameters(), paths, settings, executor)
+                fit = identify_dynamics([rec], base, keys, settings, executor)
             wall = time.perf_counter() - start
             runs.append(
                 {
                     "engine": engine,
                     "workers": workers,
-                    "parameters": len(paths),
+                    "fit": "default" if structure is None else "structure " + ", ".join(structure.values()),
+                    "parameters": len(keys),
                     "recording_s": rec.duration,
                     "windows": fit.windows,
                     "evaluations": fit.evaluations,
@@ -89,7 +107,7 @@ def measure(quick: bool) -> dict:
                         p.path: {
                             "value": float(x),
                             "standard_error": float(se),
-                            "truth": float(get_value(truth, p.path)),
+                            "truth": _truth(truth, p.path),
                         }
                         for p, x, se in zip(fit.parameters, fit.value, fit.standard_error, strict=True)
                     },
@@ -106,10 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     res = measure(args.quick)
     info = machine_info()
-    headers = ["engine", "workers", "parameters", "recording [s]", "evaluations", "windows simulated",
+    headers = ["engine", "workers", "fit", "parameters", "recording [s]", "evaluations", "windows simulated",
                "wall time [s]", "load avg"]  # fmt: skip
     rows = [
-        [r["engine"], str(r["workers"]), str(r["parameters"]), fmt(r["recording_s"], ".1f"),
+        [r["engine"], str(r["workers"]), r["fit"], str(r["parameters"]), fmt(r["recording_s"], ".1f"),
          str(r["evaluations"]), str(r["simulated_windows"]), fmt(r["wall_time_s"], ".1f"),
          fmt(r["load_average_1min"], ".1f")]
         for r in res["runs"]

@@ -4,6 +4,7 @@ Run from the repository root::
 
     python -m benchmarks.identify_coverage           # 4 plants, 20 s of the identification scenario each
     python -m benchmarks.identify_coverage --quick   # 1 plant, 2 s, 1 parameter, 2 evaluations
+    python -m benchmarks.identify_coverage --plants 3 --duration-s 10 --structure-auto  # and 4 structures
 
 The plants are the independent simulator of the tests (``tests/helpers/paper_plant.py``: the paper's
 equations, its own Runge-Kutta integrator, Dahl hysteresis with memory, a first-order valve lag, its own
@@ -19,6 +20,7 @@ scenario on each plant, with the controller's default model and with the identif
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -39,7 +41,7 @@ from benchmarks.common import (
 from pam_axis.scenarios.engines import open_executor
 from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml
 from pam_axis.twin.identification.dynamics import DEFAULT_FIT, DynamicsSettings, identify_dynamics
-from pam_axis.twin.identification.structure import identify_structure
+from pam_axis.twin.identification.structure import describe, identify_structure
 from pam_axis.twin.param_files import get_value
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import read_recording
@@ -69,8 +71,10 @@ def _rows(fit, params: PlantParameters, structure: paper_plant.Structure) -> lis
     for i, p in enumerate(fit.parameters):
         if p.path in STRUCTURE_TRUTH:
             truth = getattr(structure, STRUCTURE_TRUTH[p.path])
-        elif p.path.startswith(("muscle.hysteresis", "valve.spool")):
-            continue  # no counterpart in the plant (the rate model's speed, a second-order spool)
+        elif p.path.startswith(("muscle.hysteresis", "valve.spool", "friction.carriage_smoothing")):
+            # no counterpart in the plant (the rate model's speed, a second-order spool; the plant smooths
+            # its friction by atan, the twin by tanh: their speeds are not the same number)
+            continue
         else:
             truth = get_value(params, p.path)
         if isinstance(truth, str) or truth is None:
@@ -78,6 +82,8 @@ def _rows(fit, params: PlantParameters, structure: paper_plant.Structure) -> lis
         truth = float(truth)
         x = float(fit.value[i])
         se = {"white": iv.white[i], "block": iv.block[i], "recommended": iv.recommended[i]}
+        if iv.within is not None:  # --structure auto: the chosen structure's own, before the averaging
+            se["chosen alone"] = iv.within[i]
         rows.append(
             {
                 "path": p.path,
@@ -123,13 +129,15 @@ def one_plant(
             m = paper_plant.metrics(run)
             loops[label] = {k: float(m[k]) for k in POSITION}
             if label == "identified" and structure:
-                choice = auto_fit(rec_path, held, params, folder, index)
-                auto = {"rows": _rows(choice.best.fit, params, plant_structure), "reason": choice.reason}
+                choice = auto_fit(rec_path, held, folder, index, paths, settings)
+                auto = _auto(choice, params, plant_structure)
                 run = paper_plant.record(params, plant_structure, "nominal", seed=seed + 50,
                                          model_file=str(folder / f"auto{index}.toml"))  # fmt: skip
                 m = paper_plant.metrics(run)
                 loops["identified, --structure auto"] = {k: float(m[k]) for k in POSITION}
         loop_s = time.perf_counter() - t1
+    elif structure:  # the recording as its own held-out one: the script's path, not a result
+        auto = _auto(auto_fit(rec_path, rec_path, folder, index, paths, settings), params, plant_structure)
     return {
         "plant": index,
         "structure": plant_structure.__dict__,
@@ -141,20 +149,33 @@ def one_plant(
         "windows": fit.windows,
         "record_wall_time_s": record_s,
         "closed_loop_wall_time_s": loop_s,
+        "load_average_1min": os.getloadavg()[0],
     }
 
 
-def auto_fit(rec_path: Path, held: Path, params: PlantParameters, folder: Path, index: int):
+def auto_fit(
+    rec_path: Path, held: Path, folder: Path, index: int, paths: tuple[str, ...], settings: DynamicsSettings
+):
     """``--structure auto`` on the plant's recording with its held-out one; writes ``auto<index>.toml``."""
     with open_executor("local", 2) as executor:
         choice = identify_structure(
-            [read_recording(rec_path)], PlantParameters(), DEFAULT_FIT, read_recording(held),
-            DynamicsSettings(), executor,
-        )  # fmt: skip
+            [read_recording(rec_path)], PlantParameters(), paths, read_recording(held), settings, executor
+        )
     best = choice.best
     text = identified_toml(best.fit, [rec_path.name], "benchmark", best.structure)
     (folder / f"auto{index}.toml").write_text(text)
     return choice
+
+
+def _auto(choice, params: PlantParameters, plant_structure: paper_plant.Structure) -> dict:
+    """Return the rows, the reason, the weights and the wall time of a structure choice."""
+    return {
+        "rows": _rows(choice.best.fit, params, plant_structure),
+        "reason": choice.reason,
+        "weights": {describe(c.structure): w for c, w in zip(choice.candidates, choice.weights, strict=True)},
+        "inflation": choice.inflation,
+        "fit_wall_time_s": sum(c.fit.wall_time_s for c in choice.candidates),
+    }
 
 
 def measure(quick: bool, count: int, duration_s: float, structure: bool = False) -> dict:
@@ -168,7 +189,9 @@ def measure(quick: bool, count: int, duration_s: float, structure: bool = False)
     coverage = {m: float(np.mean([r["inside"][m] for r in every])) for m in METHODS}
     auto = [r for run in runs for r in run["structure_auto"].get("rows", [])]
     if auto:
-        coverage |= {f"auto {m}": float(np.mean([r["inside"][m] for r in auto])) for m in METHODS}
+        coverage |= {
+            f"auto {m}": float(np.mean([r["inside"][m] for r in auto])) for m in (*METHODS, "chosen alone")
+        }
     return {"runs": runs, "coverage": coverage, "level": 0.95, "cases": len(every), "duration_s": duration_s}
 
 
@@ -206,14 +229,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     auto_rows = [
         [str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
-         fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["recommended"], ".2g"),
-         "yes" if r["inside"]["recommended"] else "no"]
+         fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["chosen alone"], ".2g"),
+         fmt(r["se"]["recommended"], ".2g"),
+         " / ".join("yes" if r["inside"][m] else "no" for m in ("chosen alone", "recommended"))]
         for run in res["runs"]
         for r in run["structure_auto"].get("rows", [])
     ]  # fmt: skip
-    auto_headers = ["plant", "parameter", "truth", "identified", "error [%]", "se recommended", "inside"]
-    reasons = [f"plant {run['plant']}: {run['structure_auto']['reason']}" for run in res["runs"]
-               if run["structure_auto"]]  # fmt: skip
+    auto_headers = ["plant", "parameter", "truth", "identified", "error [%]", "se chosen alone",
+                    "se averaged", "inside (chosen alone / averaged)"]  # fmt: skip
+    reasons = [
+        f"plant {run['plant']}: {run['structure_auto']['reason']}. Weights of the averaged intervals "
+        f"(variance inflation c = {run['structure_auto']['inflation']:.3g}): "
+        + ", ".join(f"{k} {w:.3g}" for k, w in run["structure_auto"]["weights"].items())
+        for run in res["runs"]
+        if run["structure_auto"]
+    ]
     loop_headers = ["plant", "model", "rms [mm]", "max moving [mm]", "max steady [mm]"]
     loop_rows = [
         [str(run["plant"]), label] + [fmt(1e3 * m[k], ".3f") for k in POSITION]
@@ -223,13 +253,21 @@ def main(argv: list[str] | None = None) -> int:
     timing = "; ".join(
         f"plant {r['plant']}: record {r['record_wall_time_s']:.0f} s, fit {r['fit_wall_time_s']:.0f} s "
         f"({r['evaluations']} evaluations of {r['windows']} windows)"
+        + (f", auto {r['structure_auto']['fit_wall_time_s']:.0f} s" if r["structure_auto"] else "")
+        + f", load {r['load_average_1min']:.1f}"
         for r in res["runs"]
     )
     info = machine_info()
     print(text_table(headers, rows))
     print(line)
     if auto_rows:
+        auto_line = (
+            f"--structure auto, coverage at 95 % over {len(auto_rows)} cases: "
+            + ", ".join(f"{m} {100 * cov[f'auto {m}']:.0f} %" for m in (*METHODS, "chosen alone"))
+            + " (recommended: averaged over the structures)"
+        )
         print(text_table(auto_headers, auto_rows))
+        print(auto_line)
         print("\n".join(reasons))
     if loop_rows:
         print(text_table(loop_headers, loop_rows))
@@ -238,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.json_out, {"machine": info, "results": res})
     md = markdown_table(headers, rows) + f"\n\n{line}\n"
     if auto_rows:
-        md += "\nWith --structure auto:\n\n" + markdown_table(auto_headers, auto_rows) + "\n\n"
+        md += "\nWith --structure auto:\n\n" + markdown_table(auto_headers, auto_rows)
+        md += f"\n\n{auto_line}\n\n"
         md += "\n".join(f"- {r}" for r in reasons) + "\n"
     if loop_rows:
         md += "\nThe nominal scenario on each plant, true carriage position:\n\n"

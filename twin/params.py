@@ -417,7 +417,17 @@ class Friction(_Validated):
         fit=(0.0, 1000.0),
         fit_source="1000 N at 1 m/s: two thirds of one muscle's maximum force, lost to the guideways",
     )
-    carriage_smoothing: float = param(0.005, "m/s", "EST: tanh smoothing speed", 0.0, 1.0, lo_open=True)
+    carriage_smoothing: float = param(
+        0.005,
+        "m/s",
+        "EST: tanh smoothing speed",
+        0.0,
+        1.0,
+        lo_open=True,
+        fit=(0.002, 0.05),
+        fit_source="guideways whose friction builds up over 2 to 50 mm/s of the carriage's speed; below "
+        "2 mm/s the twin's 0.5 ms step with 300 N of friction",
+    )
     carriage_stribeck: float = param(
         0.0,
         "N",

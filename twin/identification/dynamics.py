@@ -55,6 +55,7 @@ DEFAULT_FIT = (
     "valve.critical_ratio",
     "friction.carriage_coulomb",
     "friction.carriage_viscous",
+    "friction.carriage_smoothing",
     "friction.pivot_coulomb",
     "mechanics.carriage_mass",
     "muscle.force_scale",
