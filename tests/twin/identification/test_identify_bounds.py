@@ -77,7 +77,7 @@ def test_a_fit_range_outside_the_accepted_range_or_without_source_is_refused() -
         FieldSpec("float", Bounds(0.0, 1.0), fit_range=(0.1, 0.5))
     f = declare(1.0, "float", Bounds(0.0, 10.0), fit_range=(0.5, 2.0), fit_source="data")
     assert field_spec(f.metadata).search_range == (0.5, 2.0)
-    spec = field_spec(next(f for f in dataclasses.fields(Friction) if f.name == "carriage_smoothing"))
+    spec = field_spec(next(f for f in dataclasses.fields(Friction) if f.name == "pivot_smoothing"))
     assert spec.search_range == (0.0, 1.0)  # no fit range: the accepted one
 
 

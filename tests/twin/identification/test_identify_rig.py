@@ -11,7 +11,8 @@ the files in ``examples/rig/``.
 
 Tolerances (relative to the truth): n, conductance and force scale 3 %, carriage mass 5 %, critical ratio
 10 %, carriage Coulomb friction 25 %, viscous friction 10 %; each is tighter than the start's error, so a
-parameter left at its start fails. The pivot friction (0.2 N m next to the carriage's 20 N x 0.75 m) is more
+parameter left at its start fails. The friction's smoothing speed the rig leaves at the twin's 5 mm/s: it must
+come back within 10 %. The pivot friction (0.2 N m next to the carriage's 20 N x 0.75 m) is more
 than the data resolve: the fit must say so (a "poorly determined" warning) and its standard error must cover
 the truth within three.
 """
@@ -63,7 +64,10 @@ TOLERANCE = {
     "valve.critical_ratio": 0.10,
     "friction.carriage_coulomb": 0.25,
     "friction.carriage_viscous": 0.10,
+    "friction.carriage_smoothing": 0.10,
 }
+#: Keys the rig leaves at the defaults (the twin's 5 mm/s smoothing): the fit must not move them away.
+AT_START = {"friction.carriage_smoothing"}
 #: The one fitted parameter the recording cannot resolve (measured here: 0.337 +- 0.112 N m, truth 0.2).
 UNRESOLVED = "friction.pivot_coulomb"
 
@@ -141,7 +145,8 @@ def test_identified_values_within_tolerance(rig: dict) -> None:
         rows.append(f"{path}: {value:.5g} (truth {true:.5g}, {100 * rel:+.2f} %)")
         if path in TOLERANCE:
             start = get_value(PlantParameters(), path)
-            assert TOLERANCE[path] < abs(start - true) / true, path  # the start itself must fail
+            if path not in AT_START:
+                assert TOLERANCE[path] < abs(start - true) / true, path  # the start itself must fail
             assert abs(rel) <= TOLERANCE[path], "\n".join(rows)
     print("\n".join(rows))
     report = (rig["out"] / "report.md").read_text()
