@@ -4,6 +4,8 @@ Run from the repository root::
 
     python -m benchmarks.identify          # the identification scenario (30 s) recorded on a perturbed rig
     python -m benchmarks.identify --quick  # 0.6 s of it, 1 parameter, 2 evaluations (keeps the script alive)
+    python -m benchmarks.identify --larger-only --json-out benchmarks/results/identify_larger.json \
+        --md-out benchmarks/results/identify_larger.md    # the larger fit alone
 
 The recording is made first (not timed): the built-in ``identification`` scenario, closed loop, on the twin
 with the example rig's parameter file, ``examples/rig/rig.toml`` (n = 1.20, conductance -12 %, b = 0.36,
@@ -71,8 +73,8 @@ def _truth(truth: PlantParameters, path: str) -> float:
     return float(get_value(truth, path))
 
 
-def measure(quick: bool) -> dict:
-    """Wall time of every case of :data:`CASES`."""
+def measure(quick: bool, larger_only: bool = False) -> dict:
+    """Wall time of every case of :data:`CASES` (``larger_only``: of the structure's alone)."""
     paths = FIT[1:2] if quick else FIT
     settings = DynamicsSettings(max_evaluations=2) if quick else DynamicsSettings()
     with tempfile.TemporaryDirectory() as tmp:
@@ -81,6 +83,8 @@ def measure(quick: bool) -> dict:
         rec = read_recording(rec_path)
         runs = []
         for engine, workers, structure in CASES:
+            if larger_only and structure is None:
+                continue
             base, keys = PlantParameters(), list(paths)
             if structure is not None:
                 base = with_structure(base, structure)
@@ -120,9 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write JSON and markdown."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="0.6 s recording, 1 parameter, 2 evaluations")
+    parser.add_argument("--larger-only", action="store_true", help="only the larger fit of a structure")
     add_output_args(parser, "identify")
     args = parser.parse_args(argv)
-    res = measure(args.quick)
+    res = measure(args.quick, args.larger_only)
     info = machine_info()
     headers = ["engine", "workers", "fit", "parameters", "recording [s]", "evaluations", "windows simulated",
                "wall time [s]", "load avg"]  # fmt: skip
