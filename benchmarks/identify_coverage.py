@@ -274,7 +274,11 @@ def main(argv: list[str] | None = None) -> int:
     print(timing)
     print(machine_line(info))
     write_json(args.json_out, {"machine": info, "results": res})
-    md = markdown_table(headers, rows) + f"\n\n{line}\n"
+    setup = (
+        f"{len(res['runs'])} plant(s), {res['duration_s']:g} s of the identification scenario each, the "
+        "default fit set from the defaults"
+    )
+    md = f"{setup}.\n\n" + markdown_table(headers, rows) + f"\n\n{line}\n"
     if auto_rows:
         md += "\nWith --structure auto:\n\n" + markdown_table(auto_headers, auto_rows)
         md += f"\n\n{auto_line}\n\n"
