@@ -35,7 +35,8 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
         "--fit",
         metavar="table.key,...",
         help="parameters to fit (default: polytropic exponent, valve conductance and critical ratio, "
-        "carriage Coulomb and viscous friction, pivot friction, carriage mass, force-map scale)",
+        "carriage Coulomb and viscous friction and its smoothing speed, pivot friction, carriage mass, "
+        "force-map scale)",
     )
     p.add_argument(
         "--validate", metavar="REC.csv", help="a held-out recording replayed with start and result"
