@@ -87,6 +87,8 @@ def test_one_independent_plant_identified_with_honest_intervals(tmp_path) -> Non
     iv = fit.intervals
     rows, inside_white, inside_rec = [], 0, 0
     for i, p in enumerate(fit.parameters):
+        if p.path == "friction.carriage_smoothing":
+            continue  # the plant smooths its friction by atan, the twin by tanh: no common number
         truth = float(get_value(params, p.path))
         err = abs(fit.value[i] - truth)
         inside_white += err <= 1.96 * iv.white[i]
