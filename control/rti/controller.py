@@ -39,6 +39,7 @@ class RtiController(Controller):
         self, config: ControllerConfig, reference: ReferenceLike, model: NominalModel | None = None
     ) -> None:
         self._ws = RtiWorkspace(config.horizon)
+        self._buffer = self._ws.buffer
         self._wx = np.asarray(config.rti_state_weights, dtype=float)
         # the plain tuple of the options: typed on numba's fast path at each call (see NmpcOptions)
         self._rti_options = tuple(
@@ -61,7 +62,7 @@ class RtiController(Controller):
         self, x0: np.ndarray, tau_hat: float, k: int, u: np.ndarray, ws: RtiWorkspace, info, out
     ) -> None:
         rti_step(
-            self.theta, self._rti_options, ws.arrays, x0, tau_hat, u, self._u_prev, self._grid, k, info, out
+            self.theta, self._rti_options, ws.buffer, x0, tau_hat, u, self._u_prev, self._grid, k, info, out
         )
 
     def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
@@ -86,11 +87,19 @@ class RtiController(Controller):
         x0, tau_hat, k
             As for :meth:`pam_axis.control.controller.Controller.nmpc_step`.
         """
-        self._rti(x0, tau_hat, k, self._u, self._ws, self._info, self._u_applied)
-        self._u_prev[:] = self._u_applied
-        self._qp_iterations += int(self._info[INFO_QP_ITER])
-        self._qp_max_iter_hits += int(self._info[INFO_QP_STATUS] == QP_MAX_ITER)
-        return float(self._u_applied[0]), float(self._u_applied[1])
+        info, applied = self._info, self._u_applied
+        rti_step(
+            self.theta, self._rti_options, self._buffer, x0, tau_hat, self._u, self._u_prev, self._grid, k,
+            info, applied,
+        )  # fmt: skip
+        # the applied input is the next sample's previous input: swap the two buffers instead of copying
+        self._u_prev, self._u_applied = applied, self._u_prev
+        ul, ur = applied.tolist()
+        iters, status = info[INFO_QP_ITER : INFO_QP_STATUS + 1].tolist()
+        if iters:
+            self._qp_iterations += int(iters)
+            self._qp_max_iter_hits += status == QP_MAX_ITER
+        return ul, ur
 
     @property
     def stats(self) -> dict:

@@ -94,7 +94,7 @@ class RtiOptions(NamedTuple):
 
 
 class RtiArrays(NamedTuple):
-    """The arrays :func:`rti_step` works in (M the horizon, NX = 6, NU = 2), passed as one argument.
+    """The arrays :func:`rti_step` works in (M the horizon, NX = 6, NU = 2): views of one buffer, in order.
 
     The QP (:func:`pam_axis.control.rti.qp.solve_box_qp`): the stage matrices ``a`` (M, NX, NX), ``b``
     (M, NX, NU), ``bvec`` (M, NX), ``q`` (M+1, NX, NX), ``s`` (M, NU, NX), ``r`` (M, NU, NU), ``qvec``
@@ -127,48 +127,94 @@ class RtiArrays(NamedTuple):
     jac_b: np.ndarray
 
 
+def _shapes(m: int) -> tuple[tuple[int, ...], ...]:
+    """Return the shape of each :class:`RtiArrays` field for horizon M (the QP scratch ``work`` is flat)."""
+    return (
+        (m, NX, NX), (m, NX, NU), (m, NX), (m + 1, NX, NX), (m, NU, NX), (m, NU, NU), (m + 1, NX), (m, NU),
+        (m, NU), (m, NU), (NX,), (m + 1, NX), (m, NU), (qp_work_size(m, NX, NU),), (m + 1, 4), (m + 1, 4),
+        (m + 1, 2), (m, 2), (m, 2), (4, 4), (4, 2),
+    )  # fmt: skip
+
+
+def workspace_size(horizon: int) -> int:
+    """Length of the float64 buffer :func:`rti_step` works in for horizon M (all of :class:`RtiArrays`)."""
+    return sum(int(np.prod(shape)) for shape in _shapes(int(horizon)))
+
+
 class RtiWorkspace:
-    """Preallocated arrays of one RTI controller (horizon M): the QP and the linearisation."""
+    """Preallocated arrays of one RTI controller (horizon M): the QP and the linearisation.
+
+    One zeroed float64 buffer, :attr:`buffer`, holds them all; the attributes named as the fields of
+    :class:`RtiArrays` are views into it (in that order). :func:`rti_step` takes the buffer: one array is
+    typed on numba's fast path at each call, where a tuple of 21 costs about 2 us per call.
+    """
 
     def __init__(self, horizon: int) -> None:
         m = int(horizon)
-        self.a = np.zeros((m, NX, NX))
-        self.b = np.zeros((m, NX, NU))
-        self.bvec = np.zeros((m, NX))
-        self.q = np.zeros((m + 1, NX, NX))
-        self.s = np.zeros((m, NU, NX))
-        self.r = np.zeros((m, NU, NU))
-        self.qvec = np.zeros((m + 1, NX))
-        self.rvec = np.zeros((m, NU))
-        self.lb = np.zeros((m, NU))
-        self.ub = np.zeros((m, NU))
-        self.z0 = np.zeros(NX)
-        self.z = np.zeros((m + 1, NX))
-        self.du = np.zeros((m, NU))
-        self.work = np.zeros(qp_work_size(m, NX, NU))
-        self.xbar = np.zeros((m + 1, 4))
-        self.xd = np.zeros((m + 1, 4))
-        self.ud = np.zeros((m + 1, 2))
-        self.lo = np.zeros((m, 2))
-        self.hi = np.zeros((m, 2))
-        self.jac_a = np.zeros((4, 4))
-        self.jac_b = np.zeros((4, 2))
+        #: The workspace :func:`rti_step` takes (zero on creation: the QP's structurally zero entries are
+        #: never written).
+        self.buffer = np.zeros(workspace_size(m))
+        o = 0
+        for name, shape in zip(RtiArrays._fields, _shapes(m), strict=True):
+            size = int(np.prod(shape))
+            setattr(self, name, self.buffer[o : o + size].reshape(shape))
+            o += size
 
-        #: The arrays as the plain tuple :func:`rti_step` takes (in :class:`RtiArrays` order), built once.
-        self.arrays: tuple[np.ndarray, ...] = tuple(
-            RtiArrays(
-                self.a, self.b, self.bvec, self.q, self.s, self.r, self.qvec, self.rvec, self.lb, self.ub,
-                self.z0, self.z, self.du, self.work, self.xbar, self.xd, self.ud, self.lo, self.hi,
-                self.jac_a, self.jac_b,
-            )
-        )  # fmt: skip
+
+@numba.njit(cache=True)
+def _views(buf: np.ndarray, m: int) -> tuple[np.ndarray, ...]:
+    """Return the :class:`RtiArrays` views into a workspace buffer (:class:`RtiWorkspace`), a plain tuple."""
+    o = 0
+    a = buf[o : o + m * NX * NX].reshape((m, NX, NX))
+    o += m * NX * NX
+    b = buf[o : o + m * NX * NU].reshape((m, NX, NU))
+    o += m * NX * NU
+    bvec = buf[o : o + m * NX].reshape((m, NX))
+    o += m * NX
+    q = buf[o : o + (m + 1) * NX * NX].reshape((m + 1, NX, NX))
+    o += (m + 1) * NX * NX
+    s = buf[o : o + m * NU * NX].reshape((m, NU, NX))
+    o += m * NU * NX
+    r = buf[o : o + m * NU * NU].reshape((m, NU, NU))
+    o += m * NU * NU
+    qvec = buf[o : o + (m + 1) * NX].reshape((m + 1, NX))
+    o += (m + 1) * NX
+    rvec = buf[o : o + m * NU].reshape((m, NU))
+    o += m * NU
+    lb = buf[o : o + m * NU].reshape((m, NU))
+    o += m * NU
+    ub = buf[o : o + m * NU].reshape((m, NU))
+    o += m * NU
+    z0 = buf[o : o + NX]
+    o += NX
+    z = buf[o : o + (m + 1) * NX].reshape((m + 1, NX))
+    o += (m + 1) * NX
+    du = buf[o : o + m * NU].reshape((m, NU))
+    o += m * NU
+    nw = qp_work_size(m, NX, NU)
+    work = buf[o : o + nw]
+    o += nw
+    xbar = buf[o : o + (m + 1) * 4].reshape((m + 1, 4))
+    o += (m + 1) * 4
+    xd = buf[o : o + (m + 1) * 4].reshape((m + 1, 4))
+    o += (m + 1) * 4
+    ud = buf[o : o + (m + 1) * 2].reshape((m + 1, 2))
+    o += (m + 1) * 2
+    lo = buf[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    hi = buf[o : o + m * 2].reshape((m, 2))
+    o += m * 2
+    jac_a = buf[o : o + 16].reshape((4, 4))
+    o += 16
+    jac_b = buf[o : o + 8].reshape((4, 2))
+    return a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, xbar, xd, ud, lo, hi, jac_a, jac_b
 
 
 @numba.njit(cache=True)
 def rti_step(
     th: np.ndarray,
     opts: RtiOptions,
-    arrays: RtiArrays,
+    buf: np.ndarray,
     x0: np.ndarray,
     tau_u: float,
     u: np.ndarray,
@@ -180,14 +226,14 @@ def rti_step(
 ) -> None:
     """Run one RTI sample at grid index k.
 
-    ``opts`` are the settings (:class:`RtiOptions` or its plain tuple), ``arrays`` the workspace
-    (:class:`RtiArrays` or its plain tuple, :attr:`RtiWorkspace.arrays`). ``u`` (M, 2) is the shifted guess
+    ``opts`` are the settings (:class:`RtiOptions` or its plain tuple), ``buf`` the workspace
+    (:attr:`RtiWorkspace.buffer`, zero-initialised). ``u`` (M, 2) is the shifted guess
     on entry and the next sample's guess on return; ``u_prev`` (2,) the input applied at the previous
     sample; the applied input goes into ``u_applied``; statistics into ``info`` (:data:`INFO`).
     """
     ts, wx, wu, wr, u_scale, tol, max_iter = opts
-    a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, xbar, xd, ud, lo, hi, ja, jb = arrays
     m = u.shape[0]
+    a, b, bvec, q, s, r, qvec, rvec, lb, ub, z0, z, du, work, xbar, xd, ud, lo, hi, ja, jb = _views(buf, m)
     n = grid.shape[0]
     for i in range(m + 1):
         j = min(k + i, n - 1)
@@ -215,21 +261,15 @@ def rti_step(
                 ai[rrow, c] = ja[rrow, c] * dsc[c] / dsc[rrow]
             for c in range(2):
                 bi[rrow, c] = jb[rrow, c] * u_scale / dsc[rrow]
-        for rrow in range(4, 6):
-            for c in range(6):
-                ai[rrow, c] = 0.0
-            bi[rrow, 0] = 1.0 if rrow == 4 else 0.0
-            bi[rrow, 1] = 1.0 if rrow == 5 else 0.0
+        # rows 4-5: du_{i-1} <- du_i (A_i's rows and B_i's off-diagonal entries stay zero from the start)
+        bi[4, 0] = 1.0
+        bi[5, 1] = 1.0
         for c in range(2):
             lb[i, c] = (lo[i, c] - u[i, c]) / u_scale
             ub[i, c] = (hi[i, c] - u[i, c]) / u_scale
-    # stage costs
+    # stage costs: only the entries written here are not zero (Q_i, R_i diagonal, S_i two entries)
     for i in range(m + 1):
         qi = q[i]
-        for rrow in range(6):
-            for c in range(6):
-                qi[rrow, c] = 0.0
-            qvec[i, rrow] = 0.0
         if i >= 1:
             for c in range(4):
                 w = wx[c] * dsc[c]
@@ -245,11 +285,7 @@ def rti_step(
                 cost0 += 0.5 * (wu2 * eu * eu + wr2 * dc * dc)
                 qi[4 + c, 4 + c] = wr2
                 qvec[i, 4 + c] = -wr2 * dc
-                for cc in range(6):
-                    s[i, c, cc] = 0.0
                 s[i, c, 4 + c] = -wr2
-                r[i, c, 0] = 0.0
-                r[i, c, 1] = 0.0
                 r[i, c, c] = wu2 + wr2
                 rvec[i, c] = wu2 * eu + wr2 * dc
     for c in range(6):

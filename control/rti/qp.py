@@ -34,6 +34,7 @@ QP_NOT_CONVEX = 2
 STEP_FRACTION = 0.995
 
 
+@numba.njit(cache=True)
 def qp_work_size(n: int, nx: int, nu: int) -> int:
     """Length of the float64 scratch buffer :func:`solve_box_qp` needs."""
     return (
@@ -134,23 +135,11 @@ def solve_box_qp(
     o += (n + 1) * nx
     xc = work[o : o + (n + 1) * nx].reshape((n + 1, nx))
     o += (n + 1) * nx
-    blocks = []
-    for _ in range(11):
-        blocks.append(work[o : o + n * nu].reshape((n, nu)))
-        o += n * nu
-    kff, rv, tl, tu, zl, zu, uc, du_aff, dzl_aff, dzu_aff, sig = (
-        blocks[0],
-        blocks[1],
-        blocks[2],
-        blocks[3],
-        blocks[4],
-        blocks[5],
-        blocks[6],
-        blocks[7],
-        blocks[8],
-        blocks[9],
-        blocks[10],
-    )
+    # eleven (N, nu) blocks as views of one (11, N, nu) block (no list: nothing allocated per call)
+    blk = work[o : o + 11 * n * nu].reshape((11, n, nu))
+    o += 11 * n * nu
+    kff, rv, tl, tu, zl, zu, uc = blk[0], blk[1], blk[2], blk[3], blk[4], blk[5], blk[6]
+    du_aff, dzl_aff, dzu_aff, sig = blk[7], blk[8], blk[9], blk[10]
     v = work[o : o + nx]
 
     # 1. unconstrained LQ optimum

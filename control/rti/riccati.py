@@ -146,8 +146,9 @@ def riccati_factor(
                 rt[i, j] = acc
             for j in range(nx):
                 acc = s[k, i, j]
-                for m in range(nx):
-                    acc += bk[m, i] * pa[m, j]
+                if j < na:  # pa's columns from na on are zero
+                    for m in range(nx):
+                        acc += bk[m, i] * pa[m, j]
                 st[i, j] = acc
         if not _cholesky(rt, lfac[k]):
             return False
@@ -234,10 +235,15 @@ def riccati_solve(
         pvec[n, i] = qvec[n, i]
     for k in range(n - 1, -1, -1):
         pk1 = p[k + 1]
+        affine = False  # b_k = 0 (e.g. single shooting): v = p_{k+1} without the product
+        for m in range(nx):
+            if bvec[k, m] != 0.0:
+                affine = True
         for i in range(nx):
             acc = pvec[k + 1, i]
-            for m in range(nx):
-                acc += pk1[i, m] * bvec[k, m]
+            if affine:
+                for m in range(nx):
+                    acc += pk1[i, m] * bvec[k, m]
             v[i] = acc
         rk = kff[k]
         for i in range(nu):

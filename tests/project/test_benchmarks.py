@@ -264,7 +264,7 @@ def test_hpipm_peer_takes_the_rti_step(model, offset: float):
     )
     u = ud[:m].copy()
     out, info = np.zeros(2), INFO.zeros()
-    rti_step(model.theta, tuple(opts), RtiWorkspace(m).arrays, x0, 0.0, u, ud[0].copy(), grid, 0, info, out)
+    rti_step(model.theta, tuple(opts), RtiWorkspace(m).buffer, x0, 0.0, u, ud[0].copy(), grid, 0, info, out)
     peer = peer_nmpc.HpipmRti(model, peer_nmpc.StageCost.from_config(cfg))
     got = peer.solve_horizon(x0, xd, ud, 0.0, float(model.theta[MC]))
     assert peer.last.success
