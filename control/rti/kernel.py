@@ -35,6 +35,8 @@ from pam_axis.packed import Layout
 
 #: Fixed state scaling D of the QP (rad, rad/s, Pa, Pa): the scaled states are of order one.
 STATE_SCALE = np.array([0.1, 1.0, 1.0e5, 1.0e5])
+#: D^-1 A D entrywise: the factor D_c / D_r of A_i's entry (r, c) (products per entry, not quotients).
+A_SCALE = STATE_SCALE[None, :] / STATE_SCALE[:, None]
 NX = 6  # 4 states + the previous input (2)
 NU = 2
 NA = 4  # the QP's A_i is zero outside its leading 4 x 4 block (the previous input is not propagated by A_i)
@@ -247,6 +249,7 @@ def rti_step(
     cost0 = 0.0
     wu2 = wu * wu
     wr2 = wr * wr
+    inv_us = 1.0 / u_scale
     for i in range(m):
         lol, hil = input_bounds(th, xbar[i, 2])
         lor, hir = input_bounds(th, xbar[i, 3])
@@ -258,15 +261,16 @@ def rti_step(
         bi = b[i]
         for rrow in range(4):
             for c in range(4):
-                ai[rrow, c] = ja[rrow, c] * dsc[c] / dsc[rrow]
+                ai[rrow, c] = ja[rrow, c] * A_SCALE[rrow, c]
+            bs = u_scale / dsc[rrow]
             for c in range(2):
-                bi[rrow, c] = jb[rrow, c] * u_scale / dsc[rrow]
+                bi[rrow, c] = jb[rrow, c] * bs
         # rows 4-5: du_{i-1} <- du_i (A_i's rows and B_i's off-diagonal entries stay zero from the start)
         bi[4, 0] = 1.0
         bi[5, 1] = 1.0
         for c in range(2):
-            lb[i, c] = (lo[i, c] - u[i, c]) / u_scale
-            ub[i, c] = (hi[i, c] - u[i, c]) / u_scale
+            lb[i, c] = (lo[i, c] - u[i, c]) * inv_us
+            ub[i, c] = (hi[i, c] - u[i, c]) * inv_us
     # stage costs: only the entries written here are not zero (Q_i, R_i diagonal, S_i two entries)
     for i in range(m + 1):
         qi = q[i]
@@ -280,8 +284,8 @@ def rti_step(
         if i < m:
             for c in range(2):
                 prev = u_prev[c] if i == 0 else u[i - 1, c]
-                dc = (u[i, c] - prev) / u_scale
-                eu = (u[i, c] - ud[i, c]) / u_scale
+                dc = (u[i, c] - prev) * inv_us
+                eu = (u[i, c] - ud[i, c]) * inv_us
                 cost0 += 0.5 * (wu2 * eu * eu + wr2 * dc * dc)
                 qi[4 + c, 4 + c] = wr2
                 qvec[i, 4 + c] = -wr2 * dc
@@ -319,8 +323,8 @@ def rti_step(
         for i in range(m):
             for c in range(2):
                 prev = u_prev[c] if i == 0 else u[i - 1, c]
-                dc = (u[i, c] - prev) / u_scale
-                eu = (u[i, c] - ud[i, c]) / u_scale
+                dc = (u[i, c] - prev) * inv_us
+                eu = (u[i, c] - ud[i, c]) * inv_us
                 cost1 += 0.5 * (wu2 * eu * eu + wr2 * dc * dc)
         info[INFO_COST1] = cost1
     u_applied[0], u_applied[1] = u[0, 0], u[0, 1]

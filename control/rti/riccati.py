@@ -31,9 +31,12 @@ import pam_axis.control.model  # noqa: F401  (refreshes the kernel cache when an
 
 
 @numba.njit(cache=True)
-def _cholesky(a: np.ndarray, el: np.ndarray) -> bool:
-    """Lower Cholesky factor of the SPD matrix ``a`` into ``el``; False when a pivot is not positive."""
-    n = a.shape[0]
+def _cholesky(a: np.ndarray, el: np.ndarray, n: int) -> bool:
+    """Lower Cholesky factor of the n x n SPD matrix ``a`` into ``el``; False when a pivot is not positive.
+
+    n is a compile-time constant (the loops unrolled, as in :func:`riccati_factor`).
+    """
+    numba.literally(n)
     for j in range(n):
         d = a[j, j]
         for k in range(j):
@@ -52,9 +55,9 @@ def _cholesky(a: np.ndarray, el: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def _chol_solve(el: np.ndarray, rhs: np.ndarray) -> None:
-    """Solve (L L^T) y = rhs in place."""
-    n = el.shape[0]
+def _chol_solve(el: np.ndarray, rhs: np.ndarray, n: int) -> None:
+    """Solve (L L^T) y = rhs in place (n x n, a compile-time constant as for :func:`_cholesky`)."""
+    numba.literally(n)
     for i in range(n):
         v = rhs[i]
         for k in range(i):
@@ -150,22 +153,25 @@ def riccati_factor(
                     for m in range(nx):
                         acc += bk[m, i] * pa[m, j]
                 st[i, j] = acc
-        if not _cholesky(rt, lfac[k]):
+        if not _cholesky(rt, lfac[k], nu):
             return False
         lk = lfac[k]
         gk = gain[k]
-        # K = -Rt^{-1} St, column by column through the factor
+        dinv = rt[0]  # Rt_k is factorised: its scratch row holds the pivots' reciprocals for the gain
+        for i in range(nu):
+            dinv[i] = 1.0 / lk[i, i]
+        # K = -Rt^{-1} St, column by column through the factor (products by the reciprocals)
         for j in range(nx):
             for i in range(nu):
                 v = -st[i, j]
                 for m in range(i):
                     v -= lk[i, m] * gk[m, j]
-                gk[i, j] = v / lk[i, i]
+                gk[i, j] = v * dinv[i]
             for i in range(nu - 1, -1, -1):
                 v = gk[i, j]
                 for m in range(i + 1, nu):
                     v -= lk[m, i] * gk[m, j]
-                gk[i, j] = v / lk[i, i]
+                gk[i, j] = v * dinv[i]
         pk = p[k]
         for i in range(nx):
             for j in range(i, nx):
@@ -260,7 +266,7 @@ def riccati_solve(
                 acc += gain[k, m, i] * rk[m]
             pvec[k, i] = acc
         # k_k = -Rt^{-1} rt
-        _chol_solve(lfac[k], rk)
+        _chol_solve(lfac[k], rk, nu)
         for i in range(nu):
             rk[i] = -rk[i]
     for i in range(nx):
