@@ -145,6 +145,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "bridge",
         "pacing",
         "twin_structures",
+        "rti_speed",
     ],
 )
 # a child process per script, 5-60 s each: the whole suite (CI's readme environment) runs them
