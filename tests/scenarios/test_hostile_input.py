@@ -16,22 +16,6 @@ from hostile_helpers import refuse
 
 from pam_axis.limits import MAX_GRID_VALUES, MAX_NAME_LENGTH, MAX_SWEEP_SAMPLES, MAX_TOML_DEPTH
 from pam_axis.scenarios.cli.main import EXIT_CODES, EXIT_INTERNAL, main
-from pam_axis.twin.plant import Twin
-
-
-@pytest.fixture
-def workdir(tmp_path, monkeypatch):
-    """Give an empty working directory inside an empty parent, and no simulation allowed."""
-    root = tmp_path / "root"
-    work = root / "work"
-    work.mkdir(parents=True)
-    monkeypatch.chdir(work)
-
-    def no_step(self, *args, **kwargs):
-        raise AssertionError("a refused input must not start a simulation")
-
-    monkeypatch.setattr(Twin, "step", no_step)
-    return work
 
 
 def spec(path: Path, body: str, name: str = '"s"') -> Path:

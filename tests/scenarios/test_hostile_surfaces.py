@@ -21,27 +21,11 @@ from pam_axis.atomic import OutputError, reserve, write_file
 from pam_axis.limits import MAX_SIM_TIME_S
 from pam_axis.scenarios.cli.main import main
 from pam_axis.tables import TableError, read_table
-from pam_axis.twin.plant import Twin
 
 REPO = Path(__file__).resolve().parents[2]
 BENCH = REPO / "examples" / "bench"
 REC = REPO / "examples" / "rig" / "rec.csv"
 HELD_OUT = REPO / "examples" / "rig" / "held_out.csv"
-
-
-@pytest.fixture
-def workdir(tmp_path, monkeypatch):
-    """Give an empty working directory inside an empty parent, and no simulation allowed."""
-    root = tmp_path / "root"
-    work = root / "work"
-    work.mkdir(parents=True)
-    monkeypatch.chdir(work)
-
-    def no_step(self, *args, **kwargs):
-        raise AssertionError("a refused input must not start a simulation")
-
-    monkeypatch.setattr(Twin, "step", no_step)
-    return work
 
 
 @contextlib.contextmanager
