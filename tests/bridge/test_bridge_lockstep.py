@@ -8,6 +8,7 @@ that drops, doubles and reorders datagrams.
 
 from __future__ import annotations
 
+import functools
 import json
 import socket
 import threading
@@ -36,7 +37,9 @@ PLANT_COLUMNS = [
 PATIENT = ("--stale-ms", "5000")
 
 
+@functools.cache
 def _offline(duration_s=None, plant=None, model=None, **overrides):
+    """Return the offline run's series (computed once per set of arguments; the callers only read it)."""
     scenario = load_builtin("nominal", ParameterFiles(plant=plant, controller_model=model))
     if overrides:
         scenario = scenario.with_overrides(**overrides)

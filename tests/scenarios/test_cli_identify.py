@@ -184,18 +184,24 @@ def test_bad_options_exit_2(argv, message, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.fixture(scope="module")
+def csv_valve_fit(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Return the valve table identified from the shipped CSV bench file (fitted once for the module)."""
+    out = tmp_path_factory.mktemp("csv_fit") / "b"
+    assert main(["identify", "valve", str(BENCH / "valve_flow.csv"), "--out", str(out)]) == 0
+    return tomllib.loads((out / "identified.toml").read_text(encoding="utf-8"))["valve"]
+
+
 @pytest.mark.parametrize("suffix", [".parquet", ".mat"])
-def test_bench_files_in_the_other_rig_formats_give_the_same_fit(suffix, tmp_path, capsys):
+def test_bench_files_in_the_other_rig_formats_give_the_same_fit(suffix, csv_valve_fit, tmp_path, capsys):
     from pam_axis.tables import read_table, table_bytes
 
     table = read_table(BENCH / "valve_flow.csv", valve.COLUMNS)
     other = tmp_path / f"valve_flow{suffix}"
     other.write_bytes(table_bytes(table.columns, suffix))
     assert main(["identify", "valve", str(other), "--out", str(tmp_path / "a")]) == 0
-    assert main(["identify", "valve", str(BENCH / "valve_flow.csv"), "--out", str(tmp_path / "b")]) == 0
     a = tomllib.loads((tmp_path / "a" / "identified.toml").read_text(encoding="utf-8"))["valve"]
-    b = tomllib.loads((tmp_path / "b" / "identified.toml").read_text(encoding="utf-8"))["valve"]
-    assert a == pytest.approx(b, rel=1e-12)
+    assert a == pytest.approx(csv_valve_fit, rel=1e-12, abs=0.0)  # abs=0: the 1e-8 conductance too
 
 
 def test_used_out_directory_is_refused_and_left_alone(tmp_path, capsys):

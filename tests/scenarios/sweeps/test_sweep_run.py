@@ -165,14 +165,18 @@ def test_dask_sample_that_keeps_killing_its_worker_becomes_an_error_row(
     """A sample that kills its Dask workers becomes a row with the scheduler's verdict.
 
     Dask reschedules a task whose worker died; when it has killed workers too often the sample is a row with
-    the scheduler's verdict, and every other sample still has its result.
+    the scheduler's verdict, and every other sample still has its result. The scheduler (in this process)
+    allows one retry instead of its default three: each retry costs a new worker process.
     """
+    import dask
+
     spec = mc_spec(scenario_file, samples=3)
     log = tmp_path / "executions.log"
     run = functools.partial(sweep_helpers.dying_run, str(log), 1)
-    result = run_sweep(spec, tmp_path / "out", engine="dask", workers=2, run_fn=run, progress=False)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        result = run_sweep(spec, tmp_path / "out", engine="dask", workers=2, run_fn=run, progress=False)
     rows = {r["sample"]: r for r in result.rows}
     assert sorted(rows) == [0, 1, 2]
     assert "KilledWorker" in rows[1]["error"]
     assert rows[0]["error"] is None and rows[2]["error"] is None
-    assert sweep_helpers.executions(log).count(1) > 1  # it was retried before the verdict
+    assert sweep_helpers.executions(log).count(1) == 2  # it was retried (once, as allowed) before the verdict
