@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+
+import numba
 import numpy as np
 import pytest
 from scipy.linalg import cholesky, solve_triangular
@@ -70,12 +73,29 @@ def dense_reference(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray) -
     return res.x.reshape(lb.shape)
 
 
+@functools.cache
+def _solver(na: int, nx: int, nu: int):
+    """Return :func:`solve_box_qp` with its dimensions as compile-time constants, as the rti kernel calls it.
+
+    The solver asks for its dimensions as literals (``numba.literally``): called from Python with plain ints
+    it is typed again on every call (a second or more each), called from compiled code with constants once.
+    """
+
+    @numba.njit
+    def call(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter):
+        return solve_box_qp(
+            a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter, na, nx, nu
+        )
+
+    return call
+
+
 def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float = 1e-8):
     n, nx, nu = pr["b"].shape
     x = np.empty((n + 1, nx))
     u = np.empty((n, nu))
     work = np.zeros(qp_work_size(n, nx, nu))
-    status, iters = solve_box_qp(
+    status, iters = _solver(leading_block(pr["a"]), nx, nu)(
         pr["a"],
         pr["b"],
         pr["bvec"],
@@ -92,9 +112,6 @@ def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float 
         work,
         tol,
         100,
-        leading_block(pr["a"]),
-        nx,
-        nu,
     )
     return status, iters, x, u, work
 
@@ -135,7 +152,7 @@ def test_matches_dense_reference_with_active_bounds(seed: int, cond: float) -> N
 
 def test_unconstrained_matches_dense_solve() -> None:
     rng = np.random.default_rng(11)
-    n, nx, nu = 20, 4, 2
+    n, nx, nu = 20, 6, 2  # the dimensions of the other dense checks: one compiled solver
     pr = random_problem(rng, n, nx, nu, 1e4)
     big = np.full((n, nu), 1e30)
     status, iters, _, u, _ = solve(pr, -big, big)
