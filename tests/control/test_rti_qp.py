@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import functools
-
 import numba
 import numpy as np
 import pytest
@@ -73,21 +71,21 @@ def dense_reference(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray) -
     return res.x.reshape(lb.shape)
 
 
-@functools.cache
-def _solver(na: int, nx: int, nu: int):
-    """Return :func:`solve_box_qp` with its dimensions as compile-time constants, as the rti kernel calls it.
+@numba.njit(cache=True)
+def _solve_6_6_2(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter):
+    return solve_box_qp(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter, 6, 6, 2)
 
-    The solver asks for its dimensions as literals (``numba.literally``): called from Python with plain ints
-    it is typed again on every call (a second or more each), called from compiled code with constants once.
-    """
 
-    @numba.njit
-    def call(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter):
-        return solve_box_qp(
-            a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter, na, nx, nu
-        )
+@numba.njit(cache=True)
+def _solve_4_6_2(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter):
+    return solve_box_qp(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, max_iter, 4, 6, 2)
 
-    return call
+
+#: :func:`solve_box_qp` with its dimensions (leading block, states, inputs) as compile-time constants, as the
+#: rti kernel calls it. The solver asks for them as literals (``numba.literally``): called from Python with
+#: plain ints it is typed again on every call (a second or more each); called from compiled code with
+#: constants it is compiled once, and cached.
+SOLVERS = {(6, 6, 2): _solve_6_6_2, (4, 6, 2): _solve_4_6_2}
 
 
 def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float = 1e-8):
@@ -95,7 +93,7 @@ def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float 
     x = np.empty((n + 1, nx))
     u = np.empty((n, nu))
     work = np.zeros(qp_work_size(n, nx, nu))
-    status, iters = _solver(leading_block(pr["a"]), nx, nu)(
+    status, iters = SOLVERS[leading_block(pr["a"]), nx, nu](
         pr["a"],
         pr["b"],
         pr["bvec"],
