@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from pam_axis.control.config import ControllerConfig
-from pam_axis.control.mass_estimator import MassEstimator
-from pam_axis.control.model import MC, NominalModel
+from pam_axis.control.mass_estimator import OPTIONS, MassEstimator, _signals, mass_rls_update
+from pam_axis.control.model import JR, LA, LEV, MA, MC, NominalModel, drive_torque, mechanics_terms
 from pam_axis.twin.params import PlantParameters
 
 TS = 0.002
@@ -239,3 +239,133 @@ def test_a_frozen_pressure_sensor_holds_the_update(side: int) -> None:
     for phi, w, pl, pr in rows[49:60]:
         est.update(phi, w, pl, pr)
     assert est.updates == updates + 11  # every one of them: the motion excites the estimate
+
+
+# --- the kernel, one sample at a time, against the estimator written out in matrix form ---------------------
+
+
+def test_signals_are_the_carriage_terms_of_eq_1() -> None:
+    """Gamma' = g and c = g' phi_dot^2 / 2 of the model's J = m_C g + J_0 and k; y = tau + G.
+
+    g, c and G are read off the control model's own eq. (1) terms (J and k at m_C = 1 kg minus at m_C = 0,
+    G = -k at m_C = 0 and phi_dot = 0), Gamma' by a central difference.
+    """
+    th = NominalModel.nominal().theta.copy()
+    one, zero = th.copy(), th.copy()
+    one[MC], zero[MC] = 1.0, 0.0
+    ws = 0.01
+    for phi, w, pl, pr in ((0.2, -0.7, 4.2e5, 3.1e5), (-0.35, 1.1, 2.9e5, 5.6e5), (0.0, 0.004, 4e5, 4e5)):
+        u = np.empty(5)
+        _signals(th, phi, w, pl, pr, ws, u)
+        h = 1e-6
+        gp, gm = np.empty(5), np.empty(5)
+        _signals(th, phi + h, w, pl, pr, ws, gp)
+        _signals(th, phi - h, w, pl, pr, ws, gm)
+        j1, _, k1, _, _ = mechanics_terms(one, phi, w)
+        j0, _, k0, _, _ = mechanics_terms(zero, phi, w)
+        assert (gp[0] - gm[0]) / (2 * h) == pytest.approx(j1 - j0, rel=1e-7)  # d Gamma / d phi = g
+        assert u[1] == pytest.approx(k1 - k0, rel=1e-12, abs=1e-15)  # c
+        grav = -mechanics_terms(zero, phi, 0.0)[2]
+        assert u[2] == pytest.approx(drive_torque(th, phi, pl, pr)[0] + grav, rel=1e-12)  # tau + G
+        assert u[3] == phi and u[4] == pytest.approx(np.tanh(w / ws), rel=1e-14)
+
+
+def _reference_step(th, opts, reading, hold, filt, theta, cov, det):
+    """One sample of the estimator as the module docstring writes it, with matrices (information form).
+
+    The low-pass F as two first-order stages x += beta (u - x); psi, y at the filter output one sample ago;
+    the Kalman update of RLS with forgetting lambda and variance R in its information form,
+    (lambda P+)^-1 = P^-1 + psi psi^T / (lambda R), theta+ = theta + P+ psi e / R; the trace bound, the
+    projection, and the change detector that opens the mass covariance to its prior.
+    """
+    opt = {k: opts[OPTIONS.offset[k]] for k in OPTIONS.offset}
+    ts, beta, lam, r = opt["sample_time"], opt["filter_gain"], opt["forgetting"], opt["noise_var"]
+    phi, w, pl, pr = reading
+    t = np.tan(phi)
+    lev = th[LEV]
+    gamma = lev**2 * (t + t**3 / 3.0)
+    cent = 2.0 * lev**2 * (1.0 + t**2) ** 2 * t * w**2
+    grav = -mechanics_terms(np.where(np.arange(th.size) == MC, 0.0, th), phi, 0.0)[2]
+    u = np.array(
+        [gamma, cent, drive_torque(th, phi, pl, pr)[0] + grav, phi, np.tanh(w / opt["velocity_scale"])]
+    )
+    s1 = (1.0 - beta) * filt[0] + beta * u
+    s2 = (1.0 - beta) * filt[1] + beta * s1
+    one, two = filt[2], filt[3]
+    j0 = th[JR] + th[MA] * th[LA] ** 2
+    psi = np.array([(s2[0] - 2 * one[0] + two[0]) / ts**2 - one[1], 1.0, one[4], (s2[3] - two[3]) / (2 * ts)])
+    y = one[2] - j0 * (s2[3] - 2 * one[3] + two[3]) / ts**2
+    new_filt = np.array([s1, s2, s2, one])
+    theta, cov, det = theta.copy(), cov.copy(), det.copy()
+    excited = abs(psi[0]) >= opt["excitation"] and abs(psi[3]) >= opt["min_rate"]
+    if hold or not excited:
+        return False, new_filt, psi, y, theta, cov, det
+    e = float(np.clip(y - psi @ theta, -opt["max_error"], opt["max_error"]))
+    det[0] += opt["change_gain"] * (e**2 / (r + psi @ cov @ psi) - det[0])
+    if det[1] > 0:
+        det[1] -= 1
+    elif det[0] > opt["change_level"]:
+        cov[0, :] = cov[:, 0] = 0.0
+        cov[0, 0] = opt["mass_var"]
+        det[:] = 0.0, opt["change_holdoff"], det[2] + 1
+    cov = np.linalg.inv(np.linalg.inv(cov) + np.outer(psi, psi) / (lam * r)) / lam
+    theta = theta + lam * cov @ psi * e / (lam * r)
+    if np.trace(cov) > opt["max_cov"]:
+        cov *= opt["max_cov"] / np.trace(cov)
+    theta[0] = np.clip(theta[0], opt["mass_lo"], opt["mass_hi"])
+    return True, new_filt, psi, y, theta, cov, det
+
+
+@pytest.mark.parametrize(
+    "case", ["update", "clipped", "change", "holdoff", "trace_bound", "projected", "held", "frozen"]
+)
+def test_kernel_sample_is_the_rls_update_in_matrix_form(case: str) -> None:
+    """One sample of ``mass_rls_update`` mid-motion equals :func:`_reference_step`, in every branch.
+
+    ``clipped``: a 0.01 N m error clip; ``change``: the detector's level above its threshold (the mass
+    covariance opened); ``holdoff``: the same within the hold-off (counted down, nothing opened);
+    ``trace_bound``: a covariance 100 times its prior trace; ``projected``: bounds that cut the mass;
+    ``held`` and ``frozen``: no update (a hold, or an excitation level not reached), the filters run on.
+    """
+    options = {"clipped": {"max_error": 0.01}, "projected": {"bounds": (5.0, 42.99)}}.get(case, {})
+    est, rows = _moving_estimator(seconds=0.5, **options)
+    th, opts = est.theta, est._opts.copy()
+    filt, theta, cov, det = est.filt.copy(), est.params.copy(), est.cov.copy(), est.detector.copy()
+    reading = rows[0]
+    if case == "change":
+        det[0] = 10.0 * opts[OPTIONS.offset["change_level"]]
+    if case == "holdoff":
+        det[0], det[1] = 10.0 * opts[OPTIONS.offset["change_level"]], 3.0
+    if case == "trace_bound":
+        cov *= 100.0
+    if case == "frozen":
+        opts[OPTIONS.offset["excitation"]] = 1e9
+    want = _reference_step(th, opts, reading, case == "held", filt, theta, cov, det)
+    row = np.zeros(5)
+    got = mass_rls_update(th, opts, *reading, case == "held", filt, theta, cov, det, row)
+    assert got is want[0]
+    np.testing.assert_allclose(filt, want[1], rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(row, [*want[2], want[3]], rtol=1e-9)
+    np.testing.assert_allclose(theta, want[4], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(cov, want[5], rtol=1e-7, atol=1e-9 * np.abs(want[5]).max())
+    np.testing.assert_allclose(det, want[6], rtol=1e-9)
+    # each case takes the branch it names
+    moved = np.abs(want[4] - est.params)
+    if case in ("held", "frozen"):
+        assert not got and np.all(moved == 0.0)
+    else:
+        assert got and moved[1] > 0.0
+        assert moved[0] > 0.0 or case == "projected"
+    if case == "change":
+        assert det[2] == est.detector[2] + 1 and det[1] > 0
+    if case == "holdoff":
+        assert det[1] == 2.0 and det[2] == est.detector[2]
+    if case == "trace_bound":
+        assert np.trace(cov) == pytest.approx(opts[OPTIONS.offset["max_cov"]], rel=1e-12)
+    if case == "projected":  # held at the bound, which the update without the bound would leave
+        free = opts.copy()
+        free[OPTIONS.offset["mass_hi"]] = np.inf
+        unbounded = _reference_step(th, free, reading, False, est.filt, est.params, est.cov, est.detector)
+        assert theta[0] == 42.99 < unbounded[4][0]
+    if case == "clipped":
+        assert abs(row[4] - row[:4] @ est.params) > 5 * 0.01  # N m: the error is clipped

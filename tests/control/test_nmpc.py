@@ -299,3 +299,71 @@ def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
     err_old = np.abs(W * (x_old - np.array(r[:4]))).max()
     assert err_new < 0.03 * err_old  # one Newton step; the rest is the nonlinearity
     assert info[INFO_FALLBACK] == 0
+
+
+def test_end_cost_is_half_the_squared_weighted_end_error(model):
+    """End error W (x_M - x_d) and cost 0.5 |e|^2 (eq. 15), the end point the LAST row of the prediction."""
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([2e-3, -0.01, 3e3, -2e3])
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    want = W * (x[-1] - xd)
+    np.testing.assert_allclose(e, want, rtol=1e-12)
+    assert cost == pytest.approx(0.5 * want @ want, rel=1e-12)
+    assert cost == pytest.approx(0.5 * (4 + 1 + 0.09 + 0.04), rel=1e-6)
+
+
+def test_condition_estimate_is_that_of_the_cholesky_diagonal(model):
+    """The condition reported is (max L_ii / min L_ii)^2 of S = J J^T = L L^T; beyond ``cond_max``: QR."""
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    d = np.diag(np.linalg.cholesky(jac @ jac.T))
+    want = (d.max() / d.min()) ** 2
+    e = np.array([0.3, -1.0, 2.0, 0.5])
+    du = np.empty(2 * M)
+    fallback, cond = min_norm_step(jac, e, du, 1e12)
+    assert not fallback and cond == pytest.approx(want, rel=1e-9)
+    assert 1.5 < cond < np.linalg.cond(jac @ jac.T)  # a lower bound of cond(S), not 1
+    fallback, cond2 = min_norm_step(jac, e, du, 0.99 * want)
+    assert fallback and cond2 == cond
+    np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
+
+
+def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model):
+    """A step too long with a large sigma: eta is the first of 1, 1/2, ... with sufficient decrease.
+
+    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2, each cost from repeated Euler steps.
+    """
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    du = np.empty(2 * M)
+    min_norm_step(jac, e, du, 1e12)
+    du *= 6.0
+    sigma = 0.3
+
+    def cost_at(eta):
+        xs = x0.copy()
+        for i in range(M):
+            xs = model.step(xs, u[i] + eta * du[2 * i : 2 * i + 2] * US, 0.0, TS)
+        r = W * (xs - xd)
+        return 0.5 * r @ r
+
+    etas = 0.5 ** np.arange(7)
+    ok = [cost_at(eta) <= (1.0 - 2.0 * sigma * eta) * cost for eta in etas]
+    first = ok.index(True)
+    assert first >= 2  # eta = 1 and 1/2 overshoot (6 and 3 Newton steps)
+    pair = (M, 2)
+    bufs = (np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4))
+    opts = tuple(NmpcOptions(TS, W, US, 1, 6, sigma, 1e12, False, JAC_EXACT))
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, du, xd, cost, bufs)
+    assert (eta, h) == (etas[first], first)
+    assert c == pytest.approx(cost_at(eta), rel=1e-9)
+    np.testing.assert_allclose(bufs[1], u + eta * du.reshape(M, 2) * US, rtol=1e-13)
