@@ -317,13 +317,15 @@ def _reference_step(th, opts, reading, hold, filt, theta, cov, det):
 
 
 @pytest.mark.parametrize(
-    "case", ["update", "clipped", "change", "holdoff", "trace_bound", "projected", "held", "frozen"]
+    "case",
+    ["update", "clipped", "change", "holdoff", "holdoff_last", "trace_bound", "projected", "held", "frozen"],
 )
 def test_kernel_sample_is_the_rls_update_in_matrix_form(case: str) -> None:
     """One sample of ``mass_rls_update`` mid-motion equals :func:`_reference_step`, in every branch.
 
     ``clipped``: a 0.01 N m error clip; ``change``: the detector's level above its threshold (the mass
-    covariance opened); ``holdoff``: the same within the hold-off (counted down, nothing opened);
+    covariance opened); ``holdoff``: the same within the hold-off (counted down, nothing opened),
+    ``holdoff_last``: in its last sample;
     ``trace_bound``: a covariance 100 times its prior trace; ``projected``: bounds that cut the mass;
     ``held`` and ``frozen``: no update (a hold, or an excitation level not reached), the filters run on.
     """
@@ -334,8 +336,8 @@ def test_kernel_sample_is_the_rls_update_in_matrix_form(case: str) -> None:
     reading = rows[0]
     if case == "change":
         det[0] = 10.0 * opts[OPTIONS.offset["change_level"]]
-    if case == "holdoff":
-        det[0], det[1] = 10.0 * opts[OPTIONS.offset["change_level"]], 3.0
+    if case.startswith("holdoff"):
+        det[0], det[1] = 10.0 * opts[OPTIONS.offset["change_level"]], 3.0 if case == "holdoff" else 1.0
     if case == "trace_bound":
         cov *= 100.0
     if case == "frozen":
@@ -358,8 +360,8 @@ def test_kernel_sample_is_the_rls_update_in_matrix_form(case: str) -> None:
         assert moved[0] > 0.0 or case == "projected"
     if case == "change":
         assert det[2] == est.detector[2] + 1 and det[1] > 0
-    if case == "holdoff":
-        assert det[1] == 2.0 and det[2] == est.detector[2]
+    if case.startswith("holdoff"):
+        assert det[1] == (2.0 if case == "holdoff" else 0.0) and det[2] == est.detector[2]
     if case == "trace_bound":
         assert np.trace(cov) == pytest.approx(opts[OPTIONS.offset["max_cov"]], rel=1e-12)
     if case == "projected":  # held at the bound, which the update without the bound would leave
