@@ -19,6 +19,7 @@ from pam_axis.control.nmpc import (
     STAGE_JAC_SIZE,
     LineSearchWork,
     NmpcOptions,
+    _free_active,
     _horizon_jacobian_dense,
     chain_jacobian,
     end_cost,
@@ -315,21 +316,77 @@ def test_end_cost_is_half_the_squared_weighted_end_error(model):
 
 
 def test_condition_estimate_is_that_of_the_cholesky_diagonal(model):
-    """The condition reported is (max L_ii / min L_ii)^2 of S = J J^T = L L^T; beyond ``cond_max``: QR."""
+    """The condition reported is (max L_ii / min L_ii)^2 of S = J J^T = L L^T; beyond ``cond_max``: QR.
+
+    Each row of J scaled up and down in turn, so that each L_ii is the largest and the smallest once.
+    """
     x0, u = _setup(model)
     x, _, _, _ = _predict(model, x0, u)
-    jac = np.empty((4, 2 * M))
-    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
-    d = np.diag(np.linalg.cholesky(jac @ jac.T))
-    want = (d.max() / d.min()) ** 2
+    jac0 = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac0, JAC_EXACT)
     e = np.array([0.3, -1.0, 2.0, 0.5])
     du = np.empty(2 * M)
-    fallback, cond = min_norm_step(jac, e, du, 1e12)
-    assert not fallback and cond == pytest.approx(want, rel=1e-9)
-    assert 1.5 < cond < np.linalg.cond(jac @ jac.T)  # a lower bound of cond(S), not 1
-    fallback, cond2 = min_norm_step(jac, e, du, 0.99 * want)
-    assert fallback and cond2 == cond
-    np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
+    largest, smallest = set(), set()
+    for row in range(4):
+        for scale in (30.0, 1.0 / 30.0):
+            jac = jac0.copy()
+            jac[row] *= scale
+            d = np.diag(np.linalg.cholesky(jac @ jac.T))
+            largest.add(int(d.argmax()))
+            smallest.add(int(d.argmin()))
+            want = (d.max() / d.min()) ** 2
+            fallback, cond = min_norm_step(jac, e, du, 1e12)
+            assert not fallback and cond == pytest.approx(want, rel=1e-9)
+            assert 1.5 < cond <= np.linalg.cond(jac @ jac.T) * (1 + 1e-9)  # a lower bound of cond(S)
+            fallback, cond2 = min_norm_step(jac, e, du, 0.99 * want)
+            assert fallback and cond2 == cond
+            np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
+    assert largest == smallest == {0, 1, 2, 3}
+
+
+def test_a_zero_row_of_the_jacobian_takes_the_qr_solve():
+    """Every input removed from one state's end error (a zero row of J, S singular with a zero pivot).
+
+    The Cholesky factorisation stops at the pivot that is exactly 0: no division by it, the QR/SVD solve
+    gives the minimum-norm step of the other rows.
+    """
+    rng = np.random.default_rng(5)
+    for row in range(4):
+        jac = rng.normal(size=(4, 20))
+        jac[row] = 0.0
+        e = np.array([1.0, 0.5, 0.2, -0.3])
+        du = np.empty(20)
+        fallback, cond = min_norm_step(jac, e, du, 1e12)
+        assert fallback and cond == np.inf
+        np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-9, atol=1e-12)
+
+
+def test_free_active_removes_only_the_inputs_pushed_out_of_their_bounds():
+    """An input at its bound (within 1e-9 of the range) whose step points outwards loses its column of J.
+
+    At the lower bound with a negative step, at the upper with a positive one: removed; at a bound with
+    the step pointing inwards, or inside the range: kept.
+    """
+    lo = np.array([[-1000.0, -800.0]] * 5)
+    hi = np.array([[1000.0, 900.0]] * 5)
+    tol = 1e-9 * (hi - lo)
+    u = np.array(
+        [
+            [lo[0, 0], hi[0, 1]],  # at the lower / upper bound exactly
+            [lo[1, 0] + 0.5 * tol[1, 0], hi[1, 1] - 0.5 * tol[1, 1]],  # within the tolerance
+            [lo[2, 0] + 2.0 * tol[2, 0], hi[2, 1] - 2.0 * tol[2, 1]],  # just inside
+            [lo[3, 0], hi[3, 1]],  # at the bounds, stepping inwards
+            [0.0, 10.0],  # inside
+        ]
+    )
+    du = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+    jac = np.arange(1.0, 41.0).reshape(4, 10)
+    removed = [0, 1, 2, 3]
+    n = _free_active(u, lo, hi, du, jac)
+    assert n == len(removed)
+    for k in range(10):
+        want = 0.0 if k in removed else np.arange(1.0, 41.0).reshape(4, 10)[:, k]
+        np.testing.assert_array_equal(jac[:, k], want)
 
 
 def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model):

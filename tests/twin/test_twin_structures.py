@@ -32,7 +32,7 @@ from pam_axis.twin.param_files import (
 )
 from pam_axis.twin.params import Friction, Muscle, PlantParameters, Valve
 from pam_axis.twin.physics.friction import coulomb, stribeck
-from pam_axis.twin.physics.muscle import dahl_step
+from pam_axis.twin.physics.muscle import dahl_factor, dahl_step, hysteresis_factor
 from pam_axis.twin.physics.spool import Spool
 from pam_axis.twin.physics.valve import conductances, muscle_mass_flow
 from pam_axis.twin.plant import Twin
@@ -88,6 +88,18 @@ def test_dahl_state_follows_its_branches_written_out() -> None:
         assert z == pytest.approx(-1.0 + (z_top + 1.0) * math.exp(-(top - dl) / length), rel=1e-12, abs=1e-15)
     assert -1.0 <= z < -0.99
     assert dahl_step(0.3, 0.0, length) == 0.3  # no contraction, no change
+
+
+def test_hysteresis_factors_written_out() -> None:
+    """H = 1 - h tanh(d(dl)/dt / v_h) (rate model) and H = 1 - h z (Dahl), exactly 1 without hysteresis."""
+    h, v_h = 0.06, 0.05
+    for rate in (-0.4, -0.02, 0.0, 0.01, 0.3):
+        assert hysteresis_factor(h, v_h, rate) == pytest.approx(1.0 - h * math.tanh(rate / v_h), rel=1e-15)
+        assert hysteresis_factor(0.0, v_h, rate) == 1.0
+    assert hysteresis_factor(h, v_h, 0.3) < 1.0 < hysteresis_factor(h, v_h, -0.3)  # lower while contracting
+    for z in (-1.0, -0.3, 0.0, 0.7, 1.0):
+        assert dahl_factor(h, z) == pytest.approx(1.0 - h * z, rel=1e-15)
+        assert dahl_factor(0.0, z) == 1.0
 
 
 def test_dahl_loop_is_rate_independent_and_dissipative() -> None:
