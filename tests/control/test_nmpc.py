@@ -389,10 +389,13 @@ def test_free_active_removes_only_the_inputs_pushed_out_of_their_bounds():
         np.testing.assert_array_equal(jac[:, k], want)
 
 
-def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model):
-    """A step too long with a large sigma: eta is the first of 1, 1/2, ... with sufficient decrease.
+@pytest.mark.parametrize(("scale", "sigma"), [(6.0, 0.3), (1.9, 0.12)])
+def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model, scale, sigma):
+    """Steps too long: eta is the first of 1, 1/2, ... with sufficient decrease.
 
-    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2, each cost from repeated Euler steps.
+    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2, each cost from repeated Euler steps. Six
+    Newton steps overshoot by far; 1.9 of them leave an end error of about -0.9 e, a cost of about 0.81 of
+    the start: above 1 - 2 sigma, below 1 - sigma (the factor 2 of the Gauss-Newton rate decides).
     """
     x0, u = _setup(model)
     x, _, _, _ = _predict(model, x0, u)
@@ -403,8 +406,7 @@ def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model):
     cost = end_cost(x, xd, W, e)
     du = np.empty(2 * M)
     min_norm_step(jac, e, du, 1e12)
-    du *= 6.0
-    sigma = 0.3
+    du *= scale
 
     def cost_at(eta):
         xs = x0.copy()
@@ -416,7 +418,10 @@ def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model):
     etas = 0.5 ** np.arange(7)
     ok = [cost_at(eta) <= (1.0 - 2.0 * sigma * eta) * cost for eta in etas]
     first = ok.index(True)
-    assert first >= 2  # eta = 1 and 1/2 overshoot (6 and 3 Newton steps)
+    if scale == 6.0:
+        assert first >= 2  # eta = 1 and 1/2 overshoot (6 and 3 Newton steps)
+    else:
+        assert first == 1 and 1.0 - 2.0 * sigma < cost_at(1.0) / cost < 1.0 - sigma
     pair = (M, 2)
     bufs = (np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4))
     opts = tuple(NmpcOptions(TS, W, US, 1, 6, sigma, 1e12, False, JAC_EXACT))
