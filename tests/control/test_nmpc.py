@@ -367,8 +367,8 @@ def test_free_active_removes_only_the_inputs_pushed_out_of_their_bounds():
     At the lower bound with a negative step, at the upper with a positive one: removed; at a bound with
     the step pointing inwards, or inside the range: kept.
     """
-    lo = np.array([[-1000.0, -800.0]] * 5)
-    hi = np.array([[1000.0, 900.0]] * 5)
+    lo = np.array([[-1000.0, -800.0]] * 6)
+    hi = np.array([[1000.0, 900.0]] * 6)
     tol = 1e-9 * (hi - lo)
     u = np.array(
         [
@@ -377,15 +377,16 @@ def test_free_active_removes_only_the_inputs_pushed_out_of_their_bounds():
             [lo[2, 0] + 2.0 * tol[2, 0], hi[2, 1] - 2.0 * tol[2, 1]],  # just inside
             [lo[3, 0], hi[3, 1]],  # at the bounds, stepping inwards
             [0.0, 10.0],  # inside
+            [hi[5, 0], lo[5, 1]],  # at the upper / lower bound exactly
         ]
     )
-    du = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
-    jac = np.arange(1.0, 41.0).reshape(4, 10)
-    removed = [0, 1, 2, 3]
+    du = 0.3 * np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+    jac = np.arange(1.0, 49.0).reshape(4, 12)
+    removed = [0, 1, 2, 3, 10, 11]
     n = _free_active(u, lo, hi, du, jac)
     assert n == len(removed)
-    for k in range(10):
-        want = 0.0 if k in removed else np.arange(1.0, 41.0).reshape(4, 10)[:, k]
+    for k in range(12):
+        want = 0.0 if k in removed else np.arange(1.0, 49.0).reshape(4, 12)[:, k]
         np.testing.assert_array_equal(jac[:, k], want)
 
 
