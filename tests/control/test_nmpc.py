@@ -430,3 +430,34 @@ def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model, scale,
     assert (eta, h) == (etas[first], first)
     assert c == pytest.approx(cost_at(eta), rel=1e-9)
     np.testing.assert_allclose(bufs[1], u + eta * du.reshape(M, 2) * US, rtol=1e-13)
+
+
+def test_without_sufficient_decrease_the_best_candidate_is_taken(model):
+    """No halving left (``max_halvings`` 0), sigma 0.5 (a cost of 0 required): eta = 1 is kept, as the best.
+
+    The inputs are u + eta du diag(u_scale), each input by its own scale, and the cost is that of repeated
+    Euler steps with them.
+    """
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
+    us = np.array([1e3, 1.7e3])
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, us, jac, JAC_EXACT)
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    du = np.empty(2 * M)
+    min_norm_step(jac, e, du, 1e12)
+    pair = (M, 2)
+    bufs = (np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4))
+    opts = tuple(NmpcOptions(TS, W, us, 1, 0, 0.5, 1e12, False, JAC_EXACT))
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, du, xd, cost, bufs)
+    v = u + du.reshape(M, 2) * us
+    xs = x0.copy()
+    for i in range(M):
+        xs = model.step(xs, v[i], 0.0, TS)
+    r = W * (xs - xd)
+    assert (eta, h) == (1.0, 0) and 0.0 < c < 0.05 * cost
+    assert c == pytest.approx(0.5 * r @ r, rel=1e-9)
+    np.testing.assert_allclose(bufs[1], v, rtol=1e-13)
+    np.testing.assert_allclose(bufs[2][-1], xs, rtol=1e-12)
