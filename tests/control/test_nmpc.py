@@ -19,6 +19,7 @@ from pam_axis.control.nmpc import (
     STAGE_JAC_SIZE,
     LineSearchWork,
     NmpcOptions,
+    _cholesky4,
     _free_active,
     _horizon_jacobian_dense,
     chain_jacobian,
@@ -461,3 +462,38 @@ def test_without_sufficient_decrease_the_best_candidate_is_taken(model):
     assert c == pytest.approx(0.5 * r @ r, rel=1e-9)
     np.testing.assert_allclose(bufs[1], v, rtol=1e-13)
     np.testing.assert_allclose(bufs[2][-1], xs, rtol=1e-12)
+
+
+def test_cholesky_factor_and_its_refusal_of_a_pivot_not_positive():
+    """L L^T = S for an SPD S (upper triangle zero); a pivot of 0, -0.5 or -2 refuses the factorisation."""
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(4, 9))
+    s = a @ a.T
+    el = np.full((4, 4), np.nan)
+    assert _cholesky4(s, el)
+    np.testing.assert_allclose(el, np.linalg.cholesky(s), rtol=1e-12, atol=1e-12)
+    assert np.all(np.triu(el, 1) == 0.0)
+    for pivot in (0.0, -0.5, -2.0):
+        bad = np.diag([1.0, 2.0, pivot, 3.0])
+        assert not _cholesky4(bad, np.zeros((4, 4)))
+
+
+def test_track_step_at_the_end_of_the_reference_holds_its_last_point(model):
+    """Within a horizon of the grid's end, x_d(t_k + T_P) is the last grid point (the reference rests)."""
+    ref = Reference.plan(
+        start_m=-0.33, waypoints_m=[0.0], dwell_s=0.2, max_velocity=0.8, max_acceleration=3.0, max_jerk=30.0
+    )
+    t = np.arange(0.0, ref.duration, TS)
+    s = ref.sample(t)
+    grid = np.column_stack(
+        [s[c] for c in ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")]
+    )
+    n = grid.shape[0]
+    last = flat_point(model.theta, *grid[n - 1], 0.0)
+    for k in (n - M, n - 5, n - 1):
+        u = np.tile(np.array(last[4:]), (M, 1))
+        info = np.zeros(INFO_SIZE)
+        opts = NmpcOptions(TS, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT)
+        x0 = np.array(last[:4]) + np.array([1e-3, 0.0, 0.0, 0.0])
+        nmpc_track_step(model.theta, opts, x0, 0.0, u, grid, k, np.zeros(work_size(M)), info, np.empty(2))
+        np.testing.assert_array_equal(u[-1], last[4:])
