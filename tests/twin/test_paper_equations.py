@@ -73,11 +73,21 @@ def test_eq5_volume_and_its_partials() -> None:
     mus = PARAMS.muscle
     for kappa, p in itertools.product(KAPPAS, PRESSURES):
         dl = kappa * mus.length
-        v, v_p, v_dl, _, _ = volume(mus.volume_a, mus.volume_b0, mus.volume_b1, dl, p)
+        v, v_p, v_dl, v_dldl, v_dlp = volume(mus.volume_a, mus.volume_b0, mus.volume_b1, dl, p)
         dv_dp, dv_ddl = pm.volume_partials(PARAMS, dl, p)
         assert v == pytest.approx(pm.volume(PARAMS, dl, p), rel=1e-12)
         assert v_p == pytest.approx(dv_dp, rel=1e-12)
         assert v_dl == pytest.approx(dv_ddl, rel=1e-12)
+        # the second partials: central differences of the paper's dV/d(dl) (a polynomial in dl, linear in p)
+        h_dl, h_p = 1e-5, 1e3
+        d2_dldl = (
+            pm.volume_partials(PARAMS, dl + h_dl, p)[1] - pm.volume_partials(PARAMS, dl - h_dl, p)[1]
+        ) / (2 * h_dl)
+        d2_dlp = (pm.volume_partials(PARAMS, dl, p + h_p)[1] - pm.volume_partials(PARAMS, dl, p - h_p)[1]) / (
+            2 * h_p
+        )
+        assert v_dldl == pytest.approx(d2_dldl, rel=1e-6)
+        assert v_dlp == pytest.approx(d2_dlp, rel=1e-6)
     # docs/parameters.md: V = 271, 448, 596 cm^3 at kappa = 0, 10, 25 % (at 1 bar abs, where b_0 + b_1 p = 1)
     for kappa, cm3 in ((0.0, 271.0), (0.10, 448.0), (0.25, 596.0)):
         v = volume(mus.volume_a, mus.volume_b0, mus.volume_b1, kappa * mus.length, 1.0e5)[0]
