@@ -465,7 +465,7 @@ def test_without_sufficient_decrease_the_best_candidate_is_taken(model):
 
 
 def test_cholesky_factor_and_its_refusal_of_a_pivot_not_positive():
-    """L L^T = S for an SPD S (upper triangle zero); a pivot of 0, -0.5 or -2 refuses the factorisation."""
+    """L L^T = S for an SPD S (upper triangle zero); a pivot of 0, -0.5 or -2 anywhere refuses the factor."""
     rng = np.random.default_rng(11)
     a = rng.normal(size=(4, 9))
     s = a @ a.T
@@ -474,8 +474,10 @@ def test_cholesky_factor_and_its_refusal_of_a_pivot_not_positive():
     np.testing.assert_allclose(el, np.linalg.cholesky(s), rtol=1e-12, atol=1e-12)
     assert np.all(np.triu(el, 1) == 0.0)
     for pivot in (0.0, -0.5, -2.0):
-        bad = np.diag([1.0, 2.0, pivot, 3.0])
-        assert not _cholesky4(bad, np.zeros((4, 4)))
+        for where in range(4):  # the last too, where no later pivot turns NaN
+            bad = np.diag([1.0, 2.0, 3.0, 4.0])
+            bad[where, where] = pivot
+            assert not _cholesky4(bad, np.zeros((4, 4)))
 
 
 def test_track_step_at_the_end_of_the_reference_holds_its_last_point(model):
