@@ -19,6 +19,8 @@ from pam_axis.control.nmpc import (
     STAGE_JAC_SIZE,
     LineSearchWork,
     NmpcOptions,
+    _cholesky4,
+    _free_active,
     _horizon_jacobian_dense,
     chain_jacobian,
     end_cost,
@@ -299,3 +301,201 @@ def test_track_step_applies_the_first_element_and_shifts_in_u_d(model):
     err_old = np.abs(W * (x_old - np.array(r[:4]))).max()
     assert err_new < 0.03 * err_old  # one Newton step; the rest is the nonlinearity
     assert info[INFO_FALLBACK] == 0
+
+
+def test_end_cost_is_half_the_squared_weighted_end_error(model):
+    """End error W (x_M - x_d) and cost 0.5 |e|^2 (eq. 15), the end point the LAST row of the prediction."""
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([2e-3, -0.01, 3e3, -2e3])
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    want = W * (x[-1] - xd)
+    np.testing.assert_allclose(e, want, rtol=1e-12)
+    assert cost == pytest.approx(0.5 * want @ want, rel=1e-12)
+    assert cost == pytest.approx(0.5 * (4 + 1 + 0.09 + 0.04), rel=1e-6)
+
+
+def test_condition_estimate_is_that_of_the_cholesky_diagonal(model):
+    """The condition reported is (max L_ii / min L_ii)^2 of S = J J^T = L L^T; beyond ``cond_max``: QR.
+
+    Each row of J scaled up and down in turn, so that each L_ii is the largest and the smallest once.
+    """
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    jac0 = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac0, JAC_EXACT)
+    e = np.array([0.3, -1.0, 2.0, 0.5])
+    du = np.empty(2 * M)
+    largest, smallest = set(), set()
+    for row in range(4):
+        for scale in (30.0, 1.0 / 30.0):
+            jac = jac0.copy()
+            jac[row] *= scale
+            d = np.diag(np.linalg.cholesky(jac @ jac.T))
+            largest.add(int(d.argmax()))
+            smallest.add(int(d.argmin()))
+            want = (d.max() / d.min()) ** 2
+            fallback, cond = min_norm_step(jac, e, du, 1e12)
+            assert not fallback and cond == pytest.approx(want, rel=1e-9)
+            assert 1.5 < cond <= np.linalg.cond(jac @ jac.T) * (1 + 1e-9)  # a lower bound of cond(S)
+            fallback, cond2 = min_norm_step(jac, e, du, 0.99 * want)
+            assert fallback and cond2 == cond
+            np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-8, atol=1e-12)
+    assert largest == smallest == {0, 1, 2, 3}
+
+
+def test_a_zero_row_of_the_jacobian_takes_the_qr_solve():
+    """Every input removed from one state's end error (a zero row of J, S singular with a zero pivot).
+
+    The Cholesky factorisation stops at the pivot that is exactly 0: no division by it, the QR/SVD solve
+    gives the minimum-norm step of the other rows.
+    """
+    rng = np.random.default_rng(5)
+    for row in range(4):
+        jac = rng.normal(size=(4, 20))
+        jac[row] = 0.0
+        e = np.array([1.0, 0.5, 0.2, -0.3])
+        du = np.empty(20)
+        fallback, cond = min_norm_step(jac, e, du, 1e12)
+        assert fallback and cond == np.inf
+        np.testing.assert_allclose(du, -np.linalg.pinv(jac) @ e, rtol=1e-9, atol=1e-12)
+
+
+def test_free_active_removes_only_the_inputs_pushed_out_of_their_bounds():
+    """An input at its bound (within 1e-9 of the range) whose step points outwards loses its column of J.
+
+    At the lower bound with a negative step, at the upper with a positive one: removed; at a bound with
+    the step pointing inwards, or inside the range: kept.
+    """
+    lo = np.array([[-1000.0, -800.0]] * 6)
+    hi = np.array([[1000.0, 900.0]] * 6)
+    tol = 1e-9 * (hi - lo)
+    u = np.array(
+        [
+            [lo[0, 0], hi[0, 1]],  # at the lower / upper bound exactly
+            [lo[1, 0] + 0.5 * tol[1, 0], hi[1, 1] - 0.5 * tol[1, 1]],  # within the tolerance
+            [lo[2, 0] + 2.0 * tol[2, 0], hi[2, 1] - 2.0 * tol[2, 1]],  # just inside
+            [lo[3, 0], hi[3, 1]],  # at the bounds, stepping inwards
+            [0.0, 10.0],  # inside
+            [hi[5, 0], lo[5, 1]],  # at the upper / lower bound exactly
+        ]
+    )
+    du = 0.3 * np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+    jac = np.arange(1.0, 49.0).reshape(4, 12)
+    removed = [0, 1, 2, 3, 10, 11]
+    n = _free_active(u, lo, hi, du, jac)
+    assert n == len(removed)
+    for k in range(12):
+        want = 0.0 if k in removed else np.arange(1.0, 49.0).reshape(4, 12)[:, k]
+        np.testing.assert_array_equal(jac[:, k], want)
+
+
+@pytest.mark.parametrize(("scale", "sigma"), [(6.0, 0.3), (1.9, 0.12)])
+def test_armijo_accepts_the_first_halving_with_sufficient_decrease(model, scale, sigma):
+    """Steps too long: eta is the first of 1, 1/2, ... with sufficient decrease.
+
+    0.5 |e(u + eta du)|^2 <= (1 - 2 sigma eta) 0.5 |e(u)|^2, each cost from repeated Euler steps. Six
+    Newton steps overshoot by far; 1.9 of them leave an end error of about -0.9 e, a cost of about 0.81 of
+    the start: above 1 - 2 sigma, below 1 - sigma (the factor 2 of the Gauss-Newton rate decides).
+    """
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, US, jac, JAC_EXACT)
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    du = np.empty(2 * M)
+    min_norm_step(jac, e, du, 1e12)
+    du *= scale
+
+    def cost_at(eta):
+        xs = x0.copy()
+        for i in range(M):
+            xs = model.step(xs, u[i] + eta * du[2 * i : 2 * i + 2] * US, 0.0, TS)
+        r = W * (xs - xd)
+        return 0.5 * r @ r
+
+    etas = 0.5 ** np.arange(7)
+    ok = [cost_at(eta) <= (1.0 - 2.0 * sigma * eta) * cost for eta in etas]
+    first = ok.index(True)
+    if scale == 6.0:
+        assert first >= 2  # eta = 1 and 1/2 overshoot (6 and 3 Newton steps)
+    else:
+        assert first == 1 and 1.0 - 2.0 * sigma < cost_at(1.0) / cost < 1.0 - sigma
+    pair = (M, 2)
+    bufs = (np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4))
+    opts = tuple(NmpcOptions(TS, W, US, 1, 6, sigma, 1e12, False, JAC_EXACT))
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, du, xd, cost, bufs)
+    assert (eta, h) == (etas[first], first)
+    assert c == pytest.approx(cost_at(eta), rel=1e-9)
+    np.testing.assert_allclose(bufs[1], u + eta * du.reshape(M, 2) * US, rtol=1e-13)
+
+
+def test_without_sufficient_decrease_the_best_candidate_is_taken(model):
+    """No halving left (``max_halvings`` 0), sigma 0.5 (a cost of 0 required): eta = 1 is kept, as the best.
+
+    The inputs are u + eta du diag(u_scale), each input by its own scale, and the cost is that of repeated
+    Euler steps with them.
+    """
+    x0, u = _setup(model)
+    x, _, _, _ = _predict(model, x0, u)
+    xd = x[-1] + np.array([3e-3, 0.02, 5e3, -4e3])
+    us = np.array([1e3, 1.7e3])
+    jac = np.empty((4, 2 * M))
+    horizon_jacobian(model.theta, TS, x, u, 0.0, W, us, jac, JAC_EXACT)
+    e = np.empty(4)
+    cost = end_cost(x, xd, W, e)
+    du = np.empty(2 * M)
+    min_norm_step(jac, e, du, 1e12)
+    pair = (M, 2)
+    bufs = (np.empty(pair), np.empty(pair), np.empty((M + 1, 4)), np.empty(pair), np.empty(pair), np.empty(4))
+    opts = tuple(NmpcOptions(TS, W, us, 1, 0, 0.5, 1e12, False, JAC_EXACT))
+    eta, c, h = line_search(model.theta, opts, x0, 0.0, u, du, xd, cost, bufs)
+    v = u + du.reshape(M, 2) * us
+    xs = x0.copy()
+    for i in range(M):
+        xs = model.step(xs, v[i], 0.0, TS)
+    r = W * (xs - xd)
+    assert (eta, h) == (1.0, 0) and 0.0 < c < 0.05 * cost
+    assert c == pytest.approx(0.5 * r @ r, rel=1e-9)
+    np.testing.assert_allclose(bufs[1], v, rtol=1e-13)
+    np.testing.assert_allclose(bufs[2][-1], xs, rtol=1e-12)
+
+
+def test_cholesky_factor_and_its_refusal_of_a_pivot_not_positive():
+    """L L^T = S for an SPD S (upper triangle zero); a pivot of 0, -0.5 or -2 anywhere refuses the factor."""
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(4, 9))
+    s = a @ a.T
+    el = np.full((4, 4), np.nan)
+    assert _cholesky4(s, el)
+    np.testing.assert_allclose(el, np.linalg.cholesky(s), rtol=1e-12, atol=1e-12)
+    assert np.all(np.triu(el, 1) == 0.0)
+    for pivot in (0.0, -0.5, -2.0):
+        for where in range(4):  # the last too, where no later pivot turns NaN
+            bad = np.diag([1.0, 2.0, 3.0, 4.0])
+            bad[where, where] = pivot
+            assert not _cholesky4(bad, np.zeros((4, 4)))
+
+
+def test_track_step_at_the_end_of_the_reference_holds_its_last_point(model):
+    """Within a horizon of the grid's end, x_d(t_k + T_P) is the last grid point (the reference rests)."""
+    ref = Reference.plan(
+        start_m=-0.33, waypoints_m=[0.0], dwell_s=0.2, max_velocity=0.8, max_acceleration=3.0, max_jerk=30.0
+    )
+    t = np.arange(0.0, ref.duration, TS)
+    s = ref.sample(t)
+    grid = np.column_stack(
+        [s[c] for c in ("phi", "phi_dot", "phi_ddot", "phi_dddot", "p_mean", "p_mean_dot")]
+    )
+    n = grid.shape[0]
+    last = flat_point(model.theta, *grid[n - 1], 0.0)
+    for k in (n - M, n - 5, n - 1):
+        u = np.tile(np.array(last[4:]), (M, 1))
+        info = np.zeros(INFO_SIZE)
+        opts = NmpcOptions(TS, W, US, 1, 6, 1e-4, 1e12, False, JAC_EXACT)
+        x0 = np.array(last[:4]) + np.array([1e-3, 0.0, 0.0, 0.0])
+        nmpc_track_step(model.theta, opts, x0, 0.0, u, grid, k, np.zeros(work_size(M)), info, np.empty(2))
+        np.testing.assert_array_equal(u[-1], last[4:])
