@@ -91,9 +91,9 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")],
 )
 def test_a_signal_stops_the_controller_with_hold_and_its_files(tmp_path, signum, code, cause):
-    served = start_serve(
-        "nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000", "--duration-s", "4"
-    )
+    # the whole nominal scenario (10.8 s), so that the signal 1 s in comes long before the rig would finish
+    # even on a loaded machine; the safe stop ends both ends at once, so the test takes no longer for it
+    served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
     time.sleep(1.0)
