@@ -275,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     print(machine_line(info))
     write_json(args.json_out, {"machine": info, "results": res})
     setup = (
-        f"{len(res['runs'])} plant(s), {res['duration_s']:g} s of the identification scenario each, the "
+        f"Measured by `python -m benchmarks.identify_coverage` on {len(res['runs'])} plant(s), "
+        f"{res['duration_s']:g} s of the identification scenario each, the "
         "default fit set from the defaults"
     )
     md = f"{setup}.\n\n" + markdown_table(headers, rows) + f"\n\n{line}\n"
