@@ -209,7 +209,10 @@ def structure_weights(fits: Sequence[DynamicsFit]) -> tuple[np.ndarray, float]:
 
 
 def averaged_fit(fits: Sequence[DynamicsFit], chosen: int, weights: np.ndarray) -> DynamicsFit:
-    """Return the chosen fit with its recommended intervals averaged over all (:func:`model_averaged`)."""
+    """Return the chosen fit with its recommended intervals averaged over all candidates.
+
+    The averaging is :func:`~pam_axis.twin.identification.intervals.model_averaged`.
+    """
     fit = fits[chosen]
     assert fit.intervals is not None
     others = []
