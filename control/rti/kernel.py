@@ -130,7 +130,10 @@ class RtiArrays(NamedTuple):
 
 
 def _shapes(m: int) -> tuple[tuple[int, ...], ...]:
-    """Return the shape of each :class:`RtiArrays` field for horizon M (the QP scratch ``work`` is flat)."""
+    """Return the shape of each :class:`RtiArrays` field for horizon M (the QP scratch ``work`` is flat).
+
+    They size the buffer; the views into it are :func:`_views`'s (a test holds the two to each other).
+    """
     return (
         (m, NX, NX), (m, NX, NU), (m, NX), (m + 1, NX, NX), (m, NU, NX), (m, NU, NU), (m + 1, NX), (m, NU),
         (m, NU), (m, NU), (NX,), (m + 1, NX), (m, NU), (qp_work_size(m, NX, NU),), (m + 1, 4), (m + 1, 4),
@@ -147,8 +150,9 @@ class RtiWorkspace:
     """Preallocated arrays of one RTI controller (horizon M): the QP and the linearisation.
 
     One zeroed float64 buffer, :attr:`buffer`, holds them all; the attributes named as the fields of
-    :class:`RtiArrays` are views into it (in that order). :func:`rti_step` takes the buffer: one array is
-    typed on numba's fast path at each call, where a tuple of 21 costs about 2 us per call.
+    :class:`RtiArrays` are views into it, the very views the kernel takes (:func:`_views`, the one place
+    the layout is written). :func:`rti_step` takes the buffer: one array is typed on numba's fast path at
+    each call, where a tuple of 21 costs about 2 us per call.
     """
 
     def __init__(self, horizon: int) -> None:
@@ -156,11 +160,8 @@ class RtiWorkspace:
         #: The workspace :func:`rti_step` takes (zero on creation: the QP's structurally zero entries are
         #: never written).
         self.buffer = np.zeros(workspace_size(m))
-        o = 0
-        for name, shape in zip(RtiArrays._fields, _shapes(m), strict=True):
-            size = int(np.prod(shape))
-            setattr(self, name, self.buffer[o : o + size].reshape(shape))
-            o += size
+        for name, view in zip(RtiArrays._fields, _views(self.buffer, m), strict=True):
+            setattr(self, name, view)
 
 
 @numba.njit(cache=True)

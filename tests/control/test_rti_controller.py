@@ -24,7 +24,9 @@ from pam_axis.control.rti.kernel import (
     INFO_QP_ITER,
     INFO_QP_STATUS,
     INFO_SIZE,
+    RtiArrays,
     RtiWorkspace,
+    _shapes,
 )
 from pam_axis.control.rti.qp import QP_OK
 from pam_axis.scenarios.closed_loop.runner import build_reference, run_scenario
@@ -164,6 +166,25 @@ def test_one_sample_is_the_dense_solve_of_its_stated_cost(reference, offset, bou
     np.testing.assert_allclose(u[:-1], want[1:], rtol=0, atol=tol)
     assert info[INFO_COST0] == pytest.approx(cost0, rel=1e-6)
     assert info[INFO_COST1] == pytest.approx(cost1, rel=1e-4, abs=1e-9 * cost0)
+
+
+@pytest.mark.parametrize("horizon", [1, 8, 75])
+def test_the_workspace_views_tile_its_buffer_in_the_declared_shapes(horizon) -> None:
+    """The kernel's views (:func:`_views`) are the declared shapes, one after the other, filling the buffer.
+
+    The buffer is sized from the declared shapes and the kernel slices it on its own: a field it slices
+    with another length than declared would overlap its neighbour or run past the end.
+    """
+    ws = RtiWorkspace(horizon)
+    base = ws.buffer.ctypes.data
+    offset = 0
+    for name, shape in zip(RtiArrays._fields, _shapes(horizon), strict=True):
+        view = getattr(ws, name)
+        assert view.shape == shape, name
+        assert np.shares_memory(view, ws.buffer), name
+        assert (view.ctypes.data - base) // ws.buffer.itemsize == offset, name
+        offset += view.size
+    assert offset == ws.buffer.size
 
 
 def test_a_sample_reports_the_rti_statistics_through_its_own_info_layout(reference) -> None:
