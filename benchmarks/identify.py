@@ -68,11 +68,6 @@ def record(folder: Path, duration_s: float | None) -> tuple[Path, Path]:
     return rig, rec
 
 
-def _truth(truth: PlantParameters, path: str) -> float:
-    """Return the rig's value of a key (for a structure's key: the rig's, which has the default structure)."""
-    return float(get_value(truth, path))
-
-
 def measure(quick: bool, larger_only: bool = False) -> dict:
     """Wall time of every case of :data:`CASES` (``larger_only``: of the structure's alone)."""
     paths = FIT[1:2] if quick else FIT
@@ -111,7 +106,7 @@ def measure(quick: bool, larger_only: bool = False) -> dict:
                         p.path: {
                             "value": float(x),
                             "standard_error": float(se),
-                            "truth": _truth(truth, p.path),
+                            "truth": float(get_value(truth, p.path)),
                         }
                         for p, x, se in zip(fit.parameters, fit.value, fit.standard_error, strict=True)
                     },

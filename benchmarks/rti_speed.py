@@ -27,16 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import (
-    add_output_args,
-    fmt,
-    machine_info,
-    machine_line,
-    markdown_table,
-    text_table,
-    write_json,
-    write_text,
-)
+from benchmarks.common import add_output_args, fmt, machine_info, report
 
 #: (label, carriage-mass override, mass estimation).
 CASES = (("nominal", None, False), ("43 kg + mass est.", 43.0, True))
@@ -153,22 +144,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"{fmt(1e3 * row['max_moving_m'], '.3f')} / {fmt(1e3 * row['max_steady_m'], '.3f')}",
             ])  # fmt: skip
     load_after = os.getloadavg()
-    info = machine_info()
-    load = f"load average (1, 5, 15 min) before {load_before}, after {load_after}"
-    print(text_table(headers, table))
-    print(load)
-    print(machine_line(info))
-    payload = {
+    note = (
+        f"1-minute load average {load_before[0]:.1f} at the start, {load_after[0]:.1f} at the end "
+        f"({args.repeats} calls per recorded step, the least CPU time kept)"
+    )
+    results = {
         "rows": rows,
-        "machine": info,
         "load_before": load_before,
         "load_after": load_after,
         "repeats": args.repeats,
         "quick": bool(args.quick),
         "wall_time_s": time.perf_counter() - t_start,
     }
-    write_json(args.json_out, payload)
-    write_text(args.md_out, markdown_table(headers, table) + "\n\n" + load + "\n\n" + machine_line(info))
+    report(args, machine_info(), headers, table, note, results)
     return 0
 
 
