@@ -426,7 +426,7 @@ class Friction(_Validated):
         lo_open=True,
         fit=(0.002, 0.05),
         fit_source="guideways whose friction builds up over 2 to 50 mm/s of the carriage's speed; below "
-        "2 mm/s the twin's 0.5 ms step with 300 N of friction",
+        "2 mm/s, 300 N of friction would be too steep a slope for the twin's 0.5 ms step",
     )
     carriage_stribeck: float = param(
         0.0,
