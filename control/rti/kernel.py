@@ -132,7 +132,7 @@ class RtiArrays(NamedTuple):
 def _shapes(m: int) -> tuple[tuple[int, ...], ...]:
     """Return the shape of each :class:`RtiArrays` field for horizon M (the QP scratch ``work`` is flat).
 
-    They size the buffer; the views into it are :func:`_views`'s (a test holds the two to each other).
+    They size the buffer; the views into it are ``_views``'s (a test holds the two to each other).
     """
     return (
         (m, NX, NX), (m, NX, NU), (m, NX), (m + 1, NX, NX), (m, NU, NX), (m, NU, NU), (m + 1, NX), (m, NU),
@@ -150,7 +150,7 @@ class RtiWorkspace:
     """Preallocated arrays of one RTI controller (horizon M): the QP and the linearisation.
 
     One zeroed float64 buffer, :attr:`buffer`, holds them all; the attributes named as the fields of
-    :class:`RtiArrays` are views into it, the very views the kernel takes (:func:`_views`, the one place
+    :class:`RtiArrays` are views into it, the very views the kernel takes (``_views``, the one place
     the layout is written). :func:`rti_step` takes the buffer: one array is typed on numba's fast path at
     each call, where a tuple of 21 costs about 2 us per call.
     """
