@@ -1,4 +1,4 @@
-"""Fixtures shared by the command-line tests on hostile input."""
+"""Fixtures shared by the command-line tests."""
 
 from __future__ import annotations
 
@@ -6,19 +6,16 @@ from pathlib import Path
 
 import pytest
 
-from pam_axis.twin.plant import Twin
-
 
 @pytest.fixture
 def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """Give an empty working directory inside an empty parent, and no simulation allowed."""
+    """Give an empty working directory inside an empty parent, made the current directory.
+
+    A test that must see nothing written anywhere checks the parent (``workdir.parent``); a test that gives a
+    command inputs writes them there, so that the working directory itself starts empty.
+    """
     root = tmp_path / "root"
     work = root / "work"
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
-
-    def no_step(self, *args, **kwargs):
-        raise AssertionError("a refused input must not start a simulation")
-
-    monkeypatch.setattr(Twin, "step", no_step)
     return work

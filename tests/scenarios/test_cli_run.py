@@ -31,12 +31,6 @@ def run_cli(args: list[str]) -> int:
     return cli.main(["run", *args])
 
 
-@pytest.fixture
-def workdir(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
 def test_run_writes_the_four_files_and_metrics_agree_with_the_csv(workdir, capsys):
     assert run_cli(["nominal", "--duration-s", "1.8", "--out", "out"]) == 0  # 1.8 s: steady samples too
     out = workdir / "out"
@@ -154,7 +148,7 @@ def test_bad_input_exit_2_one_line_nothing_written(case, workdir, capsys):
 def test_argparse_type_errors_exit_2(workdir, capsys):
     with pytest.raises(SystemExit) as info:
         run_cli(["nominal", "--mass-kg", "heavy"])
-    assert info.value.code == 2 and files_under(workdir) == []
+    assert info.value.code == 2 and files_under(workdir.parent) == ["work"]
 
 
 class Interrupt(KeyboardInterrupt):
@@ -174,7 +168,7 @@ def test_ctrl_c_during_the_run_leaves_nothing(workdir, monkeypatch, capsys):
     monkeypatch.setattr(progress.ProgressBar, "update", interrupting)
     assert run_cli(["nominal", *SHORT, "--save", "run.rrd"]) == 130
     assert "interrupted" in capsys.readouterr().err
-    assert files_under(workdir) == []
+    assert files_under(workdir.parent) == ["work"]
 
 
 @pytest.mark.parametrize("with_rrd", [False, True])
@@ -190,7 +184,7 @@ def test_ctrl_c_while_writing_leaves_nothing(with_rrd, workdir, monkeypatch):
     extra = ["--save", "run.rrd"] if with_rrd else []
     assert run_cli(["nominal", *SHORT, "--out", "runs/deep/out", *extra]) == 130
     assert seen["partial"] == ["scenario.toml", "timeseries.csv", "timeseries.parquet"]
-    assert files_under(workdir) == []  # not even the parents that were made for it
+    assert files_under(workdir.parent) == ["work"]  # not even the parents that were made for it
 
 
 def test_failed_run_exit_1_names_sim_time_and_keeps_its_files(workdir, capsys):

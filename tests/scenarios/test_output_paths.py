@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 
 import pytest
+from hostile_helpers import refuse
 
 import pam_axis.atomic as atomic
 from pam_axis.scenarios.cli.main import main
-from pam_axis.twin.plant import Twin
 
 IDENTIFY_DATA = Path(__file__).resolve().parents[2] / "examples" / "bench" / "force.csv"
 
@@ -39,24 +39,12 @@ def sweep_spec(path: Path) -> Path:
     return path
 
 
-def everything_under(path: Path) -> list[str]:
-    return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
-
-
 @pytest.fixture
-def workdir(tmp_path, monkeypatch):
-    """Give an empty working directory inside a parent that holds the inputs; no simulation allowed."""
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)
-    replay_input(tmp_path / "in.csv")
-    sweep_spec(tmp_path / "s.toml")
-
-    def no_step(self, *args, **kwargs):
-        raise AssertionError("a refused output path must not start a simulation")
-
-    monkeypatch.setattr(Twin, "step", no_step)
-    return work
+def root(workdir: Path) -> Path:
+    """Give the parent of the (empty) working directory, holding the commands' inputs."""
+    replay_input(workdir.parent / "in.csv")
+    sweep_spec(workdir.parent / "s.toml")
+    return workdir.parent
 
 
 def command(name: str, root: Path, out: str) -> list[str]:
@@ -68,20 +56,11 @@ def command(name: str, root: Path, out: str) -> list[str]:
     }[name]
 
 
-def refuse(argv: list[str], message: str, capsys, root: Path) -> None:
-    before = everything_under(root)
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("pam-axis: error: ") and message in err, err
-    assert everything_under(root) == before
-
-
 COMMANDS = ["run", "replay", "sweep", "identify"]
 
 
 @pytest.mark.parametrize("cmd", COMMANDS)
-def test_bad_out_paths_are_refused_before_any_work(cmd, workdir, capsys):
-    root = workdir.parent
+def test_bad_out_paths_are_refused_before_any_work(cmd, workdir, root, capsys):
     (workdir / "afile").write_text("x")
     os.symlink(workdir / "nowhere", workdir / "dangling")
     cases = [
@@ -128,16 +107,15 @@ def test_unwritable_parent_as_an_ordinary_user():
         assert list(locked.iterdir()) == []
 
 
-def test_read_only_file_system_is_named(workdir, monkeypatch, capsys):
+def test_read_only_file_system_is_named(root, monkeypatch, capsys):
     class ReadOnly:
         f_flag = os.ST_RDONLY
 
     monkeypatch.setattr(os, "statvfs", lambda p: ReadOnly())
-    refuse(command("replay", workdir.parent, "out"), "(read-only file system)", capsys, workdir.parent)
+    refuse(command("replay", root, "out"), "(read-only file system)", capsys, root)
 
 
-def test_bad_save_paths_are_refused_before_the_run(workdir, capsys):
-    root = workdir.parent
+def test_bad_save_paths_are_refused_before_the_run(workdir, root, capsys):
     os.symlink(workdir / "nowhere.rrd", workdir / "dangling.rrd")
     (workdir / "old.rrd").write_bytes(b"previous recording")
     (workdir / "afile").write_text("x")
@@ -151,15 +129,14 @@ def test_bad_save_paths_are_refused_before_the_run(workdir, capsys):
     assert (workdir / "old.rrd").read_bytes() == b"previous recording"
 
 
-def test_out_that_is_a_symlink_to_an_empty_directory_is_followed(tmp_path, monkeypatch, capsys):
+def test_out_that_is_a_symlink_to_an_empty_directory_is_followed(workdir, capsys):
     """Decision: the link is followed; the result lands where it points and the link is left as it is."""
-    monkeypatch.chdir(tmp_path)
-    (tmp_path / "scratch").mkdir()
-    os.symlink(tmp_path / "scratch", tmp_path / "link")
-    assert main(["replay", str(replay_input(tmp_path / "in.csv")), "--out", "link"]) == 0
-    assert (tmp_path / "link").is_symlink()
-    assert sorted(os.listdir(tmp_path / "scratch")) == ["timeseries.csv", "timeseries.parquet"]
-    assert sorted(os.listdir(tmp_path)) == ["in.csv", "link", "scratch"]
+    (workdir / "scratch").mkdir()
+    os.symlink(workdir / "scratch", workdir / "link")
+    assert main(["replay", str(replay_input(workdir / "in.csv")), "--out", "link"]) == 0
+    assert (workdir / "link").is_symlink()
+    assert sorted(os.listdir(workdir / "scratch")) == ["timeseries.csv", "timeseries.parquet"]
+    assert sorted(os.listdir(workdir)) == ["in.csv", "link", "scratch"]
 
 
 # ------------------------------------------------------------------------------------ held subprocess
@@ -317,50 +294,48 @@ def test_overwrite_keeps_the_old_directory_until_the_new_one_is_in_place(tmp_pat
     assert "new" in kept, kept
 
 
-def test_overwrite_never_deletes_what_the_command_did_not_write(workdir, capsys):
+def test_overwrite_never_deletes_what_the_command_did_not_write(workdir, root, capsys):
     out = workdir / "o"
     out.mkdir()
     (out / "timeseries.csv").write_text("old\n")
     (out / "my_notes.md").write_text("keep me\n")
-    argv = [*command("replay", workdir.parent, "o"), "--overwrite"]
-    refuse(argv, "holds files this command does not write (my_notes.md)", capsys, workdir.parent)
-    refuse(["sweep", str(workdir.parent / "s.toml"), "--out", "o", "--resume", "--overwrite"],
-           "choose one", capsys, workdir.parent)  # fmt: skip
+    argv = [*command("replay", root, "o"), "--overwrite"]
+    refuse(argv, "holds files this command does not write (my_notes.md)", capsys, root)
+    refuse(["sweep", str(root / "s.toml"), "--out", "o", "--resume", "--overwrite"],
+           "choose one", capsys, root)  # fmt: skip
 
 
-def test_run_overwrite_twice_replaces_out_and_save(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
+def test_run_overwrite_twice_replaces_out_and_save(workdir, capsys):
     argv = ["run", "nominal", "--duration-s", "0.3", "--out", "runs/n", "--save", "runs/n.rrd", "--overwrite"]
     stamps = []
     for _ in range(2):
         assert main(argv) == 0
         stamps.append(
-            ((tmp_path / "runs/n/metrics.json").stat().st_ino, (tmp_path / "runs/n.rrd").stat().st_ino)
+            ((workdir / "runs/n/metrics.json").stat().st_ino, (workdir / "runs/n.rrd").stat().st_ino)
         )
     assert stamps[0][0] != stamps[1][0] and stamps[0][1] != stamps[1][1]  # both replaced, not written into
-    assert sorted(os.listdir(tmp_path / "runs")) == ["n", "n.rrd"]
+    assert sorted(os.listdir(workdir / "runs")) == ["n", "n.rrd"]
 
 
-def test_sweep_overwrite_replaces_the_previous_sweep(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
-    spec = sweep_spec(tmp_path / "s.toml")
+def test_sweep_overwrite_replaces_the_previous_sweep(workdir, capsys):
+    spec = sweep_spec(workdir / "s.toml")
     argv = ["sweep", str(spec), "--out", "o", "--workers", "1"]
     assert main(argv) == 0
-    (tmp_path / "o" / "marker").write_text("")  # not a sweep file: --overwrite must refuse
+    (workdir / "o" / "marker").write_text("")  # not a sweep file: --overwrite must refuse
     assert main([*argv, "--overwrite"]) == 2
     assert "holds files this command does not write (marker)" in capsys.readouterr().err
-    (tmp_path / "o" / "marker").unlink()
-    before = (tmp_path / "o" / "sweep.json").stat().st_ino
+    (workdir / "o" / "marker").unlink()
+    before = (workdir / "o" / "sweep.json").stat().st_ino
     assert main([*argv, "--overwrite"]) == 0
-    assert (tmp_path / "o" / "sweep.json").stat().st_ino != before
-    assert sorted(os.listdir(tmp_path / "o")) == [
+    assert (workdir / "o" / "sweep.json").stat().st_ino != before
+    assert sorted(os.listdir(workdir / "o")) == [
         "results.csv", "results.parquet", "summary.md", "summary.png", "sweep.json"
     ]  # fmt: skip
-    assert sorted(os.listdir(tmp_path)) == ["o", "s.toml"]
+    assert sorted(os.listdir(workdir)) == ["o", "s.toml"]
 
 
 @pytest.mark.slow
-def test_the_readme_main_command_runs_twice(tmp_path, monkeypatch, capsys):
+def test_the_readme_main_command_runs_twice(workdir, capsys):
     """The README's main command, as it is written there, twice in a row into a fresh directory."""
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
     line = next(
@@ -368,10 +343,9 @@ def test_the_readme_main_command_runs_twice(tmp_path, monkeypatch, capsys):
     )
     args = line.split(".venv/bin/pam-axis ", 1)[1].split()
     assert args == ["run", "nominal", "--out", "runs/nominal", "--save", "runs/nominal.rrd", "--overwrite"]
-    monkeypatch.chdir(tmp_path)
     for _ in range(2):
         assert main(args) == 0
-    assert sorted(os.listdir(tmp_path / "runs")) == ["nominal", "nominal.rrd"]
-    assert sorted(os.listdir(tmp_path / "runs" / "nominal")) == sorted(
+    assert sorted(os.listdir(workdir / "runs")) == ["nominal", "nominal.rrd"]
+    assert sorted(os.listdir(workdir / "runs" / "nominal")) == sorted(
         ["figure.png", "metrics.json", "scenario.toml", "timeseries.csv", "timeseries.parquet"]
     )
