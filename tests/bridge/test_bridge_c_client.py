@@ -88,17 +88,27 @@ class FakeRig:
         self.client: tuple[str, int] | None = None
 
     def receive(self, window_s: float) -> list[bytes]:
-        """Every datagram from the client within ``window_s``."""
+        """Every datagram from the client within ``window_s``, or until the client has exited and sent all."""
         got: list[bytes] = []
         deadline = time.monotonic() + window_s
         while (left := deadline - time.monotonic()) > 0.0:
-            ready, _, _ = select.select([self.sock], [], [], left)
+            exited = self.proc.poll() is not None  # before the select: all it sent is readable by then
+            ready, _, _ = select.select([self.sock], [], [], min(left, 0.02))
             if not ready:
-                break
+                if exited:
+                    break
+                continue
             data, sender = self.sock.recvfrom(4096)
             self.client = self.client or sender
             got.append(data)
         return got
+
+    def first(self, window_s: float = 2.0) -> bytes:
+        """Return the first datagram from the client (its hello), within ``window_s``."""
+        ready, _, _ = select.select([self.sock], [], [], window_s)
+        assert ready, f"nothing from the client within {window_s} s"
+        data, self.client = self.sock.recvfrom(4096)
+        return data
 
     def answer(self, window_s: float = 2.0) -> protocol.Command:
         """Return the first command that is not a hello, within ``window_s``."""
@@ -178,7 +188,7 @@ def test_client_drops_and_counts_what_the_protocol_rejects(pd_client: Path, flat
     """
     rig = FakeRig(pd_client, flat_reference, "--stale-ms", "3000")
     try:
-        hello = protocol.decode_command(rig.receive(2.0)[0])
+        hello = protocol.decode_command(rig.first())
         assert hello == protocol.Command(0, 5.0, 5.0, 0)
         bad = malformed_readings()
         for data in bad.values():
@@ -225,7 +235,7 @@ def test_client_stops_with_a_safe_stop(pd_client: Path, flat_reference: Path, ho
     """Stale readings or the rig's safe state: SAFE_STOP commands at 5 V, exit 1, one line on stderr."""
     rig = FakeRig(pd_client, flat_reference, "--stale-ms", "100")
     try:
-        rig.receive(2.0)
+        rig.first()
         rig.send(readings(1))
         assert rig.answer().seq == 1
         if how == "safe state":
