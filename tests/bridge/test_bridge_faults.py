@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import signal
 import socket
+import subprocess
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
-from link_helpers import start_control, start_serve
+from link_helpers import Served, start_control, start_serve
 
 from pam_axis.scenarios.cli import main as cli
 
@@ -29,17 +31,29 @@ def _wait_for_line(proc, text: str, timeout: float = 120.0) -> None:
     raise AssertionError(f"never printed {text!r}: {proc.stderr.read()[-2000:]}")
 
 
+#: The carriage held at the start: a kill at any time leaves it at rest (no stroke to brake).
+HOLD = """
+name = "hold"
+description = "the carriage held at the start of the nominal strokes"
+
+[trajectory]
+start_m = -0.33
+waypoints_m = [-0.33]
+"""
+
+
 def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Path) -> None:
     # 100 ms rather than the default 20: a test machine under load must not trip it before the kill
+    scenario = tmp_path / "hold.toml"
+    scenario.write_text(HOLD)
     served = start_serve(
-        "nominal", tmp_path / "serve", "--pace", "realtime", "--duration-s", "2.5", "--watchdog-ms", "100"
+        str(scenario), tmp_path / "serve", "--pace", "realtime", "--duration-s", "2.5", "--watchdog-ms", "100"
     )
-    control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
+    control = start_control(str(scenario), f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
-    # killed in the dwell after the first stroke (1.2-2.7 s): the last command, held for the watchdog's
-    # 100 ms, then keeps the carriage in place; killed while it brakes at the stroke's end, it would run it
-    # into the end stop first (a safe stop of its own, before the watchdog's)
-    time.sleep(1.8)
+    # the carriage rests: the last command, held for the watchdog's 100 ms, keeps it in place (killed while
+    # it brakes at a stroke's end, it would run into the end stop first, a safe stop before the watchdog's)
+    time.sleep(0.4)
     control.send_signal(signal.SIGKILL)
     control.wait()
     code, _, err = served.wait()
@@ -51,6 +65,7 @@ def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Pat
     commanded = (s["valve_left_v"] != HOLD_V) | (s["valve_right_v"] != HOLD_V)
     last_command_t = float(s["t_s"][np.flatnonzero(commanded)[-1]])
     tripped = link["safe_state_t_s"]
+    assert tripped < 2.5 - 0.5  # long before the run's end
     # in realtime pace the twin's time is the wall clock's: held within the watchdog time (+ a period)
     assert tripped - last_command_t <= 0.100 + 2 * PERIOD_S
     after = s["t_s"] >= tripped
@@ -67,7 +82,7 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
-    time.sleep(1.5)
+    time.sleep(0.6)
     served.proc.send_signal(signal.SIGKILL)
     killed = time.monotonic()
     _, err = control.communicate(timeout=60)
@@ -86,24 +101,62 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     assert (tmp_path / "control" / "figure.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize(
-    ("signum", "code", "cause"),
-    [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted (Ctrl-C)")],
-)
-def test_a_signal_stops_the_controller_with_hold_and_its_files(tmp_path, signum, code, cause):
-    # the whole nominal scenario (10.8 s), so that the signal 1 s in comes long before the rig would finish
-    # even on a loaded machine; the safe stop ends both ends at once, so the test takes no longer for it
-    served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
-    control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
-    _wait_for_line(control, "controller ready")
-    time.sleep(1.0)
-    control.send_signal(signum)
-    _, err = control.communicate(timeout=60)
-    serve_code, _, serve_err = served.wait()
-    assert control.returncode == code, err
+SIGNALS = {"SIGTERM": (signal.SIGTERM, 143, "terminated (SIGTERM)"), "SIGINT": (signal.SIGINT, 130,
+           "interrupted (Ctrl-C)")}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def signalled(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
+    """Stop a controller with each signal of :data:`SIGNALS`, the sessions side by side.
+
+    Each session is the whole nominal scenario (10.8 s) in realtime pace, so that the signal half a second in
+    comes long before the rig would finish even on a loaded machine; the safe stop ends both ends at once.
+    Both sessions run at the same time (their processes start and write their files on both cores); the
+    stale limit and the watchdog are lenient, so that the other session's load ends neither early.
+    Returns, per signal: the controller's exit code, its stderr, its out directory, the serve's exit code and
+    stderr.
+    """
+    root = tmp_path_factory.mktemp("signalled")
+
+    def serve(name: str) -> Served:
+        return start_serve("nominal", root / name / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
+
+    def control(name: str) -> subprocess.Popen:
+        rig = f"{served[name].host}:{served[name].port}"
+        proc = start_control("nominal", rig, root / name / "control", "--stale-ms", "1000")
+        _wait_for_line(proc, "controller ready")
+        return proc
+
+    served: dict[str, Served] = {}
+    controls: dict[str, subprocess.Popen] = {}
+    try:
+        with ThreadPoolExecutor(len(SIGNALS)) as pool:
+            served.update(zip(SIGNALS, pool.map(serve, SIGNALS), strict=True))
+            controls.update(zip(SIGNALS, pool.map(control, SIGNALS), strict=True))
+        time.sleep(0.5)
+        for name, (signum, _, _) in SIGNALS.items():
+            controls[name].send_signal(signum)
+        out = {}
+        for name in SIGNALS:
+            _, err = controls[name].communicate(timeout=60)
+            serve_code, _, serve_err = served[name].wait()
+            out[name] = (controls[name].returncode, err, root / name / "control", serve_code, serve_err)
+    finally:
+        for proc in [*controls.values(), *(s.proc for s in served.values())]:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return out
+
+
+@pytest.mark.parametrize("name", list(SIGNALS))
+def test_a_signal_stops_the_controller_with_hold_and_its_files(signalled, name):
+    _, code, cause = SIGNALS[name]
+    returncode, err, out, serve_code, serve_err = signalled[name]
+    assert returncode == code, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "safe stop at t = " in lines[0] and cause in lines[0], err
-    metrics = json.loads((tmp_path / "control" / "metrics.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["stop"] == cause
     assert serve_code == 1 and "the controller asked for a safe stop" in serve_err, serve_err
 

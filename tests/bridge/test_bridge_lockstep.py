@@ -12,11 +12,13 @@ import functools
 import json
 import socket
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from link_helpers import LossyProxy, run_control, start_serve
+from link_helpers import LossyProxy, Served, run_control, start_serve
 
 from pam_axis.scenarios.closed_loop.runner import run_scenario
 from pam_axis.scenarios.outputs import columns
@@ -67,21 +69,78 @@ def _lockstep(tmp_path: Path, serve_args=(), control_args=(), proxy=None):
     return served, read_timeseries_csv(tmp_path / "control" / "timeseries.csv")
 
 
-def test_short_lockstep_run_is_the_offline_loop(tmp_path: Path) -> None:
-    recording, rrd = tmp_path / "rec.csv", tmp_path / "session.rrd"
-    served, controller_side = _lockstep(
-        tmp_path, ("--duration-s", "1.0"), ("--recording", str(recording), "--save", str(rrd))
-    )
+def _noisy_session(tmp_path: Path) -> tuple[Served, LossyProxy, dict]:
+    """Run 1 s in lockstep through a proxy that injects garbage, with a stranger sending to the rig."""
+    stop = threading.Event()
+
+    def intruder(port: int) -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            while not stop.wait(0.005):
+                s.sendto(b"PAMX" + bytes(52), ("127.0.0.1", port))  # right size, from a stranger
+
+    with LossyProxy(("127.0.0.1", 0), seed=3, malformed=0.03) as proxy:
+        served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep", "--duration-s", "1.0")
+        proxy.rig = (served.host, served.port)
+        thread = threading.Thread(target=intruder, args=(served.port,), daemon=True)
+        thread.start()
+        try:
+            control = run_control("nominal", proxy.address, tmp_path / "control", *PATIENT)
+            code, _, err = served.wait()
+        finally:
+            stop.set()
+            thread.join()
+    assert control.returncode == 0 and code == 0, (control.stderr[-2000:], err[-2000:])
+    control_link = json.loads((tmp_path / "control" / "metrics.json").read_text())["link"]
+    return served, proxy, control_link
+
+
+@pytest.fixture(scope="module")
+def short_sessions(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
+    """Run the two short (1 s) lockstep sessions side by side, and the offline run they must equal.
+
+    ``clean``: a direct link, with the rig logger's recording and a Rerun recording; ``noisy``: through a
+    proxy that injects malformed datagrams, with a stranger sending to the rig. Lockstep never waits for the
+    wall clock, so the two sessions sharing the machine's cores changes neither.
+    """
+    clean, noisy = tmp_path_factory.mktemp("clean"), tmp_path_factory.mktemp("noisy")
+    recording, rrd = clean / "rec.csv", clean / "session.rrd"
+    with ThreadPoolExecutor(2) as pool:
+        clean_run = pool.submit(
+            _lockstep, clean, ("--duration-s", "1.0"), ("--recording", str(recording), "--save", str(rrd))
+        )
+        noisy_run = pool.submit(_noisy_session, noisy)
+        served, controller_side = clean_run.result()
+        noisy_served, proxy, noisy_control_link = noisy_run.result()
+    # after the sessions: the proxy's threads in this process must not wait for the offline run's
     offline = _offline(duration_s=1.0)
-    _assert_same(controller_side, offline, CONTROLLER_COLUMNS)
-    _assert_same(served.series(), offline, PLANT_COLUMNS)
+    return SimpleNamespace(
+        served=served, controller_side=controller_side, recording=recording, rrd=rrd, offline=offline,
+        noisy_served=noisy_served, proxy=proxy, noisy_control_link=noisy_control_link,
+        noisy_controller_side=read_timeseries_csv(noisy / "control" / "timeseries.csv"),
+    )  # fmt: skip
+
+
+def test_short_lockstep_run_is_the_offline_loop(short_sessions: SimpleNamespace) -> None:
+    run, offline = short_sessions, short_sessions.offline
+    _assert_same(run.controller_side, offline, CONTROLLER_COLUMNS)
+    _assert_same(run.served.series(), offline, PLANT_COLUMNS)
     # the rig logger's recording, as identify dynamics reads it: the offline run's, byte for byte
-    assert recording.read_bytes() == recording_bytes(recording_columns(offline), ".csv")
-    assert len(read_recording(recording)) == len(offline["t_s"])
-    assert rrd.stat().st_size > 10_000
-    link = served.metrics()["link"]
+    assert run.recording.read_bytes() == recording_bytes(recording_columns(offline), ".csv")
+    assert len(read_recording(run.recording)) == len(offline["t_s"])
+    assert run.rrd.stat().st_size > 10_000
+    link = run.served.metrics()["link"]
     assert link["samples"] == len(offline["t_s"]) + 1  # and the finished readings
     assert link["malformed"] == link["foreign"] == link["lost"] == 0
+
+
+def test_malformed_and_foreign_datagrams_are_counted_and_ignored(short_sessions: SimpleNamespace) -> None:
+    run = short_sessions
+    assert run.proxy.counts.injected > 10
+    link = run.noisy_served.metrics()["link"]
+    assert link["foreign"] > 0
+    assert link["malformed"] > 0
+    assert run.noisy_control_link["malformed"] > 0
+    _assert_same(run.noisy_controller_side, run.offline, CONTROLLER_COLUMNS)
 
 
 @pytest.mark.slow
@@ -130,33 +189,3 @@ def test_lossy_link_is_counted_and_changes_nothing(tmp_path: Path) -> None:
     metrics = served.metrics()
     assert metrics["max_position_error_moving_m"] <= MOVING_BAR_M
     assert metrics["max_position_error_steady_m"] <= STEADY_BAR_M
-
-
-def test_malformed_and_foreign_datagrams_are_counted_and_ignored(tmp_path: Path) -> None:
-    stop = threading.Event()
-
-    def intruder(port: int) -> None:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            while not stop.wait(0.005):
-                s.sendto(b"PAMX" + bytes(52), ("127.0.0.1", port))  # right size, from a stranger
-
-    with LossyProxy(("127.0.0.1", 0), seed=3, malformed=0.03) as proxy:
-        served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep", "--duration-s", "1.0")
-        proxy.rig = (served.host, served.port)
-        thread = threading.Thread(target=intruder, args=(served.port,), daemon=True)
-        thread.start()
-        try:
-            control = run_control("nominal", proxy.address, tmp_path / "control", *PATIENT)
-            code, _, err = served.wait()
-        finally:
-            stop.set()
-            thread.join()
-    assert control.returncode == 0 and code == 0, (control.stderr[-2000:], err[-2000:])
-    assert proxy.counts.injected > 10
-    link = served.metrics()["link"]
-    assert link["foreign"] > 0
-    assert link["malformed"] > 0
-    control_link = json.loads((tmp_path / "control" / "metrics.json").read_text())["link"]
-    assert control_link["malformed"] > 0
-    offline = _offline(duration_s=1.0)
-    _assert_same(read_timeseries_csv(tmp_path / "control" / "timeseries.csv"), offline, CONTROLLER_COLUMNS)
