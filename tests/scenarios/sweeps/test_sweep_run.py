@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import logging
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -31,21 +33,46 @@ def scenario_file(tmp_path: Path) -> Path:
     return path
 
 
-def mc_spec(scenario_file: Path, samples: int = 6):
-    return parse_spec(
-        {
-            "name": "mc_small",
-            "scenario": str(scenario_file),
-            "seed": 11,
-            "monte_carlo": {
-                "samples": samples,
-                "seed": 5,
-                "carriage_mass_kg": {"uniform": [18.0, 43.0]},
-                "friction_scale": {"log_uniform": [0.5, 2.0]},
-                "valve_conductance_scale": {"uniform": [0.8, 1.2]},
-            },
-        }
-    )
+#: Where a test is about the orchestration (rows, resume, engines), not the tracking: the move only, 0.5 s.
+ORCHESTRATION_S = 0.5
+
+
+def mc_spec(scenario_file: Path, samples: int = 6, duration_s: float | None = None):
+    data = {
+        "name": "mc_small",
+        "scenario": str(scenario_file),
+        "seed": 11,
+        "monte_carlo": {
+            "samples": samples,
+            "seed": 5,
+            "carriage_mass_kg": {"uniform": [18.0, 43.0]},
+            "friction_scale": {"log_uniform": [0.5, 2.0]},
+            "valve_conductance_scale": {"uniform": [0.8, 1.2]},
+        },
+    }
+    if duration_s is not None:
+        data["duration_s"] = duration_s
+    return parse_spec(data)
+
+
+@pytest.fixture(scope="module")
+def dask_scheduler() -> Iterator[str]:
+    """Start one two-worker Dask LocalCluster for the module's sweeps; give its scheduler's address.
+
+    The scheduler (in this process) allows one retry of a task whose worker died instead of its default
+    three: each retry costs a new worker process. The workers that a test kills are restarted by their
+    nannies, with the sweep's worker plugin (registered on the scheduler) installed again.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        cluster = LocalCluster(
+            n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )  # fmt: skip
+    with cluster:
+        yield cluster.scheduler_address
 
 
 def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_file: Path) -> None:
@@ -76,10 +103,14 @@ def test_sweep_writes_a_row_per_sample_and_the_summary(tmp_path: Path, scenario_
     assert sweep_helpers.deterministic([local]) == sweep_helpers.deterministic([rows[2]])
 
 
-def test_local_and_dask_give_identical_rows_for_identical_seeds(tmp_path: Path, scenario_file: Path) -> None:
-    spec = mc_spec(scenario_file, samples=4)
+def test_local_and_dask_give_identical_rows_for_identical_seeds(
+    tmp_path: Path, scenario_file: Path, dask_scheduler: str
+) -> None:
+    spec = mc_spec(scenario_file, samples=4, duration_s=ORCHESTRATION_S)
     local = run_sweep(spec, tmp_path / "local", engine="local", workers=2, progress=False, summary=False)
-    dask = run_sweep(spec, tmp_path / "dask", engine="dask", workers=2, progress=False, summary=False)
+    dask = run_sweep(
+        spec, tmp_path / "dask", engine="dask", scheduler=dask_scheduler, progress=False, summary=False
+    )
     assert sweep_helpers.deterministic(local.rows) == sweep_helpers.deterministic(dask.rows)
     assert len({r["max_position_error_moving_m"] for r in local.rows}) == 4  # the samples differ
 
@@ -103,7 +134,7 @@ def test_a_failed_sample_is_a_row_with_its_error_never_a_lost_sweep(
 def test_a_killed_worker_keeps_the_finished_rows_and_resume_runs_only_the_missing(
     tmp_path: Path, scenario_file: Path
 ) -> None:
-    spec = mc_spec(scenario_file)
+    spec = mc_spec(scenario_file, duration_s=ORCHESTRATION_S)
     out, log = tmp_path / "out", tmp_path / "executions.log"
     with pytest.raises(SweepInterrupted, match="--resume"):
         run_sweep(spec, out, workers=1, run_fn=functools.partial(sweep_helpers.dying_run, str(log), 3))
@@ -127,7 +158,7 @@ def test_a_killed_worker_keeps_the_finished_rows_and_resume_runs_only_the_missin
 
 
 def test_stop_after_n_rows_then_resume_completes_without_redoing(tmp_path: Path, scenario_file: Path) -> None:
-    spec = mc_spec(scenario_file)
+    spec = mc_spec(scenario_file, duration_s=ORCHESTRATION_S)
     out, log = tmp_path / "out", tmp_path / "executions.log"
     run = functools.partial(sweep_helpers.counting_run, str(log))
     with pytest.raises(SweepInterrupted, match="stopped after 2 rows"):
@@ -146,12 +177,12 @@ def test_stop_after_n_rows_then_resume_completes_without_redoing(tmp_path: Path,
 
 
 def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> None:
-    spec = mc_spec(scenario_file, samples=2)
+    spec = mc_spec(scenario_file, samples=2, duration_s=ORCHESTRATION_S)
     out = tmp_path / "out"
     run_sweep(spec, out, workers=1, progress=False, summary=False)
     with pytest.raises(StoreError, match="already holds sweep results"):
         run_sweep(spec, out, workers=1)
-    other = mc_spec(scenario_file, samples=3)
+    other = mc_spec(scenario_file, samples=3, duration_s=ORCHESTRATION_S)
     with pytest.raises(StoreError, match="different sweep"):
         run_sweep(other, out, workers=1, resume=True)
     with pytest.raises(StoreError, match="no sweep to resume"):
@@ -160,21 +191,20 @@ def test_results_folder_is_protected(tmp_path: Path, scenario_file: Path) -> Non
 
 
 def test_dask_sample_that_keeps_killing_its_worker_becomes_an_error_row(
-    tmp_path: Path, scenario_file: Path
+    tmp_path: Path, scenario_file: Path, dask_scheduler: str
 ) -> None:
     """A sample that kills its Dask workers becomes a row with the scheduler's verdict.
 
     Dask reschedules a task whose worker died; when it has killed workers too often the sample is a row with
-    the scheduler's verdict, and every other sample still has its result. The scheduler (in this process)
-    allows one retry instead of its default three: each retry costs a new worker process.
+    the scheduler's verdict, and every other sample still has its result. The module's scheduler allows one
+    retry (:func:`dask_scheduler`).
     """
-    import dask
-
-    spec = mc_spec(scenario_file, samples=3)
+    spec = mc_spec(scenario_file, samples=3, duration_s=ORCHESTRATION_S)
     log = tmp_path / "executions.log"
     run = functools.partial(sweep_helpers.dying_run, str(log), 1)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-        result = run_sweep(spec, tmp_path / "out", engine="dask", workers=2, run_fn=run, progress=False)
+    result = run_sweep(
+        spec, tmp_path / "out", engine="dask", scheduler=dask_scheduler, run_fn=run, progress=False
+    )
     rows = {r["sample"]: r for r in result.rows}
     assert sorted(rows) == [0, 1, 2]
     assert "KilledWorker" in rows[1]["error"]
