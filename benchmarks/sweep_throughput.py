@@ -3,7 +3,7 @@
 Run from the repository root::
 
     python -m benchmarks.sweep_throughput          # 16 Monte Carlo samples of the built-in spec, full length
-    python -m benchmarks.sweep_throughput --quick  # 4 samples of 0.5 s (keeps the script from rotting)
+    python -m benchmarks.sweep_throughput --quick  # 4 samples of 0.5 s, each case once (keeps it working)
 
 The same samples (``scenarios/builtin/sweeps/monte_carlo.toml``, shortened to ``--samples``) run through
 ``pam_axis.scenarios.sweeps.run.run_sweep`` in the order local x1, local x2, dask x2, local x2, local x1, so
@@ -35,17 +35,19 @@ from pam_axis.scenarios.sweeps.spec import load_spec
 
 SPEC = Path(__file__).resolve().parent.parent / "scenarios" / "builtin" / "sweeps" / "monte_carlo.toml"
 ORDER = (("local", 1), ("local", 2), ("dask", 2), ("local", 2), ("local", 1))
+#: ``--quick``: each case once (the repeats only steady the medians of a measurement).
+QUICK_ORDER = tuple(dict.fromkeys(ORDER))
 
 
-def measure(samples: int, duration_s: float | None) -> dict:
-    """Measure the samples per minute of every case in :data:`ORDER`, and their medians per case."""
+def measure(samples: int, duration_s: float | None, order: tuple[tuple[str, int], ...] = ORDER) -> dict:
+    """Measure the samples per minute of every case in ``order``, and their medians per case."""
     spec = dataclasses.replace(load_spec(SPEC), mc_samples=samples)
     if duration_s is not None:
         spec = dataclasses.replace(spec, duration_s=duration_s)
     tasks = build_tasks(spec)
     runs: list[dict] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (engine, workers) in enumerate(ORDER):
+        for i, (engine, workers) in enumerate(order):
             start = time.perf_counter()
             result = run_sweep(
                 spec,
@@ -70,7 +72,7 @@ def measure(samples: int, duration_s: float | None) -> dict:
                 }
             )
     cases = {}
-    for engine, workers in dict.fromkeys(ORDER):
+    for engine, workers in dict.fromkeys(order):
         rates = [r["samples_per_min"] for r in runs if (r["engine"], r["workers"]) == (engine, workers)]
         cases[f"{engine}_x{workers}"] = float(np.median(rates))
     return {
@@ -85,14 +87,16 @@ def measure(samples: int, duration_s: float | None) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the table, write JSON and markdown."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="tiny configuration: 4 samples of 0.5 s")
+    parser.add_argument(
+        "--quick", action="store_true", help="tiny configuration: 4 samples of 0.5 s, each case once"
+    )
     parser.add_argument("--samples", type=int, default=16, help="Monte Carlo samples per case (default 16)")
     add_output_args(parser, "sweep_throughput")
     args = parser.parse_args(argv)
     if args.samples < 1:
         parser.error("--samples must be >= 1")
     samples, duration = (4, 0.5) if args.quick else (args.samples, None)
-    res = measure(samples, duration)
+    res = measure(samples, duration, QUICK_ORDER if args.quick else ORDER)
     info = machine_info()
     headers = ["engine", "workers", "samples/min (median)"]
     rows = [

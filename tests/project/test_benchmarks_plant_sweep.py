@@ -35,7 +35,7 @@ def test_sweep_throughput_quick(tmp_path):
     out_json, out_md = tmp_path / "sweep.json", tmp_path / "sweep.md"
     assert sweep_throughput.main(["--quick", "--json-out", str(out_json), "--md-out", str(out_md)]) == 0
     res = json.loads(out_json.read_text())["results"]
-    assert [(r["engine"], r["workers"]) for r in res["runs"]] == list(sweep_throughput.ORDER)
+    assert [(r["engine"], r["workers"]) for r in res["runs"]] == [("local", 1), ("local", 2), ("dask", 2)]
     assert all(r["samples"] == 4 and r["failed_samples"] == 0 for r in res["runs"])
     assert set(res["median_samples_per_min"]) == {"local_x1", "local_x2", "dask_x2"}
     assert "Speed-up" in out_md.read_text()
