@@ -143,9 +143,8 @@ def test_unreachable_scheduler_exits_2_and_writes_nothing(
 def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
     folder: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    spec = write_spec(
-        folder, GOOD.replace("[18.0, 43.0]", "[18.0, 20.0, 22.0, 25.0, 30.0, 35.0, 40.0, 43.0]")
-    )
+    eight = GOOD.replace("[18.0, 43.0]", "[18.0, 20.0, 22.0, 25.0, 30.0, 35.0, 40.0, 43.0]")
+    spec = write_spec(folder, eight.replace("\n[grid]", "\nduration_s = 0.5\n[grid]"))  # the move only
     out = folder / "out"
     cmd = [
         sys.executable,
@@ -166,8 +165,8 @@ def test_a_sweep_killed_with_sigkill_resumes_with_only_the_missing_samples(
         return text[: text.rfind("\n") + 1].splitlines()[1:]
 
     try:
-        # the kill is triggered by the first finished row, observed in results.csv; seven samples of a
-        # 1.3 s scenario remain, far more than can run between two polls
+        # the kill is triggered by the first finished row, observed in results.csv; seven samples of
+        # 0.5 s remain on the one worker, far more than can run between two polls
         deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline and proc.poll() is None and not complete_rows():
             time.sleep(0.01)
