@@ -105,62 +105,6 @@ SIGNALS = {"SIGTERM": (signal.SIGTERM, 143, "terminated (SIGTERM)"), "SIGINT": (
            "interrupted (Ctrl-C)")}  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def signalled(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
-    """Stop a controller with each signal of :data:`SIGNALS`, the sessions side by side.
-
-    Each session is the whole nominal scenario (10.8 s) in realtime pace, so that the signal half a second in
-    comes long before the rig would finish even on a loaded machine; the safe stop ends both ends at once.
-    Both sessions run at the same time (their processes start and write their files on both cores); the
-    stale limit and the watchdog are lenient, so that the other session's load ends neither early.
-    Returns, per signal: the controller's exit code, its stderr, its out directory, the serve's exit code and
-    stderr.
-    """
-    root = tmp_path_factory.mktemp("signalled")
-
-    def serve(name: str) -> Served:
-        return start_serve("nominal", root / name / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
-
-    def control(name: str) -> subprocess.Popen:
-        rig = f"{served[name].host}:{served[name].port}"
-        proc = start_control("nominal", rig, root / name / "control", "--stale-ms", "1000")
-        _wait_for_line(proc, "controller ready")
-        return proc
-
-    served: dict[str, Served] = {}
-    controls: dict[str, subprocess.Popen] = {}
-    try:
-        with ThreadPoolExecutor(len(SIGNALS)) as pool:
-            served.update(zip(SIGNALS, pool.map(serve, SIGNALS), strict=True))
-            controls.update(zip(SIGNALS, pool.map(control, SIGNALS), strict=True))
-        time.sleep(0.5)
-        for name, (signum, _, _) in SIGNALS.items():
-            controls[name].send_signal(signum)
-        out = {}
-        for name in SIGNALS:
-            _, err = controls[name].communicate(timeout=60)
-            serve_code, _, serve_err = served[name].wait()
-            out[name] = (controls[name].returncode, err, root / name / "control", serve_code, serve_err)
-    finally:
-        for proc in [*controls.values(), *(s.proc for s in served.values())]:
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
-    return out
-
-
-@pytest.mark.parametrize("name", list(SIGNALS))
-def test_a_signal_stops_the_controller_with_hold_and_its_files(signalled, name):
-    _, code, cause = SIGNALS[name]
-    returncode, err, out, serve_code, serve_err = signalled[name]
-    assert returncode == code, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "safe stop at t = " in lines[0] and cause in lines[0], err
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["stop"] == cause
-    assert serve_code == 1 and "the controller asked for a safe stop" in serve_err, serve_err
-
-
 FAULT = """
 name = "valve_runaway"
 description = "left valve stuck filling, right valve stuck venting: the carriage runs to an end"
@@ -183,22 +127,92 @@ duration_s = 2.0
 """
 
 
-def test_a_plant_fault_that_leaves_the_envelope_is_a_safe_stop(tmp_path: Path) -> None:
-    scenario = tmp_path / "runaway.toml"
+def _runaway(root: Path) -> tuple:
+    """Run the twin with :data:`FAULT` in lockstep against a nominal controller, to the controller's stop."""
+    scenario = root / "runaway.toml"
+    scenario.parent.mkdir(parents=True)
     scenario.write_text(FAULT)
-    served = start_serve(str(scenario), tmp_path / "serve", "--pace", "lockstep")
-    control = start_control(
-        "nominal", f"{served.host}:{served.port}", tmp_path / "control", "--stale-ms", "5000"
-    )
-    _, err = control.communicate(timeout=120)
-    code, _, serve_err = served.wait()
-    assert control.returncode == 1, err
+    served = start_serve(str(scenario), root / "serve", "--pace", "lockstep")
+    control = start_control("nominal", f"{served.host}:{served.port}", root / "control", "--stale-ms", "5000")
+    try:
+        _, err = control.communicate(timeout=120)
+        code, _, serve_err = served.wait()
+    finally:
+        for proc in (control, served.proc):
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return control.returncode, err, root / "control", code, serve_err, root / "serve"
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
+    """Run the module's sessions that a loaded machine cannot disturb, side by side.
+
+    A controller stopped by each signal of :data:`SIGNALS`: the whole nominal scenario (10.8 s) in realtime
+    pace, so that the signal half a second in comes long before the rig would finish even on a loaded
+    machine; the safe stop ends both ends at once. Their stale limit and watchdog are lenient (1 s), so that
+    the other sessions' load ends neither early. And the plant fault of :data:`FAULT` in lockstep (which never
+    waits for the wall clock). The processes start and write their files on both cores at once.
+    Returns, per signal and for ``"runaway"``: the controller's exit code, its stderr, its out directory, the
+    serve's exit code and stderr (and, for the runaway, the serve's out directory).
+    """
+    root = tmp_path_factory.mktemp("sessions")
+
+    def serve(name: str) -> Served:
+        return start_serve("nominal", root / name / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
+
+    def control(name: str) -> subprocess.Popen:
+        rig = f"{served[name].host}:{served[name].port}"
+        proc = start_control("nominal", rig, root / name / "control", "--stale-ms", "1000")
+        _wait_for_line(proc, "controller ready")
+        return proc
+
+    served: dict[str, Served] = {}
+    controls: dict[str, subprocess.Popen] = {}
+    out = {}
+    with ThreadPoolExecutor(1 + len(SIGNALS)) as pool:
+        runaway = pool.submit(_runaway, root / "runaway")
+        try:
+            served.update(zip(SIGNALS, pool.map(serve, SIGNALS), strict=True))
+            controls.update(zip(SIGNALS, pool.map(control, SIGNALS), strict=True))
+            time.sleep(0.5)
+            for name, (signum, _, _) in SIGNALS.items():
+                controls[name].send_signal(signum)
+            for name in SIGNALS:
+                _, err = controls[name].communicate(timeout=60)
+                serve_code, _, serve_err = served[name].wait()
+                out[name] = (controls[name].returncode, err, root / name / "control", serve_code, serve_err)
+        finally:
+            for proc in [*controls.values(), *(s.proc for s in served.values())]:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.communicate()
+        out["runaway"] = runaway.result()
+    return out
+
+
+@pytest.mark.parametrize("name", list(SIGNALS))
+def test_a_signal_stops_the_controller_with_hold_and_its_files(sessions, name):
+    _, code, cause = SIGNALS[name]
+    returncode, err, out, serve_code, serve_err = sessions[name]
+    assert returncode == code, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "safe stop at t = " in lines[0] and cause in lines[0], err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["stop"] == cause
+    assert serve_code == 1 and "the controller asked for a safe stop" in serve_err, serve_err
+
+
+def test_a_plant_fault_that_leaves_the_envelope_is_a_safe_stop(sessions) -> None:
+    returncode, err, out, code, serve_err, serve_out = sessions["runaway"]
+    assert returncode == 1, err
     assert "safe stop at t = " in err and "outside" in err and len(err.strip().splitlines()) == 1, err
-    metrics = json.loads((tmp_path / "control" / "metrics.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["stop"].startswith(("encoder reads", "left pressure", "right pressure"))
     assert 1.0 < metrics["stop_t_s"] < 3.0
     assert code == 1 and "the controller asked for a safe stop" in serve_err, serve_err
-    s = json.loads((tmp_path / "serve" / "metrics.json").read_text())
+    s = json.loads((serve_out / "metrics.json").read_text())
     assert s["link"]["safe_state"] == "the controller asked for a safe stop"
     assert not s["diverged"]  # stopped before the end stop
 

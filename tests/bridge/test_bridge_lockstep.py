@@ -70,7 +70,11 @@ def _lockstep(tmp_path: Path, serve_args=(), control_args=(), proxy=None):
 
 
 def _noisy_session(tmp_path: Path) -> tuple[Served, LossyProxy, dict]:
-    """Run 1 s in lockstep through a proxy that injects garbage, with a stranger sending to the rig."""
+    """Run 1 s in lockstep through a lossy proxy that also injects garbage, a stranger sending to the rig.
+
+    3 % of the datagrams dropped, 3 % doubled, 3 % reordered, both ways (the whole run's test takes 1 %):
+    a dozen of each in the short run.
+    """
     stop = threading.Event()
 
     def intruder(port: int) -> None:
@@ -78,7 +82,8 @@ def _noisy_session(tmp_path: Path) -> tuple[Served, LossyProxy, dict]:
             while not stop.wait(0.005):
                 s.sendto(b"PAMX" + bytes(52), ("127.0.0.1", port))  # right size, from a stranger
 
-    with LossyProxy(("127.0.0.1", 0), seed=3, malformed=0.03) as proxy:
+    lossy = {"drop": 0.03, "duplicate": 0.03, "reorder": 0.03}
+    with LossyProxy(("127.0.0.1", 0), seed=3, malformed=0.03, **lossy) as proxy:
         served = start_serve("nominal", tmp_path / "serve", "--pace", "lockstep", "--duration-s", "1.0")
         proxy.rig = (served.host, served.port)
         thread = threading.Thread(target=intruder, args=(served.port,), daemon=True)
@@ -99,8 +104,8 @@ def short_sessions(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     """Run the two short (1 s) lockstep sessions side by side, and the offline run they must equal.
 
     ``clean``: a direct link, with the rig logger's recording and a Rerun recording; ``noisy``: through a
-    proxy that injects malformed datagrams, with a stranger sending to the rig. Lockstep never waits for the
-    wall clock, so the two sessions sharing the machine's cores changes neither.
+    lossy proxy that also injects malformed datagrams, with a stranger sending to the rig. Lockstep never
+    waits for the wall clock, so the two sessions sharing the machine's cores changes neither.
     """
     clean, noisy = tmp_path_factory.mktemp("clean"), tmp_path_factory.mktemp("noisy")
     recording, rrd = clean / "rec.csv", clean / "session.rrd"
@@ -189,3 +194,15 @@ def test_lossy_link_is_counted_and_changes_nothing(tmp_path: Path) -> None:
     metrics = served.metrics()
     assert metrics["max_position_error_moving_m"] <= MOVING_BAR_M
     assert metrics["max_position_error_steady_m"] <= STEADY_BAR_M
+
+
+def test_a_short_lossy_link_is_counted_and_changes_nothing(short_sessions: SimpleNamespace) -> None:
+    """The fast form of :func:`test_lossy_link_is_counted_and_changes_nothing` (the whole run, slow)."""
+    run = short_sessions
+    counts = run.proxy.counts
+    assert counts.dropped > 0 and counts.duplicated > 0 and counts.reordered > 0
+    link = run.noisy_served.metrics()["link"]
+    assert link["resent"] > 0 and link["duplicated"] > 0
+    assert run.noisy_control_link["duplicated"] > 0
+    _assert_same(run.noisy_served.series(), run.offline, PLANT_COLUMNS)
+    assert run.noisy_served.metrics()["max_position_error_moving_m"] <= MOVING_BAR_M
