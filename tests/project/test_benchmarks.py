@@ -109,7 +109,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
     ud = np.zeros((cfg.horizon, 2))
     x = np.array([0.0, 0.0, 4.0e5, 4.0e5])
     saturated = 0
-    for _ in range(200):
+    for _ in range(150):  # 0.3 s: within both bounds below from the 118th step on
         u = ctrl.solve(x, xd, ud, 0.0)
         for side in (0, 1):
             lo, hi = model.input_bounds(x[2 + side])
