@@ -52,8 +52,9 @@ def test_controller_killed_the_twin_holds_within_the_watchdog_time(tmp_path: Pat
     control = start_control(str(scenario), f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
     # the carriage rests: the last command, held for the watchdog's 100 ms, keeps it in place (killed while
-    # it brakes at a stroke's end, it would run into the end stop first, a safe stop before the watchdog's)
-    time.sleep(0.4)
+    # it brakes at a stroke's end, it would run into the end stop first, a safe stop before the watchdog's);
+    # 0.8 s after "ready", so that a loaded machine has surely begun the session (0.4 s of commands)
+    time.sleep(0.8)
     control.send_signal(signal.SIGKILL)
     control.wait()
     code, _, err = served.wait()
@@ -82,7 +83,7 @@ def test_twin_killed_the_controller_stops_sends_hold_and_writes_its_files(tmp_pa
     served = start_serve("nominal", tmp_path / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
     control = start_control("nominal", f"{served.host}:{served.port}", tmp_path / "control")
     _wait_for_line(control, "controller ready")
-    time.sleep(0.6)
+    time.sleep(1.0)  # 0.2 s of samples (the rows asserted below) even if a loaded machine starts it late
     served.proc.send_signal(signal.SIGKILL)
     killed = time.monotonic()
     _, err = control.communicate(timeout=60)
@@ -150,7 +151,7 @@ def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
     """Run the module's sessions that a loaded machine cannot disturb, side by side.
 
     A controller stopped by each signal of :data:`SIGNALS`: the whole nominal scenario (10.8 s) in realtime
-    pace, so that the signal half a second in comes long before the rig would finish even on a loaded
+    pace, so that the signal 0.8 s in comes long before the rig would finish even on a loaded
     machine; the safe stop ends both ends at once. Their stale limit and watchdog are lenient (1 s), so that
     the other sessions' load ends neither early. And the plant fault of :data:`FAULT` in lockstep (which never
     waits for the wall clock). The processes start and write their files on both cores at once.
@@ -176,7 +177,7 @@ def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
         try:
             served.update(zip(SIGNALS, pool.map(serve, SIGNALS), strict=True))
             controls.update(zip(SIGNALS, pool.map(control, SIGNALS), strict=True))
-            time.sleep(0.5)
+            time.sleep(0.8)
             for name, (signum, _, _) in SIGNALS.items():
                 controls[name].send_signal(signum)
             for name in SIGNALS:
