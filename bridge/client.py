@@ -82,6 +82,9 @@ class Envelope:
 
     def violation(self, r: protocol.Readings) -> str | None:
         """Return what of the readings lies outside the envelope, or None."""
+        lo, hi = self.p_min_pa, self.p_max_pa
+        if abs(r.z_m) <= self.z_limit_m and lo <= r.p_left_pa <= hi and lo <= r.p_right_pa <= hi:
+            return None  # the answer of (nearly) every sample, in four comparisons
         if abs(r.z_m) > self.z_limit_m:
             return f"encoder reads z = {1e3 * r.z_m:.1f} mm, outside +-{1e3 * self.z_limit_m:.1f} mm"
         for side, p in (("left", r.p_left_pa), ("right", r.p_right_pa)):
@@ -165,7 +168,9 @@ class ControlSession:
         self.rows = 0
         self.missed = 0
         self._last_seq = 0
-        self._last_command = b""
+        #: The last command sent (packed in place every sample; resent as it is for a repeated readings).
+        self._command = bytearray(protocol.COMMAND_SIZE)
+        self._answered = False
         self._last_t = 0.0
         self._last_arrival = time.perf_counter()
         #: Wall time from the last valid readings to the safe stop, s (None: no stop).
@@ -184,10 +189,10 @@ class ControlSession:
             self.endpoint.send(hello)
             until = min(deadline, time.perf_counter() + self.hello_s)
             while (left := until - time.perf_counter()) > 0.0:
-                got = self.endpoint.receive(left)
-                if got is None:
+                n = self.endpoint.receive(left)
+                if n < 0:
                     break
-                r = protocol.decode_readings(got[0])
+                r = protocol.decode_readings(self.endpoint.buffer, n)
                 if r is None:
                     self.counters.malformed += 1
                     continue
@@ -219,74 +224,87 @@ class ControlSession:
         )
 
     def _loop(self, r: protocol.Readings | None) -> str | None:
+        # Everything the loop touches per sample is looked up once here; per sample it allocates only the
+        # decoded readings, the controller's reading and its record (no buffers, no dicts).
         controller, envelope, endpoint, counters = (
             self.controller,
             self.envelope,
             self.endpoint,
             self.counters,
         )
+        receive, send, buffer = endpoint.receive, endpoint.send, endpoint.buffer
+        decode, violation, clock = protocol.decode_readings, envelope.violation, time.perf_counter
+        step, pack, command = controller.step, protocol.pack_command_into, self._command
+        add_compute, add_arrival = self.compute.add, self.arrival.add
+        stale_s, period, samples = envelope.stale_s, self.period_s, self.samples
+        finished, safe_state = protocol.RIG_FINISHED, protocol.RIG_SAFE_STATE
         table = self._table
-        self._last_arrival = time.perf_counter()
+        self._last_arrival = clock()
         arrived = self._last_arrival
         while True:
             if r is None:
-                got = endpoint.receive(envelope.stale_s - (time.perf_counter() - self._last_arrival))
-                if got is None:
-                    if time.perf_counter() - self._last_arrival >= envelope.stale_s:
-                        return f"readings stale for {1e3 * envelope.stale_s:g} ms"
+                n = receive(stale_s - (clock() - self._last_arrival))
+                if n < 0:
+                    if clock() - self._last_arrival >= stale_s:
+                        return f"readings stale for {1e3 * stale_s:g} ms"
                     continue
-                arrived = time.perf_counter()
-                r = protocol.decode_readings(got[0])
+                arrived = clock()
+                r = decode(buffer, n)
                 if r is None:
                     counters.malformed += 1
                     continue
             seq = r.seq
-            if seq < self._last_seq:
+            last_seq = self._last_seq
+            if seq < last_seq:
                 counters.out_of_order += 1
                 r = None
                 continue
-            if seq == self._last_seq:  # a resend: the answer was lost (or the readings doubled)
+            if seq == last_seq:  # a resend: the answer was lost (or the readings doubled)
                 counters.duplicated += 1
                 self._last_arrival = arrived
-                if self._last_command:
-                    endpoint.send(self._last_command)
+                if self._answered:
+                    send(command)
                 r = None
                 continue
             counters.received += 1
-            counters.lost += seq - self._last_seq - 1 if self._last_seq else seq - 1
-            if self._last_seq:
-                self.arrival.add(arrived - self._last_arrival)
+            counters.lost += seq - last_seq - 1 if last_seq else seq - 1
+            if last_seq:
+                add_arrival(arrived - self._last_arrival)
             self._last_arrival = arrived
             self._last_seq = seq
-            self._last_t = r.t_s
-            if r.status & protocol.RIG_FINISHED:
-                self._send_hold(seq, protocol.CMD_FINISHED)
-                return None
-            if r.status & protocol.RIG_SAFE_STATE:
-                return "the rig reports its safe state (its watchdog tripped)"
-            why = envelope.violation(r)
+            self._last_t = t = r.t_s
+            if r.status:
+                if r.status & finished:
+                    self._send_hold(seq, protocol.CMD_FINISHED)
+                    return None
+                if r.status & safe_state:
+                    return "the rig reports its safe state (its watchdog tripped)"
+            why = violation(r)
             if why is not None:
                 return why
-            if self.rows >= self.samples:
+            row = self.rows
+            if row >= samples:
                 self._send_hold(seq, protocol.CMD_FINISHED)
                 return None
-            reading = SensorReading(r.t_s, r.z_m, r.p_left_pa, r.p_right_pa)
-            if self.rows == 0:
+            z, p_left, p_right = r.z_m, r.p_left_pa, r.p_right_pa
+            reading = SensorReading(t, z, p_left, p_right)
+            if row == 0:
                 controller.reset(reading)
-            v_left, v_right = controller.step(reading)
-            command = protocol.encode_command(seq, v_left, v_right, 0)
-            endpoint.send(command)
-            done = time.perf_counter()
-            self._last_command = command
+            v_left, v_right = step(reading)
+            pack(command, seq, v_left, v_right, 0)
+            send(command)
+            done = clock()
+            self._answered = True
             compute = done - arrived
-            self.compute.add(compute)
-            self.missed += compute > self.period_s
+            add_compute(compute)
+            if compute > period:
+                self.missed += 1
             last = controller.last
-            table[self.rows] = (  # in the order of CONTROLLER_SIDE (the reference columns filled at the end)
-                r.t_s, math.nan, math.nan, v_left, v_right, r.z_m, r.p_left_pa, r.p_right_pa, last.tau_u_hat,
+            table[row] = (  # in the order of CONTROLLER_SIDE (the reference columns filled at the end)
+                t, math.nan, math.nan, v_left, v_right, z, p_left, p_right, last.tau_u_hat,
                 last.carriage_mass, last.nmpc_time_s,
             )  # fmt: skip
-            self.rows += 1
+            self.rows = row + 1
             r = None
 
     def series(self) -> dict[str, np.ndarray]:

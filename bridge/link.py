@@ -2,8 +2,9 @@
 
 Standard-library sockets only. The socket is not ``connect``-ed, so that a datagram from another sender is
 seen, counted (``LinkCounters.foreign``) and dropped rather than silently filtered by the kernel. Every
-receive goes into one pre-allocated buffer (no allocation per datagram beyond the ``bytes`` of the payload
-view) and waits with ``select.select`` for at most the time it is given.
+receive goes into one pre-allocated buffer (:attr:`Endpoint.buffer`; the receive returns the datagram's size
+and the caller decodes it in place) and waits with ``select.select`` for at most the time it is given; a
+datagram that is already there costs one ``recvfrom_into`` and no clock reading.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import select
 import socket
 import time
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from pam_axis.bridge.protocol import MAX_DATAGRAM
 from pam_axis.errors import InputError
@@ -121,16 +123,33 @@ class Endpoint:
     def __init__(self, local: Address, peer: Address | None = None, flag: str = "--listen") -> None:
         self.counters = LinkCounters()
         self.peer = peer
-        self._sock = socket.socket(_family(local), socket.SOCK_DGRAM)
+        #: The receive buffer: after :meth:`receive` returned ``n >= 0`` the datagram is its first n bytes.
+        self.buffer = bytearray(MAX_DATAGRAM + 1)  # one byte more: an oversized datagram shows as such
+        #: The sender of the last datagram received (normalised to (host, port)) while no peer was set.
+        self.sender: Address | None = None
+        sock = socket.socket(_family(local), socket.SOCK_DGRAM)
         try:
-            self._sock.bind(local)
+            sock.bind(local)
         except OSError as exc:
-            self._sock.close()
+            sock.close()
             why = "the port is in use" if exc.errno == errno.EADDRINUSE else exc.strerror or str(exc)
             raise LinkError(f"{flag} {local[0]}:{local[1]}: cannot bind: {why}") from None
-        self._sock.setblocking(False)
-        self._buffer = bytearray(MAX_DATAGRAM + 1)  # one byte more: an oversized datagram shows as such
-        self._view = memoryview(self._buffer)
+        sock.setblocking(False)
+        self._sock: Any = None
+        self.attach(sock)
+
+    def attach(self, sock: Any) -> None:
+        """Exchange the datagrams through ``sock`` from now on (a socket attached before is closed).
+
+        ``sock`` is anything with a non-blocking socket's ``recvfrom_into``, ``sendto``, ``fileno`` and
+        ``close``: the bound UDP socket, or the replay of a recorded run (``benchmarks/bridge_cycle.py``).
+        """
+        if self._sock is not None:
+            self._sock.close()
+        self._sock = sock
+        self._recv_into = sock.recvfrom_into
+        self._sendto = sock.sendto
+        self._wait = (sock,)
 
     @property
     def address(self) -> Address:
@@ -142,40 +161,53 @@ class Endpoint:
         """Accept datagrams from ``peer`` only, and send to it."""
         self.peer = peer
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes | bytearray) -> None:
         """Send a datagram to the peer (a full socket buffer or an unreachable peer drops it, as UDP does)."""
-        if self.peer is None:
+        peer = self.peer
+        if peer is None:
             raise RuntimeError("Endpoint.send before the peer is known")
         try:
-            self._sock.sendto(data, self.peer)
+            self._sendto(data, peer)
         except (BlockingIOError, ConnectionRefusedError, InterruptedError):
             return
         self.counters.sent += 1
 
-    def receive(self, timeout_s: float) -> tuple[memoryview, Address] | None:
-        """Wait at most ``timeout_s`` for one datagram; returns (payload, sender) or ``None``.
+    def receive(self, timeout_s: float) -> int:
+        """Wait at most ``timeout_s`` for one datagram from the peer; returns its size, or -1 if none came.
 
-        The payload is a view into the endpoint's buffer, valid until the next call. A datagram from another
-        sender than the peer (once it is known) is counted as foreign and the wait goes on.
+        The datagram is the first ``size`` bytes of :attr:`buffer`, valid until the next call. A datagram
+        from another sender than the peer (once it is known) is counted as foreign and the wait goes on;
+        while no peer is set, :attr:`sender` tells who sent it.
         """
-        deadline = time.perf_counter() + max(timeout_s, 0.0)
-        sock = self._sock
+        recv_into, buffer = self._recv_into, self.buffer
+        deadline = -1.0
         while True:
             try:
-                n, sender = sock.recvfrom_into(self._buffer)
+                n, sender = recv_into(buffer)
             except (BlockingIOError, InterruptedError):
-                left = deadline - time.perf_counter()
+                now = time.perf_counter()
+                if deadline < 0.0:
+                    deadline = now + max(timeout_s, 0.0)
+                left = deadline - now
                 if left <= 0.0:
-                    return None
-                select.select((sock,), (), (), left)  # microsecond resolution (poll's is a millisecond)
+                    return -1
+                select.select(self._wait, (), (), left)  # microsecond resolution (poll's is a millisecond)
                 continue
             except ConnectionRefusedError:  # an ICMP port-unreachable from an earlier send: not a datagram
                 continue
-            address = (str(sender[0]), int(sender[1]))
-            if self.peer is not None and address != self.peer:
-                self.counters.foreign += 1
-                continue
-            return self._view[:n], address
+            if sender == self.peer or self._accept(sender):
+                return n
+
+    def _accept(self, sender: Any) -> bool:
+        """Tell whether a sender that is not literally the peer is accepted (as the peer, or none is set)."""
+        address = (str(sender[0]), int(sender[1]))
+        if self.peer is None:
+            self.sender = address
+            return True
+        if address == self.peer:  # the same peer, written otherwise (an IPv6 address with flow and scope)
+            return True
+        self.counters.foreign += 1
+        return False
 
     def close(self) -> None:
         """Close the socket."""

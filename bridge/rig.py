@@ -37,6 +37,8 @@ from pam_axis.twin.readings import SensorReading
 __all__ = ["PACES", "RigLink", "RigSettings"]
 
 PACES = ("realtime", "lockstep")
+#: The ring of send times holds the last 256 readings (a power of two: the index is a mask).
+_RING_MASK = 255
 
 
 @dataclass(frozen=True)
@@ -141,10 +143,16 @@ class RigLink:
         self._pacer = Pacer(self.period_s, settings.spin_s)
         self._sent_at = 0.0
         #: Send times of recent readings, by sequence number modulo its length (a late command's round trip).
-        self._sent_ring = [0.0] * 256
+        self._sent_ring = [0.0] * (_RING_MASK + 1)
+        #: The readings datagram, packed in place for every send.
+        self._readings = bytearray(protocol.READINGS_SIZE)
+        self._send_datagram = endpoint.send
+        self._receive = endpoint.receive
+        self._buffer = endpoint.buffer
         self._last_valid = 0.0
         self._t = math.nan
         self._realtime = settings.pace == "realtime"
+        self._window_s = settings.window * self.period_s
 
     # ------------------------------------------------------------------ start
     def wait_for_hello(self) -> Address:
@@ -157,24 +165,25 @@ class RigLink:
         """
         deadline = time.perf_counter() + self.settings.wait_s
         while True:
-            got = self.endpoint.receive(min(deadline - time.perf_counter(), 1.0))
-            if got is None:
+            n = self.endpoint.receive(min(deadline - time.perf_counter(), 1.0))
+            if n < 0:
                 if time.perf_counter() < deadline:
                     continue
                 raise LoopStopped(
                     f"no controller: no valid command reached {self.endpoint.address[0]}:"
                     f"{self.endpoint.address[1]} within {self.settings.wait_s:g} s"
                 )
-            data, sender = got
-            command = protocol.decode_command(data)
+            command = protocol.decode_command(self.endpoint.buffer, n)
             if command is None or command.seq != 0:
                 self.counters.malformed += 1
                 continue
             if self.endpoint.peer is None:
-                self.endpoint.set_peer(sender)
+                assert self.endpoint.sender is not None  # set by the receive while there is no peer
+                self.endpoint.set_peer(self.endpoint.sender)
             self.counters.received += 1
             self._last_valid = time.perf_counter()
-            return sender
+            assert self.endpoint.peer is not None
+            return self.endpoint.peer
 
     # ------------------------------------------------------------------ the controller interface
     @property
@@ -194,14 +203,16 @@ class RigLink:
         return protocol.RIG_SAFE_STATE if self.safe_state is not None else 0
 
     def _send(self, reading: SensorReading, status: int) -> None:
-        self._sent_ring[self.seq % len(self._sent_ring)] = time.perf_counter()
-        self.endpoint.send(
-            protocol.encode_readings(self.seq, reading.t, reading.z, reading.p_left, reading.p_right, status)
+        seq, datagram = self.seq, self._readings
+        protocol.pack_readings_into(
+            datagram, seq, reading.t, reading.z, reading.p_left, reading.p_right, status
         )
+        self._sent_ring[seq & _RING_MASK] = time.perf_counter()
+        self._send_datagram(datagram)
 
-    def _take(self, data: memoryview, now: float) -> bool:
-        """Handle one datagram; returns True if it is the command for the current readings."""
-        command = protocol.decode_command(data)
+    def _take(self, size: int, now: float) -> bool:
+        """Handle the datagram in the receive buffer; True if it is the command for the current readings."""
+        command = protocol.decode_command(self._buffer, size)
         counters = self.counters
         if (
             command is None
@@ -234,7 +245,7 @@ class RigLink:
         else:
             counters.late += 1
             if self.seq - command.seq < len(self._sent_ring):
-                self.round_trip.add(now - self._sent_ring[command.seq % len(self._sent_ring)])
+                self.round_trip.add(now - self._sent_ring[command.seq & _RING_MASK])
         return fresh
 
     def _trip(self, why: str) -> None:
@@ -266,10 +277,10 @@ class RigLink:
         resend_at = self._sent_at + settings.resend_s
         while True:
             now = time.perf_counter()
-            got = endpoint.receive(resend_at - now)
+            n = endpoint.receive(resend_at - now)
             now = time.perf_counter()
-            if got is not None:
-                if self._take(got[0], now):
+            if n >= 0:
+                if self._take(n, now):
                     break
                 if self.safe_state is not None:
                     break
@@ -287,21 +298,22 @@ class RigLink:
         return self.voltages
 
     def _step_realtime(self, reading: SensorReading) -> tuple[float, float]:
-        settings, endpoint, pacer = self.settings, self.endpoint, self._pacer
+        pacer, receive, clock = self._pacer, self._receive, time.perf_counter
         k = self.seq - 1
         self.jitter.add(pacer.wait(k))
-        self._sent_at = time.perf_counter()
+        self._sent_at = clock()
         self._send(reading, self._status())
-        deadline = pacer.tick(k) + settings.window * self.period_s
+        deadline = pacer.tick(k) + self._window_s
         fresh = False
         while True:
-            got = endpoint.receive(deadline - time.perf_counter())
-            if got is None:
+            n = receive(deadline - clock())
+            if n < 0:
                 break
-            if self._take(got[0], time.perf_counter()):
+            if self._take(n, clock()):
                 fresh = True
                 break
-        now = time.perf_counter()
+        now = clock()
+        settings = self.settings
         if not fresh and self.safe_state is None:
             self.missed += 1
         if self.safe_state is None and now - self._last_valid > settings.watchdog_s:
@@ -326,10 +338,10 @@ class RigLink:
         deadline = time.perf_counter() + linger_s
         while time.perf_counter() < deadline:
             self._send(reading, status)
-            got = self.endpoint.receive(min(self.settings.resend_s, deadline - time.perf_counter()))
-            if got is None:
+            n = self.endpoint.receive(min(self.settings.resend_s, deadline - time.perf_counter()))
+            if n < 0:
                 continue
-            command = protocol.decode_command(got[0])
+            command = protocol.decode_command(self.endpoint.buffer, n)
             if command is None:
                 self.counters.malformed += 1
             elif command.status & protocol.CMD_SAFE_STOP:
