@@ -23,6 +23,7 @@ must reproduce the offline run (checked: the controller's voltages, the twin's p
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import socket
@@ -33,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import add_output_args, machine_info, report
+from benchmarks.common import add_output_args, machine_info, markdown_table, report
 from pam_axis.bridge import protocol
 from pam_axis.bridge.client import ControlSession, Envelope
 from pam_axis.bridge.link import Endpoint
@@ -42,6 +43,7 @@ from pam_axis.bridge.rig import RigLink, RigSettings
 from pam_axis.control.methods import make_controller
 from pam_axis.scenarios.closed_loop.runner import Prepared, prepare, run_prepared, run_with
 from pam_axis.scenarios.schema.scenario import load_builtin
+from pam_axis.twin.readings import SensorReading
 
 PEER = ("127.0.0.1", 9)
 
@@ -134,7 +136,8 @@ def controller_cycles(prepared: Prepared, series: dict[str, np.ndarray], pause_s
     t, z = series["t_s"], series["z_sensor_m"]
     pl, pr = series["p_left_sensor_pa"], series["p_right_sensor_pa"]
     readings = [
-        protocol.encode_readings(k + 1, float(t[k]), float(z[k]), float(pl[k]), float(pr[k])) for k in range(n)
+        protocol.encode_readings(k + 1, float(t[k]), float(z[k]), float(pl[k]), float(pr[k]))
+        for k in range(n)
     ]
     readings.append(protocol.encode_readings(n + 1, n * prepared.config.sample_time, 0.0, 3e5, 3e5, 2))
 
@@ -188,6 +191,158 @@ def rig_cycles(prepared: Prepared, series: dict[str, np.ndarray], pause_s: float
     return replay.values
 
 
+class _Parts:
+    """Per-sample durations of named parts (ns), pre-allocated."""
+
+    def __init__(self, names: tuple[str, ...], capacity: int) -> None:
+        self.names = names
+        self.values = np.full((len(names), capacity), math.nan)
+
+    def stats(self) -> dict[str, dict[str, float]]:
+        return {
+            name: _stats(self.values[i][np.isfinite(self.values[i])]) for i, name in enumerate(self.names)
+        }
+
+
+CONTROLLER_PARTS = (
+    "receive (a datagram waiting)",
+    "decode readings",
+    "envelope check, reading",
+    "controller.step: NMPC kernel",
+    "controller.step: estimator, observer, valve inverse, record",
+    "pack + send command",
+    "session record",
+)
+RIG_PARTS = (
+    "plant events, sensors, sensor faults",
+    "true observables",
+    "pack + send readings",
+    "receive (a datagram waiting)",
+    "decode + check command",
+    "series record",
+    "twin.step (MuJoCo, callbacks, checks)",
+)
+
+
+def controller_parts(prepared: Prepared, series: dict[str, np.ndarray], pause_s: float) -> _Parts:
+    """Time the controller's side of each sample part by part (the session's calls, one by one)."""
+    n = len(series["t_s"])
+    t, z = series["t_s"], series["z_sensor_m"]
+    pl, pr = series["p_left_sensor_pa"], series["p_right_sensor_pa"]
+    parts = _Parts(CONTROLLER_PARTS, n)
+    v = parts.values
+    controller = make_controller(prepared.config, prepared.reference, prepared.model)
+    envelope = Envelope.for_model(prepared.model.params)
+    rig = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rig.bind(("127.0.0.1", 0))
+    rig.setblocking(False)
+    table = np.full((n, 11), math.nan, order="F")
+    command = bytearray(protocol.COMMAND_SIZE)
+    clock = time.perf_counter_ns
+    with Endpoint(("127.0.0.1", 0), rig.getsockname()) as endpoint, realtime_process():
+        address = endpoint.address
+        for k in range(n):
+            if pause_s:
+                time.sleep(pause_s)
+            rig.sendto(protocol.encode_readings(k + 1, t[k], z[k], pl[k], pr[k]), address)
+            with contextlib.suppress(BlockingIOError):
+                rig.recv(64)  # the last command: the rig's socket is drained, not measured
+            c0 = clock()
+            size = endpoint.receive(0.01)
+            c1 = clock()
+            r = protocol.decode_readings(endpoint.buffer, size)
+            c2 = clock()
+            assert r is not None and envelope.violation(r) is None
+            reading = SensorReading(r.t_s, r.z_m, r.p_left_pa, r.p_right_pa)
+            c3 = clock()
+            if k == 0:
+                controller.reset(reading)
+            v_left, v_right = controller.step(reading)
+            c4 = clock()
+            protocol.pack_command_into(command, r.seq, v_left, v_right, 0)
+            endpoint.send(command)
+            c5 = clock()
+            last = controller.last
+            table[k] = (
+                r.t_s, math.nan, math.nan, v_left, v_right, r.z_m, r.p_left_pa, r.p_right_pa, last.tau_u_hat,
+                last.carriage_mass, last.nmpc_time_s,
+            )  # fmt: skip
+            c6 = clock()
+            v[0, k], v[1, k], v[2, k], v[5, k], v[6, k] = c1 - c0, c2 - c1, c3 - c2, c5 - c4, c6 - c5
+            v[3, k] = 1e9 * last.nmpc_time_s
+            v[4, k] = (c4 - c3) - v[3, k]
+    rig.close()
+    if not np.array_equal(table[:, 3], series["valve_left_v"]):
+        raise RuntimeError("the controller's parts did not reproduce the offline run")
+    return parts
+
+
+def rig_parts(prepared: Prepared, series: dict[str, np.ndarray], pause_s: float) -> _Parts:
+    """Time the rig's side of each sample part by part (the closed loop's and the link's calls)."""
+    from pam_axis.scenarios.closed_loop.events import EventSchedule
+    from pam_axis.twin.plant import Twin
+
+    scenario = prepared.scenario
+    n = len(series["t_s"])
+    vl, vr = series["valve_left_v"], series["valve_right_v"]
+    parts = _Parts(RIG_PARTS, n)
+    v = parts.values
+    controller = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    controller.bind(("127.0.0.1", 0))
+    controller.setblocking(False)
+    period = prepared.plant.simulation.control_period
+    hold = prepared.plant.valve.closed_voltage
+    settings = RigSettings(pace="lockstep")
+    table = np.full((n, 19), math.nan, order="F")
+    schedule = EventSchedule(scenario.events, prepared.plant)
+    twin = Twin(prepared.plant, seed=scenario.plant.seed)
+    start = prepared.reference.at(0.0)
+    clock = time.perf_counter_ns
+    nan = math.nan
+    with Endpoint(("127.0.0.1", 0), controller.getsockname()) as endpoint, twin, realtime_process():
+        link = RigLink(endpoint, settings, None, period, hold, prepared.plant.valve.max_voltage, n)
+        address = endpoint.address
+        twin.reset(z=start.z, p_left=twin.equilibrium_pressures(start.z, start.p_mean)[0],
+                   p_right=twin.equilibrium_pressures(start.z, start.p_mean)[1])  # fmt: skip
+        for k in range(n):
+            if pause_s:
+                time.sleep(pause_s)
+            c0 = clock()
+            tk = twin.time
+            schedule.before_step(tk, twin)
+            reading = schedule.reading(tk, twin.sensors())
+            c1 = clock()
+            z, phi, phi_dot, p_left, p_right, f_left, f_right = twin.observables()
+            c2 = clock()
+            link.seq = k + 1
+            link._sent_at = time.perf_counter()
+            link._send(reading, 0)
+            c3 = clock()
+            with contextlib.suppress(BlockingIOError):
+                controller.recv(64)  # drained, not measured
+            controller.sendto(protocol.encode_command(k + 1, float(vl[k]), float(vr[k])), address)
+            c4 = clock()
+            size = endpoint.receive(0.01)
+            c5 = clock()
+            if not link._take(size, time.perf_counter()):
+                raise RuntimeError(f"sample {k}: the rig refused the offline run's command")
+            volts = schedule.voltages(tk, link.voltages)
+            c6 = clock()
+            table[k] = (
+                tk, z, nan, phi, phi_dot, p_left, p_right, nan, nan, volts[0], volts[1], f_left, f_right,
+                reading.z, reading.p_left, reading.p_right, nan, nan, nan,
+            )  # fmt: skip
+            c7 = clock()
+            twin.step(volts)
+            c8 = clock()
+            v[0, k], v[1, k], v[2, k], v[3, k] = c1 - c0, c2 - c1, c3 - c2, c5 - c4
+            v[4, k], v[5, k], v[6, k] = c6 - c5, c7 - c6, c8 - c7
+    controller.close()
+    if not np.array_equal(table[:, 1], series["z_m"]):
+        raise RuntimeError("the rig's parts did not reproduce the offline run")
+    return parts
+
+
 def _stats(v: np.ndarray) -> dict[str, float]:
     us = np.asarray(v, float) * 1e-3
     return {
@@ -210,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     scenarios = ["nominal"] if args.quick else args.scenarios
     repeats = 1 if args.quick else args.repeats
-    rows, results = [], []
+    rows, results, part_rows, part_results = [], [], [], []
     for name in scenarios:
         scenario = load_builtin(name)
         if args.quick:
@@ -228,13 +383,32 @@ def main(argv: list[str] | None = None) -> int:
                     name, end, mode, f"{s['min_us']:.1f}", f"{s['median_us']:.1f}", f"{s['p99_us']:.1f}",
                     f"{s['max_us']:.0f}", str(s["samples"]), f"{s['load_1min']:.2f}",
                 ])  # fmt: skip
+        for end, split in (("controller", controller_parts), ("rig", rig_parts)):
+            hot = split(prepared, series, 0.0).stats()
+            paced = split(prepared, series, period).stats() if not args.quick else None
+            for part, h in hot.items():
+                p = paced[part] if paced is not None else None
+                part_results.append({"scenario": name, "end": end, "part": part, "hot": h, "paced": p})
+                part_rows.append([
+                    name, end, part, f"{h['min_us']:.1f}", f"{h['median_us']:.1f}",
+                    "-" if p is None else f"{p['median_us']:.1f}", "-" if p is None else f"{p['p99_us']:.1f}",
+                ])  # fmt: skip
     headers = ["scenario", "end", "mode", "min us", "median us", "p99 us", "max us", "samples", "load"]
+    part_headers = [
+        "scenario",
+        "end",
+        "part",
+        "hot min us",
+        "hot median us",
+        "paced median us",
+        "paced p99 us",
+    ]
     note = (
         "Cycle: from one receive's return to the next receive's call (all of an end's work for a sample, no "
-        "waiting). hot: back to back; paced: a sample time of sleep inside each receive (cold caches, as in "
-        "a real-time loop)."
+        "waiting). hot: back to back; paced: a sample time of sleep before each sample (cold caches, as in "
+        f"a real-time loop).\n\nThe parts of a sample:\n\n{markdown_table(part_headers, part_rows)}"
     )
-    report(args, info, headers, rows, note, results)
+    report(args, info, headers, rows, note, {"cycles": results, "parts": part_results})
     return 0
 
 

@@ -214,39 +214,38 @@ class RigLink:
         """Handle the datagram in the receive buffer; True if it is the command for the current readings."""
         command = protocol.decode_command(self._buffer, size)
         counters = self.counters
-        if (
-            command is None
-            or command.seq > self.seq
-            or not (0.0 <= command.valve_left_v <= self.max_voltage)
-            or not (0.0 <= command.valve_right_v <= self.max_voltage)
-        ):
+        if command is None:
             counters.malformed += 1
             return False
-        if command.status & protocol.CMD_SAFE_STOP:  # honoured whatever readings it answers
+        seq, v_left, v_right, status = command
+        current, applied, vmax = self.seq, self.applied_seq, self.max_voltage
+        if seq > current or not (0.0 <= v_left <= vmax and 0.0 <= v_right <= vmax):
+            counters.malformed += 1
+            return False
+        if status & protocol.CMD_SAFE_STOP:  # honoured whatever readings it answers
             counters.received += 1
             self._trip("the controller asked for a safe stop")
-            return command.seq == self.seq
-        if command.seq == self.applied_seq or command.seq == 0:
+            return seq == current
+        if seq == applied or seq == 0:
             counters.duplicated += 1
             return False
-        if command.seq < self.applied_seq:
+        if seq < applied:
             counters.out_of_order += 1
             return False
         counters.received += 1
-        counters.lost += command.seq - self.applied_seq - 1
-        self.applied_seq = command.seq
+        counters.lost += seq - applied - 1
+        self.applied_seq = seq
         self._last_valid = now
-        if command.status & protocol.CMD_FINISHED:
+        if status & protocol.CMD_FINISHED:
             self.finished_by_controller = True
-        self.voltages = (command.valve_left_v, command.valve_right_v)
-        fresh = command.seq == self.seq
-        if fresh:
+        self.voltages = (v_left, v_right)
+        if seq == current:
             self.round_trip.add(now - self._sent_at)
-        else:
-            counters.late += 1
-            if self.seq - command.seq < len(self._sent_ring):
-                self.round_trip.add(now - self._sent_ring[command.seq & _RING_MASK])
-        return fresh
+            return True
+        counters.late += 1
+        if current - seq <= _RING_MASK:
+            self.round_trip.add(now - self._sent_ring[seq & _RING_MASK])
+        return False
 
     def _trip(self, why: str) -> None:
         if self.safe_state is None:

@@ -412,7 +412,7 @@ class Controller:
         # positional, in the order of the fields (a third of the keyword call's cost)
         self.last = StepInfo(
             reading.t, k, phi, w, tau_hat, ul, ur, vl, vr, cost0, cost1, eta, halv, fb, act, nmpc_time,
-            time.perf_counter() - t_start, th[MC].item(),
+            time.perf_counter() - t_start, th.item(MC),
         )  # fmt: skip
         return vl, vr
 

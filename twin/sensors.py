@@ -73,17 +73,15 @@ class SensorModel:
         """
         if self.noise > 0.0:
             # Drawn in blocks: the same sequence as one draw of two per reading, without its per-call cost.
-            if self._next >= len(self._drawn):
-                self._drawn = self._rng.normal(0.0, self.noise, 2 * _NOISE_BLOCK).tolist()
-                self._next = 0
             i = self._next
+            if i >= len(self._drawn):
+                self._drawn = self._rng.normal(0.0, self.noise, 2 * _NOISE_BLOCK).tolist()
+                i = 0
             n_left, n_right = self._drawn[i], self._drawn[i + 1]
             self._next = i + 2
         else:
             n_left = n_right = 0.0
-        return SensorReading(
-            t=t,
-            z=quantise(z, self.resolution),
-            p_left=p_left + self.offset + n_left,
-            p_right=p_right + self.offset + n_right,
+        offset = self.offset
+        return SensorReading(  # positional: a keyword call costs a frozen dataclass about twice as much
+            t, quantise(z, self.resolution), p_left + offset + n_left, p_right + offset + n_right
         )
