@@ -143,6 +143,7 @@ def test_peer_nmpc_respects_bounds_and_reaches_a_setpoint(model):
         "cold_start",
         "command_wall",
         "bridge",
+        "bridge_cycle",
         "pacing",
         "twin_structures",
         "rti_speed",
