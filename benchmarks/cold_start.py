@@ -21,9 +21,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,14 +41,17 @@ from benchmarks.common import (
 
 REPO = Path(__file__).resolve().parent.parent
 METHODS = ("paper", "rti")
-PHASES = ("import", "prepare", "twin kernels", "controller", "run")
+PHASES = ("import", "prepare", "controller", "twin kernels", "run")
 
 CHILD = """
-import json, sys, time
-wall, cpu = [time.perf_counter()], [time.process_time()]
+import json, os, sys, time
+def cpu_now():
+    t = os.times()  # this process and its children that it has waited for (a compile worker)
+    return t.user + t.system + t.children_user + t.children_system
+wall, cpu = [time.perf_counter()], [cpu_now()]
 def mark():
     wall.append(time.perf_counter())
-    cpu.append(time.process_time())
+    cpu.append(cpu_now())
 from pam_axis import _kernel_cache
 from pam_axis.control.methods import make_controller
 from pam_axis.scenarios.closed_loop.runner import prepare, run_prepared
@@ -55,14 +60,14 @@ from pam_axis.twin.actuators import callbacks
 mark()
 prepared = prepare(resolve_source("nominal"), controller={"method": sys.argv[1]})
 mark()
-callbacks.callbacks_of("native")
-mark()
 make_controller(prepared.config, prepared.reference, prepared.model)
+mark()
+callbacks.callbacks_of("native")
 mark()
 result = run_prepared(prepared)
 mark()
 assert not result.diverged, result.error
-phases = ("import", "prepare", "twin kernels", "controller", "run")
+phases = ("import", "prepare", "controller", "twin kernels", "run")
 print(json.dumps({**{p: wall[i + 1] - wall[i] for i, p in enumerate(phases)},
                   "cpu_s": {p: cpu[i + 1] - cpu[i] for i, p in enumerate(phases)},
                   "compile_cpu_s": _kernel_cache.COMPILE_SECONDS}))
@@ -81,6 +86,8 @@ def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
         env.pop("NUMBA_CACHE_DIR", None)
     else:
         env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, method],
         cwd=REPO,
@@ -90,11 +97,16 @@ def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
         timeout=900,
         check=False,
     )
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(
             f"{method} start-up child failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}"
         )
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    found = json.loads(proc.stdout.strip().splitlines()[-1])
+    found["process_wall_s"] = wall
+    found["process_cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return found
 
 
 def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[str, Any]]:
@@ -106,18 +118,49 @@ def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[
             cases = {"cold": [run_child(method, cache)]} if cold else {}
             cases["warm"] = [run_child(method, cache) for _ in range(warm_repeats)]
         for case, runs in cases.items():
-            phases = {p: float(np.median([r[p] for r in runs])) for p in PHASES}
             rows.append({
                 "method": method,
                 "case": case,
                 "repeats": len(runs),
-                "phases_s": phases,
+                "phases_s": {p: float(np.median([r[p] for r in runs])) for p in PHASES},
                 "total_s": float(np.median([sum(r[p] for p in PHASES) for r in runs])),
                 "cpu_s": {p: float(np.median([r["cpu_s"][p] for r in runs])) for p in PHASES},
                 "cpu_total_s": float(np.median([sum(r["cpu_s"].values()) for r in runs])),
+                "process_wall_s": float(np.median([r["process_wall_s"] for r in runs])),
+                "process_cpu_s": float(np.median([r["process_cpu_s"] for r in runs])),
                 "compile_cpu_s": runs[0]["compile_cpu_s"],
             })  # fmt: skip
     return rows
+
+
+def notes(run: dict[str, Any]) -> list[str]:
+    """Write the lines below the table for one run of this script: load, cold less warm, compile by module."""
+    start, end = run["load_average_1min"]
+    lines = [
+        f"- {run['label']}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
+        f"({machine_info()['nproc']} CPUs): wall times stretch with the load; the CPU times (user + system, "
+        "with the processes it waited for) much less."
+    ]
+    by = {(r["method"], r["case"]): r for r in run["rows"]}
+    for method in METHODS:
+        if (method, "cold") not in by:
+            continue
+        cold, warm = by[(method, "cold")], by.get((method, "warm"))
+        if warm is not None:
+            extra = cold["process_wall_s"] - warm["process_wall_s"]
+            extra_cpu = cold["process_cpu_s"] - warm["process_cpu_s"]
+            lines.append(
+                f"  {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
+                f"filled one, {extra_cpu:.1f} s more CPU (compiling and caching the twin's callbacks and the "
+                "controller's kernels)."
+            )
+        top = sorted(cold["compile_cpu_s"].items(), key=lambda kv: -kv[1])
+        parts = ", ".join(f"{module} {seconds:.1f}" for module, seconds in top if seconds >= 0.05)
+        lines.append(
+            f"  {method}: CPU s compiling in the run's own process, by module (its kernels without those "
+            f"they call; {sum(cold['compile_cpu_s'].values()):.1f} in all): {parts or 'none'}."
+        )
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -125,6 +168,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="paper only, warm only, one repeat")
     parser.add_argument("--repeats", type=int, default=3, help="warm runs per method (default 3)")
+    parser.add_argument("--label", default="this checkout", help="name of this code in the table")
+    parser.add_argument(
+        "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
+    )
     add_output_args(parser, "cold_start")
     args = parser.parse_args(argv)
     if args.repeats < 1:
@@ -133,50 +180,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     load = [os.getloadavg()[0]]
     rows = measure(methods, repeats, cold)
     load.append(os.getloadavg()[0])
+    results = {"label": args.label, "rows": rows, "load_average_1min": load}
+    runs = [results]
+    if args.before is not None:
+        runs.insert(0, json.loads(args.before.read_text())["results"])
     headers = [
+        "code",
         "controller",
         "kernel cache",
-        *(f"{p} [s]" for p in PHASES),
-        "total [s]",
-        "CPU total [s]",
-        "CPU twin kernels [s]",
-        "CPU controller [s]",
+        *(f"{p} wall / CPU [s]" for p in PHASES),
+        "phases wall / CPU [s]",
+        "process wall / CPU [s]",
     ]
     table = [
         [
+            run["label"],
             r["method"],
             "empty" if r["case"] == "cold" else "filled",
-            *(fmt(r["phases_s"][p], ".2f") for p in PHASES),
-            fmt(r["total_s"], ".2f"),
-            fmt(r["cpu_total_s"], ".2f"),
-            fmt(r["cpu_s"]["twin kernels"], ".2f"),
-            fmt(r["cpu_s"]["controller"], ".2f"),
+            *(f"{fmt(r['phases_s'][p], '.2f')} / {fmt(r['cpu_s'][p], '.2f')}" for p in PHASES),
+            f"{fmt(r['total_s'], '.2f')} / {fmt(r['cpu_total_s'], '.2f')}",
+            f"{fmt(r['process_wall_s'], '.2f')} / {fmt(r['process_cpu_s'], '.2f')}",
         ]
-        for r in rows
+        for run in runs
+        for r in run["rows"]
     ]
-    start, end = load
-    lines = [
-        f"- 1-minute load average {start:.1f} at the start, {end:.1f} at the end ({machine_info()['nproc']} "
-        "CPUs): wall times stretch with the load; the CPU times (user + system, this process) much less."
-    ]
-    by = {(r["method"], r["case"]): r for r in rows}
-    for method in methods:
-        if (method, "cold") in by:
-            extra = by[(method, "cold")]["total_s"] - by[(method, "warm")]["total_s"]
-            extra_cpu = by[(method, "cold")]["cpu_total_s"] - by[(method, "warm")]["cpu_total_s"]
-            lines.append(
-                f"- {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
-                f"filled one, {extra_cpu:.1f} s more CPU (compiling and caching the twin's callbacks and the "
-                f"controller's kernels)."
-            )
-            compiled = by[(method, "cold")]["compile_cpu_s"]
-            top = sorted(compiled.items(), key=lambda kv: -kv[1])
-            parts = ", ".join(f"{module} {seconds:.1f}" for module, seconds in top if seconds >= 0.05)
-            lines.append(
-                f"  CPU s compiling, by module (its kernels without those they call; "
-                f"{sum(compiled.values()):.1f} in all): {parts}."
-            )
-    report(args, machine_info(), headers, table, "\n".join(lines), rows)
+    lines = [line for run in runs for line in notes(run)]
+    lines.append(
+        "- process: the whole child process from the parent's side (interpreter start and exit included; "
+        "CPU of it and of every process it waited for)."
+    )
+    report(args, machine_info(), headers, table, "\n".join(lines), results)
     return 0
 
 

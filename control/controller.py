@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Protocol
 import numba
 import numpy as np
 
+from pam_axis import _kernel_cache
 from pam_axis.control.config import ControllerConfig
 from pam_axis.control.estimator import VelocityEstimator
 from pam_axis.control.flatness import REF_COLUMNS, flat_grid, reference_grid
@@ -69,6 +70,45 @@ def sample_outputs(
     vl = valve_voltage(th, ul, pl)
     vr = valve_voltage(th, ur, pr)
     return vl, vr, model_acceleration(th, phi, w, pl, pr, tau_u)
+
+
+#: The compile unit (:func:`pam_axis._kernel_cache.compile_lock`) of the kernels a sample runs besides the
+#: NMPC: observer, valve inverse, model acceleration, mass estimator (:func:`warm_up_sample_kernels`).
+SAMPLE_UNIT = "control-sample"
+
+
+def warm_up_sample_kernels(
+    theta: np.ndarray,
+    sample_time: float,
+    observer_gain: float,
+    mass_estimation: bool,
+    phi: float,
+    p_left: float,
+    p_right: float,
+) -> None:
+    """Run the kernels of a sample besides the NMPC once on scratch objects: compile them or load the cache.
+
+    Parameters
+    ----------
+    theta : numpy.ndarray
+        Packed model parameters (:data:`pam_axis.control.model.LAYOUT`); read only.
+    sample_time : float
+        t_s, s.
+    observer_gain : float
+        h_1 of the observer, N m s (< 0).
+    mass_estimation : bool
+        Also the online mass estimator's kernels.
+    phi, p_left, p_right : float
+        A state to run them at: rad, Pa, Pa.
+    """
+    sample_outputs(theta, 0.0, 0.0, p_left, p_right, phi, 0.0, 0.0)
+    observer = DisturbanceObserver(theta, sample_time, observer_gain)
+    observer.reset(phi, 0.0, p_left, p_right)  # reset's kernels too: nothing compiles at sample 0
+    observer.update(phi, 0.0, p_left, p_right)
+    if mass_estimation:
+        estimator = MassEstimator(theta.copy(), sample_time)
+        estimator.reset(phi, 0.0, p_left, p_right)
+        estimator.update(phi, 0.0, p_left, p_right)
 
 
 class ReferenceLike(Protocol):
@@ -246,16 +286,14 @@ class Controller:
         x0 = self._xd0[0].copy()
         self._warm_up_nmpc(x0, np.repeat(self._ud0[:1], cfg.horizon, axis=0))
         phi, p_left, p_right = float(x0[0]), float(x0[2]), float(x0[3])
-        sample_outputs(th, 0.0, 0.0, p_left, p_right, phi, 0.0, 0.0)
-        observer = DisturbanceObserver(th, cfg.sample_time, cfg.observer_gain)
-        observer.reset(phi, 0.0, p_left, p_right)  # reset's kernels too: nothing compiles at sample 0
-        observer.update(phi, 0.0, p_left, p_right)
+        # a cold start may be compiling these in a background process (pam_axis.control.background): the lock
+        # waits for it, then they load from the cache
+        with _kernel_cache.compile_lock(SAMPLE_UNIT):
+            warm_up_sample_kernels(
+                th, cfg.sample_time, cfg.observer_gain, cfg.mass_estimation, phi, p_left, p_right
+            )
         lever = self.model.params.mechanics.lever_length
         VelocityEstimator(lever, cfg.sample_time, cfg.velocity_filter).reset(0.0)
-        if cfg.mass_estimation:
-            estimator = MassEstimator(th.copy(), cfg.sample_time)
-            estimator.reset(phi, 0.0, p_left, p_right)
-            estimator.update(phi, 0.0, p_left, p_right)
 
     def _warm_up_nmpc(self, x0: np.ndarray, u: np.ndarray) -> None:
         """Run the NMPC kernel of this method once on scratch copies; a subclass warms its own instead.

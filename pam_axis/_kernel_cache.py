@@ -15,8 +15,15 @@ Processes that start on a cold cache at once (a sweep's workers, two runs starte
 same kernels at the same time and write their cache entries over each other, which numba does not guard
 against (entries of one kernel and of the kernels it calls can then come from different processes). The code
 that compiles the kernels - building a controller, loading the native twin callbacks - does so inside
-:func:`compile_lock`, an inter-process lock: one process compiles and writes the cache, the others wait and
-load it.
+:func:`compile_lock`, an inter-process lock per *unit* of kernels compiled together (``"twin"``,
+``"control"``, ``"control-sample"``): one process compiles a unit and writes it to the cache, the others wait
+and load it.
+
+A cold start compiles on two CPUs: when the controller's kernels are not yet in the cache
+(:func:`is_compiled`, a marker per unit keyed on the group's digest), building it starts a background process
+(:func:`in_background`) that compiles the units needed only later - the sample kernels and the twin's
+callbacks - under their locks, while the run's own process compiles the NMPC; it then takes those units'
+locks, which waits for the background process, and loads them. A warm cache starts no process.
 
 While the lock is held, a listener on numba's compile events (:class:`CompileLog`) tells the user when kernels
 are being compiled, not loaded: one line on stderr (:data:`COMPILE_MESSAGE`) at the first compile, then a
@@ -30,6 +37,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -207,9 +215,12 @@ def _logging_compiles() -> Iterator[None]:
             COMPILE_SECONDS[module] = COMPILE_SECONDS.get(module, 0.0) + seconds
 
 
-#: Name of the lock file of :func:`compile_lock` (in the cache directory).
+#: Name of the lock file of :func:`compile_lock` without a unit (in the cache directory).
 LOCK_NAME = "pam-axis-compile.lock"
-_held = 0
+#: Environment variable: ``0`` compiles everything in the run's own process (no :func:`in_background`).
+BACKGROUND_ENV = "PAM_AXIS_COMPILE_BACKGROUND"
+#: Unit -> how often this process holds its lock now (re-entrant).
+_held: dict[str, int] = {}
 
 
 def _lock_dirs() -> list[Path]:
@@ -217,47 +228,150 @@ def _lock_dirs() -> list[Path]:
     return [*dirs, Path(__file__).resolve().parent / "__pycache__", Path(tempfile.gettempdir())]
 
 
-@contextlib.contextmanager
-def compile_lock() -> Iterator[None]:
-    """Hold the project's inter-process compile lock (re-entrant within a process; see the module docstring).
+def lock_name(unit: str = "") -> str:
+    """Name of the lock file of ``unit`` (:data:`LOCK_NAME` for the unnamed one)."""
+    return f"pam-axis-compile-{unit}.lock" if unit else LOCK_NAME
 
-    Where no lock file can be made (no writable directory, no ``fcntl``), the block runs without it. Kernels
-    compiled in the block are announced on stderr (:class:`CompileLog`).
-    """
-    global _held
-    if _held:
-        _held += 1
+
+def _open_in_state_dir(name: str, mode: str) -> TextIO | None:
+    """Open ``name`` in the first usable folder of :func:`_lock_dirs` (None: no folder usable)."""
+    for folder in _lock_dirs():
         try:
-            yield
+            folder.mkdir(parents=True, exist_ok=True)
+            return open(folder / name, mode)
+        except OSError:
+            continue
+    return None
+
+
+@contextlib.contextmanager
+def compile_lock(unit: str = "", *, blocking: bool = True) -> Iterator[bool]:
+    """Hold the inter-process compile lock of ``unit`` (re-entrant in a process; see the module docstring).
+
+    Each unit of kernels compiled together (``"twin"``, ``"control"``, ...) has its own lock file, so that
+    a background process (:func:`in_background`) can compile one unit while this one compiles another.
+    ``blocking=False`` does not wait: the block is entered with ``False`` when another process holds the lock
+    (then the block should leave the unit to that process), with ``True`` otherwise. Where no lock file can
+    be made (no writable directory, no ``fcntl``), the block runs without it. Kernels compiled in the block
+    are announced on stderr (:class:`CompileLog`).
+    """
+    if _held.get(unit):
+        _held[unit] += 1
+        try:
+            yield True
         finally:
-            _held -= 1
+            _held[unit] -= 1
         return
     try:
         import fcntl
     except ImportError:  # pragma: no cover - platforms without fcntl
         with _logging_compiles():
-            yield
+            yield True
         return
-    handle = None
-    for folder in _lock_dirs():
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            handle = open(folder / LOCK_NAME, "a")  # held across the yield
-            break
-        except OSError:
-            continue
+    handle = _open_in_state_dir(lock_name(unit), "a")  # held across the yield
     if handle is None:
         with _logging_compiles():
-            yield
+            yield True
         return
     try:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        _held = 1
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        _held[unit] = 1
         with _logging_compiles():
-            yield
+            yield True
     finally:
-        _held = 0
+        _held.pop(unit, None)
         handle.close()  # releases the lock
+
+
+def _marker_name(unit: str, source: str | os.PathLike[str]) -> str:
+    group = _GROUPS[os.path.realpath(source)]
+    version = f"py{sys.version_info.major}{sys.version_info.minor}"
+    return f"pam-axis-compiled-{unit}-{version}-{digest(*group)[:20]}"
+
+
+def is_compiled(unit: str, source: str | os.PathLike[str]) -> bool:
+    """Whether ``unit`` is cached for the current sources of the group of ``source`` (:func:`mark_compiled`).
+
+    A marker beside the lock files, keyed on the group's digest: it only decides whether a cold start
+    compiles in the background too (:func:`in_background`), what numba loads is decided by numba's cache.
+    """
+    name = _marker_name(unit, source)
+    return any((folder / name).exists() for folder in _lock_dirs())
+
+
+def mark_compiled(unit: str, source: str | os.PathLike[str]) -> None:
+    """Note that ``unit`` is in the cache for the current sources of the group of ``source``."""
+    handle = _open_in_state_dir(_marker_name(unit, source), "w")
+    if handle is not None:
+        handle.close()
+
+
+def background_enabled() -> bool:
+    """Whether a cold start may compile in another process: two CPUs or more, and not switched off.
+
+    ``PAM_AXIS_COMPILE_BACKGROUND=0`` switches it off (:data:`BACKGROUND_ENV`); a background process itself
+    starts none.
+    """
+    if os.environ.get(BACKGROUND_ENV, "1").strip() == "0":
+        return False
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        cpus = os.cpu_count() or 1
+    return cpus >= 2
+
+
+@contextlib.contextmanager
+def in_background(module: str, args: Iterable[str] = ()) -> Iterator[subprocess.Popen[bytes]]:
+    """Run ``python -m module ARGS`` beside the block: kernels compiled in another process (a cold start).
+
+    The process compiles units of kernels that the block needs only later, each under its unit's
+    :func:`compile_lock` (taken without waiting), and writes them to the cache; the block compiles the rest
+    meanwhile, and takes a unit's lock before it uses that unit's kernels, so it waits for them and loads
+    them. Its output is discarded (the block's own process prints the one compile message). On leaving the
+    block normally it is waited for; on an error or an interrupt (``KeyboardInterrupt``) it is stopped and
+    waited for. It also stops by itself when its standard input closes (this process ended).
+    """
+    env = dict(os.environ)
+    env[BACKGROUND_ENV] = "0"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", module, *args],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
+    try:
+        yield proc
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a process that ignores SIGTERM
+                proc.kill()
+                proc.wait()
+        if proc.stdin is not None:
+            proc.stdin.close()
+
+
+def exit_with_parent() -> None:
+    """In a background process of :func:`in_background`: end at once when the parent closes our stdin."""
+    import threading
+
+    def watch() -> None:
+        try:
+            sys.stdin.buffer.read()
+        except (OSError, ValueError):
+            pass
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 _IMPL = getattr(caching, "CacheImpl", None) or caching._CacheImpl

@@ -318,13 +318,17 @@ _NONE: Saved = (None, None, None, None)
 _PYTHON: Saved = (_act_dyn, _act_gain, _act_bias, _passive)
 
 
+#: The compile unit (:func:`pam_axis._kernel_cache.compile_lock`) of the native callbacks.
+TWIN_UNIT = "twin"
+
+
 def callbacks_of(physics: str = DEFAULT_PHYSICS) -> Saved:
     """Return the (act_dyn, act_gain, act_bias, passive) callbacks of ``physics`` (native: ctypes)."""
     if check_physics(physics) == "python":
         return _PYTHON
     from pam_axis import _kernel_cache
 
-    with _kernel_cache.compile_lock():
+    with _kernel_cache.compile_lock(TWIN_UNIT):
         from pam_axis.twin.actuators import native  # compiled (or loaded from the cache) on first use
 
     return native.CALLBACKS
