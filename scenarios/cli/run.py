@@ -32,6 +32,7 @@ from pam_axis.scenarios.cli.options import (
     write_recording,
 )
 from pam_axis.scenarios.cli.progress import ProgressBar
+from pam_axis.scenarios.outputs.figure_process import FigureProcess
 from pam_axis.scenarios.outputs.results import (
     FIGURE_FILE,
     default_figure,
@@ -150,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
     with (
         reserve_out_dir(out, overwrite=args.overwrite) as reservation,
         reserve_recording(recording_path, args.overwrite, reservation.path) as recording_path,
+        FigureProcess() as figures,  # imports matplotlib on another CPU while the run computes
     ):
         from pam_axis.scenarios.closed_loop.runner import prepare
 
@@ -162,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
 
             recording = rerun_sink.open_recording(args, name=scenario.name)  # InputError for a bad --save
         try:
-            return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path)
+            return _run(args, prepared, scenario, reservation, recording, out_stream, recording_path, figures)
         except BaseException:  # also Ctrl-C / SIGTERM before _run's 'with recording:': no partial file left
             if recording is not None:
                 recording.close(commit=False)  # a no-op once _run closed it
@@ -177,8 +179,13 @@ def _run(
     recording: Any,
     out_stream: TextIO,
     recording_path: Path | None = None,
+    figures: FigureProcess | None = None,
 ) -> int:
-    """Simulate, log, write into the reserved ``out`` (and the logger's recording); returns the exit code."""
+    """Simulate, log, write into the reserved ``out`` (and the logger's recording); returns the exit code.
+
+    ``figures`` draws ``figure.png`` (:class:`~pam_axis.scenarios.outputs.figure_process.FigureProcess`);
+    None: drawn in this process.
+    """
     from pam_axis.scenarios.closed_loop.runner import run_prepared
 
     if recording is not None:
@@ -213,7 +220,7 @@ def _run(
             series=result.series,
             metrics=result.metrics,
             scenario_toml=dump_scenario(scenario),
-            figure=lambda series, path: default_figure(
+            figure=lambda series, path: (figures.draw if figures is not None else default_figure)(
                 series,
                 path,
                 title=f"{scenario.name}: m_C = {prepared.plant.mechanics.carriage_mass:g} kg at start",

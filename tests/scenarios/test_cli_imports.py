@@ -63,7 +63,8 @@ def test_a_refused_command_line_loads_no_heavy_library(argv: list[str], message:
 def test_a_plain_run_loads_no_rerun(tmp_path: Path) -> None:
     code, loaded, err = _loaded(["run", "nominal", "--duration-s", "0.2", "--out", "r"], tmp_path)
     assert code == 0, err
-    assert {"numba", "mujoco", "matplotlib"} <= loaded  # it did simulate and draw
+    assert {"numba", "mujoco"} <= loaded  # it did simulate
+    assert "matplotlib" not in loaded  # figure.png is drawn by the figure process (FigureProcess)
     assert "rerun" not in loaded
     assert "tqdm" not in loaded  # its output is not a terminal: no progress bar, and tqdm is not imported
     assert (tmp_path / "r" / "figure.png").is_file()
