@@ -365,9 +365,12 @@ def exit_with_parent() -> None:
     import threading
 
     def watch() -> None:
+        # the file descriptor, not sys.stdin: a daemon thread blocked in a buffered read would hold the
+        # buffer's lock at interpreter shutdown, which aborts the process
         try:
-            sys.stdin.buffer.read()
-        except (OSError, ValueError):
+            while os.read(0, 65536):
+                pass
+        except OSError:
             pass
         os._exit(1)
 
