@@ -300,7 +300,14 @@ def is_compiled(unit: str, source: str | os.PathLike[str]) -> bool:
     compiles in the background too (:func:`in_background`), what numba loads is decided by numba's cache.
     """
     name = _marker_name(unit, source)
-    return any((folder / name).exists() for folder in _lock_dirs())
+    for folder in _lock_dirs():  # the folder that mark_compiled writes into: the first usable one
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(folder, os.W_OK):
+            return (folder / name).exists()
+    return False
 
 
 def mark_compiled(unit: str, source: str | os.PathLike[str]) -> None:

@@ -64,7 +64,11 @@ def test_a_unit_lock_held_elsewhere_is_refused_without_waiting_and_other_units_a
         assert mine is True
 
 
-def test_the_compiled_marker_follows_the_sources_of_the_group(cache_dir: Path, tmp_path: Path) -> None:
+def test_the_compiled_marker_follows_the_sources_of_the_group_and_the_cache(
+    cache_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from numba.core import config
+
     source = tmp_path / "kern.py"
     source.write_text("x = 1\n")
     _kernel_cache.declare([source])
@@ -72,6 +76,9 @@ def test_the_compiled_marker_follows_the_sources_of_the_group(cache_dir: Path, t
     _kernel_cache.mark_compiled("unit", source)
     assert _kernel_cache.is_compiled("unit", source)
     assert not _kernel_cache.is_compiled("other", source)
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "another-cache"))  # an empty cache elsewhere
+    assert not _kernel_cache.is_compiled("unit", source)
+    monkeypatch.setattr(config, "CACHE_DIR", str(cache_dir))
     source.write_text("x = 2\n")
     _kernel_cache._DIGESTS.clear()  # a fresh process reads the sources again
     assert not _kernel_cache.is_compiled("unit", source)
