@@ -70,7 +70,7 @@ assert not result.diverged, result.error
 phases = ("import", "prepare", "controller", "twin kernels", "run")
 print(json.dumps({**{p: wall[i + 1] - wall[i] for i, p in enumerate(phases)},
                   "cpu_s": {p: cpu[i + 1] - cpu[i] for i, p in enumerate(phases)},
-                  "compile_cpu_s": _kernel_cache.COMPILE_SECONDS}))
+                  "compile_cpu_s": _kernel_cache.COMPILE_SECONDS, "own_cpu_s": time.process_time()}))
 """
 
 
@@ -128,6 +128,7 @@ def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[
                 "cpu_total_s": float(np.median([sum(r["cpu_s"].values()) for r in runs])),
                 "process_wall_s": float(np.median([r["process_wall_s"] for r in runs])),
                 "process_cpu_s": float(np.median([r["process_cpu_s"] for r in runs])),
+                "own_cpu_s": float(np.median([r["own_cpu_s"] for r in runs])),
                 "compile_cpu_s": runs[0]["compile_cpu_s"],
             })  # fmt: skip
     return rows
@@ -191,6 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         *(f"{p} wall / CPU [s]" for p in PHASES),
         "phases wall / CPU [s]",
         "process wall / CPU [s]",
+        "CPU of the run's process alone [s]",
     ]
     table = [
         [
@@ -200,6 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             *(f"{fmt(r['phases_s'][p], '.2f')} / {fmt(r['cpu_s'][p], '.2f')}" for p in PHASES),
             f"{fmt(r['total_s'], '.2f')} / {fmt(r['cpu_total_s'], '.2f')}",
             f"{fmt(r['process_wall_s'], '.2f')} / {fmt(r['process_cpu_s'], '.2f')}",
+            fmt(r.get("own_cpu_s", float("nan")), ".2f"),
         ]
         for run in runs
         for r in run["rows"]
@@ -207,7 +210,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     lines = [line for run in runs for line in notes(run)]
     lines.append(
         "- process: the whole child process from the parent's side (interpreter start and exit included; "
-        "CPU of it and of every process it waited for)."
+        "CPU of it and of every process it waited for). The CPU of the run's process alone leaves out the "
+        "background compile process: on an idle 2-CPU machine that is the wall time's floor."
     )
     report(args, machine_info(), headers, table, "\n".join(lines), results)
     return 0
