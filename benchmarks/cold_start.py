@@ -74,7 +74,7 @@ print(json.dumps({**{p: wall[i + 1] - wall[i] for i, p in enumerate(phases)},
 """
 
 
-def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
+def run_child(method: str, cache_dir: Path | None, python: str = sys.executable) -> dict[str, Any]:
     """One fresh process (``cache_dir``: the kernel cache to use; None: the default); its phase times, s.
 
     ``compile_cpu_s``: the CPU time of the kernels it compiled, per module
@@ -89,7 +89,7 @@ def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-c", CHILD, method],
+        [python, "-c", CHILD, method],
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -109,57 +109,72 @@ def run_child(method: str, cache_dir: Path | None) -> dict[str, Any]:
     return found
 
 
-def measure(methods: Sequence[str], warm_repeats: int, cold: bool) -> list[dict[str, Any]]:
-    """Per method: the cold run (if asked) on a fresh cache, then the warm runs on that cache; medians."""
+def measure(
+    methods: Sequence[str], warm_repeats: int, cold: bool, codes: Sequence[tuple[str, str]]
+) -> list[dict[str, Any]]:
+    """Per method and code: the cold run (if asked) on a fresh cache, then the warm runs on it; medians.
+
+    ``codes``: (label, Python interpreter) of each checkout to measure, one after the other per method (so
+    that a changing machine load falls on both alike).
+    """
     rows = []
     for method in methods:
-        with tempfile.TemporaryDirectory(prefix="pam-axis-kernels-") as tmp:
-            cache = Path(tmp) if cold else None
-            cases = {"cold": [run_child(method, cache)]} if cold else {}
-            cases["warm"] = [run_child(method, cache) for _ in range(warm_repeats)]
-        for case, runs in cases.items():
-            rows.append({
-                "method": method,
-                "case": case,
-                "repeats": len(runs),
-                "phases_s": {p: float(np.median([r[p] for r in runs])) for p in PHASES},
-                "total_s": float(np.median([sum(r[p] for p in PHASES) for r in runs])),
-                "cpu_s": {p: float(np.median([r["cpu_s"][p] for r in runs])) for p in PHASES},
-                "cpu_total_s": float(np.median([sum(r["cpu_s"].values()) for r in runs])),
-                "process_wall_s": float(np.median([r["process_wall_s"] for r in runs])),
-                "process_cpu_s": float(np.median([r["process_cpu_s"] for r in runs])),
-                "own_cpu_s": float(np.median([r["own_cpu_s"] for r in runs])),
-                "compile_cpu_s": runs[0]["compile_cpu_s"],
-            })  # fmt: skip
+        for code, python in codes:
+            with tempfile.TemporaryDirectory(prefix="pam-axis-kernels-") as tmp:
+                cache = Path(tmp) if cold else None
+                cases = {"cold": [run_child(method, cache, python)]} if cold else {}
+                cases["warm"] = [run_child(method, cache, python) for _ in range(warm_repeats)]
+            rows.extend(_summary(code, method, cases))
+    return rows
+
+
+def _summary(code: str, method: str, cases: dict[str, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    rows = []
+    for case, runs in cases.items():
+        rows.append({
+            "code": code,
+            "method": method,
+            "case": case,
+            "repeats": len(runs),
+            "phases_s": {p: float(np.median([r[p] for r in runs])) for p in PHASES},
+            "total_s": float(np.median([sum(r[p] for p in PHASES) for r in runs])),
+            "cpu_s": {p: float(np.median([r["cpu_s"][p] for r in runs])) for p in PHASES},
+            "cpu_total_s": float(np.median([sum(r["cpu_s"].values()) for r in runs])),
+            "process_wall_s": float(np.median([r["process_wall_s"] for r in runs])),
+            "process_cpu_s": float(np.median([r["process_cpu_s"] for r in runs])),
+            "own_cpu_s": float(np.median([r["own_cpu_s"] for r in runs])),
+            "compile_cpu_s": runs[0]["compile_cpu_s"],
+        })  # fmt: skip
     return rows
 
 
 def notes(run: dict[str, Any]) -> list[str]:
     """Write the lines below the table for one run of this script: load, cold less warm, compile by module."""
     start, end = run["load_average_1min"]
+    codes = list(dict.fromkeys(r.get("code", run["label"]) for r in run["rows"]))
     lines = [
-        f"- {run['label']}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
+        f"- {' and '.join(codes)}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
         f"({machine_info()['nproc']} CPUs): wall times stretch with the load; the CPU times (user + system, "
         "with the processes it waited for) much less."
     ]
-    by = {(r["method"], r["case"]): r for r in run["rows"]}
-    for method in METHODS:
-        if (method, "cold") not in by:
+    by = {(r.get("code", run["label"]), r["method"], r["case"]): r for r in run["rows"]}
+    for code, method in ((c, m) for m in METHODS for c in codes):
+        if (code, method, "cold") not in by:
             continue
-        cold, warm = by[(method, "cold")], by.get((method, "warm"))
+        cold, warm = by[(code, method, "cold")], by.get((code, method, "warm"))
         if warm is not None:
             extra = cold["process_wall_s"] - warm["process_wall_s"]
             extra_cpu = cold["process_cpu_s"] - warm["process_cpu_s"]
             lines.append(
-                f"  {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than on a "
-                f"filled one, {extra_cpu:.1f} s more CPU (compiling and caching the twin's callbacks and the "
-                "controller's kernels)."
+                f"  {code}, {method}: the first run on an empty kernel cache takes {extra:.1f} s longer than "
+                f"on a filled one, {extra_cpu:.1f} s more CPU (compiling and caching the twin's callbacks "
+                "and the controller's kernels)."
             )
         top = sorted(cold["compile_cpu_s"].items(), key=lambda kv: -kv[1])
         parts = ", ".join(f"{module} {seconds:.1f}" for module, seconds in top if seconds >= 0.05)
         lines.append(
-            f"  {method}: CPU s compiling in the run's own process, by module (its kernels without those "
-            f"they call; {sum(cold['compile_cpu_s'].values()):.1f} in all): {parts or 'none'}."
+            f"  {code}, {method}: CPU s compiling in the run's own process, by module (its kernels without "
+            f"those they call; {sum(cold['compile_cpu_s'].values()):.1f} in all): {parts or 'none'}."
         )
     return lines
 
@@ -173,13 +188,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
     )
+    parser.add_argument(
+        "--against",
+        metavar="PYTHON",
+        help="also measure another checkout, by the Python of its environment, interleaved with this one",
+    )
+    parser.add_argument("--against-label", default="other checkout", help="name of that code in the table")
     add_output_args(parser, "cold_start")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     methods, repeats, cold = (("paper",), 1, False) if args.quick else (METHODS, args.repeats, True)
     load = [os.getloadavg()[0]]
-    rows = measure(methods, repeats, cold)
+    codes = [(args.against_label, args.against)] if args.against else []
+    rows = measure(methods, repeats, cold, [*codes, (args.label, sys.executable)])
     load.append(os.getloadavg()[0])
     results = {"label": args.label, "rows": rows, "load_average_1min": load}
     runs = [results]
@@ -196,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ]
     table = [
         [
-            run["label"],
+            r.get("code", run["label"]),
             r["method"],
             "empty" if r["case"] == "cold" else "filled",
             *(f"{fmt(r['phases_s'][p], '.2f')} / {fmt(r['cpu_s'][p], '.2f')}" for p in PHASES),
