@@ -89,7 +89,7 @@ def run_child(method: str, cache_dir: Path | None, python: str = sys.executable)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [python, "-c", CHILD, method],
+        [python, "-P", "-c", CHILD, method],  # -P: the checkout of that Python, not the folder here
         cwd=REPO,
         env=env,
         capture_output=True,
