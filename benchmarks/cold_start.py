@@ -13,7 +13,13 @@ points ``NUMBA_CACHE_DIR`` at an empty folder, so every compiled kernel is compi
 of the process (``time.process_time``; what a loaded machine stretches least). The difference is the one-time
 compile cost that a fresh install pays on its first run of a controller (the cache is keyed on the kernels'
 sources, so it is paid again only after those change). A cold case also reports the CPU time numba spent
-compiling, per module (:class:`pam_axis._kernel_cache.CompileLog`): where the compile time goes.
+compiling, per module (:class:`pam_axis._kernel_cache.CompileLog`): where the compile time goes. The phases
+come in the order of a run (:func:`pam_axis.scenarios.closed_loop.runner.run_prepared` builds the controller
+before the twin); a cold start compiles the twin's callbacks and the sample kernels in a background process
+meanwhile (:mod:`pam_axis.control.background`), whose CPU time the phase that waited for it includes; the CPU
+of the run's process alone is given beside. ``--against PYTHON`` measures another checkout too, by the Python
+of its environment, method by method right before this one: a before/after comparison under one machine
+load.
 """
 
 from __future__ import annotations

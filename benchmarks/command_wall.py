@@ -21,7 +21,10 @@ of writing the result files and, among them, of drawing ``figure.png``; profiled
 ones. The CPU time of each phase, unprofiled, is measured in a fresh process that does what ``run`` does
 (median of three), with the kernels it loads from numba's cache and the CPU time of each load.
 ``--before FILE.json`` adds the rows of an earlier run of this script (e.g. on the previous commit) to the
-table, for a before/after comparison on one machine.
+table, for a before/after comparison on one machine. ``--against PYTHON`` times another checkout's commands
+by the Python of its environment, each right before the same command here: a before/after comparison under
+the same machine load (a shared machine's load changes from minute to minute). The figure process of ``run``
+(:mod:`pam_axis.scenarios.outputs.figure_process`) is counted in the command's CPU time (it is waited for).
 """
 
 from __future__ import annotations
@@ -50,7 +53,8 @@ PROFILE_ROWS = {
     "prepare (scenario, plant parameters)": ("closed_loop/runner.py", "prepare"),
     "closed loop": ("closed_loop/runner.py", "run_prepared"),
     "result files": ("outputs/results.py", "write_run"),
-    "figure.png": ("outputs/figure.py", "plot_run"),
+    "figure.png (drawn in this process)": ("outputs/figure.py", "plot_run"),
+    "figure.png (sent to the figure process, waited for)": ("outputs/figure_process.py", "draw"),
 }
 
 
@@ -133,13 +137,16 @@ def _env() -> dict[str, str]:
     return env
 
 
-def time_command(args: Sequence[str]) -> tuple[float, float, int]:
-    """One fresh process ``python ARGS`` in an empty folder: wall and CPU time (user + system), exit code."""
+def time_command(args: Sequence[str], python: str = sys.executable) -> tuple[float, float, int]:
+    """One fresh process ``python ARGS`` in an empty folder: wall and CPU time (user + system), exit code.
+
+    The CPU time is that of the process and of the processes it waited for (the figure process).
+    """
     with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [sys.executable, *args],
+            [python, *args],
             cwd=tmp,
             env=_env(),
             capture_output=True,
@@ -183,18 +190,13 @@ def profile_run(args: Sequence[str]) -> dict[str, float]:
     return rows
 
 
-def measure(quick: bool, repeats: int) -> dict[str, Any]:
-    """Warm up, time every case ``repeats`` times (interleaved), profile one run; medians."""
-    cases = _cases(quick)
-    load_before = os.getloadavg()[0]
-    time_command(cases["run nominal --out DIR"])  # fills the kernel cache if it is empty
-    samples: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
-    for _ in range(repeats):
-        for name, args in cases.items():
-            samples[name].append(time_command(args))
+def _rows(
+    samples: dict[str, list[tuple[float, float, int]]], label: str | None = None
+) -> list[dict[str, Any]]:
     rows = []
     for name, runs in samples.items():
         rows.append({
+            **({"code": label} if label is not None else {}),
             "command": name,
             "repeats": len(runs),
             "wall_median_s": float(np.median([r[0] for r in runs])),
@@ -202,6 +204,28 @@ def measure(quick: bool, repeats: int) -> dict[str, Any]:
             "cpu_median_s": float(np.median([r[1] for r in runs])),
             "exit_code": runs[0][2],
         })  # fmt: skip
+    return rows
+
+
+def measure(quick: bool, repeats: int, against: tuple[str, str] | None = None) -> dict[str, Any]:
+    """Warm up, time every case ``repeats`` times (interleaved), profile one run; medians.
+
+    ``against``: (label, Python) of another checkout whose commands are timed too, each right before the
+    same command of this one (so that a changing machine load falls on both alike); no profile of it.
+    """
+    cases = _cases(quick)
+    load_before = os.getloadavg()[0]
+    pythons = [sys.executable] + ([against[1]] if against else [])
+    for python in pythons:
+        time_command(cases["run nominal --out DIR"], python)  # fills the kernel cache if it is empty
+    samples: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
+    other: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
+    for _ in range(repeats):
+        for name, args in cases.items():
+            if against:
+                other[name].append(time_command(args, against[1]))
+            samples[name].append(time_command(args))
+    rows = _rows(other, against[0]) + _rows(samples) if against else _rows(samples)
     profile = None if quick else profile_run(cases["run nominal --out DIR"])
     phase_runs = [phase_cpu() for _ in range(1 if quick else 3)]
     loads = phase_runs[0]
@@ -233,12 +257,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
     )
+    parser.add_argument(
+        "--against",
+        metavar="PYTHON",
+        help="also time another checkout's commands (the Python of its environment), interleaved",
+    )
+    parser.add_argument("--against-label", default="other checkout", help="name of that code in the table")
     add_output_args(parser, "command_wall")
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
     repeats = 1 if args.quick else args.repeats
-    results = measure(args.quick, repeats)
+    results = measure(args.quick, repeats, (args.against_label, args.against) if args.against else None)
     results["label"] = args.label
     runs = [results]
     if args.before is not None:
@@ -246,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     headers = ["code", "command", "exit", "wall median [s]", "wall min [s]", "CPU median [s]", "runs"]
     table = [
         [
-            run["label"],
+            r.get("code", run["label"]),
             r["command"],
             str(r["exit_code"]),
             fmt(r["wall_median_s"], ".2f"),
@@ -261,8 +291,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for run in runs:
         if "load_average_1min" in run:
             start, end = run["load_average_1min"]
+            codes = " and ".join(dict.fromkeys(r.get("code", run["label"]) for r in run["rows"]))
             lines.append(
-                f"- {run['label']}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
+                f"- {codes}: 1-minute load average {start:.1f} at the start, {end:.1f} at the end "
                 f"({machine_info()['nproc']} CPUs); wall times grow with it, CPU times much less."
             )
         if run.get("phases_cpu_s"):
