@@ -137,18 +137,38 @@ def _env() -> dict[str, str]:
     return env
 
 
-def time_command(args: Sequence[str], python: str = sys.executable) -> tuple[float, float, int]:
+#: ``python -m MODULE ARGS`` as the command runs it, and at its exit the CPU time of this process alone (not
+#: of the processes it waited for) written to the file named by :data:`OWN_CPU_ENV`.
+OWN_CPU_WRAPPER = """
+import atexit, os, resource, runpy, sys
+def _own():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    with open(os.environ["PAM_AXIS_BENCH_OWN_CPU"], "w") as fh:
+        fh.write(repr(r.ru_utime + r.ru_stime))
+atexit.register(_own)
+sys.argv = sys.argv[1:]
+runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+"""
+OWN_CPU_ENV = "PAM_AXIS_BENCH_OWN_CPU"
+
+
+def time_command(args: Sequence[str], python: str = sys.executable) -> tuple[float, float, int, float]:
     """One fresh process ``python ARGS`` in an empty folder: wall and CPU time (user + system), exit code.
 
-    The CPU time is that of the process and of the processes it waited for (the figure process).
+    The CPU time is that of the process and of the processes it waited for (the figure process); the last
+    item is the CPU time of the process alone (the whole one where ``ARGS`` is not ``-m MODULE ...``, which
+    runs through :data:`OWN_CPU_WRAPPER`).
     """
     with tempfile.TemporaryDirectory(prefix="pam-axis-command-") as tmp:
+        own_file = Path(tmp) / "own-cpu"
+        env = {**_env(), OWN_CPU_ENV: str(own_file)}
+        command = ["-c", OWN_CPU_WRAPPER, *args[1:]] if args[0] == "-m" else list(args)
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(
-            [python, *args],
+            [python, *command],
             cwd=tmp,
-            env=_env(),
+            env=env,
             capture_output=True,
             text=True,
             timeout=600,
@@ -156,10 +176,11 @@ def time_command(args: Sequence[str], python: str = sys.executable) -> tuple[flo
         )
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        own = float(own_file.read_text()) if own_file.is_file() else cpu
     if proc.returncode not in (0, 2):
         raise RuntimeError(f"{' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
-    return wall, cpu, proc.returncode
+    return wall, cpu, proc.returncode, own
 
 
 def profile_run(args: Sequence[str]) -> dict[str, float]:
@@ -191,7 +212,7 @@ def profile_run(args: Sequence[str]) -> dict[str, float]:
 
 
 def _rows(
-    samples: dict[str, list[tuple[float, float, int]]], label: str | None = None
+    samples: dict[str, list[tuple[float, float, int, float]]], label: str | None = None
 ) -> list[dict[str, Any]]:
     rows = []
     for name, runs in samples.items():
@@ -202,6 +223,7 @@ def _rows(
             "wall_median_s": float(np.median([r[0] for r in runs])),
             "wall_min_s": float(np.min([r[0] for r in runs])),
             "cpu_median_s": float(np.median([r[1] for r in runs])),
+            "own_cpu_median_s": float(np.median([r[3] for r in runs])),
             "exit_code": runs[0][2],
         })  # fmt: skip
     return rows
@@ -218,8 +240,8 @@ def measure(quick: bool, repeats: int, against: tuple[str, str] | None = None) -
     pythons = [sys.executable] + ([against[1]] if against else [])
     for python in pythons:
         time_command(cases["run nominal --out DIR"], python)  # fills the kernel cache if it is empty
-    samples: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
-    other: dict[str, list[tuple[float, float, int]]] = {name: [] for name in cases}
+    samples: dict[str, list[tuple[float, float, int, float]]] = {name: [] for name in cases}
+    other: dict[str, list[tuple[float, float, int, float]]] = {name: [] for name in cases}
     for _ in range(repeats):
         for name, args in cases.items():
             if against:
@@ -273,7 +295,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     runs = [results]
     if args.before is not None:
         runs.insert(0, json.loads(args.before.read_text())["results"])
-    headers = ["code", "command", "exit", "wall median [s]", "wall min [s]", "CPU median [s]", "runs"]
+    headers = [
+        "code",
+        "command",
+        "exit",
+        "wall median [s]",
+        "wall min [s]",
+        "CPU median [s]",
+        "CPU of the process alone, median [s]",
+        "runs",
+    ]
     table = [
         [
             r.get("code", run["label"]),
@@ -282,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             fmt(r["wall_median_s"], ".2f"),
             fmt(r["wall_min_s"], ".2f"),
             fmt(r["cpu_median_s"], ".2f"),
+            fmt(r.get("own_cpu_median_s", float("nan")), ".2f"),
             str(r["repeats"]),
         ]
         for run in runs

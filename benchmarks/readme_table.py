@@ -122,24 +122,34 @@ def rows() -> tuple[list[list[str]], list[str]]:
         machines.append(machine_line(roll["machine"]))
     cold = _load("cold_start")
     if cold is not None:
-        by = {(r["method"], r["case"]): r for r in cold["results"]}
+        results = cold["results"]
+        label = results.get("label") if isinstance(results, dict) else None
+        found = results["rows"] if isinstance(results, dict) else results
+        # this checkout's rows (a run with --against holds another checkout's too)
+        by = {(r["method"], r["case"]): r for r in found if r.get("code", label) == label}
         methods = [m for m in ("paper", "rti") if (m, "cold") in by and (m, "warm") in by]
         if methods:
 
             def _cold_figure(m: str) -> str:
                 warm, empty = by[(m, "warm")], by[(m, "cold")]
-                text = f"{m} {warm['total_s']:.1f} / {empty['total_s']:.1f} s"
-                if "cpu_total_s" in warm and "cpu_total_s" in empty:
+                key = "process_wall_s" if "process_wall_s" in warm else "total_s"
+                text = f"{m} {warm[key]:.1f} / {empty[key]:.1f} s"
+                if "process_cpu_s" in warm:
+                    text += f" wall, {warm['process_cpu_s']:.1f} / {empty['process_cpu_s']:.1f} s CPU"
+                    text += f" ({empty['own_cpu_s']:.1f} s of it in the run's process)"
+                elif "cpu_total_s" in warm and "cpu_total_s" in empty:
                     text += f" wall, {warm['cpu_total_s']:.1f} / {empty['cpu_total_s']:.1f} s CPU"
                 return text
 
-            figure = "; ".join(_cold_figure(m) for m in methods)
+            load = results.get("load_average_1min") if isinstance(results, dict) else None
+            at = f" (at a 1-minute load of {min(load):.0f} to {max(load):.0f})" if load else ""
+            figure = "; ".join(_cold_figure(m) for m in methods) + at
             what = "fresh process: start-up and nominal run, kernel cache filled / empty"
             out.append([what, figure, "cold_start"])
             machines.append(machine_line(cold["machine"]))
     wall = _load("command_wall")
     if wall is not None:
-        by = {r["command"]: r for r in wall["results"]["rows"]}
+        by = {r["command"]: r for r in wall["results"]["rows"] if "code" not in r}  # not an --against row
         run, refused = by.get("run nominal --out DIR"), by.get("run nominal --mass-kg -1 (refused)")
         python = by.get("python -c pass")
         if run is not None and refused is not None and python is not None:
