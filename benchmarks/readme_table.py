@@ -155,8 +155,10 @@ def rows() -> tuple[list[list[str]], list[str]]:
         if run is not None and refused is not None and python is not None:
             load = wall["results"].get("load_average_1min")
             at = f" at a 1-minute load of {max(load):.0f}" if load else ""
+            own = run.get("own_cpu_median_s")
+            alone = f" ({own:.2f} s of it in the command's process, up to its exit handlers)" if own else ""
             figure = (
-                f"{run['wall_median_s']:.2f} s wall{at}, {run['cpu_median_s']:.2f} s CPU; refused "
+                f"{run['wall_median_s']:.2f} s wall{at}, {run['cpu_median_s']:.2f} s CPU{alone}; refused "
                 f"(--mass-kg -1) {refused['cpu_median_s']:.2f} s CPU (Python alone "
                 f"{python['cpu_median_s']:.2f} s)"
             )
