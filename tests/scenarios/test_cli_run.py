@@ -182,15 +182,17 @@ def test_ctrl_c_while_writing_leaves_nothing(with_rrd, workdir, monkeypatch):
     """Interrupted after the CSV and the scenario are written, while the figure is drawn."""
     seen = {}
 
-    def interrupted_figure(series, path, title=None, events=()):
+    def interrupted_figure(self, series, path, title=None, events=()):
         seen["partial"] = sorted(os.listdir(Path(path).parent))
+        seen["figure process"] = self._proc
         raise Interrupt
 
-    monkeypatch.setattr(cmd_run, "default_figure", interrupted_figure)
+    monkeypatch.setattr(cmd_run.FigureProcess, "draw", interrupted_figure)
     extra = ["--save", "run.rrd"] if with_rrd else []
     assert run_cli(["nominal", *SHORT, "--out", "runs/deep/out", *extra]) == 130
     assert seen["partial"] == ["scenario.toml", "timeseries.csv", "timeseries.parquet"]
     assert files_under(workdir) == []  # not even the parents that were made for it
+    assert seen["figure process"] is not None and seen["figure process"].returncode is not None  # stopped
 
 
 def test_failed_run_exit_1_names_sim_time_and_keeps_its_files(workdir, capsys):
