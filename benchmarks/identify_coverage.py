@@ -42,7 +42,7 @@ from pam_axis.scenarios.engines import open_executor
 from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml
 from pam_axis.twin.identification.dynamics import DEFAULT_FIT, DynamicsSettings, identify_dynamics
 from pam_axis.twin.identification.structure import describe, identify_structure
-from pam_axis.twin.param_files import get_value
+from pam_axis.twin.param_files import apply_tables, get_value
 from pam_axis.twin.params import PlantParameters
 from pam_axis.twin.recording import read_recording
 
@@ -64,9 +64,15 @@ STRUCTURE_TRUTH = {
 
 
 def _rows(fit, params: PlantParameters, structure: paper_plant.Structure) -> list[dict]:
+    """One row per compared parameter and per combination of the fit.
+
+    ``counted``: whether the row is one of what the fit reports as identified - a parameter, unless it is a
+    member of a combination the data do not separate (then the combination is counted in its place).
+    """
     iv = fit.intervals
     assert iv is not None
     z = 1.959963984540054
+    apart = {m for c in fit.combinations if not c.separated for m in c.combination.members}
     rows = []
     for i, p in enumerate(fit.parameters):
         if p.path in STRUCTURE_TRUTH:
@@ -87,12 +93,34 @@ def _rows(fit, params: PlantParameters, structure: paper_plant.Structure) -> lis
         rows.append(
             {
                 "path": p.path,
+                "kind": "parameter",
+                "counted": p.path not in apart,
                 "truth": truth,
                 "value": x,
                 "error_rel": (x - truth) / truth if truth else float("nan"),
                 "se": {k: float(v) for k, v in se.items()},
                 "inside": {k: bool(abs(x - truth) <= z * v) for k, v in se.items()},
                 "halves": [float(iv.halves[0, i]), float(iv.halves[1, i])],
+            }
+        )
+    for c in fit.combinations:
+        truth = c.combination.of(params)
+        se = {"white": c.white, "block": c.block, "recommended": c.recommended}
+        if c.within is not None:
+            se["chosen alone"] = c.within
+        rows.append(
+            {
+                "path": c.name,
+                "kind": "combination",
+                "counted": not c.separated,
+                "why": c.why,
+                "correlation": c.correlation,
+                "truth": truth,
+                "value": c.value,
+                "error_rel": (c.value - truth) / truth if truth else float("nan"),
+                "se": {k: float(v) for k, v in se.items()},
+                "inside": {k: bool(abs(c.value - truth) <= z * v) for k, v in se.items()},
+                "halves": list(c.halves),
             }
         )
     return rows
@@ -135,6 +163,16 @@ def one_plant(
                                          model_file=str(folder / f"auto{index}.toml"))  # fmt: skip
                 m = paper_plant.metrics(run)
                 loops["identified, --structure auto"] = {k: float(m[k]) for k in POSITION}
+                given = mass_given_fit(choice, rec_path, folder, index, params, settings)
+                auto["mass_given"] = {
+                    "rows": _rows(given, params, plant_structure),
+                    "fit_wall_time_s": given.wall_time_s,
+                    "evaluations": given.evaluations,
+                }
+                run = paper_plant.record(params, plant_structure, "nominal", seed=seed + 50,
+                                         model_file=str(folder / f"given{index}.toml"))  # fmt: skip
+                m = paper_plant.metrics(run)
+                loops["identified, auto, carriage mass given"] = {k: float(m[k]) for k in POSITION}
         loop_s = time.perf_counter() - t1
     elif structure:  # the recording as its own held-out one: the script's path, not a result
         auto = _auto(auto_fit(rec_path, rec_path, folder, index, paths, settings), params, plant_structure)
@@ -167,6 +205,26 @@ def auto_fit(
     return choice
 
 
+#: The key a bench measures apart from the recordings: the weighed carriage (``--fix``).
+GIVEN = "mechanics.carriage_mass"
+
+
+def mass_given_fit(choice, rec_path: Path, folder: Path, index: int, params: PlantParameters, settings):
+    """Refit the chosen structure with the carriage mass given (weighed: the plant's); ``given<i>.toml``.
+
+    What ``identify dynamics --structure <the chosen one> --fix mechanics.carriage_mass`` does with the mass
+    in the ``--plant`` file; it starts from the structure fit's values.
+    """
+    best = choice.best
+    base = apply_tables(best.fit.plant, {"mechanics": {"carriage_mass": params.mechanics.carriage_mass}})
+    keys = [p for p in best.fit.paths if p != GIVEN]
+    with open_executor("local", 2) as executor:
+        fit = identify_dynamics([read_recording(rec_path)], base, keys, settings, executor)
+    text = identified_toml(fit, [rec_path.name], "benchmark", best.structure, [GIVEN])
+    (folder / f"given{index}.toml").write_text(text)
+    return fit
+
+
 def _auto(choice, params: PlantParameters, plant_structure: paper_plant.Structure) -> dict:
     """Return the rows, the reason, the weights and the wall time of a structure choice."""
     return {
@@ -178,21 +236,60 @@ def _auto(choice, params: PlantParameters, plant_structure: paper_plant.Structur
     }
 
 
-def measure(quick: bool, count: int, duration_s: float, structure: bool = False) -> dict:
+def _coverage(rows: list[dict], methods: tuple[str, ...], prefix: str = "") -> dict[str, float]:
+    """Return each method's coverage over the counted rows and over every parameter row (``... all``)."""
+    counted = [r for r in rows if r["counted"]]
+    params = [r for r in rows if r["kind"] == "parameter"]
+    out = {f"{prefix}{m}": float(np.mean([r["inside"][m] for r in counted])) for m in methods}
+    out |= {f"{prefix}{m} all": float(np.mean([r["inside"][m] for r in params])) for m in methods}
+    return out
+
+
+def per_kind(rows: list[dict], method: str) -> dict[str, str]:
+    """Inside / cases of each parameter and combination over the plants (``counted`` rows only)."""
+    out: dict[str, list[int]] = {}
+    for r in rows:
+        if r["counted"]:
+            hit = out.setdefault(r["path"], [0, 0])
+            hit[0] += r["inside"][method]
+            hit[1] += 1
+    return {k: f"{a}/{b}" for k, (a, b) in out.items()}
+
+
+def measure(
+    quick: bool, count: int, duration_s: float, structure: bool = False, keep: Path | None = None
+) -> dict:
     """Every plant of :func:`paper_plant.plants`, and the coverage over all of them."""
     plants = paper_plant.plants(count)
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [
-            one_plant(i, plant, duration_s, quick, Path(tmp), structure) for i, plant in enumerate(plants)
-        ]
+        folder = Path(tmp) if keep is None else keep
+        folder.mkdir(parents=True, exist_ok=True)
+        runs = [one_plant(i, plant, duration_s, quick, folder, structure) for i, plant in enumerate(plants)]
     every = [r for run in runs for r in run["parameters"]]
-    coverage = {m: float(np.mean([r["inside"][m] for r in every])) for m in METHODS}
+    coverage = _coverage(every, METHODS)
+    kinds = {"default": per_kind(every, "recommended")}
     auto = [r for run in runs for r in run["structure_auto"].get("rows", [])]
     if auto:
-        coverage |= {
-            f"auto {m}": float(np.mean([r["inside"][m] for r in auto])) for m in (*METHODS, "chosen alone")
-        }
-    return {"runs": runs, "coverage": coverage, "level": 0.95, "cases": len(every), "duration_s": duration_s}
+        coverage |= _coverage(auto, (*METHODS, "chosen alone"), "auto ")
+        kinds["auto"] = per_kind(auto, "recommended")
+    given = [r for run in runs for r in run["structure_auto"].get("mass_given", {}).get("rows", [])]
+    if given:
+        coverage |= _coverage(given, METHODS, "mass given ")
+        kinds["mass given"] = per_kind(given, "recommended")
+    return {
+        "runs": runs,
+        "coverage": coverage,
+        "per_kind": kinds,
+        "level": 0.95,
+        "cases": sum(r["counted"] for r in every),
+        "duration_s": duration_s,
+    }
+
+
+def _counted(r: dict) -> str:
+    if r["kind"] == "combination":
+        return "yes (members not separated: " + r["why"] + ")" if r["counted"] else "no (members separated)"
+    return "yes" if r["counted"] else "no (in a combination)"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -202,8 +299,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plants", type=int, default=4, help="how many plants (4)")
     parser.add_argument("--duration-s", type=float, default=20.0, help="recording per plant, s (20)")
     parser.add_argument(
-        "--structure-auto", action="store_true", help="also identify with --structure auto (4 fits a plant)"
+        "--structure-auto",
+        action="store_true",
+        help="also identify with --structure auto (4 fits a plant), then the chosen structure with the "
+        "carriage mass given",
     )
+    parser.add_argument("--keep", type=Path, metavar="DIR", help="keep the recordings and models in DIR")
     add_output_args(parser, "identify_coverage")
     args = parser.parse_args(argv)
     res = measure(
@@ -211,9 +312,10 @@ def main(argv: list[str] | None = None) -> int:
         1 if args.quick else args.plants,
         2.0 if args.quick else args.duration_s,
         args.structure_auto,
+        args.keep,
     )
     headers = ["plant", "parameter", "truth", "identified", "error [%]", "se Jacobian", "se block",
-               "se recommended", "inside (J / block / rec.)"]  # fmt: skip
+               "se recommended", "inside (J / block / rec.)", "counted"]  # fmt: skip
     rows = []
     for run in res["runs"]:
         for r in run["parameters"]:
@@ -221,22 +323,42 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
                          fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["white"], ".2g"),
                          fmt(r["se"]["block"], ".2g"), fmt(r["se"]["recommended"], ".2g"),
-                         inside])  # fmt: skip
+                         inside, _counted(r)])  # fmt: skip
     cov = res["coverage"]
-    line = (
-        f"coverage at 95 % over {res['cases']} plant x parameter cases: Jacobian {100 * cov['white']:.0f} %, "
-        f"block sandwich {100 * cov['block']:.0f} %, recommended {100 * cov['recommended']:.0f} %"
+
+    def coverage_line(label: str, prefix: str, methods: tuple[str, ...], cases: int) -> str:
+        return (
+            f"{label}, coverage at 95 % over {cases} cases of what is reported as identified: "
+            + ", ".join(f"{m} {100 * cov[prefix + m]:.0f} %" for m in methods)
+            + " (over every parameter, combinations not counted: recommended "
+            + f"{100 * cov[prefix + 'recommended all']:.0f} %)"
+        )
+
+    line = coverage_line("default structure", "", METHODS, res["cases"])
+    kinds = "\n".join(
+        f"recommended interval, inside / cases by parameter ({label}): "
+        + ", ".join(f"{k} {v}" for k, v in kind.items())
+        for label, kind in res["per_kind"].items()
     )
-    auto_rows = [
-        [str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
-         fmt(100 * r["error_rel"], "+.2f"), fmt(r["se"]["chosen alone"], ".2g"),
-         fmt(r["se"]["recommended"], ".2g"),
-         " / ".join("yes" if r["inside"][m] else "no" for m in ("chosen alone", "recommended"))]
-        for run in res["runs"]
-        for r in run["structure_auto"].get("rows", [])
-    ]  # fmt: skip
     auto_headers = ["plant", "parameter", "truth", "identified", "error [%]", "se chosen alone",
-                    "se averaged", "inside (chosen alone / averaged)"]  # fmt: skip
+                    "se averaged", "inside (chosen alone / averaged)", "counted"]  # fmt: skip
+
+    def auto_table(key: str) -> list[list[str]]:
+        out = []
+        for run in res["runs"]:
+            part = run["structure_auto"]
+            part = part.get("mass_given", {}) if key == "mass_given" else part
+            for r in part.get("rows", []):
+                alone = r["se"].get("chosen alone", r["se"]["recommended"])
+                out.append([str(run["plant"]), r["path"], fmt(r["truth"], ".4g"), fmt(r["value"], ".4g"),
+                            fmt(100 * r["error_rel"], "+.2f"), fmt(alone, ".2g"),
+                            fmt(r["se"]["recommended"], ".2g"),
+                            " / ".join("yes" if abs(r["value"] - r["truth"]) <= 1.959963984540054 * v
+                                       else "no" for v in (alone, r["se"]["recommended"])),
+                            _counted(r)])  # fmt: skip
+        return out
+
+    auto_rows, given_rows = auto_table("rows"), auto_table("mass_given")
     reasons = [
         f"plant {run['plant']}: {run['structure_auto']['reason']}. Weights of the averaged intervals "
         f"(variance inflation c = {run['structure_auto']['inflation']:.3g}): "
@@ -254,21 +376,33 @@ def main(argv: list[str] | None = None) -> int:
         f"plant {r['plant']}: record {r['record_wall_time_s']:.0f} s, fit {r['fit_wall_time_s']:.0f} s "
         f"({r['evaluations']} evaluations of {r['windows']} windows)"
         + (f", auto {r['structure_auto']['fit_wall_time_s']:.0f} s" if r["structure_auto"] else "")
+        + (
+            f", mass given {r['structure_auto']['mass_given']['fit_wall_time_s']:.0f} s"
+            if r["structure_auto"].get("mass_given")
+            else ""
+        )
         + f", load {r['load_average_1min']:.1f}"
         for r in res["runs"]
     )
     info = machine_info()
     print(text_table(headers, rows))
     print(line)
+    auto_line = given_line = ""
     if auto_rows:
-        auto_line = (
-            f"--structure auto, coverage at 95 % over {len(auto_rows)} cases: "
-            + ", ".join(f"{m} {100 * cov[f'auto {m}']:.0f} %" for m in (*METHODS, "chosen alone"))
-            + " (recommended: averaged over the structures)"
-        )
+        n_auto = sum(r["counted"] for run in res["runs"] for r in run["structure_auto"]["rows"])
+        auto_line = coverage_line("--structure auto", "auto ", (*METHODS, "chosen alone"), n_auto)
+        auto_line += " (recommended: averaged over the structures)"
         print(text_table(auto_headers, auto_rows))
         print(auto_line)
         print("\n".join(reasons))
+    if given_rows:
+        n_given = sum(
+            r["counted"] for run in res["runs"] for r in run["structure_auto"]["mass_given"]["rows"]
+        )
+        given_line = coverage_line("chosen structure, carriage mass given", "mass given ", METHODS, n_given)
+        print(text_table(auto_headers, given_rows))
+        print(given_line)
+    print(kinds)
     if loop_rows:
         print(text_table(loop_headers, loop_rows))
     print(timing)
@@ -284,6 +418,13 @@ def main(argv: list[str] | None = None) -> int:
         md += "\nWith --structure auto:\n\n" + markdown_table(auto_headers, auto_rows)
         md += f"\n\n{auto_line}\n\n"
         md += "\n".join(f"- {r}" for r in reasons) + "\n"
+    if given_rows:
+        md += (
+            "\nThe chosen structure refitted with the carriage mass given (the plant's, as weighed; "
+            "`--fix mechanics.carriage_mass`), from the structure fit's values:\n\n"
+        )
+        md += markdown_table(auto_headers, given_rows) + f"\n\n{given_line}\n"
+    md += "\n" + "\n\n".join(kinds.splitlines()) + "\n"
     if loop_rows:
         md += "\nThe nominal scenario on each plant, true carriage position:\n\n"
         md += markdown_table(loop_headers, loop_rows) + "\n"

@@ -39,6 +39,13 @@ def add_dynamics_arguments(p: argparse.ArgumentParser) -> None:
         "force-map scale)",
     )
     p.add_argument(
+        "--fix",
+        metavar="table.key,...",
+        help="parameters held at their given values (of --plant, else the defaults), left out of the fit: "
+        "e.g. mechanics.carriage_mass with the weighed carriage's mass in the --plant file (recordings "
+        "nearly cannot separate the mass from the force-map scale)",
+    )
+    p.add_argument(
         "--validate", metavar="REC.csv", help="a held-out recording replayed with start and result"
     )
     p.add_argument(
@@ -80,7 +87,13 @@ def run_dynamics(args: argparse.Namespace) -> int:
     from pam_axis.twin.identification import dynamics as dyn
     from pam_axis.twin.identification import structure as st
 
-    paths = fit_paths(args.fit, dyn.DEFAULT_FIT)
+    fixed = fixed_paths(args.fix)
+    both = [k for k in fixed if args.fit is not None and k in fit_paths(args.fit, ())]
+    if both:
+        raise InputError(f"--fix {shown(both[0])}: also named in --fit; a key is fitted or given, not both")
+    paths = [k for k in fit_paths(args.fit, dyn.DEFAULT_FIT) if k not in fixed]
+    if not paths:
+        raise InputError(f"--fix {shown(args.fix)}: leaves nothing to fit")
     if args.validate is not None:
         same = [f for f in args.recordings if _same_file(f, args.validate)]
         if same:
@@ -109,7 +122,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
     base = load_parameter_file(args.plant) if args.plant else PlantParameters()
     if isinstance(structure, dict):
         base = st.with_structure(base, structure)
-        paths += [k for k in st.structure_keys(structure, base) if k not in paths]
+        paths += [k for k in st.structure_keys(structure, base) if k not in paths and k not in fixed]
     check_fit_ranges(base, dyn.fit_parameters(base, paths))
     # --out is checked, and held against other writers, before the recordings are read and during the fit
     reservation = reserve_out_dir(args.out, overwrite=args.overwrite, files=OUTPUT_FILES)
@@ -134,7 +147,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
             choice = None
             if structure == "auto":
                 choice = st.identify_structure(
-                    recordings, base, paths, held_out, settings, executor, progress
+                    recordings, base, paths, held_out, settings, executor, progress, fixed=fixed
                 )
                 fit, validation = choice.best.fit, choice.best.validation
             else:
@@ -144,9 +157,9 @@ def run_dynamics(args: argparse.Namespace) -> int:
         date = report.today()
         written = write_outputs(
             reservation,
-            toml_text=report.identified_toml(fit, args.recordings, date, chosen),
+            toml_text=report.identified_toml(fit, args.recordings, date, chosen, fixed),
             report_text=report.report_md(
-                fit, args.recordings, date, settings, validation, args.engine, choice, chosen
+                fit, args.recordings, date, settings, validation, args.engine, choice, chosen, fixed
             ),
             draw_figure=lambda path: report.plot_fit(fit, path, validation),
         )
@@ -184,6 +197,30 @@ def fit_paths(text: str | None, default: Sequence[str]) -> list[str]:
                 f"--fit {shown(path)}: the {path.partition('.')[0]} settings are not fitted (fit keys of "
                 "mechanics, muscle, valve, supply or friction)"
             )
+    return paths
+
+
+def fixed_paths(text: str | None) -> list[str]:
+    """Return the keys of ``--fix KEY,...`` (none when the option is not given).
+
+    Raises
+    ------
+    InputError
+        An empty list, a key that is not a numeric key of the parameter set, a key named twice.
+    """
+    if text is None:
+        return []
+    from pam_axis.twin.param_files import numeric_keys
+
+    paths = [k.strip() for k in text.split(",") if k.strip()]
+    if not paths:
+        raise InputError(f"--fix {shown(text)}: name at least one parameter (e.g. mechanics.carriage_mass)")
+    allowed = numeric_keys()
+    for i, path in enumerate(paths):
+        if path not in allowed:
+            raise InputError(f"--fix {shown(path)}: not a numeric key of the parameter set")
+        if path in paths[:i]:
+            raise InputError(f"--fix {shown(path)}: named twice")
     return paths
 
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from pam_axis.errors import InputError
 from pam_axis.fields import Style, check_fields, declare
+from pam_axis.twin.identification.combinations import CombinationEstimate, combinations_of
 from pam_axis.twin.identification.intervals import Intervals, intervals
 
 if TYPE_CHECKING:  # SciPy, MuJoCo and the compiled plant are imported where they are used, not at import:
@@ -397,6 +398,8 @@ class DynamicsFit:
     bound_flags : the values at a bound (:func:`at_bounds`), also the first of ``warnings``.
     start_prediction, final_prediction : (W, N, 3) predictions, for the figure.
     data : the windows and their measurements.
+    combinations : the combinations of fitted parameters the data determine where they cannot separate
+        them, with their intervals (:mod:`pam_axis.twin.identification.combinations`).
     """
 
     parameters: list[FitParameter]
@@ -420,6 +423,7 @@ class DynamicsFit:
     start_prediction: np.ndarray | None = None
     final_prediction: np.ndarray | None = None
     data: WindowData | None = None
+    combinations: tuple[CombinationEstimate, ...] = ()
 
     @property
     def paths(self) -> list[str]:
@@ -459,16 +463,28 @@ def at_bounds(parameters: Sequence[FitParameter], value: np.ndarray) -> list[str
     """
     out = []
     for p, x in zip(parameters, np.asarray(value, float).tolist(), strict=True):
-        span = p.upper - p.lower
-        if not math.isfinite(span):
-            continue
-        for side, bound in (("lower", p.lower), ("upper", p.upper)):
-            if abs(x - bound) <= BOUND_MARGIN * span:
-                out.append(
-                    f"{p.path} = {x:.4g} {p.unit} is at its {side} bound {bound:.4g} (fit range "
-                    f"[{p.lower:.4g}, {p.upper:.4g}] {p.unit}): the rig's value may lie beyond it"
-                )
+        for side, bound in _bounds_reached(p, x):
+            out.append(
+                f"{p.path} = {x:.4g} {p.unit} is at its {side} bound {bound:.4g} (fit range "
+                f"[{p.lower:.4g}, {p.upper:.4g}] {p.unit}): the rig's value may lie beyond it"
+            )
     return out
+
+
+def _bounds_reached(p: FitParameter, x: float) -> list[tuple[str, float]]:
+    """Return the (side, bound) pairs ``x`` is within :data:`BOUND_MARGIN` of its range's width of."""
+    span = p.upper - p.lower
+    if not math.isfinite(span):
+        return []
+    return [(s, b) for s, b in (("lower", p.lower), ("upper", p.upper)) if abs(x - b) <= BOUND_MARGIN * span]
+
+
+def at_bound_mask(parameters: Sequence[FitParameter], value: np.ndarray) -> list[bool]:
+    """For each parameter, whether its value is at a bound (the values :func:`at_bounds` flags)."""
+    return [
+        bool(_bounds_reached(p, x))
+        for p, x in zip(parameters, np.asarray(value, float).tolist(), strict=True)
+    ]
 
 
 def fit_warnings(
@@ -617,6 +633,16 @@ def identify_dynamics(
         start_prediction=pred[0],
         final_prediction=pred[1],
         data=data,
+        combinations=combinations_of(
+            [p.path for p in parameters],
+            x,
+            honest,
+            cov,
+            corr,
+            plant,
+            at_bound_mask(parameters, x),
+            CORRELATION_WARNING,
+        ),
     )
 
 
@@ -675,6 +701,7 @@ __all__ = [
     "Validation",
     "WindowData",
     "WindowEvaluator",
+    "at_bound_mask",
     "at_bounds",
     "fit_parameters",
     "identify_dynamics",

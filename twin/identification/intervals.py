@@ -55,6 +55,8 @@ class Intervals:
     structures : how many fitted structures ``recommended`` is averaged over (1: this fit's alone;
         :func:`model_averaged`).
     within : this fit's own recommended standard error when ``recommended`` is averaged over structures.
+    block_covariance : the block sandwich's covariance (P, P), for the intervals of combinations of the
+        parameters (:mod:`pam_axis.twin.identification.combinations`).
     """
 
     white: np.ndarray
@@ -68,6 +70,7 @@ class Intervals:
     block_s: float
     structures: int = 1
     within: np.ndarray | None = None
+    block_covariance: np.ndarray | None = None
 
     @property
     def spread(self) -> np.ndarray:
@@ -189,6 +192,7 @@ def intervals(
         level=level,
         blocks=int(blocks.max()) + 1,
         block_s=block_s,
+        block_covariance=cov,
     )
 
 
@@ -219,22 +223,40 @@ def model_averaged(
     weights : the structures' weights (summing to 1).
     bounds : the fit's (lower, upper): the interval is cut to them.
     """
-    x = np.asarray(value, float)
-    vals = np.array([o[0] for o in others], float)
-    ses = np.array([o[1] for o in others], float)
-    w = np.asarray(weights, float)[:, None] * np.isfinite(vals)
-    w = w / np.where(w.sum(axis=0) > 0.0, w.sum(axis=0), 1.0)
-    terms = np.sqrt(np.where(np.isfinite(vals), ses, 0.0) ** 2 + np.nan_to_num(vals - x) ** 2)
-    with np.errstate(invalid="ignore"):
-        se = np.where(w > 0.0, w * terms, 0.0).sum(axis=0)
+    se = averaged_standard_error(
+        value, np.array([o[0] for o in others], float), np.array([o[1] for o in others], float), weights
+    )
     se = np.maximum(se, fit.recommended)  # never narrower than the structure's own interval
     z = z_of(fit.level)
+    x = np.asarray(value, float)
     lower, upper = x - z * se, x + z * se
     if bounds is not None:
         lower, upper = np.maximum(lower, bounds[0]), np.minimum(upper, bounds[1])
     return replace(
         fit, recommended=se, lower=lower, upper=upper, structures=len(others), within=fit.recommended
     )
+
+
+def averaged_standard_error(
+    value: np.ndarray, values: np.ndarray, errors: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """Return sum_i w_i sqrt(se_i^2 + (x_i - x)^2) over the structures i (:func:`model_averaged`).
+
+    Parameters
+    ----------
+    value : the chosen structure's values x (P,).
+    values, errors : every structure's values x_i and standard errors se_i (S, P), NaN where a structure
+        does not have the quantity (left out, the weights of the rest renormalised).
+    weights : the structures' weights (S,).
+    """
+    x = np.asarray(value, float)
+    vals = np.asarray(values, float)
+    ses = np.asarray(errors, float)
+    w = np.asarray(weights, float)[:, None] * np.isfinite(vals)
+    w = w / np.where(w.sum(axis=0) > 0.0, w.sum(axis=0), 1.0)
+    terms = np.sqrt(np.where(np.isfinite(vals), ses, 0.0) ** 2 + np.nan_to_num(vals - x) ** 2)
+    with np.errstate(invalid="ignore"):
+        return np.where(w > 0.0, w * terms, 0.0).sum(axis=0)
 
 
 def z_of(level: float) -> float:
@@ -247,6 +269,7 @@ def z_of(level: float) -> float:
 __all__ = [
     "METHOD",
     "Intervals",
+    "averaged_standard_error",
     "block_sandwich",
     "half_values",
     "intervals",

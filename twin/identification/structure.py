@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_axis.twin.identification.combinations import averaged_combinations
 from pam_axis.twin.identification.dynamics import (
     DynamicsFit,
     DynamicsSettings,
@@ -211,7 +212,8 @@ def structure_weights(fits: Sequence[DynamicsFit]) -> tuple[np.ndarray, float]:
 def averaged_fit(fits: Sequence[DynamicsFit], chosen: int, weights: np.ndarray) -> DynamicsFit:
     """Return the chosen fit with its recommended intervals averaged over all candidates.
 
-    The averaging is :func:`~pam_axis.twin.identification.intervals.model_averaged`.
+    The averaging is :func:`~pam_axis.twin.identification.intervals.model_averaged`, that of the
+    combinations :func:`~pam_axis.twin.identification.combinations.averaged_combinations`.
     """
     fit = fits[chosen]
     assert fit.intervals is not None
@@ -229,7 +231,10 @@ def averaged_fit(fits: Sequence[DynamicsFit], chosen: int, weights: np.ndarray) 
     bounds = (np.array([p.lower for p in fit.parameters]), np.array([p.upper for p in fit.parameters]))
     iv = model_averaged(fit.intervals, fit.value, others, weights, bounds)
     return dataclasses.replace(
-        fit, intervals=iv, warnings=fit_warnings(fit.parameters, fit.value, iv.recommended, fit.correlation)
+        fit,
+        intervals=iv,
+        warnings=fit_warnings(fit.parameters, fit.value, iv.recommended, fit.correlation),
+        combinations=averaged_combinations(fit.combinations, [f.combinations for f in fits], weights),
     )
 
 
@@ -269,8 +274,11 @@ def identify_structure(
     executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
     candidates: Sequence[Mapping[str, str]] = CANDIDATES,
+    fixed: Sequence[str] = (),
 ) -> StructureChoice:
     """Fit every candidate structure (default :data:`CANDIDATES`) and choose one (module docstring).
+
+    ``fixed`` keys keep their values of ``base`` where a structure would add them to the fit (``--fix``).
 
     Raises
     ------
@@ -283,7 +291,7 @@ def identify_structure(
     out: list[Candidate] = []
     start = base
     for structure in (dict(c) for c in candidates):
-        keys = [*paths, *(k for k in structure_keys(structure, base) if k not in paths)]
+        keys = [*paths, *(k for k in structure_keys(structure, base) if k not in paths and k not in fixed)]
         plant = with_structure(start, structure)
         if progress is not None:
             progress(f"structure {describe(structure)}: fitting {len(keys)} parameters")

@@ -13,7 +13,7 @@ from pam_axis.twin.identification import structure as st
 from pam_axis.twin.identification.dynamics import DynamicsFit, DynamicsSettings, Validation
 from pam_axis.twin.identification.intervals import METHOD
 from pam_axis.twin.identification.structure import StructureChoice
-from pam_axis.twin.param_files import dump_parameters, identified_source
+from pam_axis.twin.param_files import dump_parameters, field_meta, get_value, identified_source
 
 IDENTIFIED_FILE = "identified.toml"
 REPORT_FILE = "report.md"
@@ -43,9 +43,17 @@ def today() -> str:
 
 
 def identified_toml(
-    fit: DynamicsFit, files: Sequence[str], date: str, structure: Mapping[str, str] | None = None
+    fit: DynamicsFit,
+    files: Sequence[str],
+    date: str,
+    structure: Mapping[str, str] | None = None,
+    fixed: Sequence[str] = (),
 ) -> str:
-    """Write the partial parameter file of the fitted values (and the structure's options, if one was set)."""
+    """Write the partial parameter file of the fitted values (and the structure's options, if one was set).
+
+    ``fixed``: the keys held at their given values (``--fix``); they are written too, so that the file used as
+    the controller's model has them, with the source ``given (--fix), not fitted``.
+    """
     names = [Path(f).name for f in files]
     se = fit.standard_error if fit.intervals is None else fit.intervals.recommended
     sources = {
@@ -58,7 +66,9 @@ def identified_toml(
     )
     chosen = dict(structure or {})
     sources |= {k: f"chosen by pam-axis identify dynamics --structure, {date}" for k in chosen}
-    return dump_parameters(fit.plant, keys=[*chosen, *fit.paths], sources=sources, header=header)
+    given = [k for k in fixed if k not in fit.paths]
+    sources |= {k: "given (--fix), not fitted" for k in given}
+    return dump_parameters(fit.plant, keys=[*chosen, *given, *fit.paths], sources=sources, header=header)
 
 
 def _g(x: float) -> str:
@@ -81,8 +91,12 @@ def report_md(
     engine: str = "",
     choice: StructureChoice | None = None,
     structure: Mapping[str, str] | None = None,
+    fixed: Sequence[str] = (),
 ) -> str:
-    """Write the fit's report (Markdown); with the structure comparison of ``--structure auto``."""
+    """Write the fit's report (Markdown); with the structure comparison of ``--structure auto``.
+
+    ``fixed``: the keys held at their given values (``--fix``), listed with them.
+    """
     names = ", ".join(Path(f).name for f in files)
     lines = [
         "# Identified plant dynamics",
@@ -104,6 +118,13 @@ def report_md(
             f"| {p.path} | {_g(p.start)} | {_g(x)} | {_g(se)} | [{_g(p.lower)}, {_g(p.upper)}] | {p.unit} |"
         )
     lines += ["", RANGE_NOTE]
+    if fixed:
+        lines += [
+            "",
+            "**Given, not fitted** (`--fix`, the values of the `--plant` file or the defaults):",
+            "",
+        ]
+        lines += [f"- {k} = {_g(float(get_value(fit.plant, k)))} {field_meta(k).bounds.unit}" for k in fixed]
     if fit.bound_flags:
         lines += ["", "**At a bound** (within 1 % of the fit range's width):", ""]
         lines += [f"- {w}" for w in fit.bound_flags]
@@ -132,6 +153,7 @@ def report_md(
             "cannot see: compare structures for that.",
             "",
         ]
+    lines += combinations_section(fit)
     lines += [
         "## Prediction errors over the windows",
         "",
@@ -203,6 +225,53 @@ def report_md(
     lines += [f"- {w}" for w in fit.warnings] or ["- none"]
     lines += ["", f"![windows]({FIGURE_FILE})", ""]
     return "\n".join(lines)
+
+
+def combinations_section(fit: DynamicsFit) -> list[str]:
+    """Return the report's section on what the data cannot separate: the combinations and their intervals.
+
+    Each pair of :data:`~pam_axis.twin.identification.combinations.COMBINATIONS` whose members are both
+    fitted: where the data do not separate them, the members are listed as not separately identifiable (with
+    the correlation and the reason) and the combination as what is identified, with its interval.
+    """
+    if not fit.combinations:
+        return []
+    level = f"{100 * fit.combinations[0].level:g} %"
+    lines = [
+        "## Combinations: what the data determine where they do not separate two parameters",
+        "",
+        f"| combination | members | identified | {level} interval | se recommended | se block sandwich | "
+        "se Jacobian | first half | second half | r of the members | separately identifiable | unit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in fit.combinations:
+        d = c.combination
+        lines.append(
+            f"| {d.name} ({d.formula}) | {', '.join(d.members)} | {_g(c.value)} | [{_g(c.lower)}, "
+            f"{_g(c.upper)}] | {_g(c.recommended)} | {_g(c.block)} | {_g(c.white)} | {_g(c.halves[0])} | "
+            f"{_g(c.halves[1])} | {c.correlation:+.3f} | {'yes' if c.separated else 'no: ' + c.why} | "
+            f"{d.unit} |"
+        )
+    apart = [c for c in fit.combinations if not c.separated]
+    if apart:
+        lines += [
+            "",
+            "**Not separately identifiable** (the combination is what these recordings identify):",
+            "",
+        ]
+        lines += [
+            f"- {' and '.join(c.combination.members)} ({c.why}): {c.combination.reason}. Identified: "
+            f"{c.name} = {_g(c.value)} {c.combination.unit}, {level} interval "
+            f"[{_g(c.lower)}, {_g(c.upper)}]; "
+            "the members' own values and intervals above are one split of it among many that fit as well."
+            for c in apart
+        ]
+    if any(c.within is not None for c in fit.combinations):
+        lines += [
+            "",
+            "With several structures, the recommended se is averaged over them like the parameters'.",
+        ]
+    return [*lines, ""]
 
 
 def plot_fit(
