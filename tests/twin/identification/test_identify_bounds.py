@@ -165,3 +165,27 @@ def test_a_value_at_its_bound_is_flagged_in_the_report_and_the_last_line(heavy_r
     report = (out / "report.md").read_text()
     assert "**At a bound** (within 1 % of the fit range's width):" in report
     assert "- friction.pivot_coulomb = " in report.split("**At a bound**", 1)[1]
+
+
+@pytest.mark.slow
+def test_a_weighed_carriage_given_by_fix_separates_the_force_scale(heavy_rig: dict, capsys) -> None:
+    # the bench way to separate carriage mass and force scale: the weighed mass in the --plant file, held by
+    # --fix; the force scale starts 10 % off and must come out by itself
+    out = heavy_rig["root"] / "weighed"
+    plant = heavy_rig["root"] / "weighed.toml"
+    plant.write_text("[mechanics]\ncarriage_mass = 40.0\n\n[muscle]\nforce_scale = 1.1\n")
+    fit = "muscle.force_scale,friction.carriage_coulomb,friction.carriage_viscous"
+    argv = ["identify", "dynamics", str(heavy_rig["rec"]), "--fit", f"{fit},mechanics.carriage_mass"]
+    argv += ["--plant", str(plant), "--fix", "mechanics.carriage_mass", "--workers", "2", "--stride-s", "0.4"]
+    assert cli.main([*argv, "--max-evaluations", "6", "--out", str(out)]) == 2  # fitted and given: refused
+    assert "also named in --fit" in capsys.readouterr().err and not out.exists()
+    argv[4] = fit
+    assert cli.main([*argv, "--max-evaluations", "6", "--out", str(out)]) == 0
+    found = read_tables(out / "identified.toml")
+    assert found["mechanics"]["carriage_mass"] == 40.0
+    assert abs(found["muscle"]["force_scale"] - 1.0) <= 0.02, found
+    text = (out / "identified.toml").read_text()
+    assert re.search(r"carriage_mass = 40\.0 +# kg; given \(--fix\), not fitted", text), text
+    report = (out / "report.md").read_text()
+    assert "**Given, not fitted**" in report and "- mechanics.carriage_mass = 40 kg" in report
+    assert "force scale per carriage mass" not in report  # the mass is not fitted: no ratio to report

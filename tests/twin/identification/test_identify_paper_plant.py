@@ -101,3 +101,38 @@ def test_one_independent_plant_identified_with_honest_intervals(tmp_path) -> Non
     # more often, not at 95 %: the structure the twin lacks biases n, C_max and b alike in every part of the
     # recording (benchmarks/identify_coverage.py measures the coverage over several plants)
     assert inside_rec > inside_white, "\n".join(rows)
+
+
+#: The plant of the closed-loop test: the heaviest carriage of the seeded plants (29 kg against the default
+#: model's 18 kg), 34 N of carriage friction.
+LOOP_PLANT = 2
+LOOP_METRICS = ("rms_position_error_m", "max_position_error_moving_m", "max_position_error_steady_m")
+
+
+@pytest.mark.slow
+def test_the_identified_model_tracks_an_independent_plant_at_least_as_well_as_the_default(tmp_path) -> None:
+    # a short recording and fit: 6 s of the identification experiment, windows every 0.4 s, 8 evaluations
+    from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml
+
+    params, structure, seed = pp.plants()[LOOP_PLANT]
+    series = pp.record(params, structure, "identification", duration_s=6.0, seed=seed)
+    path = tmp_path / "rec.csv"
+    path.write_text(pp.recording(series))
+    fit = identify_dynamics(
+        [read_recording(path)],
+        PlantParameters(),
+        DEFAULT_FIT,
+        DynamicsSettings(stride_s=0.4, max_evaluations=8),
+    )
+    model = tmp_path / "identified.toml"
+    model.write_text(identified_toml(fit, [path.name], "test"))
+    runs = {
+        label: pp.metrics(pp.record(params, structure, "nominal", seed=seed + 50, model_file=file))
+        for label, file in (("default", None), ("identified", str(model)))
+    }
+    table = {k: (1e3 * runs["default"][k], 1e3 * runs["identified"][k]) for k in LOOP_METRICS}
+    print(table)
+    for key, (default, identified) in table.items():
+        assert identified <= default, (key, table)
+    rms = table["rms_position_error_m"]
+    assert rms[1] < rms[0], table  # and better: a model no different from the default does not pass
