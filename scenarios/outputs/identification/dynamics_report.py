@@ -52,7 +52,8 @@ def identified_toml(
     """Write the partial parameter file of the fitted values (and the structure's options, if one was set).
 
     ``fixed``: the keys held at their given values (``--fix``); they are written too, so that the file used as
-    the controller's model has them, with the source ``given (--fix), not fitted``.
+    the controller's model has them, with the source ``given (--fix), not fitted``. The members of a pair the
+    data do not separate say so in their source, with the combination that is identified.
     """
     names = [Path(f).name for f in files]
     se = fit.standard_error if fit.intervals is None else fit.intervals.recommended
@@ -64,6 +65,13 @@ def identified_toml(
         "Use it as the twin's plant (--plant, [plant] parameters) or as the controller's model\n"
         "(--controller-model, [controller] model)."
     )
+    for c in fit.combinations:  # a member the data do not separate says what is identified instead
+        if not c.separated:
+            for m in c.combination.members:
+                sources[m] += (
+                    f"; not separately identified ({c.why}): {c.name} {c.value:.5g} +-{c.recommended:.3g} "
+                    f"{c.combination.unit}"
+                )
     chosen = dict(structure or {})
     sources |= {k: f"chosen by pam-axis identify dynamics --structure, {date}" for k in chosen}
     given = [k for k in fixed if k not in fit.paths]

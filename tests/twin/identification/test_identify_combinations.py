@@ -130,3 +130,44 @@ def test_a_combination_the_structures_disagree_about_gets_the_averaged_interval(
     # a structure without the pair leaves it as it was
     (alone,) = averaged_combinations([chosen], [[chosen], []], w)
     assert alone.recommended == pytest.approx(chosen.recommended, rel=1e-12)
+
+
+def test_the_report_names_what_is_not_separately_identifiable_and_the_combination() -> None:
+    from types import SimpleNamespace
+
+    from pam_axis.scenarios.outputs.identification.dynamics_report import combinations_section
+
+    x, iv, cov, corr, _ = _problem(np.random.default_rng(4), apart=0.4)
+    c = _combination(x, iv, cov, corr)
+    text = "\n".join(combinations_section(SimpleNamespace(combinations=(c,))))  # type: ignore[arg-type]
+    row = next(line for line in text.splitlines() if line.startswith("| lumped Coulomb friction"))
+    assert f"| {c.value:.5g} | [{c.lower:.5g}, {c.upper:.5g}] |" in row
+    assert f"| {c.correlation:+.3f} | no: correlated r = {c.correlation:+.3f} | N |" in row
+    apart = text.split("**Not separately identifiable**", 1)[1]
+    assert "- friction.carriage_coulomb and friction.pivot_coulomb (correlated r = -0.9" in apart
+    assert f"lumped Coulomb friction at the carriage = {c.value:.5g} N, 95 % interval" in apart
+    # a separated pair is listed in the table, not as unidentifiable
+    x, iv, cov, corr, _ = _problem(np.random.default_rng(5), apart=2.0)
+    c = _combination(x, iv, cov, corr)
+    text = "\n".join(combinations_section(SimpleNamespace(combinations=(c,))))  # type: ignore[arg-type]
+    assert "| yes | N |" in text and "**Not separately identifiable**" not in text
+    assert combinations_section(SimpleNamespace(combinations=())) == []  # type: ignore[arg-type]
+
+
+def test_the_identified_file_says_which_members_are_not_separately_identified() -> None:
+    from types import SimpleNamespace
+
+    from pam_axis.scenarios.outputs.identification.dynamics_report import identified_toml
+    from pam_axis.twin.identification.dynamics import fit_parameters
+
+    x, iv, cov, corr, _ = _problem(np.random.default_rng(4), apart=0.4)
+    c = _combination(x, iv, cov, corr)
+    base = PlantParameters()
+    fit = SimpleNamespace(
+        parameters=fit_parameters(base, PATHS), paths=PATHS, standard_error=np.sqrt(np.diag(cov)),
+        intervals=iv, plant=base, combinations=(c,),
+    )  # fmt: skip
+    text = identified_toml(fit, ["rec.csv"], "2026-01-01")  # type: ignore[arg-type]
+    note = f"; not separately identified ({c.why}): lumped Coulomb friction at the carriage {c.value:.5g} +-"
+    lines = [line for line in text.splitlines() if line.startswith(("carriage_coulomb", "pivot_coulomb"))]
+    assert len(lines) == 2 and all(note in line for line in lines), lines
