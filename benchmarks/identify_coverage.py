@@ -288,7 +288,7 @@ def measure(
 
 def _counted(r: dict) -> str:
     if r["kind"] == "combination":
-        return "yes (members not separated: " + r["why"] + ")" if r["counted"] else "no (members separated)"
+        return "yes (in place of its members)" if r["counted"] else "no (members separated)"
     return "yes" if r["counted"] else "no (in a combination)"
 
 

@@ -3,11 +3,13 @@
 Two pairs of the default fit set act on the recordings (encoder, pressures) almost only together:
 
 - **the carriage's and the pivot's Coulomb friction**: both resist the motion with the sign of its speed; the
-  pivot's torque T_P acts at the carriage as the force T_P / l (z = l tan(phi), at phi = 0; cos^2(phi) >= 0.84
-  over the workspace). What the data determine is the lumped Coulomb force at the carriage,
-  F_C + T_P / l. Their correlation is about -0.9 on the example rig and the independent plants, and how the
-  fit shares the sum out between them depends on how each term builds up with the speed - a shape of the
-  rig's friction that no structure of the twin need match.
+  pivot's torque T_P acts at the carriage as the force T_P cos^2(phi) / l (z = l tan(phi); cos^2(phi) is 0.84
+  to 1 over the workspace). In a recording the two differ only by that factor and by how each is smoothed
+  near zero speed (the carriage's speed, the rocker's rate): what separates them in a fit is the smoothing
+  shape each is given, an assumption of the model, not a property of the data. The pair is therefore never
+  counted as separately identified (:attr:`Combination.inseparable`); what the data determine is the lumped
+  Coulomb force at the carriage, F_C + T_P / l. Their correlation is about -0.9 on the example rig and the
+  independent plants.
 - **the force-map scale and the carriage mass**: both set the acceleration per pressure difference (eq. (1),
   (2), (7)); they are not quite collinear (the rocker's and the rods' gravity torque and the part of eq. (7)
   that does not depend on pressure do not scale), but nearly. What the data determine is the ratio
@@ -19,7 +21,8 @@ standard errors by the same methods as the parameters' (:mod:`pam_axis.twin.iden
 the Jacobian's and the block sandwich's by the delta method, g' C g' with C the covariance of the pair
 and g' the combination's gradient; the halves' spread from the combination of each half's values; the
 recommended se = sqrt(se_block^2 + ((g_A - g_B) / 2)^2). The pair counts as not separately identified
-where the data do not separate them: ``|r|`` (the Jacobian's correlation) above
+where the recordings cannot separate it by construction (:attr:`Combination.inseparable`), or where these
+data do not: ``|r|`` (the Jacobian's correlation) above
 :data:`~pam_axis.twin.identification.dynamics.CORRELATION_WARNING`, or a member at a bound of its fit range
 (the range, not the data, decided it). The report then gives the combination as what is identified, the
 members with the reason they are not, and ``benchmarks/identify_coverage.py`` counts the combination's
@@ -52,6 +55,8 @@ class Combination:
     reason : why the recordings see the combination, not each member.
     function : its value from the members' values (in the order of ``members``) and the parameter set
         (for what is not fitted, such as the lever length).
+    inseparable : why recordings cannot separate the members whatever their correlation in a fit ("": they
+        can, where the data are rich enough).
     """
 
     name: str
@@ -60,6 +65,7 @@ class Combination:
     formula: str
     reason: str
     function: Callable[[Sequence[float], PlantParameters], float]
+    inseparable: str = ""
 
     def of(self, params: PlantParameters) -> float:
         """Return the combination's value in a parameter set (a plant's truth, in the benchmark)."""
@@ -77,6 +83,8 @@ COMBINATIONS: tuple[Combination, ...] = (
         "as torque / lever length, and how the sum is shared out between them depends on how each builds up "
         "with the speed",
         function=lambda v, p: v[0] + v[1] / p.mechanics.lever_length,
+        inseparable="in a recording the pivot's torque differs from a carriage force only by cos^2(phi) "
+        "(0.84..1) and by its smoothing near zero speed",
     ),
     Combination(
         name="force scale per carriage mass",
@@ -194,7 +202,7 @@ def combinations_of(
         recommended = math.sqrt(block**2 + (spread**2 if math.isfinite(spread) else math.inf))
         gx = float(c.function(v.tolist(), params))
         r = float(correlation[idx[0], idx[1]])
-        reasons = []
+        reasons = [c.inseparable] if c.inseparable else []
         if math.isfinite(r) and abs(r) > threshold:
             reasons.append(f"correlated r = {r:+.3f}")
         reasons += [

@@ -9,6 +9,7 @@ as separated; a member at a bound makes the pair not separated whatever the corr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,19 +77,26 @@ def test_the_lumped_friction_is_what_the_data_determine() -> None:
             assert c.recommended == pytest.approx(
                 math.hypot(block, 0.5 * abs(halves[0] - halves[1])), rel=1e-6
             )
-            assert not c.separated and c.correlation < -0.9 and "correlated r = -0.9" in c.why
+            assert not c.separated and c.correlation < -0.9 and "; correlated r = -0.9" in c.why
             # the sum is known to a fraction of what each member is: the members' intervals are wide
             assert c.recommended < 0.3 * iv.recommended[0]
     assert inside / trials >= 0.9, inside
     assert inside_members / trials >= 0.85, inside_members  # wide, but honest too
 
 
+#: The Coulomb pair as if recordings could separate it where the data are rich enough.
+SEPARABLE = dataclasses.replace(COULOMB, inseparable="")
+
+
 def test_a_pair_the_data_separate_is_reported_as_separated_unless_a_member_is_at_a_bound() -> None:
     x, iv, cov, corr, _ = _problem(np.random.default_rng(5), apart=2.0)
-    c = _combination(x, iv, cov, corr)
+    (c,) = combinations_of(PATHS, x, iv, cov, corr, PlantParameters(), [False, False], 0.9, [SEPARABLE])
     assert abs(c.correlation) < 0.9 and c.separated and c.why == ""
-    c = _combination(x, iv, cov, corr, at_bound=(False, True))
+    (c,) = combinations_of(PATHS, x, iv, cov, corr, PlantParameters(), [False, True], 0.9, [SEPARABLE])
     assert not c.separated and c.why == "friction.pivot_coulomb at a bound of its fit range"
+    # the carriage's and the pivot's Coulomb friction: never separated, whatever the correlation
+    c = _combination(x, iv, cov, corr)
+    assert not c.separated and c.why == COULOMB.inseparable and "cos^2(phi)" in c.why
 
 
 def test_the_ratio_of_force_scale_to_mass_by_the_delta_method() -> None:
@@ -142,13 +150,18 @@ def test_the_report_names_what_is_not_separately_identifiable_and_the_combinatio
     text = "\n".join(combinations_section(SimpleNamespace(combinations=(c,))))  # type: ignore[arg-type]
     row = next(line for line in text.splitlines() if line.startswith("| lumped Coulomb friction"))
     assert f"| {c.value:.5g} | [{c.lower:.5g}, {c.upper:.5g}] |" in row
-    assert f"| {c.correlation:+.3f} | no: correlated r = {c.correlation:+.3f} | N |" in row
+    assert (
+        f"| {c.correlation:+.3f} | no: {COULOMB.inseparable}; correlated r = {c.correlation:+.3f} | N |"
+        in row
+    )
     apart = text.split("**Not separately identifiable**", 1)[1]
-    assert "- friction.carriage_coulomb and friction.pivot_coulomb (correlated r = -0.9" in apart
+    assert (
+        f"- friction.carriage_coulomb and friction.pivot_coulomb ({COULOMB.inseparable}; correlated" in apart
+    )
     assert f"lumped Coulomb friction at the carriage = {c.value:.5g} N, 95 % interval" in apart
     # a separated pair is listed in the table, not as unidentifiable
     x, iv, cov, corr, _ = _problem(np.random.default_rng(5), apart=2.0)
-    c = _combination(x, iv, cov, corr)
+    (c,) = combinations_of(PATHS, x, iv, cov, corr, PlantParameters(), [False, False], 0.9, [SEPARABLE])
     text = "\n".join(combinations_section(SimpleNamespace(combinations=(c,))))  # type: ignore[arg-type]
     assert "| yes | N |" in text and "**Not separately identifiable**" not in text
     assert combinations_section(SimpleNamespace(combinations=())) == []  # type: ignore[arg-type]
