@@ -181,6 +181,8 @@ def test_the_identified_file_says_which_members_are_not_separately_identified() 
         intervals=iv, plant=base, combinations=(c,),
     )  # fmt: skip
     text = identified_toml(fit, ["rec.csv"], "2026-01-01")  # type: ignore[arg-type]
-    note = f"; not separately identified ({c.why}): lumped Coulomb friction at the carriage {c.value:.5g} +-"
+    note = (
+        f"; not separately identified (report.md): lumped Coulomb friction at the carriage {c.value:.5g} +-"
+    )
     lines = [line for line in text.splitlines() if line.startswith(("carriage_coulomb", "pivot_coulomb"))]
     assert len(lines) == 2 and all(note in line for line in lines), lines
