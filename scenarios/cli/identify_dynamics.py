@@ -122,7 +122,7 @@ def run_dynamics(args: argparse.Namespace) -> int:
     base = load_parameter_file(args.plant) if args.plant else PlantParameters()
     if isinstance(structure, dict):
         base = st.with_structure(base, structure)
-        paths += [k for k in st.structure_keys(structure, base) if k not in paths and k not in fixed]
+        paths = st.fit_keys(structure, base, paths, fixed)
     check_fit_ranges(base, dyn.fit_parameters(base, paths))
     # --out is checked, and held against other writers, before the recordings are read and during the fit
     reservation = reserve_out_dir(args.out, overwrite=args.overwrite, files=OUTPUT_FILES)

@@ -109,6 +109,13 @@ def structure_keys(structure: Mapping[str, str], base: PlantParameters) -> tuple
     return (*out, "valve.leakage")
 
 
+def fit_keys(
+    structure: Mapping[str, str], base: PlantParameters, paths: Sequence[str], fixed: Sequence[str] = ()
+) -> list[str]:
+    """Return ``paths`` and the keys the structure adds (:func:`structure_keys`) but the ``fixed`` ones."""
+    return [*paths, *(k for k in structure_keys(structure, base) if k not in paths and k not in fixed)]
+
+
 def with_structure(base: PlantParameters, structure: Mapping[str, str]) -> PlantParameters:
     """Return ``base`` with the structure's options set."""
     tables: dict[str, dict[str, str]] = {}
@@ -291,7 +298,7 @@ def identify_structure(
     out: list[Candidate] = []
     start = base
     for structure in (dict(c) for c in candidates):
-        keys = [*paths, *(k for k in structure_keys(structure, base) if k not in paths and k not in fixed)]
+        keys = fit_keys(structure, base, paths, fixed)
         plant = with_structure(start, structure)
         if progress is not None:
             progress(f"structure {describe(structure)}: fitting {len(keys)} parameters")
@@ -314,6 +321,7 @@ __all__ = [
     "averaged_fit",
     "bic",
     "choose",
+    "fit_keys",
     "identify_structure",
     "parse_structure",
     "structure_keys",

@@ -30,6 +30,7 @@ from pam_axis.twin.identification.structure import (
     Candidate,
     averaged_fit,
     choose,
+    fit_keys,
     identify_structure,
     parse_structure,
     structure_keys,
@@ -70,6 +71,16 @@ def test_a_structure_adds_its_size_bandwidth_and_leakage_to_the_fit() -> None:
     )
     plant = with_structure(base, dahl)
     assert (plant.muscle.hysteresis_model, plant.valve.spool_model) == ("dahl", "first_order")
+    # a key given by --fix stays out of the fit though the structure would add it; a key fitted already once
+    keys = fit_keys(
+        dahl, base, ["mechanics.carriage_mass", "valve.leakage"], fixed=["muscle.hysteresis_length"]
+    )
+    assert keys == [
+        "mechanics.carriage_mass",
+        "valve.leakage",
+        "muscle.hysteresis",
+        "valve.spool_time_constant",
+    ]
     assert len(CANDIDATES) == 4 and CANDIDATES[0] == {
         "muscle.hysteresis_model": "rate",
         "valve.spool_model": "second_order",
