@@ -7,7 +7,7 @@ Two pairs of the default fit set act on the recordings (encoder, pressures) almo
   to 1 over the workspace). In a recording the two differ only by that factor and by how each is smoothed
   near zero speed (the carriage's speed, the rocker's rate): what separates them in a fit is the smoothing
   shape each is given, an assumption of the model, not a property of the data. The pair is therefore never
-  counted as separately identified (:attr:`Combination.inseparable`); what the data determine is the lumped
+  counted as separately identified (``Combination.inseparable``); what the data determine is the lumped
   Coulomb force at the carriage, F_C + T_P / l. Their correlation is about -0.9 on the example rig and the
   independent plants.
 - **the force-map scale and the carriage mass**: both set the acceleration per pressure difference (eq. (1),
@@ -21,7 +21,7 @@ standard errors by the same methods as the parameters' (:mod:`pam_axis.twin.iden
 the Jacobian's and the block sandwich's by the delta method, g' C g' with C the covariance of the pair
 and g' the combination's gradient; the halves' spread from the combination of each half's values; the
 recommended se = sqrt(se_block^2 + ((g_A - g_B) / 2)^2). The pair counts as not separately identified
-where the recordings cannot separate it by construction (:attr:`Combination.inseparable`), or where these
+where the recordings cannot separate it by construction (``Combination.inseparable``), or where these
 data do not: ``|r|`` (the Jacobian's correlation) above
 :data:`~pam_axis.twin.identification.dynamics.CORRELATION_WARNING`, or a member at a bound of its fit range
 (the range, not the data, decided it). The report then gives the combination as what is identified, the
