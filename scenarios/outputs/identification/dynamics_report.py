@@ -69,8 +69,8 @@ def identified_toml(
         if not c.separated:
             for m in c.combination.members:
                 sources[m] += (
-                    f"; not separately identified (report.md): {c.name} {c.value:.5g} "
-                    f"+-{c.recommended:.3g} {c.combination.unit}"
+                    f"; not separately identified: {c.name} {c.value:.5g} {c.combination.unit}, "
+                    f"{100 * c.level:g} % interval {c.lower:.4g}..{c.upper:.4g} (report.md)"
                 )
     chosen = dict(structure or {})
     sources |= {k: f"chosen by pam-axis identify dynamics --structure, {date}" for k in chosen}

@@ -182,7 +182,10 @@ def test_the_identified_file_says_which_members_are_not_separately_identified() 
     )  # fmt: skip
     text = identified_toml(fit, ["rec.csv"], "2026-01-01")  # type: ignore[arg-type]
     note = (
-        f"; not separately identified (report.md): lumped Coulomb friction at the carriage {c.value:.5g} +-"
+        f"; not separately identified: lumped Coulomb friction at the carriage {c.value:.5g} N, "
+        f"95 % interval {c.lower:.4g}..{c.upper:.4g} (report.md)"
     )
     lines = [line for line in text.splitlines() if line.startswith(("carriage_coulomb", "pivot_coulomb"))]
     assert len(lines) == 2 and all(note in line for line in lines), lines
+    # the member's own standard error stays the last +- of its line (the identified source's form)
+    assert all(line.count("+-") == 1 for line in lines), lines
