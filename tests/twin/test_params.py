@@ -68,7 +68,7 @@ def test_above_range_rejected(cls: type, name: str, lo: float, hi: float, lo_ope
     if hi is None:
         pytest.skip("no upper bound")  # pragma: no cover
     with pytest.raises(
-        ValueError, match=rf"{cls.__name__}\.{name} = .* out of range: must be in [[(].*, {hi:g}\]"
+        ValueError, match=rf"{cls.__name__}\.{name} = .* out of range: must be in [\[(].*, {hi:g}\]"
     ):
         cls(**{name: hi + max(abs(hi), 1.0) * 1e-3})
 
