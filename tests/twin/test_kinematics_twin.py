@@ -152,3 +152,25 @@ def test_chain_error_small_at_task_accelerations(paper: SimpleNamespace) -> None
     assert max_acc > 4.0  # the run does reach the task's accelerations
     assert worst_kin < 1e-4
     assert worst_chain < 1e-4
+
+
+def test_carriage_position_is_l_tan_phi_on_the_twins_chain() -> None:
+    """z_C = l tan(phi) (the paper, sec. 2), where MuJoCo's forward kinematics puts the head and the carriage.
+
+    The head slider rides on the rocker at l / cos(phi) from the pivot: its position along the guide is
+    (l / cos(phi)) sin(phi) = l tan(phi), computed by MuJoCo from the hinge and slider joints alone.
+    """
+    params = PlantParameters()
+    lever = params.mechanics.lever_length
+    twin = Twin(params)
+    m, d = twin.model, twin.data
+    hinge = m.joint("rocker_hinge").qposadr[0]
+    for phi in PHIS:
+        twin.reset(lever * math.tan(phi), 4e5, 4e5)
+        mujoco.mj_forward(m, d)
+        angle = d.qpos[hinge]
+        z = kinematics.carriage_position(angle, lever)
+        assert z == pytest.approx(d.body("head_slider").xpos[0], abs=1e-12)
+        assert z == pytest.approx(d.body("carriage").xpos[0], abs=1e-12)
+        assert kinematics.rocker_angle(d.body("carriage").xpos[0], lever) == pytest.approx(angle, abs=1e-12)
+    assert kinematics.carriage_position(math.pi / 6, 0.9) == pytest.approx(0.9 / math.sqrt(3.0), rel=1e-15)
