@@ -8,7 +8,7 @@ import pytest
 from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import lsq_linear
 
-from pam_axis.control.rti.qp import QP_OK, multipliers, qp_work_size, solve_box_qp
+from pam_axis.control.rti.qp import QP_MAX_ITER, QP_NOT_CONVEX, QP_OK, multipliers, qp_work_size, solve_box_qp
 from pam_axis.control.rti.riccati import leading_block
 
 
@@ -88,7 +88,7 @@ def _solve_4_6_2(a, b, bvec, q, s, r, qvec, rvec, lb, ub, x0, x, u, work, tol, m
 SOLVERS = {(6, 6, 2): _solve_6_6_2, (4, 6, 2): _solve_4_6_2}
 
 
-def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float = 1e-8):
+def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float = 1e-8, max_iter: int = 100):
     n, nx, nu = pr["b"].shape
     x = np.empty((n + 1, nx))
     u = np.empty((n, nu))
@@ -109,7 +109,7 @@ def solve(pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, tol: float 
         u,
         work,
         tol,
-        100,
+        max_iter,
     )
     return status, iters, x, u, work
 
@@ -132,6 +132,7 @@ def test_matches_dense_reference_with_active_bounds(seed: int, cond: float) -> N
     status, iters, x, u, work = solve(pr, lb, ub)
     assert status == QP_OK
     assert iters >= 1
+    np.testing.assert_array_equal(x[0], pr["x0"])
     scale = max(1.0, np.abs(ref).max())
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * scale)
     # the states are the dynamics' response to u
@@ -153,10 +154,12 @@ def test_unconstrained_matches_dense_solve() -> None:
     n, nx, nu = 20, 6, 2  # the dimensions of the other dense checks: one compiled solver
     pr = random_problem(rng, n, nx, nu, 1e4)
     big = np.full((n, nu), 1e30)
-    status, iters, _, u, _ = solve(pr, -big, big)
+    status, iters, _, u, work = solve(pr, -big, big)
     h, g = condensed(pr)
     ref = np.linalg.solve(h, -g).reshape(n, nu)
     assert status == QP_OK and iters == 0
+    zl, zu = multipliers(work, n, nx, nu)
+    assert not zl.any() and not zu.any()  # no bound active
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-9 * max(1.0, np.abs(ref).max()))
 
 
@@ -179,3 +182,106 @@ def test_structured_dynamics_match_dense_reference() -> None:
     status, _, _, u, _ = solve(pr, lb, ub)
     assert status == QP_OK
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
+
+
+def mehrotra_iterations(
+    pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, iterations: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float]]]:
+    """(u, z_l, z_u, history) after ``iterations`` Mehrotra predictor-corrector steps on the condensed QP.
+
+    The textbook iteration (Nocedal & Wright, sec. 16.6) on min 0.5 u^T H u + g^T u, lb <= u <= ub, with
+    slacks t_l = u - lb, t_u = ub - u: each step solves the whole Newton system in (du, dz_l, dz_u) at once.
+    The start is the solver's: the unconstrained optimum moved 5 % of each box inside it, z = 1. ``history``
+    holds (mu, residual) after each step: mu = mean(t z) and the start's stationarity residual's remaining
+    fraction, prod (1 - alpha) (each Newton step removes the fraction alpha of it).
+    """
+    h, g = condensed(pr)
+    lo, hi = lb.reshape(-1), ub.reshape(-1)
+    m = lo.size
+    u = np.clip(np.linalg.solve(h, -g), lo + 0.05 * (hi - lo), hi - 0.05 * (hi - lo))
+    zl, zu = np.ones(m), np.ones(m)
+    eye = np.eye(m)
+    history = []
+    residual = 1.0
+
+    def newton(target_l: np.ndarray, target_u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tl, tu = u - lo, hi - u
+        kkt = np.block(
+            [
+                [h, -eye, eye],
+                [np.diag(zl), np.diag(tl), np.zeros((m, m))],
+                [-np.diag(zu), np.zeros((m, m)), np.diag(tu)],
+            ]
+        )
+        rhs = np.concatenate([-(h @ u + g - zl + zu), target_l - tl * zl, target_u - tu * zu])
+        return tuple(np.split(np.linalg.solve(kkt, rhs), 3))  # type: ignore[return-value]
+
+    def longest(alpha: float, du: np.ndarray, dzl: np.ndarray, dzu: np.ndarray) -> float:
+        """Largest step <= alpha keeping t_l, t_u, z_l, z_u non-negative."""
+        for val, step in ((u - lo, du), (hi - u, -du), (zl, dzl), (zu, dzu)):
+            neg = step < 0.0
+            if neg.any():
+                alpha = min(alpha, float(np.min(-val[neg] / step[neg])))
+        return alpha
+
+    for _ in range(iterations):
+        tl, tu = u - lo, hi - u
+        mu = (tl @ zl + tu @ zu) / (2 * m)
+        du, dzl, dzu = newton(np.zeros(m), np.zeros(m))
+        a = longest(1.0, du, dzl, dzu)
+        mu_aff = ((tl + a * du) @ (zl + a * dzl) + (tu - a * du) @ (zu + a * dzu)) / (2 * m)
+        sm = (mu_aff / mu) ** 3 * mu
+        du, dzl, dzu = newton(sm - du * dzl, sm + du * dzu)
+        a = min(1.0, 0.995 * longest(1.0 / 0.995, du, dzl, dzu))
+        u, zl, zu = u + a * du, zl + a * dzl, zu + a * dzu
+        residual *= 1.0 - a
+        history.append((((u - lo) @ zl + (hi - u) @ zu) / (2 * m), residual))
+    return u.reshape(lb.shape), zl.reshape(lb.shape), zu.reshape(lb.shape), history
+
+
+def test_interior_point_iterates_are_the_dense_mehrotra_steps() -> None:
+    """Stopped after 1..4 iterations, the solver returns the dense predictor-corrector iterate or the optimum.
+
+    At its iteration limit the solver tries the active-set polish on the iterate: it may only be accepted
+    when its result is the solution (in the box, multipliers of the right sign); refused, the interior-point
+    iterate (strictly inside the box) is returned, with its multipliers.
+    """
+    rng = np.random.default_rng(3)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e3)
+    _, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
+    spread = np.abs(u_free).max()
+    lb = u_free - spread * rng.uniform(-0.3, 1.0, (n, nu))
+    ub = lb + spread * rng.uniform(0.2, 1.0, (n, nu))
+    optimum = dense_reference(pr, lb, ub)
+    refused = []
+    for iterations in range(1, 5):
+        status, iters, _, u, work = solve(pr, lb, ub, max_iter=iterations)
+        assert iters <= iterations
+        inside = bool(np.all((u > lb) & (u < ub)))
+        if inside:  # the polish refused: the interior-point iterate, as the dense iteration has it
+            assert status == QP_MAX_ITER and iters == iterations
+            u_ref, zl_ref, zu_ref, _ = mehrotra_iterations(pr, lb, ub, iterations)
+            zl, zu = multipliers(work, n, nx, nu)
+            np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-9 * spread)
+            np.testing.assert_allclose(zl, zl_ref, rtol=1e-7, atol=1e-9 * spread)
+            np.testing.assert_allclose(zu, zu_ref, rtol=1e-7, atol=1e-9 * spread)
+            refused.append(iterations)
+        else:  # the polish accepted: the solution itself
+            np.testing.assert_allclose(u, optimum, rtol=0, atol=1e-8 * max(1.0, np.abs(optimum).max()))
+    assert refused[:1] == [1], "the first iterate's polish must be refused (a wrong active set)"
+    # run to the end: it stops at the first iteration where mu and the residual are both down to tol
+    status, iters, _, u, _ = solve(pr, lb, ub, tol=1e-8)
+    *_, history = mehrotra_iterations(pr, lb, ub, iters + 2)
+    assert status == QP_OK
+    assert iters == next(k for k, (mu, res) in enumerate(history, 1) if mu <= 1e-8 and res <= 1e-8)
+    np.testing.assert_allclose(u, optimum, rtol=0, atol=1e-8 * max(1.0, np.abs(optimum).max()))
+
+
+def test_a_problem_not_convex_in_u_is_refused_before_any_iteration() -> None:
+    rng = np.random.default_rng(4)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e1)
+    pr["r"][5] -= 1e6 * np.eye(nu)  # R_5 + B_5^T P_6 B_5 negative definite
+    status, iters, _, _, _ = solve(pr, np.full((n, nu), -1.0), np.full((n, nu), 1.0))
+    assert (status, iters) == (QP_NOT_CONVEX, 0)
