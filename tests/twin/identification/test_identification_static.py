@@ -265,3 +265,64 @@ def test_report_lists_parameters_residuals_correlations_and_warnings(make_bench,
     # The monomial coefficients of eq. (7) are strongly correlated, and the report says so plainly.
     assert "alpha_2 and alpha_3 are correlated" in text
     assert "what the data determine is the force curve" in text
+
+
+def test_valve_fit_ranges_are_those_valve_accepts_less_the_unfittable_ends():
+    """C_max above 0 (its range is open there), b up to 0.95, the overlap up to half the stroke.
+
+    Valve declares C_max (0, 1e-5], b [0, 0.99], the overlap [0, 1] V and the leakage [0, 0.2].
+    """
+    lo, hi = valve._bounds(Valve())
+    assert [name for name, _ in valve.FITTED] == ["sonic_conductance", "critical_ratio", "overlap", "leakage"]
+    assert 0.0 < lo[0] <= 1e-3 * Valve().sonic_conductance
+    assert lo[1:].tolist() == [0.0, 0.0, 0.0]
+    assert hi.tolist() == [1e-5, 0.95, 1.0, 0.2]
+    # a short stroke (5..6 V) caps the overlap at half of it: both ports must still open
+    lo, hi = valve._bounds(Valve(max_voltage=6.0))
+    assert hi.tolist() == [1e-5, 0.95, 0.5, 0.2]
+    for name, a, b in zip([n for n, _ in valve.FITTED], lo, hi, strict=True):  # the ends are valid valves
+        Valve(max_voltage=6.0, **{name: float(a)})
+        Valve(max_voltage=6.0, **{name: float(b)})
+
+
+def _coverage_rows(subsonic: int, choked: int, inside: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bench rows (voltage, pressure ratio) for the default valve (closed 5 V, overlap 0.1 V, b = 0.3).
+
+    ``subsonic`` open rows above b + 0.05 and one exactly at it (not counted), ``choked`` open rows at or
+    below b (one exactly at b, one just above b - 0.05), ``inside`` rows within the overlap; besides, rows
+    just past the overlap but within 0.05 V of it (not open), at every kind of ratio.
+    """
+    b = Valve().critical_ratio
+    open_u = [5.25, 4.0, 7.5, 9.0, 0.5]
+    rows = [(open_u[k], [0.9, 0.6, 0.45, 0.8][k]) for k in range(subsonic)]
+    rows += [(4.5, b + 0.05)]
+    rows += [(open_u[k], [b, b - 0.04, 0.1, 0.2][k]) for k in range(choked)]
+    rows += [(5.0 - [0.0, 0.1, 0.05][k], [b, 0.9, 0.2][k]) for k in range(inside)]
+    rows += [(5.13, 0.9), (4.87, b), (5.12, 0.1)]
+    u, r = np.array(rows).T
+    return u, r
+
+
+def test_valve_coverage_warnings_count_the_rows_of_each_region():
+    """3 subsonic and 3 choked rows on the open stroke and 2 within the overlap suffice; one fewer warns."""
+    v = Valve()
+    assert valve._coverage_warnings(v, *_coverage_rows(3, 3, 2)) == []
+    subsonic, choked, inside = (
+        valve._coverage_warnings(v, *_coverage_rows(*n)) for n in ((2, 3, 2), (3, 2, 2), (3, 3, 1))
+    )
+    assert len(subsonic) == 1 and subsonic[0].startswith("Fewer than 3 subsonic rows")
+    assert len(choked) == 1 and choked[0].startswith("Fewer than 3 choked rows")
+    assert len(inside) == 1 and inside[0].startswith("Fewer than 2 rows inside the overlap")
+
+
+def test_valve_fit_reports_measured_minus_fitted_and_the_idle_ports(make_bench, tmp_path):
+    make_bench(tmp_path, 1)
+    data = valve.read_valve_bench(tmp_path / "valve_flow.csv")
+    ports = valve.PortPressures(supply_pa=6.5e5, exhaust_pa=1.2e5, temperature_k=Supply().temperature)
+    result = valve.fit_valve(data, ports=ports)
+    fitted = dataclasses.replace(Valve(), **{e.key: e.value for e in result.fitted})
+    model = valve.valve_flow(fitted, data["voltage_v"], data["upstream_pa"], data["downstream_pa"], ports)
+    np.testing.assert_allclose(
+        result.residuals, (data["mass_flow_kg_s"] - model) * 1e3, rtol=1e-9, atol=1e-12
+    )
+    assert any("supply 6.5 bar when venting, exhaust 1.2 bar when filling" in note for note in result.notes)
