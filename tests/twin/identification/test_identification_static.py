@@ -325,4 +325,9 @@ def test_valve_fit_reports_measured_minus_fitted_and_the_idle_ports(make_bench, 
     np.testing.assert_allclose(
         result.residuals, (data["mass_flow_kg_s"] - model) * 1e3, rtol=1e-9, atol=1e-12
     )
-    assert any("supply 6.5 bar when venting, exhaust 1.2 bar when filling" in note for note in result.notes)
+    up, ratio = data["upstream_pa"] / 1e5, data["downstream_pa"] / data["upstream_pa"]
+    assert result.notes[0] == (
+        f"{len(up)} rows, voltage {data['voltage_v'].min():.2f} .. {data['voltage_v'].max():.2f} V, upstream "
+        f"{up.min():.2f} .. {up.max():.2f} bar, pressure ratio {ratio.min():.3f} .. {ratio.max():.3f}."
+    )
+    assert "supply 6.5 bar when venting, exhaust 1.2 bar when filling" in result.notes[1]
