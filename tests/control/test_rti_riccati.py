@@ -159,17 +159,18 @@ def test_riccati_with_one_and_three_inputs_is_the_dense_kkt_solution(nu: int) ->
 @pytest.mark.parametrize("pivot", [0.0, -0.5, -1e6])
 @pytest.mark.parametrize("nu", [1, 3])
 def test_riccati_refuses_an_input_hessian_that_is_not_positive_definite(nu: int, pivot: float) -> None:
-    """Rt_k = R_k + B_k^T P_k+1 B_k with its last pivot ``pivot``: not strictly convex in u, refused.
+    """Rt_0 = R_0 + B_0^T P_1 B_0 with its last pivot ``pivot``: not strictly convex in u, refused.
 
-    The last input acts on nothing (its column of B_1 zero) and costs nothing but its diagonal entry of R_1
-    (its rows of S_1 and R_1 zero otherwise), so the last pivot of Rt_1 is exactly that entry.
+    The last input acts on nothing (its column of B_0 zero) and costs nothing but its diagonal entry of R_0
+    (its rows of S_0 and R_0 zero otherwise), so the last pivot of Rt_0 is exactly that entry. Stage 0 is the
+    recursion's last: no later stage can refuse the NaN an accepted pivot leaves.
     """
     rng = np.random.default_rng(9)
     n = 4
     pr = _problem(rng, n, 3, nu)
-    pr["b"][1][:, -1] = 0.0
-    pr["r"][1][-1, :] = pr["r"][1][:, -1] = pr["s"][1][-1, :] = 0.0
-    pr["r"][1][-1, -1] = pivot
+    pr["b"][0][:, -1] = 0.0
+    pr["r"][0][-1, :] = pr["r"][0][:, -1] = pr["s"][0][-1, :] = 0.0
+    pr["r"][0][-1, -1] = pivot
     assert not _riccati(pr)[0]
-    pr["r"][1][-1, -1] = 0.5  # the same problem with a positive pivot is solved
+    pr["r"][0][-1, -1] = 0.5  # the same problem with a positive pivot is solved
     assert _riccati(pr)[0]
