@@ -239,14 +239,16 @@ def mehrotra_iterations(
     return u.reshape(lb.shape), zl.reshape(lb.shape), zu.reshape(lb.shape), history
 
 
-def test_interior_point_iterates_are_the_dense_mehrotra_steps() -> None:
+@pytest.mark.parametrize("seed", [3, 4])
+def test_interior_point_iterates_are_the_dense_mehrotra_steps(seed: int) -> None:
     """Stopped after 1..4 iterations, the solver returns the dense predictor-corrector iterate or the optimum.
 
     At its iteration limit the solver tries the active-set polish on the iterate: it may only be accepted
     when its result is the solution (in the box, multipliers of the right sign); refused, the interior-point
-    iterate (strictly inside the box) is returned, with its multipliers.
+    iterate (strictly inside the box) is returned, with its multipliers. The polish fixes the inputs whose
+    multiplier exceeds their slack: it is accepted exactly when that guess is the optimum's active set.
     """
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     n, nx, nu = 12, 6, 2
     pr = random_problem(rng, n, nx, nu, 1e3)
     _, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
@@ -254,14 +256,22 @@ def test_interior_point_iterates_are_the_dense_mehrotra_steps() -> None:
     lb = u_free - spread * rng.uniform(-0.3, 1.0, (n, nu))
     ub = lb + spread * rng.uniform(0.2, 1.0, (n, nu))
     optimum = dense_reference(pr, lb, ub)
+    active = (
+        np.isclose(optimum, lb, rtol=0, atol=1e-9 * spread),
+        np.isclose(optimum, ub, rtol=0, atol=1e-9 * spread),
+    )
     refused = []
     for iterations in range(1, 5):
         status, iters, _, u, work = solve(pr, lb, ub, max_iter=iterations)
         assert iters <= iterations
         inside = bool(np.all((u > lb) & (u < ub)))
+        u_ref, zl_ref, zu_ref, _ = mehrotra_iterations(pr, lb, ub, iterations)
+        at_lower = zl_ref > u_ref - lb
+        guess = (at_lower, (zu_ref > ub - u_ref) & ~at_lower)
+        right = bool(np.array_equal(guess[0], active[0]) and np.array_equal(guess[1], active[1]))
+        assert inside != right or status == QP_OK
         if inside:  # the polish refused: the interior-point iterate, as the dense iteration has it
             assert status == QP_MAX_ITER and iters == iterations
-            u_ref, zl_ref, zu_ref, _ = mehrotra_iterations(pr, lb, ub, iterations)
             zl, zu = multipliers(work, n, nx, nu)
             np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-9 * spread)
             np.testing.assert_allclose(zl, zl_ref, rtol=1e-7, atol=1e-9 * spread)
