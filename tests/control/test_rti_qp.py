@@ -295,3 +295,20 @@ def test_a_problem_not_convex_in_u_is_refused_before_any_iteration() -> None:
     pr["r"][5] -= 1e6 * np.eye(nu)  # R_5 + B_5^T P_6 B_5 negative definite
     status, iters, _, _, _ = solve(pr, np.full((n, nu), -1.0), np.full((n, nu), 1.0))
     assert (status, iters) == (QP_NOT_CONVEX, 0)
+
+
+def test_an_unconstrained_optimum_below_a_lower_bound_alone_is_not_taken() -> None:
+    """Only one lower bound cuts the unconstrained optimum off (no upper bound is violated)."""
+    rng = np.random.default_rng(12)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e2)
+    big = np.full((n, nu), 1e30)
+    _, _, _, u_free, _ = solve(pr, -big, big)
+    spread = np.abs(u_free).max()
+    lb, ub = u_free - spread, u_free + spread
+    lb[3, 1] = u_free[3, 1] + 0.1 * spread
+    status, iters, _, u, _ = solve(pr, lb, ub)
+    assert status == QP_OK and iters >= 1
+    assert u[3, 1] == lb[3, 1]
+    ref = dense_reference(pr, lb, ub)
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
