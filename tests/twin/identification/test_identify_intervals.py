@@ -9,13 +9,16 @@ solutions of each half.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pam_axis.twin.identification.intervals import (
     block_sandwich,
     half_values,
     intervals,
+    model_averaged,
     window_blocks,
     window_halves,
+    z_of,
 )
 
 WINDOWS, STEPS, P = 60, 20, 2
@@ -83,3 +86,81 @@ def test_the_recommended_interval_adds_the_halves_spread() -> None:
     np.testing.assert_allclose(iv.recommended**2, iv.block**2 + iv.spread**2, rtol=1e-12)
     np.testing.assert_allclose(iv.upper - iv.lower, 2 * 1.959963984540054 * iv.recommended, rtol=1e-12)
     assert iv.blocks == WINDOWS and np.all(iv.recommended > iv.white)
+
+
+def _sandwich(jac: np.ndarray, r: np.ndarray, windows: int, blocks: np.ndarray) -> np.ndarray:
+    """B (sum_c g_c g_c^T) B C / (C - 1), B = (J^T J)^-1, written out: g_c the sum of J_w^T r_w in block c."""
+    p = jac.shape[1]
+    bread = np.linalg.inv(jac.T @ jac)
+    count = blocks.max() + 1
+    meat = np.zeros((p, p))
+    for c in range(count):
+        rows = np.repeat(blocks == c, len(r) // windows)
+        g = jac[rows].T @ r[rows]
+        meat += np.outer(g, g)
+    return bread @ meat @ bread * count / (count - 1)
+
+
+def test_the_block_sandwich_and_the_intervals_at_a_small_scale() -> None:
+    """The sandwich written out, on residuals 1e-4 small (no floor of the standard errors), blocks of 3."""
+    rng = np.random.default_rng(11)
+    jac, r, x, white, _ = _problem(rng, correlated=True)
+    r = 1e-4 * r
+    t = np.arange(WINDOWS) * 0.2
+    blocks = window_blocks(t, np.zeros(WINDOWS, int), 0.6)
+    assert blocks.max() + 1 == WINDOWS // 3
+    want = _sandwich(jac, r, WINDOWS, blocks)
+    np.testing.assert_allclose(block_sandwich(jac, r, WINDOWS, blocks), want, rtol=1e-10)
+    iv = intervals(jac, r, x, white, t, np.zeros(WINDOWS, int), block_s=0.6, level=0.9)
+    np.testing.assert_allclose(iv.block, np.sqrt(np.diag(want)), rtol=1e-10)
+    assert iv.halves.shape == (2, P)
+    np.testing.assert_array_equal(iv.spread, 0.5 * np.abs(iv.halves[0] - iv.halves[1]))
+    assert np.all(iv.spread > 0.0)
+    np.testing.assert_allclose(iv.upper - x, 1.6448536269514722 * iv.recommended, rtol=1e-12)
+    cut = intervals(jac, r, x, white, t, np.zeros(WINDOWS, int), 0.6, 0.9, (x - 1e-9, x + 2e-9))
+    np.testing.assert_array_equal(cut.lower, x - 1e-9)
+    np.testing.assert_array_equal(cut.upper, x + 2e-9)
+
+
+def test_a_parameter_the_data_do_not_see_has_an_infinite_variance() -> None:
+    """A zero column and two equal columns: those parameters are blind, the others keep their sandwich."""
+    rng = np.random.default_rng(12)
+    jac, r, _, _, _ = _problem(rng, correlated=True)
+    blocks = np.arange(WINDOWS)
+    want = _sandwich(jac, r, WINDOWS, blocks)
+    zero = block_sandwich(np.column_stack([jac, np.zeros(len(r))]), r, WINDOWS, blocks)
+    assert np.isinf(zero[2, 2]) and np.all(np.isfinite(zero[:2, :2]))
+    np.testing.assert_allclose(zero[:2, :2], want, rtol=1e-9)
+    twin = block_sandwich(np.column_stack([jac, jac[:, 1]]), r, WINDOWS, blocks)
+    assert np.isinf(twin[1, 1]) and np.isinf(twin[2, 2]) and np.isfinite(twin[0, 0])
+
+
+def test_the_model_average_renormalises_over_the_structures_that_fit_a_parameter() -> None:
+    rng = np.random.default_rng(13)
+    jac, r, x, white, _ = _problem(rng, correlated=True)
+    t = np.arange(WINDOWS) * 0.2
+    own = intervals(jac, r, x, white, t, np.zeros(WINDOWS, int), block_s=0.6)
+    se = own.recommended
+    other = (x + np.array([3.0, 1.0]) * se, 2.0 * se)
+    lacking = (np.array([x[0] - 5.0 * se[0], np.nan]), np.array([se[0], np.nan]))
+    weights = np.array([0.5, 0.3, 0.2])
+    avg = model_averaged(own, x, [(x, se), other, lacking], weights, (x - 1.5 * se, x + 100.0 * se))
+    # Buckland et al. (1997) over the structures fitting each parameter, their weights renormalised
+    w1 = np.array([0.5, 0.3]) / 0.8
+    want = np.array(
+        [
+            0.5 * se[0] + 0.3 * np.hypot(2.0 * se[0], 3.0 * se[0]) + 0.2 * np.hypot(se[0], 5.0 * se[0]),
+            w1[0] * se[1] + w1[1] * np.hypot(2.0 * se[1], 1.0 * se[1]),
+        ]
+    )
+    np.testing.assert_allclose(avg.recommended, want, rtol=1e-12)
+    np.testing.assert_array_equal(avg.lower, x - 1.5 * se)  # cut by the bounds
+    np.testing.assert_allclose(avg.upper, x + 1.959963984540054 * want, rtol=1e-12)
+    assert avg.structures == 3
+
+
+def test_z_of_accepts_only_levels_strictly_between_0_and_1() -> None:
+    assert z_of(0.95) == pytest.approx(1.959963984540054, rel=1e-12)
+    for level in (0.0, -0.5, 1.0, 1.5):
+        with pytest.raises(ValueError, match="must lie in"):
+            z_of(level)
