@@ -157,6 +157,9 @@ def test_the_model_average_renormalises_over_the_structures_that_fit_a_parameter
     np.testing.assert_array_equal(avg.lower, x - 1.5 * se)  # cut by the bounds
     np.testing.assert_allclose(avg.upper, x + 1.959963984540054 * want, rtol=1e-12)
     assert avg.structures == 3
+    free = model_averaged(own, x, [(x, se), other, lacking], weights)  # no bounds: symmetric about x
+    np.testing.assert_allclose(x - free.lower, 1.959963984540054 * want, rtol=1e-12)
+    np.testing.assert_allclose(free.upper - x, 1.959963984540054 * want, rtol=1e-12)
 
 
 def test_z_of_accepts_only_levels_strictly_between_0_and_1() -> None:
