@@ -207,7 +207,8 @@ def profile_run(args: Sequence[str]) -> dict[str, float]:
             for (file, _, name), (_, _, _, cum, _) in stats.items()
             if name == function and file.endswith(suffix)
         ]
-        rows[label] = max(found, default=float("nan"))
+        if found:  # a path the run did not take (the figure drawn here or by the figure process) has no row
+            rows[label] = max(found)
     return rows
 
 

@@ -142,7 +142,7 @@ def rows() -> tuple[list[list[str]], list[str]]:
                 return text
 
             load = results.get("load_average_1min") if isinstance(results, dict) else None
-            at = f" (at a 1-minute load of {min(load):.0f} to {max(load):.0f})" if load else ""
+            at = f" (at a 1-minute load of {min(load):.1f} to {max(load):.1f})" if load else ""
             figure = "; ".join(_cold_figure(m) for m in methods) + at
             what = "fresh process: start-up and nominal run, kernel cache filled / empty"
             out.append([what, figure, "cold_start"])
@@ -154,7 +154,7 @@ def rows() -> tuple[list[list[str]], list[str]]:
         python = by.get("python -c pass")
         if run is not None and refused is not None and python is not None:
             load = wall["results"].get("load_average_1min")
-            at = f" at a 1-minute load of {max(load):.0f}" if load else ""
+            at = f" at a 1-minute load of {max(load):.1f}" if load else ""
             own = run.get("own_cpu_median_s")
             alone = f" ({own:.2f} s of it in the command's process, up to its exit handlers)" if own else ""
             figure = (
