@@ -124,7 +124,8 @@ class SourceGroupLocator(_CacheLocator):
 #: The line on stderr when a process starts compiling kernels (a cold cache).
 COMPILE_MESSAGE = (
     "compiling pam-axis kernels, once per installation: the first run of a controller or of the twin "
-    "takes a minute or more; later runs load them from the cache"
+    "takes about half a minute on an idle two-CPU machine, longer on a busy one; later runs load them "
+    "from the cache"
 )
 
 
