@@ -151,22 +151,41 @@ def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
     """Run the module's sessions that a loaded machine cannot disturb, side by side.
 
     A controller stopped by each signal of :data:`SIGNALS`: the whole nominal scenario (10.8 s) in realtime
-    pace, so that the signal 0.8 s in comes long before the rig would finish even on a loaded
-    machine; the safe stop ends both ends at once. Their stale limit and watchdog are lenient (1 s), so that
-    the other sessions' load ends neither early. And the plant fault of :data:`FAULT` in lockstep (which never
-    waits for the wall clock). The processes start and write their files on both cores at once.
+    pace, so that the signal, 0.8 s after that controller's "ready", comes long before the rig would finish
+    even on a loaded machine; the safe stop ends both ends at once. Their stale limit and watchdog are lenient
+    (1 s), so that the other sessions' load ends neither early. And the plant fault of :data:`FAULT` in
+    lockstep (which never waits for the wall clock). The processes start and write their files on both cores
+    at once.
     Returns, per signal and for ``"runaway"``: the controller's exit code, its stderr, its out directory, the
     serve's exit code and stderr (and, for the runaway, the serve's out directory).
     """
     root = tmp_path_factory.mktemp("sessions")
+    # A process started in the background by a shell without job control (as CI scripts often are) has
+    # SIGINT ignored, and its children inherit that: Python then leaves SIGINT ignored and Ctrl-C never
+    # reaches the controller. A handled signal is reset to the default in a child, so handle it here while
+    # the sessions run.
+    sigint_before = signal.getsignal(signal.SIGINT)
+    if sigint_before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return _sessions(root)
+    finally:
+        signal.signal(signal.SIGINT, sigint_before)
+
+
+def _sessions(root: Path) -> dict[str, tuple]:
+    """Run the sessions of :func:`sessions` in ``root``."""
 
     def serve(name: str) -> Served:
         return start_serve("nominal", root / name / "serve", "--pace", "realtime", "--watchdog-ms", "1000")
 
     def control(name: str) -> subprocess.Popen:
+        """Start a controller and signal it 0.8 s after its own "ready", whenever the other one gets there."""
         rig = f"{served[name].host}:{served[name].port}"
         proc = start_control("nominal", rig, root / name / "control", "--stale-ms", "1000")
         _wait_for_line(proc, "controller ready")
+        time.sleep(0.8)
+        proc.send_signal(SIGNALS[name][0])
         return proc
 
     served: dict[str, Served] = {}
@@ -177,9 +196,6 @@ def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
         try:
             served.update(zip(SIGNALS, pool.map(serve, SIGNALS), strict=True))
             controls.update(zip(SIGNALS, pool.map(control, SIGNALS), strict=True))
-            time.sleep(0.8)
-            for name, (signum, _, _) in SIGNALS.items():
-                controls[name].send_signal(signum)
             for name in SIGNALS:
                 _, err = controls[name].communicate(timeout=60)
                 serve_code, _, serve_err = served[name].wait()
