@@ -167,3 +167,40 @@ def test_z_of_accepts_only_levels_strictly_between_0_and_1() -> None:
     for level in (0.0, -0.5, 1.0, 1.5):
         with pytest.raises(ValueError, match="must lie in"):
             z_of(level)
+
+
+def test_halves_are_taken_within_each_recording_alone() -> None:
+    """A recording that ends before the other starts: the halves of each counted over its own windows."""
+    t = np.array([0.0, 1.0, 2.0, 3.0, 10.0, 11.0])
+    src = np.array([0, 0, 0, 0, 1, 1])
+    assert window_halves(t, src).tolist() == [0, 0, 1, 1, 0, 1]
+
+
+def test_a_column_of_unit_norm_is_seen() -> None:
+    """A Jacobian column of a norm of exactly 1 keeps its finite sandwich."""
+    rng = np.random.default_rng(14)
+    jac, r, _, _, _ = _problem(rng, correlated=True)
+    # +-1/32 on the first 1024 rows (the signs of the slope's column), 0 after: squares sum exactly to 1
+    col = np.where(np.arange(len(r)) < 1024, np.where(jac[:, 1] > jac[:, 1].mean(), 1.0, -1.0) / 32.0, 0.0)
+    jac = np.column_stack([jac[:, 0], col])
+    assert np.linalg.norm(jac, axis=0)[1] == 1.0
+    blocks = np.arange(WINDOWS)
+    got = block_sandwich(jac, r, WINDOWS, blocks)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, _sandwich(jac, r, WINDOWS, blocks), rtol=1e-9)
+
+
+def test_the_small_sample_factor_with_one_and_two_blocks() -> None:
+    """Two blocks: B (g_1 g_1^T + g_2 g_2^T) B times 2 / (2 - 1); one block: B g g^T B (a factor of 1)."""
+    rng = np.random.default_rng(15)
+    jac, r, _, _, _ = _problem(rng, correlated=True)
+    r = r + 0.1 * rng.normal(0.0, 1.0, r.size)  # not the least-squares residuals: J^T r is not 0
+    bread = np.linalg.inv(jac.T @ jac)
+    half = WINDOWS // 2 * STEPS
+    g1, g2 = jac[:half].T @ r[:half], jac[half:].T @ r[half:]
+    two = bread @ (np.outer(g1, g1) + np.outer(g2, g2)) @ bread * 2.0
+    blocks = (np.arange(WINDOWS) >= WINDOWS // 2).astype(int)
+    np.testing.assert_allclose(block_sandwich(jac, r, WINDOWS, blocks), two, rtol=1e-9)
+    g = jac.T @ r
+    one = bread @ np.outer(g, g) @ bread
+    np.testing.assert_allclose(block_sandwich(jac, r, WINDOWS, np.zeros(WINDOWS, int)), one, rtol=1e-9)
