@@ -8,7 +8,15 @@ import pytest
 from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import lsq_linear
 
-from pam_axis.control.rti.qp import QP_MAX_ITER, QP_NOT_CONVEX, QP_OK, multipliers, qp_work_size, solve_box_qp
+from pam_axis.control.rti.qp import (
+    QP_MAX_ITER,
+    QP_NOT_CONVEX,
+    QP_OK,
+    _simulate,
+    multipliers,
+    qp_work_size,
+    solve_box_qp,
+)
 from pam_axis.control.rti.riccati import leading_block
 
 
@@ -184,6 +192,24 @@ def test_structured_dynamics_match_dense_reference() -> None:
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
 
 
+def cut_problem(seed: int, scale: float = 1.0) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, float]:
+    """(problem, lb, ub, spread): a random problem (N = 12, nx = 6, nu = 2) whose box cuts its optimum.
+
+    ``scale`` multiplies x_0 and the linear terms b_k, q_k, r_k (and so the unconstrained optimum and the box
+    built around it); the spread is the unconstrained optimum's largest input.
+    """
+    rng = np.random.default_rng(seed)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e3)
+    for key in ("x0", "bvec", "qvec", "rvec"):
+        pr[key] = scale * pr[key]
+    _, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
+    spread = float(np.abs(u_free).max())
+    lb = u_free - spread * rng.uniform(-0.3, 1.0, (n, nu))
+    ub = lb + spread * rng.uniform(0.2, 1.0, (n, nu))
+    return pr, lb, ub, spread
+
+
 def mehrotra_iterations(
     pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, iterations: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, float]]]:
@@ -239,22 +265,20 @@ def mehrotra_iterations(
     return u.reshape(lb.shape), zl.reshape(lb.shape), zu.reshape(lb.shape), history
 
 
-@pytest.mark.parametrize("seed", [3, 4])
-def test_interior_point_iterates_are_the_dense_mehrotra_steps(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "scale"), [(3, 1.0), (4, 1.0), (4, 1e-3)])
+def test_interior_point_iterates_are_the_dense_mehrotra_steps(seed: int, scale: float) -> None:
     """Stopped after 1..4 iterations, the solver returns the dense predictor-corrector iterate or the optimum.
+
+    ``scale`` multiplies the problem's linear terms (x_0, b_k, q_k, r_k) and with them the optimum and the
+    box: at 1e-3 mu is below 1 from the start (the centring must act there too).
 
     At its iteration limit the solver tries the active-set polish on the iterate: it may only be accepted
     when its result is the solution (in the box, multipliers of the right sign); refused, the interior-point
     iterate (strictly inside the box) is returned, with its multipliers. The polish fixes the inputs whose
     multiplier exceeds their slack: it is accepted exactly when that guess is the optimum's active set.
     """
-    rng = np.random.default_rng(seed)
-    n, nx, nu = 12, 6, 2
-    pr = random_problem(rng, n, nx, nu, 1e3)
-    _, _, _, u_free, _ = solve(pr, np.full((n, nu), -1e30), np.full((n, nu), 1e30))
-    spread = np.abs(u_free).max()
-    lb = u_free - spread * rng.uniform(-0.3, 1.0, (n, nu))
-    ub = lb + spread * rng.uniform(0.2, 1.0, (n, nu))
+    pr, lb, ub, spread = cut_problem(seed, scale)
+    n, nx, nu = pr["b"].shape
     optimum = dense_reference(pr, lb, ub)
     active = (
         np.isclose(optimum, lb, rtol=0, atol=1e-9 * spread),
@@ -312,3 +336,106 @@ def test_an_unconstrained_optimum_below_a_lower_bound_alone_is_not_taken() -> No
     assert u[3, 1] == lb[3, 1]
     ref = dense_reference(pr, lb, ub)
     np.testing.assert_allclose(u, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
+
+
+def test_the_stop_waits_for_the_residual_when_mu_is_down_first() -> None:
+    """Stop at the first iteration where mu and the residual are both down to tol, mu being down first.
+
+    A problem scaled by 1e-3 (mu starts near 2e-4): at tol = 2e-6 mu is below it an iteration before the
+    residual; the dense iteration gives the iteration.
+    """
+    pr, lb, ub, _ = cut_problem(4, 1e-3)
+    tol = 2e-6
+    status, iters, _, _, _ = solve(pr, lb, ub, tol=tol)
+    *_, history = mehrotra_iterations(pr, lb, ub, iters + 2)
+    first_mu = next(k for k, (mu, _) in enumerate(history, 1) if mu <= tol)
+    first_both = next(k for k, (mu, res) in enumerate(history, 1) if mu <= tol and res <= tol)
+    assert first_mu < first_both, "the residual must decide the stop on this problem"
+    assert status == QP_OK and iters == first_both
+
+
+def dense_polish_refusals(
+    pr: dict[str, np.ndarray], lb: np.ndarray, ub: np.ndarray, u: np.ndarray, zl: np.ndarray, zu: np.ndarray
+) -> set[str]:
+    """Return the checks an active-set polish of (u, z_l, z_u) fails, on the condensed QP (tol = 1e-8).
+
+    The guess: the inputs whose multiplier exceeds their slack, at that bound (the lower one first); the other
+    inputs minimise the cost with those fixed. Refused "lower bound" / "upper bound" when an input falls
+    outside the box, "lower sign" / "upper sign" when the gradient at an input fixed at its lower bound is
+    negative / at its upper bound positive (beyond tol relative to the largest gradient, at least 1).
+    """
+    tol = 1e-8
+    h, g = condensed(pr)
+    lo, hi, uf = lb.reshape(-1), ub.reshape(-1), u.reshape(-1)
+    at_lower = zl.reshape(-1) > uf - lo
+    at_upper = (zu.reshape(-1) > hi - uf) & ~at_lower
+    fixed, free = at_lower | at_upper, ~(at_lower | at_upper)
+    u2 = np.where(at_lower, lo, hi)
+    u2[free] = np.linalg.solve(h[np.ix_(free, free)], -(g[free] + h[np.ix_(free, fixed)] @ u2[fixed]))
+    grad = h @ u2 + g
+    gscale = max(1.0, np.abs(grad).max())
+    checks = {
+        "lower bound": np.any(u2 < lo - tol * (hi - lo)),
+        "upper bound": np.any(u2 > hi + tol * (hi - lo)),
+        "lower sign": np.any(at_lower & (grad < -tol * gscale)),
+        "upper sign": np.any(at_upper & (grad > tol * gscale)),
+    }
+    return {name for name, failed in checks.items() if failed}
+
+
+@pytest.mark.parametrize(
+    ("seed", "scale", "iterations", "refusal"), [(5, 1.0, 2, "lower bound"), (7, 1e-3, 5, "upper sign")]
+)
+def test_a_polish_refused_by_one_check_alone(seed: int, scale: float, iterations: int, refusal: str) -> None:
+    """The guessed active set fails one of the polish's checks alone: the interior-point iterate stays."""
+    pr, lb, ub, spread = cut_problem(seed, scale)
+    n, nx, nu = pr["b"].shape
+    u_ref, zl_ref, zu_ref, _ = mehrotra_iterations(pr, lb, ub, iterations)
+    assert dense_polish_refusals(pr, lb, ub, u_ref, zl_ref, zu_ref) == {refusal}
+    status, iters, _, u, work = solve(pr, lb, ub, max_iter=iterations)
+    assert (status, iters) == (QP_MAX_ITER, iterations)
+    assert np.all((u > lb) & (u < ub))
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-9 * spread)
+    zl, zu = multipliers(work, n, nx, nu)
+    np.testing.assert_allclose(zl, zl_ref, rtol=1e-7, atol=1e-9 * spread)
+    np.testing.assert_allclose(zu, zu_ref, rtol=1e-7, atol=1e-9 * spread)
+
+
+def test_a_full_newton_step_is_taken_whole() -> None:
+    """Wide bounds, two cutting the optimum: the second step stays inside the box and is taken whole.
+
+    The dense iteration's residual falls by more than 1e-12 in that step (alpha = 1, not the 0.995 of the
+    distance to the boundary); its polish is refused, so the solver stopped there returns the iterate, the
+    dense one.
+    """
+    rng = np.random.default_rng(5)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e2)
+    big = np.full((n, nu), 1e30)
+    _, _, _, u_free, _ = solve(pr, -big, big)
+    spread = np.abs(u_free).max()
+    lb, ub = u_free - 10.0 * spread, u_free + 10.0 * spread
+    k, i = rng.integers(n), rng.integers(nu)
+    lb[k, i] = u_free[k, i] + 0.1 * spread
+    k, i = rng.integers(n), rng.integers(nu)
+    ub[k, i] = u_free[k, i] - 0.1 * spread
+    u_ref, zl_ref, zu_ref, history = mehrotra_iterations(pr, lb, ub, 2)
+    assert history[1][1] < 1e-12 * history[0][1], "the second step must be a full one"
+    assert dense_polish_refusals(pr, lb, ub, u_ref, zl_ref, zu_ref)
+    status, iters, _, u, _ = solve(pr, lb, ub, max_iter=2)
+    assert (status, iters) == (QP_MAX_ITER, 2)
+    np.testing.assert_allclose(u, u_ref, rtol=0, atol=1e-9 * spread)
+
+
+def test_simulate_writes_the_initial_state() -> None:
+    """The states of the dynamics from x_0 written into an array of NaN, against the recursion in numpy."""
+    rng = np.random.default_rng(16)
+    n, nx, nu = 12, 6, 2
+    pr = random_problem(rng, n, nx, nu, 1e1)
+    u = rng.standard_normal((n, nu))
+    x = np.full((n + 1, nx), np.nan)
+    _simulate(pr["a"], pr["b"], pr["bvec"], pr["x0"], u, x)
+    want = [pr["x0"]]
+    for k in range(n):
+        want.append(pr["a"][k] @ want[-1] + pr["b"][k] @ u[k] + pr["bvec"][k])
+    np.testing.assert_allclose(x, np.array(want), rtol=0, atol=1e-12 * np.abs(want).max())
