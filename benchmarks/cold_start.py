@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import (
+    add_comparison_args,
     add_output_args,
     fmt,
     machine_info,
@@ -190,16 +191,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="paper only, warm only, one repeat")
     parser.add_argument("--repeats", type=int, default=3, help="warm runs per method (default 3)")
-    parser.add_argument("--label", default="this checkout", help="name of this code in the table")
-    parser.add_argument(
-        "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
+    add_comparison_args(
+        parser, "also measure another checkout, by the Python of its environment, interleaved with this one"
     )
-    parser.add_argument(
-        "--against",
-        metavar="PYTHON",
-        help="also measure another checkout, by the Python of its environment, interleaved with this one",
-    )
-    parser.add_argument("--against-label", default="other checkout", help="name of that code in the table")
     add_output_args(parser, "cold_start")
     args = parser.parse_args(argv)
     if args.repeats < 1:

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import add_output_args, fmt, machine_info, report
+from benchmarks.common import add_comparison_args, add_output_args, fmt, machine_info, report
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -276,16 +276,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one run of each, a 0.5 s scenario, no profile")
     parser.add_argument("--repeats", type=int, default=5, help="runs per command (default 5)")
-    parser.add_argument("--label", default="this checkout", help="name of this code in the table")
-    parser.add_argument(
-        "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
+    add_comparison_args(
+        parser, "also time another checkout's commands (the Python of its environment), interleaved"
     )
-    parser.add_argument(
-        "--against",
-        metavar="PYTHON",
-        help="also time another checkout's commands (the Python of its environment), interleaved",
-    )
-    parser.add_argument("--against-label", default="other checkout", help="name of that code in the table")
     add_output_args(parser, "command_wall")
     args = parser.parse_args(argv)
     if args.repeats < 1:

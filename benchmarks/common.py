@@ -215,6 +215,20 @@ def report(
     write_text(args.md_out, f"{body}\n\n{machine_line(info)}\n")
 
 
+def add_comparison_args(parser: argparse.ArgumentParser, against_help: str) -> None:
+    """Add ``--label``, ``--before FILE.json``, ``--against PYTHON`` and ``--against-label``.
+
+    They name this code in the table, show an earlier result of the script beside it, and measure another
+    checkout (by the Python of its environment) interleaved with this one; ``against_help`` says how.
+    """
+    parser.add_argument("--label", default="this checkout", help="name of this code in the table")
+    parser.add_argument(
+        "--before", type=Path, metavar="FILE.json", help="an earlier result of this script to show beside"
+    )
+    parser.add_argument("--against", metavar="PYTHON", help=against_help)
+    parser.add_argument("--against-label", default="other checkout", help="name of that code in the table")
+
+
 def add_output_args(parser: argparse.ArgumentParser, stem: str) -> None:
     """Add ``--json-out`` and ``--md-out`` with defaults ``benchmarks/results/<stem>.json`` / ``.md``."""
     parser.add_argument(
